@@ -1,0 +1,102 @@
+"""Run metrics (the keys of ``metrics.json``), computed from logged arrays.
+
+Definitions follow the paper and reference facts §8:
+- ``success``: the goal is reached (the planner's executed point within ``goal.tolerance``) within
+  ``duration``; the 5 cm control sphere at the executed absolute position never enters an obstacle;
+  no joint leaves its range; in full mode the tray stays held and the cup stays on it.
+- ``collision``: anything of the robots, the tray or the cup touched an obstacle (whole body; the
+  paper's planner guards only the control point).
+- ``path_length_m``: Σ‖Δp_a‖ of the executed absolute position until the goal is reached (or the end).
+- ``tracking_error_mm``: time mean and max of ‖p_ref − p_a‖ between the controller's filtered
+  reference and the measured absolute position (the controller's own absolute error).
+- ``agent_switches``: cycles where the best agent differs from the one before (the first choice
+  does not count).
+"""
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+METRIC_KEYS = (
+    "scenario", "planner", "mode", "success", "reached_goal", "time_to_goal_s", "final_goal_error_m",
+    "collision", "min_clearance_m", "control_point_clearance_m", "joint_limit_violation", "path_length_m",
+    "tracking_error_mm", "agent_switches", "max_tilt_deg", "cup_on_tray", "tray_held", "landed", "landing",
+    "initial_absolute_position", "planner_status", "perception", "failure_reason", "timing",
+)
+
+
+def empty_metrics(scenario, mode: str) -> dict:
+    """Every key present; a part that is not computed stays None (null), never a made-up value."""
+    m = {k: None for k in METRIC_KEYS}
+    m["scenario"] = scenario.name
+    m["planner"] = scenario.planner.kind
+    m["mode"] = mode
+    m["timing"] = {"planner_cycle_us": None, "controller_step_us": None, "sim_time_s": None,
+                   "wall_time_s": None, "real_time_factor": None}
+    return m
+
+
+def stats_us(samples_s) -> Optional[dict]:
+    """{median, p99} in microseconds of a list of durations in seconds (None when empty)."""
+    if samples_s is None or len(samples_s) == 0:
+        return None
+    a = np.asarray(samples_s, dtype=float) * 1e6
+    return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)), "n": int(a.size)}
+
+
+def path_length(positions: np.ndarray) -> float:
+    """Σ‖Δp‖ of an (N, 3) polyline."""
+    p = np.asarray(positions, dtype=float)
+    if p.shape[0] < 2:
+        return 0.0
+    return float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)))
+
+
+def count_switches(best_agent) -> int:
+    """Number of changes of the best-agent id (negative ids = no choice yet, ignored)."""
+    a = np.asarray(best_agent, dtype=float).ravel()
+    a = a[a >= 0]
+    if a.size < 2:
+        return 0
+    return int(np.count_nonzero(np.diff(a) != 0))
+
+
+def first_reached_time(times, reached) -> Optional[float]:
+    idx = np.flatnonzero(np.asarray(reached).ravel() > 0.5)
+    return float(np.asarray(times)[idx[0]]) if idx.size else None
+
+
+def ellipsoid_surface_distance(points: np.ndarray, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """Euclidean distance (negative inside) from each point (T, 3) to each ellipsoid (T, n, 3).
+
+    Exact closest point by the planner's ellipsoid routine; returns (T, n).
+    """
+    from pmaf_drake.planning.ellipsoid import signed_distance_to_ellipsoid
+
+    T, n = centers.shape[0], centers.shape[1]
+    p = np.broadcast_to(np.asarray(points)[:, None, :], (T, n, 3)).reshape(-1, 3)
+    d = signed_distance_to_ellipsoid(p, centers.reshape(-1, 3), radii.reshape(-1, 3))
+    return np.asarray(d).reshape(T, n)
+
+
+def control_point_clearance(absolute_positions, obstacle_centers, obstacle_radii, obstacle_valid,
+                            control_radius: float = 0.05) -> Optional[float]:
+    """min over time and valid obstacles of (distance to the ellipsoid surface − control radius)."""
+    if obstacle_centers.shape[1] == 0:
+        return None
+    d = ellipsoid_surface_distance(absolute_positions, obstacle_centers, obstacle_radii) - control_radius
+    d = np.where(obstacle_valid, d, np.inf)
+    v = float(np.min(d))
+    return v if np.isfinite(v) else None
+
+
+def tilt_deg(R_WT: np.ndarray) -> np.ndarray:
+    """Angle between the tray's z axis and world z, degrees; R_WT is (T, 3, 3)."""
+    z = np.asarray(R_WT)[:, :, 2]
+    return np.degrees(np.arccos(np.clip(z[:, 2], -1.0, 1.0)))
+
+
+def joint_limit_violation(q: np.ndarray, q_min: np.ndarray, q_max: np.ndarray, tol: float = 1e-3) -> bool:
+    q = np.asarray(q)
+    return bool(np.any(q < q_min - tol) or np.any(q > q_max + tol))

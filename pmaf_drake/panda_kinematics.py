@@ -1,0 +1,242 @@
+"""Franka Panda forward kinematics and Jacobians (modified DH), plain numpy.
+
+Kinematic model (reference facts §1.3, the authors' DQ Robotics model)
+----------------------------------------------------------------------
+Each link ``i`` is ``Rx(alpha_i) Tx(a_i) Rz(q_i) Tz(d_i)`` (modified / Craig DH) with
+``d = (0.333, 0, 0.316, 0, 0.384, 0, 0.2104)``, ``a = (0, 0, 0, 0.0825, -0.0825, 0, 0.088)``,
+``alpha = (0, -pi/2, pi/2, pi/2, -pi/2, pi/2, pi/2)``.  The last ``d`` (0.2104) already contains
+the tool offset, so the chain ends in the control end-effector frame (URDF ``panda_link8`` moved
++0.1034 m along its z, i.e. the model frame ``panda_ee``).  The arm's base (``panda_link0``) pose in
+world is ``X_WB`` (left: (-0.035, -0.75, 0.07), yaw +90 deg; right: (-0.035, +0.75, 0.07), yaw
+-90 deg), so ``X_WE(q) = X_WB * L1(q1) * ... * L7(q7)``.
+
+What :func:`panda_kinematics` returns (all in **world** axes)
+-----------------------------------------------------------
+* ``x``   unit dual quaternion of the EE pose, ``[r; (1/2) t r]``.  Its sign is the one of the
+  product of the standard half-angle link quaternions ``(cos(a/2) + i sin(a/2))(cos(q/2) +
+  k sin(q/2))`` times the base quaternion, i.e. exactly DQ Robotics' ``DQ_SerialManipulatorMDH.fkm``
+  (this sign matters for the cooperative absolute pose, see :mod:`pmaf_drake.cdts`).
+* ``J_x`` (8x7) the dual-quaternion pose Jacobian ``d vec8(x) / dq`` (DQ Robotics ``pose_jacobian``).
+* ``J_w``, ``J_v`` (3x7): geometric Jacobian, angular velocity of the EE frame and linear velocity
+  of the EE origin, both in world axes; ``J_geo`` = ``[J_w; J_v]`` (6x7, Drake's [w; v] order).
+* ``T`` (4x4) homogeneous ``X_WE``; ``R`` (3x3), ``p`` (3).
+
+Everything is vectorised over a leading batch axis ``q.shape == (..., 7)``.  The chain is computed
+with 8x8 block matrices ``diag(T_i, H+(r_i))`` so that one batched ``matmul`` per link propagates
+the homogeneous transform and the quaternion (with its sign) together.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from . import dq as _dq
+
+__all__ = [
+    "DH_D", "DH_A", "DH_ALPHA", "Q_MIN", "Q_MAX", "Q_MID", "N_JOINTS",
+    "LEFT_BASE_POSITION", "RIGHT_BASE_POSITION", "LEFT_BASE_YAW", "RIGHT_BASE_YAW",
+    "LEFT_BASE", "RIGHT_BASE", "START_Q_LEFT", "START_Q_RIGHT", "START_Q",
+    "base_pose", "ArmKinematics", "PandaChain", "panda_kinematics", "panda_fk",
+    "panda_pose_jacobian", "panda_geometric_jacobian", "panda_transform",
+]
+
+N_JOINTS = 7
+DH_D = np.array([0.333, 0.0, 0.316, 0.0, 0.384, 0.0, 0.2104])
+DH_A = np.array([0.0, 0.0, 0.0, 0.0825, -0.0825, 0.0, 0.088])
+DH_ALPHA = np.array([0.0, -np.pi / 2, np.pi / 2, np.pi / 2, -np.pi / 2, np.pi / 2, np.pi / 2])
+
+# Hardware joint limits used by the authors' controller (reference facts §1.3).
+Q_MIN = np.array([-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973])
+Q_MAX = np.array([2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973])
+Q_MID = 0.5 * (Q_MIN + Q_MAX)
+
+LEFT_BASE_POSITION = np.array([-0.035, -0.75, 0.07])
+RIGHT_BASE_POSITION = np.array([-0.035, 0.75, 0.07])
+LEFT_BASE_YAW = np.pi / 2
+RIGHT_BASE_YAW = -np.pi / 2
+
+# Start joints of the dual-arm scenarios (reference facts §1.4).
+START_Q_LEFT = np.array([1.387537, 1.308997, -1.570796, -0.610865, 0.0, 2.530727, 1.308997])
+START_Q_RIGHT = np.array([-1.404990, 1.308997, 1.570796, -0.610865, 0.0, 2.530727, -1.308997])
+START_Q = np.concatenate([START_Q_LEFT, START_Q_RIGHT])
+
+
+def base_pose(position, yaw) -> np.ndarray:
+    """Unit dual quaternion of a base at ``position`` turned by ``yaw`` about world z.
+
+    The rotation quaternion is ``(cos(yaw/2), 0, 0, sin(yaw/2))`` (the sign DQ Robotics is given).
+    """
+    r = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+    return _dq.pose(r, np.asarray(position, dtype=float))
+
+
+LEFT_BASE = base_pose(LEFT_BASE_POSITION, LEFT_BASE_YAW)
+RIGHT_BASE = base_pose(RIGHT_BASE_POSITION, RIGHT_BASE_YAW)
+
+
+class ArmKinematics(NamedTuple):
+    """FK result for a batch of arm configurations (batch shape ``(...)``), world axes."""
+    x: np.ndarray      # (..., 8) EE pose, unit dual quaternion
+    R: np.ndarray      # (..., 3, 3) EE rotation matrix
+    p: np.ndarray      # (..., 3) EE position
+    J_w: np.ndarray    # (..., 3, 7) angular-velocity Jacobian
+    J_v: np.ndarray    # (..., 3, 7) EE-origin linear-velocity Jacobian
+    J_x: np.ndarray    # (..., 8, 7) dual-quaternion pose Jacobian
+    T: np.ndarray      # (..., 4, 4) homogeneous transform X_WE
+
+    @property
+    def r(self) -> np.ndarray:
+        return self.x[..., :4]
+
+    @property
+    def J_geo(self) -> np.ndarray:
+        """(..., 6, 7) geometric Jacobian ``[J_w; J_v]``."""
+        return np.concatenate([self.J_w, self.J_v], axis=-2)
+
+
+def _link_basis() -> np.ndarray:
+    """(7, 5, 8, 8) basis so that block_i = sum_k K_k basis[i, k] with
+    K = (1, cos q, sin q, cos q/2, sin q/2)."""
+    B = np.zeros((N_JOINTS, 5, 8, 8))
+    ca, sa = np.cos(DH_ALPHA), np.sin(DH_ALPHA)
+    cha, sha = np.cos(DH_ALPHA / 2), np.sin(DH_ALPHA / 2)
+    for i in range(N_JOINTS):
+        # constant part of the homogeneous transform Rx(a) Tx(a) Rz(q) Tz(d)
+        B[i, 0, 0:3, 2] = [0.0, -sa[i], ca[i]]
+        B[i, 0, 0:3, 3] = [DH_A[i], -sa[i] * DH_D[i], ca[i] * DH_D[i]]
+        B[i, 0, 3, 3] = 1.0
+        # column 0 = (c, ca s, sa s), column 1 = (-s, ca c, sa c)
+        B[i, 1, 0:3, 0] = [1.0, 0.0, 0.0]
+        B[i, 1, 0:3, 1] = [0.0, ca[i], sa[i]]
+        B[i, 2, 0:3, 0] = [0.0, ca[i], sa[i]]
+        B[i, 2, 0:3, 1] = [-1.0, 0.0, 0.0]
+        # link quaternion (cha + i sha)(cz + k sz) = cha cz + i sha cz - j sha sz + k cha sz
+        B[i, 3, 4:, 4:] = _dq.hamiplus4(np.array([cha[i], sha[i], 0.0, 0.0]))
+        B[i, 4, 4:, 4:] = _dq.hamiplus4(np.array([0.0, 0.0, -sha[i], cha[i]]))
+    return B
+
+
+_BASIS = _link_basis().reshape(N_JOINTS, 5, 64)
+_TRIG_SCALE = np.array([1.0, 1.0, 0.5, 0.5])
+_TRIG_SHIFT = np.array([0.0, np.pi / 2, 0.0, np.pi / 2])
+_HP_IDX = _dq._HP_IDX
+_HM_SGN = _dq._HM_SGN
+
+
+def _base_block(base) -> np.ndarray:
+    base = np.asarray(base, dtype=float)
+    if base.shape[-1] != 8 or not np.all(_dq.is_unit(base, 1e-9)):
+        raise ValueError(f"base: expected unit dual quaternion(s) of shape (..., 8), got {base.shape}")
+    blk = np.zeros(base.shape[:-1] + (8, 8))
+    blk[..., :4, :4] = _dq.to_homogeneous(base)
+    blk[..., 4:, 4:] = _dq.hamiplus4(base[..., :4])
+    return blk
+
+
+class PandaChain:
+    """Panda kinematics for a fixed set of ``n_arms`` bases (precomputed base blocks).
+
+    ``PandaChain([LEFT_BASE, RIGHT_BASE]).compute(q)`` with ``q`` of shape ``(n_arms, 7)`` returns an
+    :class:`ArmKinematics` with batch shape ``(n_arms,)``.  This is the 1 kHz path.
+    """
+
+    def __init__(self, bases):
+        bases = np.asarray(bases, dtype=float).reshape(-1, 8)
+        self.n_arms = bases.shape[0]
+        self._base_block = _base_block(bases)          # (B, 8, 8)
+        self._chain = np.empty((N_JOINTS, self.n_arms, 8, 8))
+
+    def compute(self, q) -> ArmKinematics:
+        q = np.asarray(q, dtype=float)
+        B = self.n_arms
+        if q.shape != (B, N_JOINTS):
+            if q.size == B * N_JOINTS:
+                q = q.reshape(B, N_JOINTS)
+            else:
+                raise ValueError(f"joint positions: expected {B * N_JOINTS} values "
+                                 f"({B} arms x 7), got shape {q.shape}")
+        if not np.isfinite(q).all():
+            raise ValueError(f"joint positions contain NaN/inf: {q.ravel()}")
+        return _compute(q, self._base_block, self._chain)
+
+
+def _compute(q, base_block, chain) -> ArmKinematics:
+    """Core: ``q`` (B, 7), ``base_block`` (B, 8, 8), scratch ``chain`` (7, B, 8, 8)."""
+    B = q.shape[0]
+    # K = (1, cos q, sin q, cos q/2, sin q/2), shape (7, B, 5)
+    K = np.empty((N_JOINTS, B, 5))
+    K[..., 0] = 1.0
+    K[..., 1:] = np.cos(q.T[..., None] * _TRIG_SCALE - _TRIG_SHIFT)
+    M = np.matmul(K, _BASIS).reshape(N_JOINTS, B, 8, 8)        # link blocks
+    np.matmul(base_block, M[0], out=chain[0])
+    for i in range(1, N_JOINTS):
+        np.matmul(chain[i - 1], M[i], out=chain[i])
+    last = chain[N_JOINTS - 1]
+    T = last[:, :4, :4].copy()
+    R = T[:, :3, :3]
+    p = T[:, :3, 3]
+    r = last[:, 4:, 4]                                   # first column of H+(r) is r
+    z = chain[:, :, 0:3, 2]                              # (7, B, 3) joint axes
+    dpos = p - chain[:, :, 0:3, 3]                       # (7, B, 3) EE minus joint origin
+    # cross(z, dpos)
+    jv = z[..., [1, 2, 0]] * dpos[..., [2, 0, 1]] - z[..., [2, 0, 1]] * dpos[..., [1, 2, 0]]
+    J_w = z.transpose(1, 2, 0)                           # (B, 3, 7)
+    J_v = jv.transpose(1, 2, 0)
+    # dual quaternion and its Jacobian from the geometric one:
+    #   d vec4(r)/dt = 1/2 H-(r) [0; w],  d vec4(D)/dt = 1/2 H-(r) ([0; v] + 1/2 vec4(t w))
+    Hm = r[:, _HP_IDX] * _HM_SGN                         # (B, 4, 4) H-(r)
+    G = np.empty((B, 4, 2 * N_JOINTS + 1))
+    G[:, 0, :N_JOINTS] = 0.0
+    G[:, 1:, :N_JOINTS] = J_w
+    tw = p[:, :, None]
+    G[:, 0, N_JOINTS:2 * N_JOINTS] = -0.5 * np.einsum("bi,bij->bj", p, J_w)
+    G[:, 1:, N_JOINTS:2 * N_JOINTS] = J_v + 0.5 * (
+        tw[:, [1, 2, 0]] * J_w[:, [2, 0, 1]] - tw[:, [2, 0, 1]] * J_w[:, [1, 2, 0]])
+    G[:, 0, 2 * N_JOINTS] = 0.0
+    G[:, 1:, 2 * N_JOINTS] = p                           # pure translation -> D = 1/2 t r
+    HG = np.matmul(Hm, G)
+    x = np.empty((B, 8))
+    x[:, :4] = r
+    x[:, 4:] = 0.5 * HG[:, :, 2 * N_JOINTS]
+    J_x = np.empty((B, 8, N_JOINTS))
+    J_x[:, :4] = 0.5 * HG[:, :, :N_JOINTS]
+    J_x[:, 4:] = 0.5 * HG[:, :, N_JOINTS:2 * N_JOINTS]
+    return ArmKinematics(x=x, R=R, p=p, J_w=J_w, J_v=J_v, J_x=J_x, T=T)
+
+
+def panda_kinematics(q, base=LEFT_BASE) -> ArmKinematics:
+    """FK + Jacobians for joint positions ``q`` of shape ``(..., 7)`` and base pose(s) ``base``
+    (unit dual quaternion(s) ``(..., 8)``, broadcast against ``q``'s batch shape)."""
+    q = np.asarray(q, dtype=float)
+    if q.ndim == 0 or q.shape[-1] != N_JOINTS:
+        raise ValueError(f"joint positions: expected shape (..., 7), got {q.shape}")
+    if not np.isfinite(q).all():
+        raise ValueError("joint positions contain NaN/inf")
+    batch = q.shape[:-1]
+    bb = _base_block(base)
+    bb = np.broadcast_to(bb, batch + (8, 8)).reshape(-1, 8, 8)
+    qf = q.reshape(-1, N_JOINTS)
+    n = qf.shape[0]
+    res = _compute(qf, np.ascontiguousarray(bb), np.empty((N_JOINTS, n, 8, 8)))
+    return ArmKinematics(*(a.reshape(batch + a.shape[1:]) for a in res))
+
+
+def panda_fk(q, base=LEFT_BASE) -> np.ndarray:
+    """EE pose (unit dual quaternion, (..., 8))."""
+    return panda_kinematics(q, base).x
+
+
+def panda_pose_jacobian(q, base=LEFT_BASE) -> np.ndarray:
+    """Dual-quaternion pose Jacobian (..., 8, 7) = DQ Robotics ``pose_jacobian``."""
+    return panda_kinematics(q, base).J_x
+
+
+def panda_geometric_jacobian(q, base=LEFT_BASE) -> np.ndarray:
+    """Geometric Jacobian (..., 6, 7): rows 0-2 angular, rows 3-5 linear velocity (world axes)."""
+    return panda_kinematics(q, base).J_geo
+
+
+def panda_transform(q, base=LEFT_BASE) -> np.ndarray:
+    """Homogeneous EE transform ``X_WE`` (..., 4, 4)."""
+    return panda_kinematics(q, base).T

@@ -1,0 +1,197 @@
+"""ArUco detection, marker pose, and obstacle-centre measurement (numpy + OpenCV, no Drake).
+
+Pipeline for one image: :class:`MarkerDetector` finds the markers (largest detection per id),
+:func:`marker_pose_ippe` (general pose, ``SOLVEPNP_IPPE_SQUARE``) or
+:func:`marker_position_known_rotation` (position only, the marker's orientation being known) gives
+the marker in the camera frame, and :class:`ObstacleMeasurer` maps it to each obstacle's centre in
+world with a covariance.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+
+import cv2
+import numpy as np
+
+from .markers import MarkerPlacement, get_dictionary, marker_object_points
+
+log = logging.getLogger(__name__)
+
+
+class MarkerDetector:
+    """``cv2.aruco.ArucoDetector`` with sub-pixel corners; keeps the largest detection per id."""
+
+    def __init__(self, dictionary: str = "DICT_4X4_50", min_marker_distance_rate: float = 0.05):
+        params = cv2.aruco.DetectorParameters()
+        params.minMarkerDistanceRate = float(min_marker_distance_rate)
+        params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+        params.cornerRefinementWinSize = 4
+        params.cornerRefinementMinAccuracy = 0.01
+        params.cornerRefinementMaxIterations = 50
+        self._detector = cv2.aruco.ArucoDetector(get_dictionary(dictionary), params)
+
+    def detect(self, image: np.ndarray) -> dict[int, np.ndarray]:
+        """Markers in ``image`` (grey (h, w) or RGB(A) (h, w, 3|4) uint8): ``{id: corners (4, 2)}``
+        in ArUco corner order (top-left first, clockwise), pixel coordinates."""
+        gray = to_gray(image)
+        corners, ids, _ = self._detector.detectMarkers(gray)
+        found: dict[int, np.ndarray] = {}
+        if ids is None or len(ids) == 0:
+            return found
+        best: dict[int, float] = {}
+        for mid, c in zip(np.asarray(ids).ravel(), corners):
+            c = np.asarray(c, dtype=float).reshape(4, 2)
+            size = cv2.contourArea(c.astype(np.float32))
+            mid = int(mid)
+            if size > best.get(mid, -1.0):
+                best[mid] = size
+                found[mid] = c
+        return found
+
+
+def to_gray(image: np.ndarray) -> np.ndarray:
+    image = np.asarray(image)
+    if image.dtype != np.uint8:
+        raise ValueError(f"image must be uint8, got {image.dtype}")
+    if image.ndim == 2:
+        return image
+    if image.ndim == 3 and image.shape[2] == 4:
+        return cv2.cvtColor(image, cv2.COLOR_RGBA2GRAY)
+    if image.ndim == 3 and image.shape[2] == 3:
+        return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+    raise ValueError(f"image must be (h, w), (h, w, 3) or (h, w, 4), got shape {image.shape}")
+
+
+def marker_pose_ippe(corners: np.ndarray, marker_size: float, K: np.ndarray):
+    """Pose of a square marker from its 4 corners: ``(R_CM (3, 3), p_CM (3,))`` or None."""
+    ok, rvec, tvec = cv2.solvePnP(marker_object_points(marker_size), np.asarray(corners, float),
+                                  K, None, flags=cv2.SOLVEPNP_IPPE_SQUARE)
+    if not ok:
+        return None
+    R, _ = cv2.Rodrigues(rvec)
+    return R, tvec.reshape(3)
+
+
+def marker_position_known_rotation(corners: np.ndarray, marker_size: float, K: np.ndarray,
+                                   R_CM: np.ndarray, iterations: int = 3) -> np.ndarray:
+    """Marker position p_CM when its orientation R_CM is known.
+
+    Linear least squares on the projection equations (two per corner), then a few Gauss-Newton
+    steps on the reprojection error, which is linear-fractional in p.
+    """
+    obj = marker_object_points(marker_size) @ np.asarray(R_CM).T  # (4, 3) corners relative to p
+    uv = np.asarray(corners, float).reshape(4, 2)
+    # Normalised image coordinates.
+    xn = (uv[:, 0] - K[0, 2]) / K[0, 0]
+    yn = (uv[:, 1] - K[1, 2]) / K[1, 1]
+    # (o + p)_x - xn (o + p)_z = 0  →  p_x - xn p_z = xn o_z - o_x
+    A = np.zeros((8, 3))
+    b = np.zeros(8)
+    A[0::2, 0] = 1.0
+    A[0::2, 2] = -xn
+    b[0::2] = xn * obj[:, 2] - obj[:, 0]
+    A[1::2, 1] = 1.0
+    A[1::2, 2] = -yn
+    b[1::2] = yn * obj[:, 2] - obj[:, 1]
+    p = np.linalg.lstsq(A, b, rcond=None)[0]
+    meas = np.column_stack([xn, yn]).reshape(-1)
+    for _ in range(iterations):
+        q = obj + p
+        z = q[:, 2]
+        pred = (q[:, :2] / z[:, None]).reshape(-1)
+        J = np.zeros((8, 3))
+        J[0::2, 0] = 1.0 / z
+        J[0::2, 2] = -q[:, 0] / z**2
+        J[1::2, 1] = 1.0 / z
+        J[1::2, 2] = -q[:, 1] / z**2
+        p = p + np.linalg.lstsq(J, meas - pred, rcond=None)[0]
+    return p
+
+
+@dataclasses.dataclass
+class Measurement:
+    """Obstacle-centre measurements from one image (arrays over the n obstacles)."""
+
+    seen: np.ndarray        # (n,) bool
+    centers: np.ndarray     # (n, 3) world [m] (NaN where not seen)
+    covariances: np.ndarray  # (n, 3, 3) world [m²]
+    unknown_ids: list       # marker ids found in the image that belong to no obstacle
+
+
+class ObstacleMeasurer:
+    """Maps detected markers to obstacle centres in world coordinates.
+
+    ``placements[i]`` is where obstacle i's marker sits (``None``: obstacle i has no marker);
+    ``X_WC`` is the calibrated camera pose as a 4x4 matrix, ``K`` the 3x3 intrinsics.
+    """
+
+    def __init__(self, placements, X_WC: np.ndarray, K: np.ndarray, dictionary: str = "DICT_4X4_50",
+                 min_marker_distance_rate: float = 0.05, use_marker_rotation: bool = False,
+                 corner_noise_px: float = 0.15):
+        X_WC = np.asarray(X_WC, dtype=float)
+        if X_WC.shape != (4, 4):
+            raise ValueError(f"X_WC must be a 4x4 matrix, got shape {X_WC.shape}")
+        self.R_WC = X_WC[:3, :3].copy()
+        self.p_WC = X_WC[:3, 3].copy()
+        self.K = np.asarray(K, dtype=float).reshape(3, 3)
+        self.placements: list[MarkerPlacement | None] = list(placements)
+        self.n = len(self.placements)
+        self._index = {}
+        for i, pl in enumerate(self.placements):
+            if pl is None:
+                continue
+            if pl.marker_id in self._index:
+                raise ValueError(f"marker id {pl.marker_id} is used by obstacles "
+                                 f"{self._index[pl.marker_id]} and {i}")
+            self._index[pl.marker_id] = i
+        self.detector = MarkerDetector(dictionary, min_marker_distance_rate)
+        self.use_marker_rotation = bool(use_marker_rotation)
+        self.corner_noise_px = float(corner_noise_px)
+
+    def obstacle_of(self, marker_id: int):
+        return self._index.get(int(marker_id))
+
+    def measure_corners(self, detections: dict[int, np.ndarray]) -> Measurement:
+        """Obstacle centres from already detected corners ``{id: (4, 2)}``."""
+        n = self.n
+        seen = np.zeros(n, dtype=bool)
+        centers = np.full((n, 3), np.nan)
+        covs = np.tile(np.eye(3), (n, 1, 1))
+        unknown = []
+        f = 0.5 * (self.K[0, 0] + self.K[1, 1])
+        for mid, corners in detections.items():
+            i = self._index.get(int(mid))
+            if i is None:
+                unknown.append(int(mid))
+                continue
+            pl = self.placements[i]
+            R_CM_known = self.R_WC.T @ pl.R_OM
+            if self.use_marker_rotation:
+                pose = marker_pose_ippe(corners, pl.marker_size, self.K)
+                if pose is None:
+                    continue
+                R_CM, p_CM = pose
+            else:
+                R_CM = R_CM_known
+                p_CM = marker_position_known_rotation(corners, pl.marker_size, self.K, R_CM)
+            if not np.all(np.isfinite(p_CM)) or p_CM[2] <= 0:
+                continue
+            p_CO = p_CM + R_CM @ pl.p_MO
+            centers[i] = self.R_WC @ p_CO + self.p_WC
+            seen[i] = True
+            # Corner noise σ px → lateral σ ≈ Z σ / (2 f) (4 corners), depth σ ≈ Z² σ / (f s)
+            # (apparent size). Expressed in camera axes, then rotated to world.
+            Z = p_CM[2]
+            s_lat = Z * self.corner_noise_px / (2.0 * f)
+            s_dep = Z * Z * self.corner_noise_px / (f * pl.marker_size)
+            if self.use_marker_rotation:
+                s_lat *= 3.0  # rotation error times the marker→centre lever arm
+                s_dep *= 2.0
+            Rc = np.diag([s_lat**2, s_lat**2, s_dep**2])
+            covs[i] = self.R_WC @ Rc @ self.R_WC.T
+        return Measurement(seen, centers, covs, unknown)
+
+    def measure(self, image: np.ndarray) -> Measurement:
+        """Detect markers in ``image`` and measure the obstacle centres."""
+        return self.measure_corners(self.detector.detect(image))

@@ -1,0 +1,145 @@
+"""`PerceptionConfig`: the `perception:` section of a scenario (see docs/architecture.md)."""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from pmaf_drake.errors import ScenarioError
+
+SOURCES = ("ground_truth", "noisy_ground_truth", "camera")
+
+
+def _finite(v) -> bool:
+    try:
+        return math.isfinite(float(v))
+    except (TypeError, ValueError):
+        return False
+
+
+@dataclasses.dataclass
+class PerceptionConfig:
+    """Where the planner's obstacle list comes from, and how it is estimated.
+
+    ``source``: ``ground_truth`` (the true list, default, fastest), ``noisy_ground_truth`` (true
+    centres + Gaussian noise + dropout, through the same Kalman filter as the camera; no rendering),
+    ``camera`` (rendered images, ArUco detection, Kalman filter).
+    """
+
+    source: str = "ground_truth"
+    #: Camera frame rate and estimator update rate [Hz] (RealSense D435 colour: 30 Hz).
+    rate_hz: float = 30.0
+
+    # --- camera (calibrated: the estimator knows this pose and these intrinsics exactly) ---
+    #: Camera position in world [m]. Default: in front of the workspace on the y = 0 plane, between
+    #: the arms, looking back along -x at the region the obstacles move through.
+    camera_position: list[float] = dataclasses.field(default_factory=lambda: [2.3, 0.0, 0.65])
+    #: Point the optical axis passes through [m] (world +z is "up" in the image).
+    camera_target: list[float] = dataclasses.field(default_factory=lambda: [0.2, 0.0, 0.55])
+    image_width: int = 640
+    image_height: int = 480
+    #: Horizontal field of view [deg] (D435 colour: 69°).
+    fov_x_deg: float = 69.0
+
+    # --- markers ---
+    #: Side of the black marker square [m] (the plate adds the white quiet zone).
+    marker_size: float = 0.16
+    marker_dictionary: str = "DICT_4X4_50"
+    #: White border around the marker on the plate, in marker cells.
+    marker_quiet_zone_cells: int = 1
+    #: Obstacle i carries marker id ``first_marker_id + i``.
+    first_marker_id: int = 0
+    #: Outward normal of every marker plate (world, unit not required). Empty: each marker faces
+    #: the camera from its obstacle's initial centre.
+    marker_facing: list[float] = dataclasses.field(default_factory=list)
+    #: ArUco detector parameter (OpenCV default 0.125 can lose the marker to the plate outline).
+    min_marker_distance_rate: float = 0.05
+    #: Use the rotation estimated by solvePnP to map marker → centre. False (default): obstacles
+    #: only translate, so the marker's world orientation is known and only its position is
+    #: estimated (from the 4 corners, least squares), which avoids IPPE's pose ambiguity.
+    use_marker_rotation: bool = False
+    #: Assumed std of a detected corner [px]; sets the measurement covariance (depth error grows
+    #: with the square of the distance, lateral error linearly).
+    corner_noise_px: float = 0.15
+
+    # --- tracking filter (constant velocity, one per obstacle) ---
+    #: Std of the white-noise acceleration driving the constant-velocity model [m/s²·√s].
+    process_noise_accel: float = 0.05
+    #: Velocity std at initialisation [m/s].
+    initial_velocity_std: float = 0.3
+    #: An obstacle not seen for this long is reported with valid = 0 [s].
+    stale_after_s: float = 1.0
+    #: Innovation gate (Mahalanobis distance); measurements farther out are rejected. 0: no gate.
+    gate_sigma: float = 6.0
+
+    # --- noisy ground truth (source = noisy_ground_truth) ---
+    #: Std of the Gaussian noise added to each true centre coordinate [m].
+    noise_std: float = 0.003
+    #: Probability that an obstacle's measurement is dropped in a frame.
+    dropout: float = 0.0
+    seed: int = 0
+
+    def validate(self, prefix: str = "perception") -> None:
+        """Raise ScenarioError naming the first bad field."""
+        from .markers import DICTIONARIES, dictionary_size
+
+        def bad(field, problem):
+            raise ScenarioError(f"{prefix}.{field}", problem)
+
+        if self.source not in SOURCES:
+            bad("source", f"unknown source {self.source!r}; choose one of {', '.join(SOURCES)}")
+        for name in ("rate_hz", "fov_x_deg", "marker_size", "min_marker_distance_rate",
+                     "corner_noise_px", "process_noise_accel", "initial_velocity_std",
+                     "stale_after_s", "gate_sigma", "noise_std", "dropout"):
+            if not _finite(getattr(self, name)):
+                bad(name, f"must be a finite number, got {getattr(self, name)!r}")
+        if not self.rate_hz > 0:
+            bad("rate_hz", f"must be > 0, got {self.rate_hz}")
+        if not 1.0 <= self.fov_x_deg <= 170.0:
+            bad("fov_x_deg", f"must be in [1, 170] degrees, got {self.fov_x_deg}")
+        for name in ("image_width", "image_height"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or not 16 <= v <= 8192:
+                bad(name, f"must be an integer in [16, 8192], got {v!r}")
+        for name in ("camera_position", "camera_target"):
+            v = getattr(self, name)
+            if len(v) != 3 or not all(_finite(x) for x in v):
+                bad(name, f"must be 3 finite numbers [m], got {v!r}")
+        d = [b - a for a, b in zip(self.camera_position, self.camera_target)]
+        n = math.sqrt(sum(x * x for x in d))
+        if n < 1e-6:
+            bad("camera_target", "coincides with camera_position")
+        if abs(d[2]) / n > 0.999:
+            bad("camera_target", "camera looks straight up or down; world +z cannot be image 'up'")
+        if not self.marker_size > 0:
+            bad("marker_size", f"must be > 0, got {self.marker_size}")
+        if self.marker_dictionary not in DICTIONARIES:
+            bad("marker_dictionary",
+                f"unknown ArUco dictionary {self.marker_dictionary!r}; choose one of "
+                f"{', '.join(sorted(DICTIONARIES))}")
+        if not isinstance(self.marker_quiet_zone_cells, int) or not 0 <= self.marker_quiet_zone_cells <= 10:
+            bad("marker_quiet_zone_cells", f"must be an integer in [0, 10], got {self.marker_quiet_zone_cells!r}")
+        n_ids = dictionary_size(self.marker_dictionary)
+        if not isinstance(self.first_marker_id, int) or not 0 <= self.first_marker_id < n_ids:
+            bad("first_marker_id", f"must be an integer in [0, {n_ids - 1}], got {self.first_marker_id!r}")
+        if self.marker_facing:
+            if len(self.marker_facing) != 3 or not all(_finite(x) for x in self.marker_facing):
+                bad("marker_facing", f"must be empty or 3 finite numbers, got {self.marker_facing!r}")
+            if math.sqrt(sum(x * x for x in self.marker_facing)) < 1e-9:
+                bad("marker_facing", "must not be the zero vector")
+        if not 0.0 < self.min_marker_distance_rate < 1.0:
+            bad("min_marker_distance_rate", f"must be in (0, 1), got {self.min_marker_distance_rate}")
+        for name in ("corner_noise_px", "process_noise_accel", "initial_velocity_std", "stale_after_s"):
+            if not getattr(self, name) > 0:
+                bad(name, f"must be > 0, got {getattr(self, name)}")
+        if self.gate_sigma < 0:
+            bad("gate_sigma", f"must be >= 0 (0 disables the gate), got {self.gate_sigma}")
+        if self.noise_std < 0:
+            bad("noise_std", f"must be >= 0, got {self.noise_std}")
+        if not 0.0 <= self.dropout < 1.0:
+            bad("dropout", f"must be in [0, 1), got {self.dropout}")
+        if not isinstance(self.seed, int) or self.seed < 0:
+            bad("seed", f"must be a non-negative integer, got {self.seed!r}")
+
+    def marker_id(self, obstacle_index: int) -> int:
+        """Marker id carried by obstacle ``obstacle_index``."""
+        return self.first_marker_id + int(obstacle_index)

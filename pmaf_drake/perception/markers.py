@@ -1,0 +1,228 @@
+"""ArUco marker textures and marker plates fixed to the obstacles.
+
+Every obstacle carries one square ArUco marker on a thin plate that touches the obstacle's ellipsoid
+surface at the point where the outward direction is ``facing`` (a unit vector in world; obstacles only
+translate, so world and obstacle-frame directions coincide).
+
+Frames
+------
+* ``O``: the obstacle frame (origin at the ellipsoid centre, axes parallel to world).
+* ``G``: the plate geometry (a :class:`~pydrake.geometry.Box`, thin along its own z, its +z face is the
+  marker face).
+* ``M``: the marker frame in OpenCV's ArUco convention: origin at the centre of the marker face, +z out
+  of the face (toward the camera), +x to the right and +y up as the marker is read. The four corners
+  are ``(-s/2, s/2, 0), (s/2, s/2, 0), (s/2, -s/2, 0), (-s/2, -s/2, 0)`` (top-left first, clockwise),
+  which is what ``solvePnP(..., SOLVEPNP_IPPE_SQUARE)`` expects.
+
+``marker_size`` ``s`` is the side of the black square; the plate is larger by the white quiet zone.
+
+The textures are generated at run time with ``cv2.aruco`` and cached in a user cache directory
+(``$PMAF_DRAKE_CACHE`` or ``$XDG_CACHE_HOME/pmaf_drake`` or ``~/.cache/pmaf_drake``, falling back to
+the system temp dir); nothing is committed.
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+import tempfile
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+#: ArUco dictionaries accepted in ``PerceptionConfig.marker_dictionary``.
+DICTIONARIES = {
+    name: getattr(cv2.aruco, name)
+    for name in (
+        "DICT_4X4_50", "DICT_4X4_100", "DICT_4X4_250", "DICT_4X4_1000",
+        "DICT_5X5_50", "DICT_5X5_100", "DICT_5X5_250", "DICT_5X5_1000",
+        "DICT_6X6_50", "DICT_6X6_100", "DICT_6X6_250", "DICT_6X6_1000",
+        "DICT_ARUCO_ORIGINAL",
+    )
+    if hasattr(cv2.aruco, name)
+}
+
+#: Plate thickness [m]. Thin, so the squashed copies of the texture on the side faces are a few
+#: pixels wide and never decode.
+PLATE_THICKNESS = 0.002
+
+# Rotation from the plate geometry frame G to the marker frame M (R_GM), for Drake's texture mapping
+# on the +z face of a Box, measured in tests/test_perception_markers.py (render + detect): the image's
+# "up" lies along +y of the box and "right" along +x, i.e. M = G.
+_R_GM = np.eye(3)
+
+
+def get_dictionary(name: str):
+    """The cv2.aruco predefined dictionary called ``name`` (e.g. ``"DICT_4X4_50"``)."""
+    if name not in DICTIONARIES:
+        raise ValueError(f"unknown ArUco dictionary {name!r}; choose one of {sorted(DICTIONARIES)}")
+    return cv2.aruco.getPredefinedDictionary(DICTIONARIES[name])
+
+
+def dictionary_size(name: str) -> int:
+    """Number of marker ids in dictionary ``name``."""
+    return int(get_dictionary(name).bytesList.shape[0])
+
+
+def cache_dir() -> Path:
+    """Directory for generated marker textures (created on demand)."""
+    env = os.environ.get("PMAF_DRAKE_CACHE")
+    if env:
+        base = Path(env)
+    else:
+        xdg = os.environ.get("XDG_CACHE_HOME")
+        base = Path(xdg) / "pmaf_drake" if xdg else Path.home() / ".cache" / "pmaf_drake"
+    path = base / "markers"
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / f".probe{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError:
+        path = Path(tempfile.gettempdir()) / "pmaf_drake_markers"
+        path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def marker_cells(dictionary: str) -> int:
+    """Side of the marker in cells, the 1-cell black border included (4x4 → 6)."""
+    return int(get_dictionary(dictionary).markerSize) + 2
+
+
+def marker_image(marker_id: int, dictionary: str = "DICT_4X4_50", quiet_zone_cells: int = 1,
+                 pixels_per_cell: int = 32) -> np.ndarray:
+    """The marker as a grey uint8 image with a white quiet zone of ``quiet_zone_cells`` cells."""
+    n_ids = dictionary_size(dictionary)
+    if not 0 <= int(marker_id) < n_ids:
+        raise ValueError(f"marker id {marker_id} is outside dictionary {dictionary} (0..{n_ids - 1})")
+    if quiet_zone_cells < 0:
+        raise ValueError(f"quiet_zone_cells must be >= 0, got {quiet_zone_cells}")
+    cells = marker_cells(dictionary)
+    img = cv2.aruco.generateImageMarker(get_dictionary(dictionary), int(marker_id),
+                                        cells * pixels_per_cell, borderBits=1)
+    pad = quiet_zone_cells * pixels_per_cell
+    return cv2.copyMakeBorder(img, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=255)
+
+
+def marker_texture_path(marker_id: int, dictionary: str = "DICT_4X4_50",
+                        quiet_zone_cells: int = 1) -> str:
+    """Path of a PNG texture of marker ``marker_id`` (generated once, then cached)."""
+    path = cache_dir() / f"{dictionary}_id{int(marker_id)}_q{int(quiet_zone_cells)}.png"
+    if not path.exists():
+        img = marker_image(marker_id, dictionary, quiet_zone_cells)
+        # Drake's texture loader wants RGB(A); write atomically (parallel runs share the cache).
+        rgb = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.png")
+        if not cv2.imwrite(str(tmp), rgb):
+            raise OSError(f"could not write marker texture {tmp}")
+        os.replace(tmp, path)
+    return str(path)
+
+
+def plate_side(marker_size: float, dictionary: str = "DICT_4X4_50", quiet_zone_cells: int = 1) -> float:
+    """Side of the square plate that carries a marker of black-square side ``marker_size``."""
+    cells = marker_cells(dictionary)
+    return marker_size * (cells + 2 * quiet_zone_cells) / cells
+
+
+def _unit(v, name="facing") -> np.ndarray:
+    v = np.asarray(v, dtype=float).reshape(3)
+    n = np.linalg.norm(v)
+    if not np.isfinite(n) or n < 1e-9:
+        raise ValueError(f"{name} must be a finite non-zero 3-vector, got {v}")
+    return v / n
+
+
+def facing_toward(center, camera_position) -> np.ndarray:
+    """Unit vector from an obstacle centre toward the camera (a good default marker normal)."""
+    return _unit(np.asarray(camera_position, float) - np.asarray(center, float), "camera - center")
+
+
+def _rotation_with_z(z) -> np.ndarray:
+    """A rotation whose third column is ``z``; its y axis ("up" on the marker) as close to world +z
+    as possible (world +x when z is vertical)."""
+    z = _unit(z)
+    up = np.array([0.0, 0.0, 1.0]) if abs(z[2]) < 0.95 else np.array([1.0, 0.0, 0.0])
+    x = np.cross(up, z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    return np.column_stack([x, y, z])
+
+
+@dataclasses.dataclass(frozen=True)
+class MarkerPlacement:
+    """Where a marker sits on its obstacle (pure numpy; used by the scene and by the estimator)."""
+
+    marker_id: int
+    marker_size: float
+    R_OM: np.ndarray  # (3, 3) marker orientation in the obstacle frame (= world orientation)
+    p_OM: np.ndarray  # (3,) marker-face centre in the obstacle frame
+
+    @property
+    def p_MO(self) -> np.ndarray:
+        """Obstacle centre expressed in the marker frame."""
+        return -self.R_OM.T @ self.p_OM
+
+    def corners_O(self) -> np.ndarray:
+        """(4, 3) marker corners in the obstacle frame, ArUco order."""
+        return (self.R_OM @ marker_object_points(self.marker_size).T).T + self.p_OM
+
+
+def marker_object_points(marker_size: float) -> np.ndarray:
+    """(4, 3) corners in the marker frame in ArUco / IPPE_SQUARE order."""
+    h = 0.5 * marker_size
+    return np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
+
+
+def marker_placement(marker_id: int, radii, marker_size: float, facing=(1.0, 0.0, 0.0),
+                     thickness: float = PLATE_THICKNESS) -> MarkerPlacement:
+    """Placement of a plate touching the ellipsoid with semi-axes ``radii`` where its outward
+    normal is ``facing``; the marker face is ``thickness`` outside the surface."""
+    radii = np.asarray(radii, dtype=float).reshape(3)
+    if not np.all(np.isfinite(radii)) or np.any(radii <= 0):
+        raise ValueError(f"radii must be positive and finite, got {radii}")
+    if not (np.isfinite(marker_size) and marker_size > 0):
+        raise ValueError(f"marker_size must be positive, got {marker_size}")
+    n = _unit(facing)
+    # Surface point whose outward normal is n: p = D² n / sqrt(nᵀ D² n), D = diag(radii).
+    d2n = radii**2 * n
+    p_surface = d2n / np.sqrt(n @ d2n)
+    R_OM = _rotation_with_z(n)
+    p_OM = p_surface + thickness * n
+    return MarkerPlacement(int(marker_id), float(marker_size), R_OM, p_OM)
+
+
+def marker_geometry_instances(obstacle_index: int, marker_id: int, radii, marker_size: float,
+                              facing=(1.0, 0.0, 0.0), dictionary: str = "DICT_4X4_50",
+                              quiet_zone_cells: int = 1, thickness: float = PLATE_THICKNESS):
+    """The marker plate of obstacle ``obstacle_index`` as Drake geometry.
+
+    Returns a list of ``(X_OG, GeometryInstance)``; each instance already carries ``X_OG`` as its
+    pose and has perception and illustration properties (``("phong", "diffuse_map")`` = the marker
+    texture). Register each on the obstacle's frame:
+    ``scene_graph.RegisterGeometry(source_id, frame_id, instance)``. No proximity role: the plate is
+    not part of the obstacle's collision shape.
+    """
+    from pydrake.geometry import (Box, GeometryInstance, IllustrationProperties,
+                                  PerceptionProperties, RenderLabel, Rgba)
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    placement = marker_placement(marker_id, radii, marker_size, facing, thickness)
+    side = plate_side(marker_size, dictionary, quiet_zone_cells)
+    R_OG = placement.R_OM @ _R_GM.T
+    # Box centre half a thickness behind the marker face.
+    p_OG = placement.p_OM - 0.5 * thickness * placement.R_OM[:, 2]
+    X_OG = RigidTransform(RotationMatrix(R_OG), p_OG)
+    texture = marker_texture_path(marker_id, dictionary, quiet_zone_cells)
+    instance = GeometryInstance(X_OG, Box(side, side, thickness),
+                                f"obstacle_{int(obstacle_index)}_marker_{int(marker_id)}")
+    perception = PerceptionProperties()
+    perception.AddProperty("phong", "diffuse_map", texture)
+    perception.AddProperty("phong", "diffuse", Rgba(1.0, 1.0, 1.0, 1.0))
+    perception.AddProperty("label", "id", RenderLabel(1000 + int(marker_id)))
+    instance.set_perception_properties(perception)
+    illustration = IllustrationProperties()
+    illustration.AddProperty("phong", "diffuse_map", texture)
+    illustration.AddProperty("phong", "diffuse", Rgba(1.0, 1.0, 1.0, 1.0))
+    instance.set_illustration_properties(illustration)
+    return [(X_OG, instance)]

@@ -1,0 +1,173 @@
+"""Planner section of a scenario (``planner:``), loaded with ``yaml_load_typed``.
+
+Defaults are the paper's common parameter set (§IX-A): n_a = 10, r_r = 0.05, r_d = 0.35,
+k_cf = 0.015, k_a = k_d = 4, k_r = 0.08, v_max = 0.2 m/s, a_max = 13 m/s², w_pl = 10, w_gd = 100,
+w_od = 0.001, w_ws = 1. Every paper/code choice is documented in docs/paper-map-planner.md.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from pmaf_drake.errors import ScenarioError
+
+PLANNER_KINDS = ("cfp", "cf", "mfi", "apf", "none")
+HEURISTIC_NAMES = ("goal_vector", "path_length", "obstacle_distance", "path_length_obstacle", "velocity",
+                   "random")
+
+
+@dataclass
+class PlannerConfig:
+    # cfp: predictive multi-agent circular fields (the paper); cf: one circular-field agent with the
+    # goal-vector heuristic; mfi: one agent with the velocity current (Ataka et al. 2018); apf: Khatib's
+    # attractor + repulsion; none: hold the start position.
+    kind: str = "cfp"
+    # Number of predictive agents n_a (cfp only). Agents are created in the authors' order:
+    # goal_vector, path_length, obstacle_distance, path_length_obstacle, velocity, then random ones.
+    n_agents: int = 10
+    # Explicit agent heuristics (overrides n_agents' default composition when not empty).
+    heuristics: list[str] = field(default_factory=list)
+    # Gains: attractor k_a (Eq. 3), circular field k_cf (Eq. 4), repulsion k_r (Eq. 10), damping k_d (Eq. 2).
+    k_attr: float = 4.0
+    k_circ: float = 0.015
+    k_repel: float = 0.08
+    k_damp: float = 4.0
+    # Detection shell r_d, measured from the obstacle surface to the agent surface (m).
+    detect_shell_radius: float = 0.35
+    # Velocity and acceleration bounds (Eqs. 19-22).
+    v_max: float = 0.2
+    a_max: float = 13.0
+    # Virtual mass m of Eq. (1).
+    mass: float = 1.0
+    # Control-point radius r_r (m).
+    agent_radius: float = 0.05
+    # Circular fields and goal scaling are off within this distance of the goal (authors' code).
+    approach_dist: float = 0.25
+    # Code gate: no circular field while slow (< 0.5 v_max) and within 0.2 m of the plan start.
+    start_gate: bool = True
+    # Eq. (8): v_min = v_min_factor * v_max and vicinity xi (the paper gives no values; code: 0.9, 0.15 m).
+    v_min_factor: float = 0.9
+    goal_vicinity: float = 0.15
+    # Initial velocity of every agent (authors' code: (0.01, 0, 0); the circular field needs a direction).
+    initial_velocity: list[float] = field(default_factory=lambda: [0.01, 0.0, 0.0])
+    # Rollouts stop within this distance of the goal or after max_pred_steps steps.
+    prediction_goal_dist: float = 0.1
+    max_pred_steps: int = 1500
+    # Cost weights of Eqs. (35)-(37).
+    w_goal_dist: float = 100.0
+    w_path_len: float = 10.0
+    w_safe_dist: float = 0.001
+    w_workspace: float = 1.0
+    # Workspace limits [x_max, x_min, y_max, y_min, z_max, z_min] (authors' order).
+    workspace_limits: list[float] = field(default_factory=lambda: [1.0, -1.0, 0.3, -0.3, 1.1, 0.2])
+    # Added to an agent's cost when its rollout touches an obstacle (code; 0 = paper's cost only).
+    collision_penalty: float = 10000.0
+    # Planner rate 1/T_c (Hz) and prediction period T_p = prediction_multiple * T_c.
+    rate_hz: float = 100.0
+    prediction_multiple: int = 1
+    # Best-agent switching: off = always agent 0; hysteresis: switch only below factor * current cost.
+    switching: bool = True
+    switching_hysteresis: float = 0.9
+    # Circular-field force law: 'code' = (k/d^2) v x (c x v); 'paper' = k/(|d|-r_r) v x (c x d), Eq. (4)-(5).
+    force_law: str = "code"
+    # Closeness factor of Eq. (6): 'paper' = 1 - exp(-d/r_d); 'code' = 1 - exp(-sqrt(d)/r_d).
+    closeness: str = "code"
+    # Cost details: 'paper' = Eqs. (35)-(37) as printed; 'code' = weight inside the workspace square and
+    # the goal term only beyond approach_dist (reference facts §4.3).
+    cost: str = "paper"
+    # What the real agent takes over from the best agent: 'paper' = its whole parameter set, including
+    # its field vectors b_i; 'code' = only its heuristic rule (the real agent keeps its own b_i).
+    adopt: str = "paper"
+    # Optional per-agent variations (the paper's parameter sets); empty = all agents alike (code).
+    agent_k_circ_scale: list[float] = field(default_factory=list)
+    agent_v_max_scale: list[float] = field(default_factory=list)
+    agent_margin: list[float] = field(default_factory=list)
+    # Guidance forces: manipulability (Eqs. 12-14) and joint limits (Eqs. 15-17); 0 = off (as in the code).
+    k_manip: float = 0.0
+    manip_sigma_eps: float = 0.05
+    k_jl: float = 0.0
+    jl_range_fraction: float = 0.5
+    # Self-collision spheres for the repulsive field (Eq. 10), 4 numbers each: cx, cy, cz, r.
+    self_collision_spheres: list[float] = field(default_factory=list)
+
+    def validate(self, prefix: str = "planner") -> None:
+        def err(name, problem):
+            raise ScenarioError(f"{prefix}.{name}", problem)
+
+        if self.kind not in PLANNER_KINDS:
+            err("kind", f"must be one of {', '.join(PLANNER_KINDS)}, got '{self.kind}'")
+        for name in ("force_law", "closeness", "cost", "adopt"):
+            if getattr(self, name) not in ("paper", "code"):
+                err(name, f"must be 'paper' or 'code', got '{getattr(self, name)}'")
+        if self.n_agents < 1:
+            err("n_agents", f"must be >= 1, got {self.n_agents}")
+        for i, h in enumerate(self.heuristics):
+            if h not in HEURISTIC_NAMES:
+                err(f"heuristics[{i}]", f"must be one of {', '.join(HEURISTIC_NAMES)}, got '{h}'")
+        floats = dict(k_attr=">=0", k_circ=">=0", k_repel=">=0", k_damp=">0", detect_shell_radius=">0",
+                      v_max=">0", a_max=">0", mass=">0", agent_radius=">=0", approach_dist=">=0",
+                      v_min_factor=">=0", goal_vicinity=">=0", prediction_goal_dist=">0",
+                      w_goal_dist=">=0", w_path_len=">=0", w_safe_dist=">=0", w_workspace=">=0",
+                      collision_penalty=">=0", rate_hz=">0", switching_hysteresis=">0",
+                      k_manip=">=0", manip_sigma_eps=">0", k_jl=">=0", jl_range_fraction=">0")
+        for name, rule in floats.items():
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                err(name, f"must be a finite number, got {value!r}")
+            if rule == ">0" and value <= 0:
+                err(name, f"must be > 0, got {value!r}")
+            if rule == ">=0" and value < 0:
+                err(name, f"must be >= 0, got {value!r}")
+        if self.switching_hysteresis > 1.0:
+            err("switching_hysteresis", f"must be in (0, 1], got {self.switching_hysteresis}")
+        if self.jl_range_fraction > 1.0:
+            err("jl_range_fraction", f"must be in (0, 1], got {self.jl_range_fraction}")
+        if self.max_pred_steps < 1:
+            err("max_pred_steps", f"must be >= 1, got {self.max_pred_steps}")
+        if self.prediction_multiple < 1:
+            err("prediction_multiple", f"must be >= 1, got {self.prediction_multiple}")
+        self._vec("initial_velocity", 3, err)
+        lim = self._vec("workspace_limits", 6, err)
+        for k, axis in enumerate("xyz"):
+            if lim[2 * k] <= lim[2 * k + 1]:
+                err("workspace_limits", f"{axis}_max ({lim[2 * k]}) must be > {axis}_min ({lim[2 * k + 1]}); "
+                    "order is [x_max, x_min, y_max, y_min, z_max, z_min]")
+        n = self.agent_count()
+        for name, positive in (("agent_k_circ_scale", False), ("agent_v_max_scale", True), ("agent_margin", False)):
+            values = getattr(self, name)
+            if values and len(values) != n:
+                err(name, f"needs one value per agent ({n}), got {len(values)}")
+            for i, v in enumerate(values):
+                if not math.isfinite(v) or v < 0 or (positive and v == 0):
+                    err(f"{name}[{i}]", f"must be a finite number {'> 0' if positive else '>= 0'}, got {v!r}")
+        spheres = self.self_collision_spheres
+        if len(spheres) % 4:
+            err("self_collision_spheres", f"needs 4 numbers per sphere (cx, cy, cz, r), got {len(spheres)}")
+        for i in range(len(spheres) // 4):
+            s = spheres[4 * i: 4 * i + 4]
+            if not all(math.isfinite(v) for v in s) or s[3] <= 0:
+                err(f"self_collision_spheres[{i}]", f"needs finite centre and radius > 0, got {s}")
+
+    def _vec(self, name, n, err):
+        values = getattr(self, name)
+        if len(values) != n:
+            err(name, f"needs {n} numbers, got {values!r}")
+        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in values):
+            err(name, f"must be finite numbers, got {values!r}")
+        return list(values)
+
+    def agent_heuristics(self) -> list[str]:
+        """Heuristic name of every agent the planner kind uses."""
+        if self.kind == "cfp":
+            if self.heuristics:
+                return list(self.heuristics)
+            order = list(HEURISTIC_NAMES[:5])
+            return (order + ["random"] * self.n_agents)[: self.n_agents]
+        if self.kind == "cf":
+            return ["goal_vector"]
+        if self.kind == "mfi":
+            return ["velocity"]
+        return ["none"]
+
+    def agent_count(self) -> int:
+        return len(self.agent_heuristics())

@@ -1,0 +1,250 @@
+"""Runs a scenario (full or point-mass mode) and computes its metrics."""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+from pmaf_drake import metrics as M
+from pmaf_drake.scenario import CONTROL_POINT_RADIUS, Scenario, start_absolute_position
+
+# After the planner reports the goal reached, keep simulating this long so the tray settles.
+SETTLE_AFTER_GOAL_S = 1.0
+
+
+@dataclass
+class RunResult:
+    metrics: dict
+    logs: dict = field(default_factory=dict)
+    station: Optional[object] = None
+
+
+def run(scenario: Scenario, mode: str = "full", meshcat=None, output_dir: Optional[Path] = None,
+        graphviz_file: Optional[str] = None, plots: bool = True) -> RunResult:
+    if mode == "point_mass":
+        return _run_point_mass(scenario, meshcat, output_dir, plots)
+    if mode != "full":
+        raise ValueError(f"mode must be 'full' or 'point_mass', got {mode!r}")
+    return _run_full(scenario, meshcat, output_dir, graphviz_file, plots)
+
+
+def _run_point_mass(scenario, meshcat, output_dir, plots) -> RunResult:
+    from pmaf_drake.planning.point_mass import run_point_mass
+
+    m = M.empty_metrics(scenario, "point_mass")
+    t0 = time.perf_counter()
+    res = run_point_mass(scenario, meshcat=meshcat)
+    wall = time.perf_counter() - t0
+    pm = dict(res["metrics"] if "metrics" in res else res)
+    timing = pm.pop("timing", {}) or {}
+    for k, v in pm.items():
+        if k in m and k != "timing":
+            m[k] = v
+    m["timing"].update({k: v for k, v in timing.items() if k in m["timing"]})
+    m["timing"]["wall_time_s"] = m["timing"]["wall_time_s"] or wall
+    m["initial_absolute_position"] = start_absolute_position(scenario).tolist()
+    if output_dir is not None and meshcat is not None:
+        _save_replay(meshcat, output_dir)
+    if plots and output_dir is not None:
+        try:
+            from pmaf_drake.planning.plots import plot_point_mass
+
+            plot_point_mass(res, scenario, Path(output_dir))
+        except ImportError:
+            pass
+    return RunResult(metrics=m, logs=res)
+
+
+def _save_replay(meshcat, output_dir) -> None:
+    html = meshcat.StaticHtml()
+    Path(output_dir, "replay.html").write_text(html)
+
+
+def _run_full(scenario, meshcat, output_dir, graphviz_file, plots) -> RunResult:
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import EventStatus
+
+    from pmaf_drake.station import build_station
+
+    station = build_station(scenario, meshcat=meshcat)
+    diagram = station.diagram
+    if graphviz_file:
+        Path(graphviz_file).write_text(diagram.GetGraphvizString(max_depth=1))
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    planner = station.systems["planner"]
+    planner_context = planner.GetMyContextFromRoot(context)
+    reached_port = planner.get_output_port_by_name("reached")
+    state = {"t_reached": None}
+
+    def monitor(root_context):
+        t = root_context.get_time()
+        if state["t_reached"] is None:
+            if reached_port.Eval(planner_context)[0] > 0.5:
+                state["t_reached"] = t
+        elif t - state["t_reached"] >= SETTLE_AFTER_GOAL_S:
+            return EventStatus.ReachedTermination(diagram, "goal reached and settled")
+        return EventStatus.Succeeded()
+
+    simulator.set_monitor(monitor)
+    if station.visualizer is not None:
+        station.visualizer.StartRecording()
+    simulator.Initialize()
+    t0 = time.perf_counter()
+    simulator.AdvanceTo(scenario.duration)
+    wall = time.perf_counter() - t0
+    if station.visualizer is not None:
+        station.visualizer.StopRecording()
+        station.visualizer.PublishRecording()
+        if output_dir is not None:
+            _save_replay(station.meshcat, output_dir)
+    logs = extract_logs(station, context)
+    m = full_metrics(scenario, station, context, logs, wall)
+    if plots and output_dir is not None:
+        from pmaf_drake.plots import write_full_plots
+
+        write_full_plots(scenario, logs, Path(output_dir))
+    return RunResult(metrics=m, logs=logs, station=station)
+
+
+def extract_logs(station, context) -> dict:
+    logs = {}
+    for name, sink in station.loggers.items():
+        log = sink.FindLog(context)
+        logs[name] = (log.sample_times().copy(), log.data().T.copy())
+    return logs
+
+
+def _kinematics_from_plant_log(station, plant_q):
+    """Per sample: measured absolute position, tray pose, cup pose in the tray frame, hands."""
+    plant = station.plant
+    scene = station.scene
+    ctx = plant.CreateDefaultContext()
+    tray = plant.GetBodyByName("tray", scene.tray)
+    cup = plant.GetBodyByName("cup", scene.cup)
+    ee_l, ee_r = scene.left_ee, scene.right_ee
+    n = plant_q.shape[0]
+    p_a = np.empty((n, 3))
+    R_tray = np.empty((n, 3, 3))
+    p_cup_T = np.empty((n, 3))
+    R_cup = np.empty((n, 3, 3))
+    X_tray_hands = np.empty((n, 2, 3))
+    for k in range(n):
+        plant.SetPositions(ctx, plant_q[k])
+        X_WL = ee_l.CalcPoseInWorld(ctx)
+        X_WR = ee_r.CalcPoseInWorld(ctx)
+        p_a[k] = 0.5 * (X_WL.translation() + X_WR.translation())
+        X_WT = plant.EvalBodyPoseInWorld(ctx, tray)
+        X_WC = plant.EvalBodyPoseInWorld(ctx, cup)
+        R_tray[k] = X_WT.rotation().matrix()
+        p_cup_T[k] = X_WT.inverse().multiply(X_WC.translation())
+        R_cup[k] = X_WC.rotation().matrix()
+        X_tray_hands[k, 0] = X_WT.inverse().multiply(X_WL.translation())
+        X_tray_hands[k, 1] = X_WT.inverse().multiply(X_WR.translation())
+    return p_a, R_tray, p_cup_T, R_cup, X_tray_hands
+
+
+def full_metrics(scenario, station, context, logs, wall_time) -> dict:
+    from pmaf_drake.panda_kinematics import Q_MAX, Q_MIN
+
+    m = M.empty_metrics(scenario, "full")
+    plant = station.plant
+    scene = station.scene
+    t, x = logs["plant_state"]
+    nq = plant.num_positions()
+    plant_q = x[:, :nq]
+    p_a, R_tray, p_cup_T, R_cup, tray_hands = _kinematics_from_plant_log(station, plant_q)
+    m["initial_absolute_position"] = p_a[0].tolist()
+
+    # Goal and path.
+    t_reach, reached = logs["reached"]
+    t_goal = M.first_reached_time(t_reach, reached)
+    m["reached_goal"] = t_goal is not None
+    m["time_to_goal_s"] = t_goal
+    goal = np.asarray(scenario.goal.position)
+    m["final_goal_error_m"] = float(np.linalg.norm(p_a[-1] - goal))
+    upto = t <= (t_goal if t_goal is not None else np.inf)
+    m["path_length_m"] = M.path_length(p_a[upto])
+
+    # Obstacles: control point and whole body.
+    t_obs, obs = logs["obstacles_true"]
+    n_o = len(scenario.obstacles)
+    if n_o:
+        o = obs.reshape(obs.shape[0], n_o, 10)
+        k = min(o.shape[0], p_a.shape[0])
+        m["control_point_clearance_m"] = M.control_point_clearance(
+            p_a[:k], o[:k, :, 0:3], o[:k, :, 3:6], o[:k, :, 9] > 0.5, CONTROL_POINT_RADIUS)
+        _, clear = logs["clearance"]
+        m["min_clearance_m"] = float(np.min(clear))
+        m["collision"] = bool(np.min(clear) < 0.0)
+    else:
+        m["collision"] = False
+
+    # Joints.
+    arm_q = np.hstack([plant_q[:, plant.GetJointByName(f"panda_joint{j + 1}", inst).position_start()][:, None]
+                       for inst in (scene.left, scene.right) for j in range(7)])
+    q_min = np.r_[Q_MIN, Q_MIN]
+    q_max = np.r_[Q_MAX, Q_MAX]
+    m["joint_limit_violation"] = M.joint_limit_violation(arm_q, q_min, q_max)
+
+    # Tray and cup.
+    m["max_tilt_deg"] = float(np.max(M.tilt_deg(R_tray)))
+    hands_drift = np.max(np.linalg.norm(tray_hands - tray_hands[0], axis=2))
+    welds_active = all(plant.GetConstraintActiveStatus(plant.GetMyContextFromRoot(context), cid)
+                       for cid in scene.weld_constraint_ids)
+    released = scenario.landing is not None and not welds_active
+    m["tray_held"] = bool(hands_drift < 0.005 and (welds_active or released))
+    cup_shift = np.linalg.norm(p_cup_T[:, :2] - p_cup_T[0, :2], axis=1)
+    cup_upright = R_cup[:, 2, 2] > np.cos(np.radians(20.0))
+    m["cup_on_tray"] = bool(np.max(cup_shift) < 0.02 and np.all(cup_upright)
+                            and np.max(np.abs(p_cup_T[:, 2] - p_cup_T[0, 2])) < 0.01)
+
+    # Planner and controller.
+    _, best = logs["best_agent"]
+    m["agent_switches"] = M.count_switches(best)
+    _, status = logs["planner_status"]
+    m["planner_status"] = int(np.max(status)) if status.size else None
+    _, terr = logs["tracking_error"]
+    e = np.linalg.norm(terr, axis=1) * 1e3
+    m["tracking_error_mm"] = {"mean": float(np.mean(e)), "max": float(np.max(e))}
+
+    m["success"] = bool(m["reached_goal"] and (m["control_point_clearance_m"] is None
+                                               or m["control_point_clearance_m"] >= 0.0)
+                        and not m["joint_limit_violation"] and m["tray_held"] and m["cup_on_tray"])
+    reasons = []
+    if not m["reached_goal"]:
+        reasons.append("timeout: goal not reached within duration")
+    if m["control_point_clearance_m"] is not None and m["control_point_clearance_m"] < 0:
+        reasons.append("control sphere entered an obstacle")
+    if m["joint_limit_violation"]:
+        reasons.append("joint limit violated")
+    if not m["tray_held"]:
+        reasons.append("tray not held")
+    if not m["cup_on_tray"]:
+        reasons.append("cup left the tray")
+    m["failure_reason"] = "; ".join(reasons) or None
+
+    # Timing.
+    planner = station.systems["planner"]
+    controller = station.systems["controller"]
+    m["timing"]["planner_cycle_us"] = M.stats_us(getattr(planner, "cycle_times", None))
+    m["timing"]["controller_step_us"] = M.stats_us(getattr(controller, "step_times", None))
+    sim_time = float(context.get_time())
+    m["timing"]["sim_time_s"] = sim_time
+    m["timing"]["wall_time_s"] = float(wall_time)
+    m["timing"]["real_time_factor"] = sim_time / wall_time if wall_time > 0 else None
+
+    if scenario.perception.source != "ground_truth" and "estimator" in station.systems:
+        from pmaf_drake.perception.metrics import perception_metrics_from_logs
+
+        m["perception"] = perception_metrics_from_logs(scenario, logs)
+    if scenario.landing is not None and "slac" in station.systems:
+        from pmaf_drake.slac.metrics import landing_metrics_from_logs
+
+        lm = landing_metrics_from_logs(scenario, station, logs)
+        m["landed"] = lm["landed"]
+        m["landing"] = lm["landing"]
+    return m

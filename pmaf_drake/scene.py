@@ -1,0 +1,292 @@
+"""The dual-arm scene: two Pandas on a table holding a tray (SAP weld constraints) with a cup on it.
+
+Plain functions, no state on objects. Typical use::
+
+    builder = DiagramBuilder()
+    plant, scene_graph = add_plant(builder)            # discrete, SAP, hydroelastic-with-fallback
+    handles = add_dual_panda_scene(plant)              # loads models, welds the tray, Finalize()s
+    ...
+    builder.Connect(source.get_output_port(), plant.get_desired_state_input_port(handles.left))
+
+All model files are loaded through Drake's PackageMap as ``package://pmaf_drake_models/...``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional, Sequence, Union
+
+import numpy as np
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import (
+    AddMultibodyPlant,
+    MultibodyPlant,
+    MultibodyPlantConfig,
+    DiscreteContactApproximation,
+    ContactModel,
+)
+from pydrake.multibody.tree import (
+    Frame,
+    JointActuatorIndex,
+    ModelInstanceIndex,
+    PdControllerGains,
+    RigidBody,
+)
+
+PACKAGE_NAME = "pmaf_drake_models"
+DIRECTIVES_URL = f"package://{PACKAGE_NAME}/dual_panda.dmd.yaml"
+LANDING_SURFACE_URL = f"package://{PACKAGE_NAME}/landing_surface.sdf"
+
+TIME_STEP = 1e-3
+"""Plant step [s] (discrete plant; the weld constraints need one)."""
+
+ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
+EE_FRAME = "panda_ee"
+"""Control frame of each arm: flange + 0.1034 m along its z, no rotation (a massless body)."""
+
+Q_LEFT_START = np.array([1.387537, 1.308997, -1.570796, -0.610865, 0.0, 2.530727, 1.308997])
+Q_RIGHT_START = np.array([-1.404990, 1.308997, 1.570796, -0.610865, 0.0, 2.530727, -1.308997])
+"""Start joints of the dual-arm scenarios (reference facts 1.4)."""
+
+X_W_LEFT_BASE = RigidTransform(RotationMatrix.MakeZRotation(np.pi / 2), [-0.035, -0.75, 0.07])
+X_W_RIGHT_BASE = RigidTransform(RotationMatrix.MakeZRotation(-np.pi / 2), [-0.035, 0.75, 0.07])
+"""Poses of ``panda_link0`` (reference facts 1.2); the same numbers are in dual_panda.dmd.yaml."""
+
+TRAY_THICKNESS = 0.016
+"""Thickness of the tray plate (tray.sdf); the cup stands on its upper face."""
+
+DEFAULT_PD_GAINS = (600.0, 50.0)
+"""Joint PD gains (p [N m/rad], d [N m s/rad]) of every arm actuator."""
+
+GainsLike = Union[tuple[float, float], tuple[Sequence[float], Sequence[float]]]
+
+
+@dataclass(frozen=True)
+class SceneHandles:
+    """What :func:`add_dual_panda_scene` added to the plant."""
+
+    left: ModelInstanceIndex
+    right: ModelInstanceIndex
+    tray: ModelInstanceIndex
+    cup: ModelInstanceIndex
+    table: ModelInstanceIndex
+    landing_surface: Optional[ModelInstanceIndex]
+    left_ee: Frame
+    """``panda_ee`` frame of the left arm (the body frame of the massless ``panda_ee`` body)."""
+    right_ee: Frame
+    tray_body: RigidBody
+    cup_body: RigidBody
+    left_weld: object
+    """MultibodyConstraintId of the weld left ``panda_ee`` ↔ tray (see SetConstraintActiveStatus)."""
+    right_weld: object
+    q_left0: np.ndarray
+    q_right0: np.ndarray
+    X_W_left_ee0: RigidTransform
+    """Start pose of the left ``panda_ee`` frame."""
+    X_W_right_ee0: RigidTransform
+    X_W_tray0: RigidTransform
+    """Start pose of the tray (plate centre, x along the left→right hand line, z up)."""
+    X_W_cup0: RigidTransform
+    payload_mass: float
+    """Default mass of tray + cup [kg] (what the two hands carry together)."""
+
+    @property
+    def arms(self) -> tuple[ModelInstanceIndex, ModelInstanceIndex]:
+        return (self.left, self.right)
+
+    @property
+    def welds(self) -> tuple[object, object]:
+        return (self.left_weld, self.right_weld)
+
+
+def models_dir() -> Path:
+    """Directory of the model files (holds ``package.xml`` of ``pmaf_drake_models``)."""
+    here = Path(__file__).resolve().parent.parent / "models"
+    if not (here / "package.xml").is_file():
+        raise FileNotFoundError(f"pmaf_drake model files not found: {here / 'package.xml'} is missing")
+    return here
+
+
+def configure_parser(parser: Parser) -> Parser:
+    """Registers the ``pmaf_drake_models`` package on ``parser``'s PackageMap (idempotent)."""
+    package_map = parser.package_map()
+    if not package_map.Contains(PACKAGE_NAME):
+        package_map.AddPackageXml(str(models_dir() / "package.xml"))
+    return parser
+
+
+def add_plant(builder, time_step: float = TIME_STEP):
+    """Adds a MultibodyPlant + SceneGraph configured for this project (discrete, SAP,
+    hydroelastic with point-contact fallback). Returns ``(plant, scene_graph)``."""
+    config = MultibodyPlantConfig(
+        time_step=time_step,
+        discrete_contact_approximation="sap",
+        contact_model="hydroelastic_with_fallback",
+    )
+    return AddMultibodyPlant(config, builder)
+
+
+def _check_joints(name: str, q, plant: MultibodyPlant, instance: ModelInstanceIndex) -> np.ndarray:
+    q = np.asarray(q, dtype=float)
+    if q.shape != (7,):
+        raise ValueError(f"{name}: expected 7 joint positions, got shape {q.shape}")
+    if not np.all(np.isfinite(q)):
+        raise ValueError(f"{name}: joint positions must be finite, got {q}")
+    for i, joint_name in enumerate(ARM_JOINTS):
+        joint = plant.GetJointByName(joint_name, instance)
+        lo, hi = joint.position_lower_limits()[0], joint.position_upper_limits()[0]
+        if not lo <= q[i] <= hi:
+            raise ValueError(f"{name}[{i}] = {q[i]:.4f} is outside the limits [{lo}, {hi}] of {joint_name}")
+    return q
+
+
+def _gains(pd_gains: GainsLike) -> tuple[np.ndarray, np.ndarray]:
+    try:
+        p, d = pd_gains
+        p = np.broadcast_to(np.asarray(p, dtype=float), (7,)).copy()
+        d = np.broadcast_to(np.asarray(d, dtype=float), (7,)).copy()
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"pd_gains: expected (p, d) with scalars or 7-vectors, got {pd_gains!r}") from e
+    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(d)) and np.all(p >= 0) and np.all(d >= 0)):
+        raise ValueError(f"pd_gains: gains must be finite and >= 0, got p={p}, d={d}")
+    return p, d
+
+
+def ee_poses_at(q_left, q_right) -> tuple[RigidTransform, RigidTransform]:
+    """World poses of the two ``panda_ee`` frames at the given joints, from the model files
+    (a throw-away continuous plant with just the two welded arms)."""
+    plant = MultibodyPlant(0.0)
+    parser = configure_parser(Parser(plant))
+    url = f"package://{PACKAGE_NAME}/panda/panda.sdf"
+    poses = []
+    instances = []
+    for name, X in (("left_panda", X_W_LEFT_BASE), ("right_panda", X_W_RIGHT_BASE)):
+        parser.SetAutoRenaming(True)
+        (instance,) = parser.AddModels(url=url)
+        plant.RenameModelInstance(instance, name)
+        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("panda_link0", instance), X)
+        instances.append(instance)
+    plant.Finalize()
+    context = plant.CreateDefaultContext()
+    for instance, q in zip(instances, (q_left, q_right)):
+        plant.SetPositions(context, instance, np.asarray(q, dtype=float))
+    for instance in instances:
+        poses.append(plant.GetFrameByName(EE_FRAME, instance).CalcPoseInWorld(context))
+    return poses[0], poses[1]
+
+
+def tray_pose_between(X_W_left_ee: RigidTransform, X_W_right_ee: RigidTransform) -> RigidTransform:
+    """Tray pose held by two hands: centre at the midpoint of the two ee origins (the absolute
+    position), x along the horizontal projection of left→right, z = world up (face level)."""
+    p_l, p_r = X_W_left_ee.translation(), X_W_right_ee.translation()
+    dx = p_r - p_l
+    dx[2] = 0.0
+    n = np.linalg.norm(dx)
+    if n < 1e-6:
+        raise ValueError("tray_pose_between: the two end effectors are vertically above each other")
+    x = dx / n
+    z = np.array([0.0, 0.0, 1.0])
+    y = np.cross(z, x)
+    return RigidTransform(RotationMatrix(np.column_stack([x, y, z])), (p_l + p_r) / 2)
+
+
+def add_dual_panda_scene(
+    plant: MultibodyPlant,
+    q_left=Q_LEFT_START,
+    q_right=Q_RIGHT_START,
+    *,
+    landing_surface_pose: Optional[RigidTransform] = None,
+    pd_gains: GainsLike = DEFAULT_PD_GAINS,
+    finalize: bool = True,
+) -> SceneHandles:
+    """Loads the dual-arm scene into ``plant`` and returns handles to it.
+
+    ``plant`` must be discrete (``time_step > 0``; SAP weld constraints need it) and not finalized.
+    This function sets the plant's contact approximation to SAP and its contact model to
+    hydroelastic with fallback, loads ``dual_panda.dmd.yaml`` (table, ``left_panda``,
+    ``right_panda``, ``tray``, ``cup`` and the collision filters), sets the arms' default joints to
+    ``q_left`` / ``q_right``, places the tray level between the two ``panda_ee`` frames (see
+    :func:`tray_pose_between`) and the cup standing on its centre, adds one weld constraint per
+    hand (``panda_ee`` body ↔ tray, satisfied exactly at the start), sets joint PD gains
+    ``pd_gains = (p, d)`` (scalars or 7-vectors) on every arm actuator so that
+    ``plant.get_desired_state_input_port(instance)`` drives the arm, and optionally welds the
+    ``landing_surface`` model's top-face frame at ``landing_surface_pose``.
+
+    With ``finalize=True`` (default) it calls ``plant.Finalize()``; pass ``False`` to add more
+    models first (then call ``plant.Finalize()`` yourself). Gravity is not compensated by the PD:
+    feed :class:`pmaf_drake.systems.gravity.GravityFeedforward` into the actuation input ports.
+    """
+    if plant.is_finalized():
+        raise ValueError("add_dual_panda_scene: the plant is already finalized")
+    if not plant.time_step() > 0.0:
+        raise ValueError("add_dual_panda_scene: the plant must be discrete (time_step > 0); "
+                         "weld constraints fail on a continuous plant")
+    p_gain, d_gain = _gains(pd_gains)
+
+    plant.set_discrete_contact_approximation(DiscreteContactApproximation.kSap)
+    plant.set_contact_model(ContactModel.kHydroelasticWithFallback)
+
+    parser = configure_parser(Parser(plant))
+    parser.AddModels(url=DIRECTIVES_URL)
+    instance = plant.GetModelInstanceByName
+    left, right = instance("left_panda"), instance("right_panda")
+    tray, cup, table = instance("tray"), instance("cup"), instance("table")
+
+    q_left = _check_joints("q_left", q_left, plant, left)
+    q_right = _check_joints("q_right", q_right, plant, right)
+    for arm, q in ((left, q_left), (right, q_right)):
+        for joint_name, qi in zip(ARM_JOINTS, q):
+            plant.GetJointByName(joint_name, arm).set_default_angle(qi)
+
+    X_W_left_ee, X_W_right_ee = ee_poses_at(q_left, q_right)
+    X_W_tray = tray_pose_between(X_W_left_ee, X_W_right_ee)
+    X_W_cup = X_W_tray @ RigidTransform([0.0, 0.0, TRAY_THICKNESS / 2])
+    tray_body = plant.GetBodyByName("tray", tray)
+    cup_body = plant.GetBodyByName("cup", cup)
+    plant.SetDefaultFloatingBaseBodyPose(tray_body, X_W_tray)
+    plant.SetDefaultFloatingBaseBodyPose(cup_body, X_W_cup)
+
+    welds = []
+    for arm, X_W_ee in ((left, X_W_left_ee), (right, X_W_right_ee)):
+        ee_body = plant.GetBodyByName(EE_FRAME, arm)
+        X_tray_ee = X_W_tray.inverse() @ X_W_ee
+        welds.append(plant.AddWeldConstraint(ee_body, RigidTransform(), tray_body, X_tray_ee))
+
+    # PD gains. Filter actuators by model instance by hand: GetJointActuatorIndices(instance)
+    # is empty before Finalize() (platform notes).
+    for i in range(plant.num_actuators()):
+        actuator = plant.get_joint_actuator(JointActuatorIndex(i))
+        if actuator.model_instance() not in (left, right):
+            continue
+        k = ARM_JOINTS.index(actuator.joint().name())
+        actuator.set_controller_gains(PdControllerGains(p=p_gain[k], d=d_gain[k]))
+
+    landing = None
+    if landing_surface_pose is not None:
+        if not isinstance(landing_surface_pose, RigidTransform):
+            raise ValueError("landing_surface_pose: expected a pydrake RigidTransform "
+                             f"(pose of the surface's top-face centre), got {type(landing_surface_pose)}")
+        (landing,) = parser.AddModels(url=LANDING_SURFACE_URL)
+        plant.WeldFrames(plant.world_frame(),
+                         plant.GetFrameByName("landing_surface", landing), landing_surface_pose)
+
+    payload_mass = tray_body.default_mass() + cup_body.default_mass()
+    if finalize:
+        plant.Finalize()
+
+    return SceneHandles(
+        left=left, right=right, tray=tray, cup=cup, table=table, landing_surface=landing,
+        left_ee=plant.GetFrameByName(EE_FRAME, left), right_ee=plant.GetFrameByName(EE_FRAME, right),
+        tray_body=tray_body, cup_body=cup_body, left_weld=welds[0], right_weld=welds[1],
+        q_left0=q_left.copy(), q_right0=q_right.copy(),
+        X_W_left_ee0=X_W_left_ee, X_W_right_ee0=X_W_right_ee,
+        X_W_tray0=X_W_tray, X_W_cup0=X_W_cup, payload_mass=payload_mass,
+    )
+
+
+def start_desired_state(handles: SceneHandles) -> tuple[np.ndarray, np.ndarray]:
+    """Desired states ``[q(7), v(7)]`` holding each arm at its start joints."""
+    return (np.concatenate([handles.q_left0, np.zeros(7)]),
+            np.concatenate([handles.q_right0, np.zeros(7)]))

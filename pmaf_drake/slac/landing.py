@@ -1,0 +1,194 @@
+"""Landing logic of SLAC as a pure function over a flat state vector (kept in a Drake Context).
+
+Modes (``Mode``):
+  IDLE      landing not started; the planner's reference and the tilt task are in charge.
+  APPROACH  the reference carries the absolute point to the approach point above the landing
+            location, then descends vertically at the approach speed; contact detection is armed.
+  ALIGN     contact was detected near the landing location: the tilt task is handed over to the
+            rotational admittance (Eq. 52); the reference regulates the normal force to
+            ``press_force_n`` and slides along ``slide_direction``; the relative pose stays held.
+  RELEASE   settled (|ω| and wrench change small for ``settle_time_s``): release requested (the
+            hand welds are switched off), everything holds still for ``release_hold_s``.
+  RETREAT   the hands back away (the reference rises by ``retreat_distance_m``).
+  DONE      finished.
+  FAILED    no contact found down to ``max_overshoot_m`` below the rough height: holds, no release.
+"""
+import enum
+
+import numpy as np
+
+from pmaf_drake.slac.admittance import admittance_step
+from pmaf_drake.slac.config import LandingConfig
+from pmaf_drake.slac.wrench import contact_detected, wrench_dead_zone
+
+
+class Mode(enum.IntEnum):
+    IDLE = 0
+    APPROACH = 1
+    ALIGN = 2
+    RELEASE = 3
+    RETREAT = 4
+    DONE = 5
+    FAILED = 6
+
+
+# State vector layout.
+MODE = 0
+S = slice(1, 4)           # integral of Eq. (52) = commanded angular velocity, rad/s
+T_MODE = 4                # time the current mode was entered
+T_CONTACT = 5             # time of the landing contact (nan before)
+T_WINDOW = 6              # start of the current settle window
+TARE = slice(7, 13)       # wrench subtracted (payload weight, model errors)
+W_WINDOW = slice(13, 19)  # wrench at the start of the settle window
+P_REF = slice(19, 22)     # reference position of the absolute point
+P_MODE0 = slice(22, 25)   # reference position when the current mode was entered
+SETTLED = 25              # 1 when released because settled, 0 when released on the time limit
+T_RELEASE = 26            # time of the release request (nan before)
+PHASE = 27                # APPROACH: 0 = carrying to the approach point, 1 = descending
+STATE_SIZE = 28
+
+
+def initial_state() -> np.ndarray:
+    x = np.zeros(STATE_SIZE)
+    x[MODE] = Mode.IDLE
+    x[T_CONTACT] = np.nan
+    x[T_RELEASE] = np.nan
+    return x
+
+
+def _enter(x: np.ndarray, mode: Mode, t: float) -> None:
+    x[MODE] = mode
+    x[T_MODE] = t
+    x[P_MODE0] = x[P_REF]
+
+
+def _move_towards(p, goal, speed: float, dt: float):
+    """Returns (new point, velocity, reached) for a point moving towards ``goal`` at ``speed``."""
+    d = goal - p
+    n = float(np.sqrt(d @ d))
+    step = speed * dt
+    if n <= step:
+        return goal.copy(), (d / dt if dt > 0 else np.zeros(3)), True
+    v = d * (speed / n)
+    return p + v * dt, v, False
+
+
+def _slide_dir(cfg: LandingConfig) -> np.ndarray:
+    d = np.array(cfg.slide_direction, dtype=float)
+    d[2] = 0.0  # the vertical is the force regulation's
+    n = np.linalg.norm(d)
+    return d / n if n > 1e-9 else np.zeros(3)
+
+
+def landing_update(x, t: float, dt: float, wrench, p_abs, omega, cfg: LandingConfig):
+    """Advances the landing state by one control period; returns ``(new_state, v_ref)``.
+
+    ``wrench``: combined external wrench at the absolute point (Eq. 50, not tared, not dead-zoned);
+    ``p_abs``: measured absolute position; ``omega``: measured absolute angular velocity.
+    """
+    x = np.array(x, dtype=float)
+    w = np.asarray(wrench, dtype=float)
+    p = np.asarray(p_abs, dtype=float)
+    om = np.asarray(omega, dtype=float)
+    v_ref = np.zeros(3)
+    mode = Mode(int(round(x[MODE])))
+    wt = w - x[TARE]
+
+    if mode == Mode.IDLE:
+        x[P_REF] = p
+        start = np.asarray(cfg.approach_point())
+        if cfg.start_tolerance_m < 0 or np.linalg.norm(p - start) <= cfg.start_tolerance_m:
+            if cfg.tare:
+                x[TARE] = w
+            x[PHASE] = 0.0
+            _enter(x, Mode.APPROACH, t)
+        return x, v_ref
+
+    if mode == Mode.APPROACH:
+        touchdown = cfg.touchdown_height()
+        near = (np.hypot(p[0] - cfg.target_xy[0], p[1] - cfg.target_xy[1]) <= cfg.contact_window_xy_m
+                and abs(p[2] - touchdown) <= cfg.contact_window_z_m)
+        if near and contact_detected(wt, cfg.force_threshold_n, cfg.moment_threshold_nm):
+            x[S] = 0.0
+            x[T_CONTACT] = t
+            x[T_WINDOW] = t
+            x[W_WINDOW] = w
+            _enter(x, Mode.ALIGN, t)
+            return x, v_ref
+        if x[PHASE] < 0.5:
+            goal = np.asarray(cfg.approach_point(), dtype=float)
+            x[P_REF], v_ref, reached = _move_towards(x[P_REF], goal, cfg.approach_speed_mps, dt)
+            if reached:
+                x[PHASE] = 1.0
+        else:
+            bottom = np.array([cfg.target_xy[0], cfg.target_xy[1], touchdown - cfg.max_overshoot_m])
+            x[P_REF], v_ref, reached = _move_towards(x[P_REF], bottom, cfg.approach_speed_mps, dt)
+            if reached:
+                _enter(x, Mode.FAILED, t)
+        return x, v_ref
+
+    if mode == Mode.ALIGN:
+        ws = wrench_dead_zone(wt, cfg.force_dead_zone_n, cfg.moment_dead_zone_nm)
+        x[S] = admittance_step(x[S], ws[3:], om, cfg.k_omega, dt, cfg.moment_gain, cfg.max_angular_speed)
+        # Normal force regulation (environment pushes up: f_z > 0) and the slide.
+        vz = float(np.clip(cfg.press_gain_mps_per_n * (cfg.press_force_n - wt[2]),
+                           -cfg.approach_speed_mps, cfg.approach_speed_mps))
+        t_in = t - x[T_CONTACT]
+        d = _slide_dir(cfg)
+        travelled = min(cfg.slide_distance_m, cfg.slide_speed_mps * (t_in + dt))
+        sliding = cfg.slide_speed_mps * (t_in + dt) < cfg.slide_distance_m
+        v_ref = d * (cfg.slide_speed_mps if sliding else 0.0)
+        v_ref[2] = -vz
+        z_new = x[P_REF.start + 2] - vz * dt
+        x[P_REF] = x[P_MODE0] + d * travelled
+        x[P_REF.start + 2] = z_new
+        # Settle detection.
+        dw = np.abs(w - x[W_WINDOW])
+        quiet = (float(np.sqrt(om @ om)) < cfg.settle_omega
+                 and np.all(dw[:3] < cfg.settle_force_change_n)
+                 and np.all(dw[3:] < cfg.settle_moment_change_nm))
+        if sliding or t_in < cfg.min_align_time_s - cfg.settle_time_s or not quiet:
+            x[T_WINDOW] = t
+            x[W_WINDOW] = w
+        elif t - x[T_WINDOW] >= cfg.settle_time_s and t_in >= cfg.min_align_time_s:
+            x[SETTLED] = 1.0
+            x[T_RELEASE] = t
+            x[S] = 0.0
+            _enter(x, Mode.RELEASE, t)
+            return x, np.zeros(3)
+        if t_in >= cfg.max_align_time_s:
+            x[SETTLED] = 0.0
+            x[T_RELEASE] = t
+            x[S] = 0.0
+            _enter(x, Mode.RELEASE, t)
+            return x, np.zeros(3)
+        return x, v_ref
+
+    if mode == Mode.RELEASE:
+        if t - x[T_MODE] >= cfg.release_hold_s:
+            _enter(x, Mode.RETREAT, t)
+        return x, v_ref
+
+    if mode == Mode.RETREAT:
+        goal = x[P_MODE0] + np.array([0.0, 0.0, cfg.retreat_distance_m])
+        x[P_REF], v_ref, reached = _move_towards(x[P_REF], goal, cfg.retreat_speed_mps, dt)
+        if reached:
+            _enter(x, Mode.DONE, t)
+        return x, v_ref
+
+    return x, v_ref  # DONE, FAILED: hold
+
+
+def landing_contact(x, wrench, cfg: LandingConfig) -> bool:
+    """The contact flag: the tared combined wrench outside the element-wise thresholds."""
+    return contact_detected(np.asarray(wrench, dtype=float) - x[TARE], cfg.force_threshold_n,
+                            cfg.moment_threshold_nm)
+
+
+def release_requested(x) -> bool:
+    return int(round(x[MODE])) in (Mode.RELEASE, Mode.RETREAT, Mode.DONE)
+
+
+def admittance_active(x) -> bool:
+    """True while the tilt task must be replaced by the admittance (mode ALIGN)."""
+    return int(round(x[MODE])) == Mode.ALIGN

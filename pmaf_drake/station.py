@@ -1,0 +1,193 @@
+"""Scenario → Drake diagram.
+
+``build_station(scenario)`` wires, in one ``DiagramBuilder``:
+
+    ObstacleSource ──obstacles──▶ [ObstacleEstimator / noise] ──▶ MultiAgentPlanner (100 Hz)
+          │ geometry_pose                                              │ reference, d_min
+          ▼                                                            ▼
+      SceneGraph ◀──── MultibodyPlant (SAP, 1 ms) ◀── desired state ── CostpController (1 kHz)
+          │                    ▲       ▲ actuation                      ▲ arm states
+          │                    │       └────────── GravityFeedforward ──┘
+          └─ query ─▶ ClearanceMonitor          (and Slac, RgbdSensor when configured)
+
+and the loggers the metrics are computed from.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.tree import ModelInstanceIndex
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import VectorLogSink
+
+from pmaf_drake.scenario import Scenario
+
+LOG_PERIOD = 0.01
+
+
+@dataclass
+class Station:
+    diagram: object
+    plant: object
+    scene_graph: object
+    scene: object  # pmaf_drake.scene.SceneHandles
+    systems: dict = field(default_factory=dict)
+    loggers: dict = field(default_factory=dict)
+    meshcat: Optional[object] = None
+    visualizer: Optional[object] = None
+
+
+def _log(builder, port, name, loggers, period=LOG_PERIOD):
+    sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(port.size(), period))
+    builder.Connect(port, sink.get_input_port())
+    loggers[name] = sink
+    return sink
+
+
+def build_station(scenario: Scenario, meshcat=None) -> Station:
+    """Builds the full-mode diagram (robots, tray, cup, obstacles, planner, controller)."""
+    from pmaf_drake.scene import add_dual_panda_scene
+    from pmaf_drake.systems.controller import CostpController
+    from pmaf_drake.systems.gravity import GravityFeedforward
+    from pmaf_drake.systems.monitors import ClearanceMonitor, plant_proximity_geometries
+    from pmaf_drake.systems.obstacles import ObstacleSource
+    from pmaf_drake.systems.planner import MultiAgentPlanner
+
+    builder = DiagramBuilder()
+    sim = scenario.simulation
+    plant_config = MultibodyPlantConfig(time_step=sim.time_step, discrete_contact_approximation="sap",
+                                        contact_model=("hydroelastic_with_fallback"
+                                                       if sim.contact_model == "hydroelastic_with_fallback"
+                                                       else "point"))
+    plant, scene_graph = AddMultibodyPlant(plant_config, builder)
+    landing_pose = None
+    if scenario.landing is not None:
+        from pmaf_drake.slac.config import surface_pose
+
+        landing_pose = surface_pose(scenario.landing)
+    scene = add_dual_panda_scene(plant, scenario.robot.q_left, scenario.robot.q_right,
+                                 landing_surface_pose=landing_pose)
+    if not plant.is_finalized():
+        plant.Finalize()
+    systems = {}
+    loggers = {}
+
+    # Obstacles (and their ArUco plates when the camera is on).
+    marker_geometry = None
+    perception = scenario.perception
+    if perception.source == "camera":
+        from pmaf_drake.perception.markers import obstacle_marker_geometry
+
+        marker_geometry = obstacle_marker_geometry(scenario, perception)
+    obstacles = builder.AddNamedSystem("obstacles", ObstacleSource(scenario.obstacles, scene_graph,
+                                                                   marker_geometry=marker_geometry))
+    builder.Connect(obstacles.get_output_port_by_name("geometry_pose"),
+                    scene_graph.get_source_pose_port(obstacles.source_id))
+    inspector = scene_graph.model_inspector()
+    robot_instances = [scene.left, scene.right, scene.tray, scene.cup]
+    body_geoms = plant_proximity_geometries(plant, inspector, robot_instances)
+    all_plant_geoms = plant_proximity_geometries(
+        plant, inspector, [ModelInstanceIndex(i) for i in range(plant.num_model_instances())])
+    obstacles.exclude_contact_with(scene_graph, all_plant_geoms)
+    systems["obstacles"] = obstacles
+
+    # Perception: what the planner believes about the obstacles.
+    obstacle_estimate_port = obstacles.get_output_port_by_name("obstacles")
+    if perception.source == "camera":
+        from pmaf_drake.perception.camera import add_camera
+        from pmaf_drake.systems.perception import ObstacleEstimator
+
+        sensor, camera_info, X_WC = add_camera(builder, scene_graph, perception)
+        estimator = builder.AddNamedSystem("obstacle_estimator",
+                                           ObstacleEstimator(scenario, perception, camera_info, X_WC))
+        builder.Connect(sensor.GetOutputPort("color_image"), estimator.get_input_port_by_name("color_image"))
+        obstacle_estimate_port = estimator.get_output_port_by_name("obstacles")
+        systems["camera"] = sensor
+        systems["estimator"] = estimator
+        if meshcat is not None:
+            from pmaf_drake.perception.camera import draw_camera_frustum
+
+            draw_camera_frustum(meshcat, X_WC, camera_info)
+    elif perception.source != "ground_truth":
+        from pmaf_drake.systems.perception import GroundTruthNoise
+
+        noise = builder.AddNamedSystem("obstacle_noise", GroundTruthNoise(scenario, perception))
+        builder.Connect(obstacle_estimate_port, noise.get_input_port_by_name("obstacles"))
+        obstacle_estimate_port = noise.get_output_port_by_name("obstacles")
+        systems["estimator"] = noise
+
+    # Gravity feed-forward for both arms.
+    gravity = builder.AddNamedSystem("gravity_feedforward", GravityFeedforward(plant, scene))
+    builder.Connect(plant.get_state_output_port(), gravity.get_input_port_by_name("plant_state"))
+    builder.Connect(gravity.get_output_port_by_name("left_actuation"), plant.get_actuation_input_port(scene.left))
+    builder.Connect(gravity.get_output_port_by_name("right_actuation"), plant.get_actuation_input_port(scene.right))
+
+    # Planner and controller.
+    planner = builder.AddNamedSystem("planner", MultiAgentPlanner(scenario))
+    controller = builder.AddNamedSystem("controller", CostpController(scenario))
+    builder.Connect(obstacle_estimate_port, planner.get_input_port_by_name("obstacles"))
+    builder.Connect(controller.get_output_port_by_name("absolute_position"),
+                    planner.get_input_port_by_name("absolute_position"))
+    builder.Connect(controller.get_output_port_by_name("absolute_jacobian"),
+                    planner.get_input_port_by_name("absolute_jacobian"))
+    builder.Connect(controller.get_output_port_by_name("joint_positions"),
+                    planner.get_input_port_by_name("joint_positions"))
+    builder.Connect(planner.get_output_port_by_name("reference"), controller.get_input_port_by_name("reference"))
+    builder.Connect(planner.get_output_port_by_name("d_min"), controller.get_input_port_by_name("d_min"))
+    builder.Connect(plant.get_state_output_port(scene.left), controller.get_input_port_by_name("left_state"))
+    builder.Connect(plant.get_state_output_port(scene.right), controller.get_input_port_by_name("right_state"))
+    builder.Connect(controller.get_output_port_by_name("left_desired_state"),
+                    plant.get_desired_state_input_port(scene.left))
+    builder.Connect(controller.get_output_port_by_name("right_desired_state"),
+                    plant.get_desired_state_input_port(scene.right))
+    systems["planner"] = planner
+    systems["controller"] = controller
+
+    # Monitors and logs.
+    clearance = builder.AddNamedSystem("clearance_monitor",
+                                       ClearanceMonitor(obstacles.geometry_ids, body_geoms))
+    builder.Connect(scene_graph.get_query_output_port(), clearance.get_input_port_by_name("query_object"))
+    systems["clearance"] = clearance
+    _log(builder, plant.get_state_output_port(), "plant_state", loggers)
+    _log(builder, obstacles.get_output_port_by_name("obstacles"), "obstacles_true", loggers)
+    _log(builder, obstacle_estimate_port, "obstacles_estimated", loggers)
+    _log(builder, planner.get_output_port_by_name("reference"), "reference", loggers)
+    _log(builder, planner.get_output_port_by_name("best_agent"), "best_agent", loggers)
+    _log(builder, planner.get_output_port_by_name("agent_costs"), "agent_costs", loggers)
+    _log(builder, planner.get_output_port_by_name("reached"), "reached", loggers)
+    _log(builder, planner.get_output_port_by_name("status"), "planner_status", loggers)
+    _log(builder, controller.get_output_port_by_name("tracking_error"), "tracking_error", loggers)
+    _log(builder, controller.get_output_port_by_name("absolute_position"), "commanded_absolute_position", loggers)
+    _log(builder, controller.get_output_port_by_name("task_activations"), "task_activations", loggers)
+    _log(builder, controller.get_output_port_by_name("joint_positions"), "commanded_joints", loggers)
+    if obstacles.n:
+        _log(builder, clearance.get_output_port_by_name("clearance"), "clearance", loggers)
+
+    visualizer = None
+    if meshcat is not None:
+        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
+
+        meshcat.Delete()
+        visualizer = MeshcatVisualizer.AddToBuilder(
+            builder, scene_graph, meshcat, MeshcatVisualizerParams(publish_period=scenario.simulation.publish_period))
+        from pmaf_drake.systems.planner_viz import PlannerVisualizer
+
+        viz = builder.AddNamedSystem("planner_visualizer", PlannerVisualizer(meshcat, scenario))
+        builder.Connect(planner.get_output_port_by_name("predicted_paths"),
+                        viz.get_input_port_by_name("predicted_paths"))
+        builder.Connect(planner.get_output_port_by_name("best_agent"), viz.get_input_port_by_name("best_agent"))
+        builder.Connect(controller.get_output_port_by_name("absolute_position"),
+                        viz.get_input_port_by_name("absolute_position"))
+        systems["planner_visualizer"] = viz
+        from pmaf_drake.systems.task_viz import TaskStackVisualizer
+
+        tviz = builder.AddNamedSystem("task_stack_visualizer", TaskStackVisualizer(meshcat))
+        builder.Connect(controller.get_output_port_by_name("task_stack"), tviz.get_input_port_by_name("task_stack"))
+
+    diagram = builder.Build()
+    diagram.set_name(f"pmaf_drake:{scenario.name}")
+    return Station(diagram=diagram, plant=plant, scene_graph=scene_graph, scene=scene, systems=systems,
+                   loggers=loggers, meshcat=meshcat, visualizer=visualizer)

@@ -1,0 +1,119 @@
+"""Kinematic ellipsoid obstacles: the true obstacle list and their geometry on SceneGraph.
+
+Obstacles are not plant bodies. Each one is a frame of this system's own SceneGraph source, moved
+through a ``FramePoseVector``; its ellipsoid has illustration (Meshcat), perception (camera) and
+proximity (distance queries) roles. Contact between obstacles and the plant is filtered out, so an
+obstacle pushes through anything, as in the paper's simulations.
+
+Motion: ``center + velocity * t`` for ``t >= start_time``; before ``start_time`` the obstacle is
+absent (parked far below the floor, ``valid = 0`` in the list).
+"""
+from __future__ import annotations
+
+from typing import Callable, Optional, Sequence
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import (
+    CollisionFilterDeclaration,
+    Ellipsoid,
+    FramePoseVector,
+    GeometryFrame,
+    GeometryInstance,
+    GeometrySet,
+    IllustrationProperties,
+    PerceptionProperties,
+    ProximityProperties,
+    RenderLabel,
+    Rgba,
+)
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import LeafSystem
+
+from pmaf_drake.interfaces import OBSTACLE_STRIDE
+
+PARKED = np.array([0.0, 0.0, -100.0])
+OBSTACLE_RGBA = (0.85, 0.25, 0.2, 0.55)
+
+
+def obstacle_arrays(obstacles):
+    """(centers, radii, velocities, start_times) arrays from a list of ObstacleConfig."""
+    n = len(obstacles)
+    c = np.array([o.center for o in obstacles], dtype=float).reshape(n, 3)
+    r = np.array([o.radii for o in obstacles], dtype=float).reshape(n, 3)
+    v = np.array([o.velocity for o in obstacles], dtype=float).reshape(n, 3)
+    t0 = np.array([o.start_time for o in obstacles], dtype=float).reshape(n)
+    return c, r, v, t0
+
+
+def true_obstacles_at(t: float, centers, radii, velocities, start_times) -> np.ndarray:
+    """The flat obstacle list (docs/architecture.md layout) at time t."""
+    n = centers.shape[0]
+    out = np.empty((n, OBSTACLE_STRIDE))
+    active = start_times <= t
+    out[:, 0:3] = np.where(active[:, None], centers + velocities * t, PARKED)
+    out[:, 3:6] = radii
+    out[:, 6:9] = np.where(active[:, None], velocities, 0.0)
+    out[:, 9] = active
+    return out.reshape(-1)
+
+
+class ObstacleSource(LeafSystem):
+    """Outputs the true obstacle list and, when given a SceneGraph, poses its obstacle geometry.
+
+    Output ports: ``obstacles`` (10 per obstacle), ``geometry_pose`` (only with a scene graph;
+    connect it to ``scene_graph.get_source_pose_port(source.source_id)``).
+    """
+
+    def __init__(self, obstacles: Sequence, scene_graph=None,
+                 marker_geometry: Optional[Callable[[int], list]] = None):
+        super().__init__()
+        self._c, self._r, self._v, self._t0 = obstacle_arrays(list(obstacles))
+        n = self._c.shape[0]
+        self.n = n
+        self.DeclareVectorOutputPort("obstacles", OBSTACLE_STRIDE * n, self._calc_obstacles,
+                                     prerequisites_of_calc={self.time_ticket()})
+        self.source_id = None
+        self.frame_ids = []
+        self.geometry_ids = []
+        if scene_graph is not None:
+            self.source_id = scene_graph.RegisterSource("obstacles")
+            for i in range(n):
+                frame_id = scene_graph.RegisterFrame(self.source_id, GeometryFrame(f"obstacle_{i}"))
+                self.frame_ids.append(frame_id)
+                instance = GeometryInstance(RigidTransform(), Ellipsoid(*self._r[i]), f"obstacle_{i}")
+                illustration = IllustrationProperties()
+                illustration.AddProperty("phong", "diffuse", Rgba(*OBSTACLE_RGBA))
+                instance.set_illustration_properties(illustration)
+                perception = PerceptionProperties()
+                perception.AddProperty("phong", "diffuse", Rgba(0.85, 0.3, 0.25, 1.0))
+                perception.AddProperty("label", "id", RenderLabel(100 + i))
+                instance.set_perception_properties(perception)
+                instance.set_proximity_properties(ProximityProperties())
+                self.geometry_ids.append(scene_graph.RegisterGeometry(self.source_id, frame_id, instance))
+                if marker_geometry is not None:
+                    for extra in marker_geometry(i):
+                        scene_graph.RegisterGeometry(self.source_id, frame_id, extra)
+            self.DeclareAbstractOutputPort("geometry_pose", lambda: AbstractValue.Make(FramePoseVector()),
+                                           self._calc_poses, prerequisites_of_calc={self.time_ticket()})
+
+    def exclude_contact_with(self, scene_graph, geometry_ids) -> None:
+        """Filters contact between the obstacles and the given (plant) geometries."""
+        if not self.geometry_ids:
+            return
+        scene_graph.collision_filter_manager().Apply(
+            CollisionFilterDeclaration().ExcludeBetween(GeometrySet(self.geometry_ids), GeometrySet(list(geometry_ids))))
+
+    def obstacles_at(self, t: float) -> np.ndarray:
+        return true_obstacles_at(t, self._c, self._r, self._v, self._t0)
+
+    def _calc_obstacles(self, context, output):
+        output.SetFromVector(self.obstacles_at(context.get_time()))
+
+    def _calc_poses(self, context, output):
+        t = context.get_time()
+        poses = output.get_mutable_value()
+        active = self._t0 <= t
+        for i, frame_id in enumerate(self.frame_ids):
+            p = self._c[i] + self._v[i] * t if active[i] else PARKED
+            poses.set_value(frame_id, RigidTransform(p))

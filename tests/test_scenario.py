@@ -1,0 +1,106 @@
+"""Scenario loading and validation: every bad input names its field."""
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pmaf_drake.errors import ScenarioError
+from pmaf_drake.scenario import (DEFAULT_SCENARIO, load_scenario, scenario_to_yaml, shipped_scenarios,
+                                 start_absolute_position)
+
+REPO = Path(__file__).resolve().parents[1]
+PAPER_SCENES = ["dual_arm_static_1", "dual_arm_static_2", "dual_arm_trap",
+                "dual_arm_dyn_1", "dual_arm_dyn_2", "dual_arm_dyn_3"]
+
+
+def test_paper_scenes_are_shipped_and_valid():
+    names = shipped_scenarios()
+    for n in PAPER_SCENES:
+        assert n in names
+        s = load_scenario(name=n)
+        assert s.name == n
+    assert DEFAULT_SCENARIO == "dual_arm_static_1"
+
+
+def test_static1_matches_the_reference_facts():
+    s = load_scenario(name="dual_arm_static_1")
+    centers = sorted(tuple(o.center) for o in s.obstacles)
+    expected = sorted((x, y, z) for x, z in ((0.125, 1.0), (0.125, 0.7), (-0.35, 0.6))
+                      for y in (0.0, 0.125, -0.125))
+    assert centers == expected
+    assert all(o.radii == [0.1, 0.1, 0.1] for o in s.obstacles)
+    assert s.goal.position == [0.5, 0.0, 0.7]
+
+
+def test_start_absolute_position_is_the_papers():
+    s = load_scenario()
+    np.testing.assert_allclose(start_absolute_position(s), [-0.7570, 0.0063, 0.6185], atol=1e-3)
+
+
+def test_text_overrides_merge():
+    s = load_scenario(name="dual_arm_dyn_1", text="{planner: {kind: apf}, duration: 12.5}")
+    assert s.planner.kind == "apf"
+    assert s.duration == 12.5
+    assert len(s.obstacles) == 3  # untouched
+
+
+def test_round_trip_through_yaml(tmp_path):
+    s = load_scenario(name="dual_arm_trap")
+    f = tmp_path / "s.yaml"
+    f.write_text(scenario_to_yaml(s))
+    s2 = load_scenario(file=f)
+    assert s2 == s
+
+
+@pytest.mark.parametrize("text, field, words", [
+    ("{obstacles: [{centr: [0, 0, 1]}]}", "obstacles[0].centr", "unknown key"),
+    ("{planet: {kind: cfp}}", "planet", "unknown key"),
+    ("{duration: fast}", "duration", "number"),
+    ("{duration: .nan}", "duration", "finite"),
+    ("{goal: {position: [0.5, .inf, 0.7]}}", "goal.position", "finite"),
+    ("{goal: {position: [0.5, 0.7]}}", "goal.position", "3 numbers"),
+    ("{obstacles: [{center: [0, 0, 1], radii: [0.1, 0.0, 0.1]}]}", "obstacles[0].radii", "> 0"),
+    ("{obstacles: [{center: [0.5, 0.0, 0.75], radii: [0.1, 0.1, 0.1]}]}", "goal.position", "inside obstacle"),
+    ("{obstacles: [{center: [-0.75, 0.0, 0.62], radii: [0.1, 0.1, 0.1]}]}", "obstacles[0].center", "start"),
+    ("{goal: {position: [2.5, 0.0, 0.7]}}", "goal.position", "reach"),
+    ("{robot: {q_left: [0, 0, 0, 0, 0, 0, 0]}}", "robot.q_left[3]", "range"),
+    ("{duration: -1}", "duration", "> 0"),
+])
+def test_bad_input_names_the_field(text, field, words):
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(name="dual_arm_static_1", text=text)
+    assert e.value.field == field, str(e.value)
+    assert words in str(e.value)
+
+
+def test_goal_and_obstacles_are_required(tmp_path):
+    f = tmp_path / "s.yaml"
+    f.write_text("name: x\nobstacles: []\n")
+    with pytest.raises(ScenarioError, match="goal"):
+        load_scenario(file=f)
+    f.write_text("name: x\ngoal: {position: [0.5, 0, 0.7]}\n")
+    with pytest.raises(ScenarioError, match="obstacles"):
+        load_scenario(file=f)
+
+
+def test_malformed_yaml_is_reported(tmp_path):
+    f = tmp_path / "s.yaml"
+    f.write_text("goal: {position: [0.5, 0, 0.7]\n")
+    with pytest.raises(ScenarioError, match="not valid YAML"):
+        load_scenario(file=f)
+
+
+def test_unknown_scenario_name():
+    with pytest.raises(ScenarioError, match="no shipped scenario"):
+        load_scenario(name="nope")
+
+
+def test_cli_bad_input_exits_2_without_traceback():
+    r = subprocess.run([sys.executable, str(REPO / "run_scenario.py"), "--no-meshcat",
+                        "--scenario_text", "{obstacles: [{center: [0, 0, 1], radii: [-1, 1, 1]}]}"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2
+    assert "obstacles[0].radii" in r.stderr
+    assert "Traceback" not in r.stderr
