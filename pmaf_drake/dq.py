@@ -23,7 +23,8 @@ Hamilton operators (as DQ Robotics defines them)::
 n sin(theta)`` (``theta = acos(w)`` in ``[0, pi]``) and translation ``t``,
 ``log(x) = theta n + eps t/2`` (rotation and translation kept apart) and ``x^a = exp(a log x)``.
 So ``sqrt(x)`` has half the rotation angle *of this particular sign of r* and exactly half the
-translation. (``x`` and ``-x`` are the same pose but have different square roots.)
+translation (``x`` and ``-x`` are the same pose but have different square roots), and
+``sqrt(x)^2 != x`` unless the translation is parallel to the rotation axis (as in DQ Robotics).
 """
 from __future__ import annotations
 
@@ -220,7 +221,7 @@ def dq_log(x):
     x = _arr(x, 8, "dq_log")
     out = np.zeros(x.shape)
     out[..., :4] = quat_log(x[..., :4])
-    out[..., 4:] = 0.5 * translation(x)
+    out[..., 5:] = 0.5 * translation(x)
     return out
 
 
@@ -255,7 +256,13 @@ def quat_sqrt(r):
 
 
 def dq_sqrt(x):
-    """``x^(1/2) = exp(log(x)/2)``: rotation ``quat_sqrt(P(x))``, translation ``t/2``."""
+    """``x^(1/2) = exp(log(x)/2)``: rotation ``quat_sqrt(P(x))``, translation ``t/2``.
+
+    Because DQ Robotics' log keeps rotation and translation apart, ``sqrt(x) sqrt(x)`` equals ``x``
+    only when the translation is parallel to the rotation axis (or either is zero); in general the
+    square has rotation ``P(x)`` but a different translation.  This is the definition the paper's
+    (39) uses (through DQ Robotics): it puts the absolute position at the midpoint of the hands.
+    """
     x = _arr(x, 8, "dq_sqrt")
     s = quat_sqrt(x[..., :4])
     t = translation(x)

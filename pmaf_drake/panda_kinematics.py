@@ -27,6 +27,7 @@ the homogeneous transform and the quaternion (with its sign) together.
 """
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -118,10 +119,25 @@ def _link_basis() -> np.ndarray:
 
 
 _BASIS = _link_basis().reshape(N_JOINTS, 5, 64)
-_TRIG_SCALE = np.array([1.0, 1.0, 0.5, 0.5])
-_TRIG_SHIFT = np.array([0.0, np.pi / 2, 0.0, np.pi / 2])
+_TRIG_SCALE = np.array([0.0, 1.0, 1.0, 0.5, 0.5])
+_TRIG_SHIFT = np.array([0.0, 0.0, np.pi / 2, 0.0, np.pi / 2])
 _HP_IDX = _dq._HP_IDX
 _HM_SGN = _dq._HM_SGN
+# skew(z) of the joint axis z = block[0:3, 2] read straight from a flattened 8x8 chain block
+# (flat index 8 k + 2); index 4 (block[0, 4]) is always 0 (off-diagonal block).
+_SKEW_Z_IDX = np.array([4, 18, 10, 18, 4, 2, 10, 2, 4])
+_SKEW_Z_SGN = np.array([0.0, -1.0, 1.0, 1.0, 0.0, -1.0, -1.0, 1.0, 0.0])
+
+
+def _trig_matrix(n_arms: int):
+    """(7 n_arms, 35 n_arms) map S and shift so that cos(q_flat @ S - shift) reshaped to
+    (7, n_arms, 5) is K = (1, cos q, sin q, cos q/2, sin q/2) per (link, arm); q_flat is arm-major."""
+    S = np.zeros((n_arms * N_JOINTS, N_JOINTS, n_arms, 5))
+    for b in range(n_arms):
+        for i in range(N_JOINTS):
+            S[b * N_JOINTS + i, i, b, :] = _TRIG_SCALE
+    shift = np.broadcast_to(_TRIG_SHIFT, (N_JOINTS, n_arms, 5)).reshape(-1).copy()
+    return S.reshape(n_arms * N_JOINTS, -1), shift
 
 
 def _base_block(base) -> np.ndarray:
@@ -134,75 +150,85 @@ def _base_block(base) -> np.ndarray:
     return blk
 
 
+def _chain(K, base_block, n_arms):
+    """Prefix products chain[i, b] = diag(X_W,i, H+(r_W,i)) (8x8) for links i = 1..7 of arm b,
+    from K (7, n_arms, 5) = (1, cos q, sin q, cos q/2, sin q/2).  Returns a new (7, B, 8, 8) array."""
+    M = np.matmul(K, _BASIS).reshape(N_JOINTS, n_arms, 8, 8)
+    chain = np.empty((N_JOINTS, n_arms, 8, 8))
+    np.matmul(base_block, M[0], out=chain[0])
+    for i in range(1, N_JOINTS):
+        np.matmul(chain[i - 1], M[i], out=chain[i])
+    return chain
+
+
+def _axes_and_velocities(chain, ends_idx=None):
+    """Joint axes and point-velocity Jacobian columns from a chain (7, B, 8, 8).
+
+    Returns (1 + k, 3, B*7): plane 0 = J_w columns (joint axes z_i, world), plane 1 + j = the
+    velocity Jacobian of reference point j of that arm, ``z_i x (c_j - o_i)``; columns are
+    arm-major (arm b, joint i -> b*7 + i).  ``ends_idx`` (B, 3, k) picks the reference points from
+    the flattened last chain block (positions of arm b's EE are flat indices 64 b + (3, 11, 19));
+    by default k = 1 and the point is the arm's own EE."""
+    n, B = chain.shape[0], chain.shape[1]
+    if ends_idx is None:
+        ends_idx = (64 * np.arange(B)[:, None, None] + np.array([3, 11, 19])[None, :, None])
+    k = ends_idx.shape[2]
+    flat = chain.reshape(n, B, 64)
+    zsk = (flat[..., _SKEW_Z_IDX] * _SKEW_Z_SGN).reshape(n, B, 3, 3)
+    ends = chain[n - 1].reshape(-1)[ends_idx]                         # (B, 3, k)
+    d = ends - chain[:, :, 0:3, 3:4]                                 # (7, B, 3, k)
+    ZV = np.empty((n, B, 3, 1 + k))
+    ZV[..., 0] = chain[:, :, 0:3, 2]
+    np.matmul(zsk, d, out=ZV[..., 1:])
+    return ZV.transpose(3, 2, 1, 0).reshape(1 + k, 3, B * n)
+
+
 class PandaChain:
     """Panda kinematics for a fixed set of ``n_arms`` bases (precomputed base blocks).
 
-    ``PandaChain([LEFT_BASE, RIGHT_BASE]).compute(q)`` with ``q`` of shape ``(n_arms, 7)`` returns an
-    :class:`ArmKinematics` with batch shape ``(n_arms,)``.  This is the 1 kHz path.
+    ``PandaChain([LEFT_BASE, RIGHT_BASE]).compute(q)`` with ``q`` of shape ``(n_arms, 7)`` (or the
+    flat arm-major ``n_arms*7`` vector) returns an :class:`ArmKinematics` of batch shape ``(n_arms,)``.
     """
 
     def __init__(self, bases):
         bases = np.asarray(bases, dtype=float).reshape(-1, 8)
         self.n_arms = bases.shape[0]
         self._base_block = _base_block(bases)          # (B, 8, 8)
-        self._chain = np.empty((N_JOINTS, self.n_arms, 8, 8))
+        self._S, self._shift = _trig_matrix(self.n_arms)
+
+    def chain(self, q) -> np.ndarray:
+        """Validated joint vector -> (7, n_arms, 8, 8) chain of 8x8 blocks."""
+        q = np.asarray(q, dtype=float).reshape(-1)
+        if q.shape[0] != self.n_arms * N_JOINTS:
+            raise ValueError(f"joint positions: expected {self.n_arms * N_JOINTS} values "
+                             f"({self.n_arms} arms x 7), got {q.shape[0]}")
+        if not math.isfinite(float(np.dot(q, q))):
+            raise ValueError(f"joint positions contain NaN/inf: {q}")
+        K = np.cos(np.dot(q, self._S) - self._shift).reshape(N_JOINTS, self.n_arms, 5)
+        return _chain(K, self._base_block, self.n_arms)
 
     def compute(self, q) -> ArmKinematics:
-        q = np.asarray(q, dtype=float)
-        B = self.n_arms
-        if q.shape != (B, N_JOINTS):
-            if q.size == B * N_JOINTS:
-                q = q.reshape(B, N_JOINTS)
-            else:
-                raise ValueError(f"joint positions: expected {B * N_JOINTS} values "
-                                 f"({B} arms x 7), got shape {q.shape}")
-        if not np.isfinite(q).all():
-            raise ValueError(f"joint positions contain NaN/inf: {q.ravel()}")
-        return _compute(q, self._base_block, self._chain)
+        return _from_chain(self.chain(q))
 
 
-def _compute(q, base_block, chain) -> ArmKinematics:
-    """Core: ``q`` (B, 7), ``base_block`` (B, 8, 8), scratch ``chain`` (7, B, 8, 8)."""
-    B = q.shape[0]
-    # K = (1, cos q, sin q, cos q/2, sin q/2), shape (7, B, 5)
-    K = np.empty((N_JOINTS, B, 5))
-    K[..., 0] = 1.0
-    K[..., 1:] = np.cos(q.T[..., None] * _TRIG_SCALE - _TRIG_SHIFT)
-    M = np.matmul(K, _BASIS).reshape(N_JOINTS, B, 8, 8)        # link blocks
-    np.matmul(base_block, M[0], out=chain[0])
-    for i in range(1, N_JOINTS):
-        np.matmul(chain[i - 1], M[i], out=chain[i])
-    last = chain[N_JOINTS - 1]
+def _from_chain(chain) -> ArmKinematics:
+    n, B = chain.shape[0], chain.shape[1]
+    last = chain[n - 1]
     T = last[:, :4, :4].copy()
-    R = T[:, :3, :3]
+    r = last[:, 4:, 4].copy()                            # first column of H+(r) is r
     p = T[:, :3, 3]
-    r = last[:, 4:, 4]                                   # first column of H+(r) is r
-    z = chain[:, :, 0:3, 2]                              # (7, B, 3) joint axes
-    dpos = p - chain[:, :, 0:3, 3]                       # (7, B, 3) EE minus joint origin
-    # cross(z, dpos)
-    jv = z[..., [1, 2, 0]] * dpos[..., [2, 0, 1]] - z[..., [2, 0, 1]] * dpos[..., [1, 2, 0]]
-    J_w = z.transpose(1, 2, 0)                           # (B, 3, 7)
-    J_v = jv.transpose(1, 2, 0)
-    # dual quaternion and its Jacobian from the geometric one:
-    #   d vec4(r)/dt = 1/2 H-(r) [0; w],  d vec4(D)/dt = 1/2 H-(r) ([0; v] + 1/2 vec4(t w))
-    Hm = r[:, _HP_IDX] * _HM_SGN                         # (B, 4, 4) H-(r)
-    G = np.empty((B, 4, 2 * N_JOINTS + 1))
-    G[:, 0, :N_JOINTS] = 0.0
-    G[:, 1:, :N_JOINTS] = J_w
-    tw = p[:, :, None]
-    G[:, 0, N_JOINTS:2 * N_JOINTS] = -0.5 * np.einsum("bi,bij->bj", p, J_w)
-    G[:, 1:, N_JOINTS:2 * N_JOINTS] = J_v + 0.5 * (
-        tw[:, [1, 2, 0]] * J_w[:, [2, 0, 1]] - tw[:, [2, 0, 1]] * J_w[:, [1, 2, 0]])
-    G[:, 0, 2 * N_JOINTS] = 0.0
-    G[:, 1:, 2 * N_JOINTS] = p                           # pure translation -> D = 1/2 t r
-    HG = np.matmul(Hm, G)
+    WV = _axes_and_velocities(chain).reshape(2, 3, B, n).transpose(0, 2, 1, 3)
+    J_w = WV[0].copy()
+    J_v = WV[1].copy()
     x = np.empty((B, 8))
     x[:, :4] = r
-    x[:, 4:] = 0.5 * HG[:, :, 2 * N_JOINTS]
-    J_x = np.empty((B, 8, N_JOINTS))
-    J_x[:, :4] = 0.5 * HG[:, :, :N_JOINTS]
-    J_x[:, 4:] = 0.5 * HG[:, :, N_JOINTS:2 * N_JOINTS]
-    return ArmKinematics(x=x, R=R, p=p, J_w=J_w, J_v=J_v, J_x=J_x, T=T)
+    x[:, 4:] = 0.5 * _dq.quat_mul(_dq.pure(p), r)
+    # d vec8(x)/dt = 1/2 H-(x) vec8(xi), xi = w + eps (v + p x w) (twist at the world origin)
+    xi = np.zeros((B, 8, n))
+    xi[:, 1:4] = J_w
+    xi[:, 5:8] = J_v + np.cross(p[:, :, None], J_w, axis=1)
+    J_x = 0.5 * np.matmul(_dq.haminus8(x), xi)
+    return ArmKinematics(x=x, R=T[:, :3, :3], p=p, J_w=J_w, J_v=J_v, J_x=J_x, T=T)
 
 
 def panda_kinematics(q, base=LEFT_BASE) -> ArmKinematics:
@@ -215,10 +241,11 @@ def panda_kinematics(q, base=LEFT_BASE) -> ArmKinematics:
         raise ValueError("joint positions contain NaN/inf")
     batch = q.shape[:-1]
     bb = _base_block(base)
-    bb = np.broadcast_to(bb, batch + (8, 8)).reshape(-1, 8, 8)
+    bb = np.ascontiguousarray(np.broadcast_to(bb, batch + (8, 8)).reshape(-1, 8, 8))
     qf = q.reshape(-1, N_JOINTS)
     n = qf.shape[0]
-    res = _compute(qf, np.ascontiguousarray(bb), np.empty((N_JOINTS, n, 8, 8)))
+    K = np.cos(qf.T[..., None] * _TRIG_SCALE - _TRIG_SHIFT)
+    res = _from_chain(_chain(K, bb, n))
     return ArmKinematics(*(a.reshape(batch + a.shape[1:]) for a in res))
 
 

@@ -77,7 +77,7 @@ def _run_full(scenario, meshcat, output_dir, graphviz_file, plots) -> RunResult:
     context = simulator.get_mutable_context()
     planner = station.systems["planner"]
     planner_context = planner.GetMyContextFromRoot(context)
-    reached_port = planner.get_output_port_by_name("reached")
+    reached_port = planner.GetOutputPort("reached")
     state = {"t_reached": None}
 
     def monitor(root_context):
@@ -194,7 +194,7 @@ def full_metrics(scenario, station, context, logs, wall_time) -> dict:
     m["max_tilt_deg"] = float(np.max(M.tilt_deg(R_tray)))
     hands_drift = np.max(np.linalg.norm(tray_hands - tray_hands[0], axis=2))
     welds_active = all(plant.GetConstraintActiveStatus(plant.GetMyContextFromRoot(context), cid)
-                       for cid in scene.weld_constraint_ids)
+                       for cid in scene.welds)
     released = scenario.landing is not None and not welds_active
     m["tray_held"] = bool(hands_drift < 0.005 and (welds_active or released))
     cup_shift = np.linalg.norm(p_cup_T[:, :2] - p_cup_T[0, :2], axis=1)

@@ -5,7 +5,6 @@ settings of each part (planner, controller, perception, landing). Shipped scenes
 ``pmaf_drake/scenarios/NAME.yaml``; ``load_scenario`` loads one, a file, or either with YAML text
 merged on top, and validates the result (:class:`pmaf_drake.errors.ScenarioError` names the field).
 """
-from __future__ import annotations
 
 import dataclasses
 import math
@@ -245,14 +244,17 @@ def obstacle_contains(center, radii, point, margin: float = 0.0) -> bool:
 
 
 def start_absolute_position(scenario: Scenario) -> np.ndarray:
-    from pmaf_drake.panda_kinematics import absolute_position_from_joints
+    """Absolute position (midpoint of the two control frames) at the scenario's start joints."""
+    from pmaf_drake.panda_kinematics import LEFT_BASE, RIGHT_BASE, panda_kinematics
 
-    return absolute_position_from_joints(np.r_[scenario.robot.q_left, scenario.robot.q_right])
+    p_left = panda_kinematics(np.asarray(scenario.robot.q_left, dtype=float), LEFT_BASE).p
+    p_right = panda_kinematics(np.asarray(scenario.robot.q_right, dtype=float), RIGHT_BASE).p
+    return 0.5 * (p_left + p_right)
 
 
 def validate_scenario(s: Scenario) -> None:
     """Raises :class:`ScenarioError` naming the first bad field."""
-    from pmaf_drake.panda_kinematics import BASE_POSES, Q_MAX, Q_MIN
+    from pmaf_drake.panda_kinematics import LEFT_BASE_POSITION, Q_MAX, Q_MIN, RIGHT_BASE_POSITION
 
     _finite(s.duration, "duration", positive=True)
     _finite(s.simulation.time_step, "simulation.time_step", positive=True)
@@ -293,8 +295,8 @@ def validate_scenario(s: Scenario) -> None:
         raise ScenarioError("obstacles", f"marker ids must be unique, got {ids}")
     # Reach: each hand must be able to reach the goal with the start hand separation.
     half = 0.5 * 0.4275
-    for arm, (X_W0, sign) in zip(("left", "right"), ((BASE_POSES[0], -1.0), (BASE_POSES[1], 1.0))):
-        shoulder = X_W0[:3, 3] + np.array([0.0, 0.0, 0.333])
+    for arm, (base, sign) in zip(("left", "right"), ((LEFT_BASE_POSITION, -1.0), (RIGHT_BASE_POSITION, 1.0))):
+        shoulder = np.asarray(base) + np.array([0.0, 0.0, 0.333])
         hand = goal + np.array([0.0, sign * half, 0.0])
         if np.linalg.norm(hand - shoulder) > PANDA_REACH:
             raise ScenarioError("goal.position",

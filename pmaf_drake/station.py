@@ -69,9 +69,12 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
 
         landing_pose = surface_pose(scenario.landing)
     scene = add_dual_panda_scene(plant, scenario.robot.q_left, scenario.robot.q_right,
-                                 landing_surface_pose=landing_pose)
-    if not plant.is_finalized():
-        plant.Finalize()
+                                 landing_surface_pose=landing_pose, finalize=False)
+    if sim.contact_model == "point":
+        from pydrake.multibody.plant import ContactModel
+
+        plant.set_contact_model(ContactModel.kPoint)
+    plant.Finalize()
     systems = {}
     loggers = {}
 
@@ -84,7 +87,7 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
         marker_geometry = obstacle_marker_geometry(scenario, perception)
     obstacles = builder.AddNamedSystem("obstacles", ObstacleSource(scenario.obstacles, scene_graph,
                                                                    marker_geometry=marker_geometry))
-    builder.Connect(obstacles.get_output_port_by_name("geometry_pose"),
+    builder.Connect(obstacles.GetOutputPort("geometry_pose"),
                     scene_graph.get_source_pose_port(obstacles.source_id))
     inspector = scene_graph.model_inspector()
     robot_instances = [scene.left, scene.right, scene.tray, scene.cup]
@@ -95,7 +98,7 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
     systems["obstacles"] = obstacles
 
     # Perception: what the planner believes about the obstacles.
-    obstacle_estimate_port = obstacles.get_output_port_by_name("obstacles")
+    obstacle_estimate_port = obstacles.GetOutputPort("obstacles")
     if perception.source == "camera":
         from pmaf_drake.perception.camera import add_camera
         from pmaf_drake.systems.perception import ObstacleEstimator
@@ -103,8 +106,8 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
         sensor, camera_info, X_WC = add_camera(builder, scene_graph, perception)
         estimator = builder.AddNamedSystem("obstacle_estimator",
                                            ObstacleEstimator(scenario, perception, camera_info, X_WC))
-        builder.Connect(sensor.GetOutputPort("color_image"), estimator.get_input_port_by_name("color_image"))
-        obstacle_estimate_port = estimator.get_output_port_by_name("obstacles")
+        builder.Connect(sensor.GetOutputPort("color_image"), estimator.GetInputPort("color_image"))
+        obstacle_estimate_port = estimator.GetOutputPort("obstacles")
         systems["camera"] = sensor
         systems["estimator"] = estimator
         if meshcat is not None:
@@ -115,33 +118,33 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
         from pmaf_drake.systems.perception import GroundTruthNoise
 
         noise = builder.AddNamedSystem("obstacle_noise", GroundTruthNoise(scenario, perception))
-        builder.Connect(obstacle_estimate_port, noise.get_input_port_by_name("obstacles"))
-        obstacle_estimate_port = noise.get_output_port_by_name("obstacles")
+        builder.Connect(obstacle_estimate_port, noise.GetInputPort("obstacles"))
+        obstacle_estimate_port = noise.GetOutputPort("obstacles")
         systems["estimator"] = noise
 
     # Gravity feed-forward for both arms.
     gravity = builder.AddNamedSystem("gravity_feedforward", GravityFeedforward(plant, scene))
-    builder.Connect(plant.get_state_output_port(), gravity.get_input_port_by_name("plant_state"))
-    builder.Connect(gravity.get_output_port_by_name("left_actuation"), plant.get_actuation_input_port(scene.left))
-    builder.Connect(gravity.get_output_port_by_name("right_actuation"), plant.get_actuation_input_port(scene.right))
+    builder.Connect(plant.get_state_output_port(), gravity.GetInputPort("plant_state"))
+    builder.Connect(gravity.GetOutputPort("left_actuation"), plant.get_actuation_input_port(scene.left))
+    builder.Connect(gravity.GetOutputPort("right_actuation"), plant.get_actuation_input_port(scene.right))
 
     # Planner and controller.
     planner = builder.AddNamedSystem("planner", MultiAgentPlanner(scenario))
     controller = builder.AddNamedSystem("controller", CostpController(scenario))
-    builder.Connect(obstacle_estimate_port, planner.get_input_port_by_name("obstacles"))
-    builder.Connect(controller.get_output_port_by_name("absolute_position"),
-                    planner.get_input_port_by_name("absolute_position"))
-    builder.Connect(controller.get_output_port_by_name("absolute_jacobian"),
-                    planner.get_input_port_by_name("absolute_jacobian"))
-    builder.Connect(controller.get_output_port_by_name("joint_positions"),
-                    planner.get_input_port_by_name("joint_positions"))
-    builder.Connect(planner.get_output_port_by_name("reference"), controller.get_input_port_by_name("reference"))
-    builder.Connect(planner.get_output_port_by_name("d_min"), controller.get_input_port_by_name("d_min"))
-    builder.Connect(plant.get_state_output_port(scene.left), controller.get_input_port_by_name("left_state"))
-    builder.Connect(plant.get_state_output_port(scene.right), controller.get_input_port_by_name("right_state"))
-    builder.Connect(controller.get_output_port_by_name("left_desired_state"),
+    builder.Connect(obstacle_estimate_port, planner.GetInputPort("obstacles"))
+    builder.Connect(controller.GetOutputPort("absolute_position"),
+                    planner.GetInputPort("absolute_position"))
+    builder.Connect(controller.GetOutputPort("absolute_jacobian"),
+                    planner.GetInputPort("absolute_jacobian"))
+    builder.Connect(controller.GetOutputPort("joint_positions"),
+                    planner.GetInputPort("joint_positions"))
+    builder.Connect(planner.GetOutputPort("reference"), controller.GetInputPort("reference"))
+    builder.Connect(planner.GetOutputPort("d_min"), controller.GetInputPort("d_min"))
+    builder.Connect(plant.get_state_output_port(scene.left), controller.GetInputPort("left_state"))
+    builder.Connect(plant.get_state_output_port(scene.right), controller.GetInputPort("right_state"))
+    builder.Connect(controller.GetOutputPort("left_desired_state"),
                     plant.get_desired_state_input_port(scene.left))
-    builder.Connect(controller.get_output_port_by_name("right_desired_state"),
+    builder.Connect(controller.GetOutputPort("right_desired_state"),
                     plant.get_desired_state_input_port(scene.right))
     systems["planner"] = planner
     systems["controller"] = controller
@@ -149,22 +152,22 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
     # Monitors and logs.
     clearance = builder.AddNamedSystem("clearance_monitor",
                                        ClearanceMonitor(obstacles.geometry_ids, body_geoms))
-    builder.Connect(scene_graph.get_query_output_port(), clearance.get_input_port_by_name("query_object"))
+    builder.Connect(scene_graph.get_query_output_port(), clearance.GetInputPort("query_object"))
     systems["clearance"] = clearance
     _log(builder, plant.get_state_output_port(), "plant_state", loggers)
-    _log(builder, obstacles.get_output_port_by_name("obstacles"), "obstacles_true", loggers)
+    _log(builder, obstacles.GetOutputPort("obstacles"), "obstacles_true", loggers)
     _log(builder, obstacle_estimate_port, "obstacles_estimated", loggers)
-    _log(builder, planner.get_output_port_by_name("reference"), "reference", loggers)
-    _log(builder, planner.get_output_port_by_name("best_agent"), "best_agent", loggers)
-    _log(builder, planner.get_output_port_by_name("agent_costs"), "agent_costs", loggers)
-    _log(builder, planner.get_output_port_by_name("reached"), "reached", loggers)
-    _log(builder, planner.get_output_port_by_name("status"), "planner_status", loggers)
-    _log(builder, controller.get_output_port_by_name("tracking_error"), "tracking_error", loggers)
-    _log(builder, controller.get_output_port_by_name("absolute_position"), "commanded_absolute_position", loggers)
-    _log(builder, controller.get_output_port_by_name("task_activations"), "task_activations", loggers)
-    _log(builder, controller.get_output_port_by_name("joint_positions"), "commanded_joints", loggers)
+    _log(builder, planner.GetOutputPort("reference"), "reference", loggers)
+    _log(builder, planner.GetOutputPort("best_agent"), "best_agent", loggers)
+    _log(builder, planner.GetOutputPort("agent_costs"), "agent_costs", loggers)
+    _log(builder, planner.GetOutputPort("reached"), "reached", loggers)
+    _log(builder, planner.GetOutputPort("status"), "planner_status", loggers)
+    _log(builder, controller.GetOutputPort("tracking_error"), "tracking_error", loggers)
+    _log(builder, controller.GetOutputPort("absolute_position"), "commanded_absolute_position", loggers)
+    _log(builder, controller.GetOutputPort("task_activations"), "task_activations", loggers)
+    _log(builder, controller.GetOutputPort("joint_positions"), "commanded_joints", loggers)
     if obstacles.n:
-        _log(builder, clearance.get_output_port_by_name("clearance"), "clearance", loggers)
+        _log(builder, clearance.GetOutputPort("clearance"), "clearance", loggers)
 
     visualizer = None
     if meshcat is not None:
@@ -176,16 +179,16 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
         from pmaf_drake.systems.planner_viz import PlannerVisualizer
 
         viz = builder.AddNamedSystem("planner_visualizer", PlannerVisualizer(meshcat, scenario))
-        builder.Connect(planner.get_output_port_by_name("predicted_paths"),
-                        viz.get_input_port_by_name("predicted_paths"))
-        builder.Connect(planner.get_output_port_by_name("best_agent"), viz.get_input_port_by_name("best_agent"))
-        builder.Connect(controller.get_output_port_by_name("absolute_position"),
-                        viz.get_input_port_by_name("absolute_position"))
+        builder.Connect(planner.GetOutputPort("predicted_paths"),
+                        viz.GetInputPort("predicted_paths"))
+        builder.Connect(planner.GetOutputPort("best_agent"), viz.GetInputPort("best_agent"))
+        builder.Connect(controller.GetOutputPort("absolute_position"),
+                        viz.GetInputPort("absolute_position"))
         systems["planner_visualizer"] = viz
         from pmaf_drake.systems.task_viz import TaskStackVisualizer
 
         tviz = builder.AddNamedSystem("task_stack_visualizer", TaskStackVisualizer(meshcat))
-        builder.Connect(controller.get_output_port_by_name("task_stack"), tviz.get_input_port_by_name("task_stack"))
+        builder.Connect(controller.GetOutputPort("task_stack"), tviz.GetInputPort("task_stack"))
 
     diagram = builder.Build()
     diagram.set_name(f"pmaf_drake:{scenario.name}")

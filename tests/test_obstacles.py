@@ -39,7 +39,7 @@ def test_geometry_is_posed_and_queryable():
     g = plant.RegisterCollisionGeometry(body, RigidTransform(), Sphere(0.05), "ball", CoulombFriction(0.5, 0.5))
     plant.Finalize()
     src = b.AddSystem(ObstacleSource(OBS, sg))
-    b.Connect(src.get_output_port_by_name("geometry_pose"), sg.get_source_pose_port(src.source_id))
+    b.Connect(src.GetOutputPort("geometry_pose"), sg.get_source_pose_port(src.source_id))
     src.exclude_contact_with(sg, [g])
     d = b.Build()
     ctx = d.CreateDefaultContext()

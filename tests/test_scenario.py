@@ -59,7 +59,7 @@ def test_round_trip_through_yaml(tmp_path):
     ("{planet: {kind: cfp}}", "planet", "unknown key"),
     ("{duration: fast}", "duration", "number"),
     ("{duration: .nan}", "duration", "finite"),
-    ("{goal: {position: [0.5, .inf, 0.7]}}", "goal.position", "finite"),
+    ("{goal: {position: [0.5, .inf, 0.7]}}", "goal.position[1]", "finite"),
     ("{goal: {position: [0.5, 0.7]}}", "goal.position", "3 numbers"),
     ("{obstacles: [{center: [0, 0, 1], radii: [0.1, 0.0, 0.1]}]}", "obstacles[0].radii", "> 0"),
     ("{obstacles: [{center: [0.5, 0.0, 0.75], radii: [0.1, 0.1, 0.1]}]}", "goal.position", "inside obstacle"),

@@ -18,14 +18,29 @@ from .markers import MarkerPlacement, get_dictionary, marker_object_points
 
 log = logging.getLogger(__name__)
 
+#: Depth-noise factor of the measurement model (see ObstacleMeasurer.measure_corners).
+DEPTH_FACTOR = 0.25
+
+
+CORNER_REFINEMENTS = {
+    "none": cv2.aruco.CORNER_REFINE_NONE,
+    "subpix": cv2.aruco.CORNER_REFINE_SUBPIX,
+    "contour": cv2.aruco.CORNER_REFINE_CONTOUR,
+    "apriltag": cv2.aruco.CORNER_REFINE_APRILTAG,
+}
+
 
 class MarkerDetector:
     """``cv2.aruco.ArucoDetector`` with sub-pixel corners; keeps the largest detection per id."""
 
-    def __init__(self, dictionary: str = "DICT_4X4_50", min_marker_distance_rate: float = 0.05):
+    def __init__(self, dictionary: str = "DICT_4X4_50", min_marker_distance_rate: float = 0.05,
+                 corner_refinement: str = "apriltag"):
+        if corner_refinement not in CORNER_REFINEMENTS:
+            raise ValueError(f"unknown corner_refinement {corner_refinement!r}; choose one of "
+                             f"{sorted(CORNER_REFINEMENTS)}")
         params = cv2.aruco.DetectorParameters()
         params.minMarkerDistanceRate = float(min_marker_distance_rate)
-        params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+        params.cornerRefinementMethod = CORNER_REFINEMENTS[corner_refinement]
         params.cornerRefinementWinSize = 4
         params.cornerRefinementMinAccuracy = 0.01
         params.cornerRefinementMaxIterations = 50
@@ -128,7 +143,7 @@ class ObstacleMeasurer:
 
     def __init__(self, placements, X_WC: np.ndarray, K: np.ndarray, dictionary: str = "DICT_4X4_50",
                  min_marker_distance_rate: float = 0.05, use_marker_rotation: bool = False,
-                 corner_noise_px: float = 0.15):
+                 corner_noise_px: float = 0.2, corner_refinement: str = "apriltag"):
         X_WC = np.asarray(X_WC, dtype=float)
         if X_WC.shape != (4, 4):
             raise ValueError(f"X_WC must be a 4x4 matrix, got shape {X_WC.shape}")
@@ -145,7 +160,7 @@ class ObstacleMeasurer:
                 raise ValueError(f"marker id {pl.marker_id} is used by obstacles "
                                  f"{self._index[pl.marker_id]} and {i}")
             self._index[pl.marker_id] = i
-        self.detector = MarkerDetector(dictionary, min_marker_distance_rate)
+        self.detector = MarkerDetector(dictionary, min_marker_distance_rate, corner_refinement)
         self.use_marker_rotation = bool(use_marker_rotation)
         self.corner_noise_px = float(corner_noise_px)
 
@@ -180,14 +195,16 @@ class ObstacleMeasurer:
             p_CO = p_CM + R_CM @ pl.p_MO
             centers[i] = self.R_WC @ p_CO + self.p_WC
             seen[i] = True
-            # Corner noise σ px → lateral σ ≈ Z σ / (2 f) (4 corners), depth σ ≈ Z² σ / (f s)
-            # (apparent size). Expressed in camera axes, then rotated to world.
+            # Corner noise σ px → lateral σ ≈ Z σ / (2 f) (mean of 4 corners); depth from the
+            # apparent size, σ ≈ k Z² σ / (f s), with k = 0.25 measured on rendered frames (the
+            # refined corners' errors are strongly correlated, so the size is better than the
+            # single corners). Both in camera axes, then rotated to world.
             Z = p_CM[2]
             s_lat = Z * self.corner_noise_px / (2.0 * f)
-            s_dep = Z * Z * self.corner_noise_px / (f * pl.marker_size)
+            s_dep = DEPTH_FACTOR * Z * Z * self.corner_noise_px / (f * pl.marker_size)
             if self.use_marker_rotation:
                 s_lat *= 3.0  # rotation error times the marker→centre lever arm
-                s_dep *= 2.0
+                s_dep *= 4.0
             Rc = np.diag([s_lat**2, s_lat**2, s_dep**2])
             covs[i] = self.R_WC @ Rc @ self.R_WC.T
         return Measurement(seen, centers, covs, unknown)

@@ -82,23 +82,30 @@ def make_rgbd_sensor(scene_graph, config: PerceptionConfig, renderer_name: str =
     return sensor, info, X_WC
 
 
-def add_camera(builder, scene_graph, config: PerceptionConfig, name: str = "camera"):
-    """Add the calibrated camera to ``builder``.
+def add_camera(builder, scene_graph, config: PerceptionConfig, name: str = "camera",
+               discrete: bool = False):
+    """Add the calibrated camera to ``builder``, connected to ``scene_graph``'s query port.
 
-    Adds the VTK renderer to ``scene_graph`` if needed, then an ``RgbdSensorDiscrete`` (the sensor
-    plus a zero-order hold at ``1 / config.rate_hz``: one render per period) connected to the scene
-    graph's query port. Its ``color_image`` output (ImageRgba8U) feeds the estimator's
-    ``color_image`` input, its ``image_time`` output the estimator's ``image_time`` input (so the
-    one-period latency of the hold is compensated).
+    Adds the VTK renderer to ``scene_graph`` if needed. ``discrete=False`` (default): a plain
+    ``RgbdSensor``, which renders when its ``color_image`` output is evaluated; the estimator
+    evaluates it once per update, so images are taken at ``config.rate_hz`` with no latency.
+    ``discrete=True``: an ``RgbdSensorDiscrete`` (zero-order hold at ``1 / rate_hz``); an estimator
+    updating at the same instants then sees the previous image, i.e. give it
+    ``image_delay_s = 1 / rate_hz``. (Its ``image_time`` port is not usable in drake 1.58: it
+    returns the camera pose.)
 
-    Returns ``(camera_system, CameraInfo, X_WC)``.
+    Returns ``(camera_system, CameraInfo, X_WC)``; the system's ``color_image`` output port is an
+    ImageRgba8U.
     """
-    from pydrake.systems.sensors import RgbdSensorDiscrete
-
     config.validate("perception")
     renderer = ensure_renderer(scene_graph)
     sensor, info, X_WC = make_rgbd_sensor(scene_graph, config, renderer)
-    camera = builder.AddSystem(RgbdSensorDiscrete(sensor, 1.0 / config.rate_hz, False))
+    if discrete:
+        from pydrake.systems.sensors import RgbdSensorDiscrete
+
+        camera = builder.AddSystem(RgbdSensorDiscrete(sensor, 1.0 / config.rate_hz, False))
+    else:
+        camera = builder.AddSystem(sensor)
     camera.set_name(name)
     builder.Connect(scene_graph.get_query_output_port(), camera.query_object_input_port())
     return camera, info, X_WC

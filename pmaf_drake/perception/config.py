@@ -1,5 +1,4 @@
 """`PerceptionConfig`: the `perception:` section of a scenario (see docs/architecture.md)."""
-from __future__ import annotations
 
 import dataclasses
 import math
@@ -46,11 +45,14 @@ class PerceptionConfig:
     marker_dictionary: str = "DICT_4X4_50"
     #: White border around the marker on the plate, in marker cells.
     marker_quiet_zone_cells: int = 1
-    #: Obstacle i carries marker id ``first_marker_id + i``.
-    first_marker_id: int = 0
     #: Outward normal of every marker plate (world, unit not required). Empty: each marker faces
     #: the camera from its obstacle's initial centre.
     marker_facing: list[float] = dataclasses.field(default_factory=list)
+    #: In-plane turn of each marker about its normal [deg] (edges off the pixel grid → sub-pixel
+    #: corners; the renderer does no anti-aliasing).
+    marker_roll_deg: float = 20.0
+    #: Corner refinement of the ArUco detector: none | subpix | contour | apriltag.
+    corner_refinement: str = "apriltag"
     #: ArUco detector parameter (OpenCV default 0.125 can lose the marker to the plate outline).
     min_marker_distance_rate: float = 0.05
     #: Use the rotation estimated by solvePnP to map marker → centre. False (default): obstacles
@@ -59,11 +61,11 @@ class PerceptionConfig:
     use_marker_rotation: bool = False
     #: Assumed std of a detected corner [px]; sets the measurement covariance (depth error grows
     #: with the square of the distance, lateral error linearly).
-    corner_noise_px: float = 0.15
+    corner_noise_px: float = 0.2
 
     # --- tracking filter (constant velocity, one per obstacle) ---
     #: Std of the white-noise acceleration driving the constant-velocity model [m/s²·√s].
-    process_noise_accel: float = 0.05
+    process_noise_accel: float = 0.02
     #: Velocity std at initialisation [m/s].
     initial_velocity_std: float = 0.3
     #: An obstacle not seen for this long is reported with valid = 0 [s].
@@ -80,7 +82,7 @@ class PerceptionConfig:
 
     def validate(self, prefix: str = "perception") -> None:
         """Raise ScenarioError naming the first bad field."""
-        from .markers import DICTIONARIES, dictionary_size
+        from .markers import DICTIONARIES
 
         def bad(field, problem):
             raise ScenarioError(f"{prefix}.{field}", problem)
@@ -88,7 +90,7 @@ class PerceptionConfig:
         if self.source not in SOURCES:
             bad("source", f"unknown source {self.source!r}; choose one of {', '.join(SOURCES)}")
         for name in ("rate_hz", "fov_x_deg", "marker_size", "min_marker_distance_rate",
-                     "corner_noise_px", "process_noise_accel", "initial_velocity_std",
+                     "marker_roll_deg", "corner_noise_px", "process_noise_accel", "initial_velocity_std",
                      "stale_after_s", "gate_sigma", "noise_std", "dropout"):
             if not _finite(getattr(self, name)):
                 bad(name, f"must be a finite number, got {getattr(self, name)!r}")
@@ -118,14 +120,16 @@ class PerceptionConfig:
                 f"{', '.join(sorted(DICTIONARIES))}")
         if not isinstance(self.marker_quiet_zone_cells, int) or not 0 <= self.marker_quiet_zone_cells <= 10:
             bad("marker_quiet_zone_cells", f"must be an integer in [0, 10], got {self.marker_quiet_zone_cells!r}")
-        n_ids = dictionary_size(self.marker_dictionary)
-        if not isinstance(self.first_marker_id, int) or not 0 <= self.first_marker_id < n_ids:
-            bad("first_marker_id", f"must be an integer in [0, {n_ids - 1}], got {self.first_marker_id!r}")
         if self.marker_facing:
             if len(self.marker_facing) != 3 or not all(_finite(x) for x in self.marker_facing):
                 bad("marker_facing", f"must be empty or 3 finite numbers, got {self.marker_facing!r}")
             if math.sqrt(sum(x * x for x in self.marker_facing)) < 1e-9:
                 bad("marker_facing", "must not be the zero vector")
+        from .aruco import CORNER_REFINEMENTS
+
+        if self.corner_refinement not in CORNER_REFINEMENTS:
+            bad("corner_refinement", f"unknown method {self.corner_refinement!r}; choose one of "
+                f"{', '.join(CORNER_REFINEMENTS)}")
         if not 0.0 < self.min_marker_distance_rate < 1.0:
             bad("min_marker_distance_rate", f"must be in (0, 1), got {self.min_marker_distance_rate}")
         for name in ("corner_noise_px", "process_noise_accel", "initial_velocity_std", "stale_after_s"):
@@ -139,7 +143,3 @@ class PerceptionConfig:
             bad("dropout", f"must be in [0, 1), got {self.dropout}")
         if not isinstance(self.seed, int) or self.seed < 0:
             bad("seed", f"must be a non-negative integer, got {self.seed!r}")
-
-    def marker_id(self, obstacle_index: int) -> int:
-        """Marker id carried by obstacle ``obstacle_index``."""
-        return self.first_marker_id + int(obstacle_index)

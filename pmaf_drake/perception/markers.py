@@ -23,6 +23,7 @@ the system temp dir); nothing is committed.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import os
 import tempfile
 from pathlib import Path
@@ -46,6 +47,11 @@ DICTIONARIES = {
 #: pixels wide and never decode.
 PLATE_THICKNESS = 0.002
 
+#: Default in-plane turn of the marker [deg]. Edges aligned with the pixel rows give corners
+#: quantised to whole pixels (the renderer has no anti-aliasing); a turned marker's edges cross many
+#: pixel rows and the corner refinement recovers sub-pixel positions.
+DEFAULT_ROLL_DEG = 20.0
+
 # Rotation from the plate geometry frame G to the marker frame M (R_GM), for Drake's texture mapping
 # on the +z face of a Box, measured in tests/test_perception_markers.py (render + detect): the image's
 # "up" lies along +y of the box and "right" along +x, i.e. M = G.
@@ -66,11 +72,14 @@ def dictionary_size(name: str) -> int:
 
 def cache_dir() -> Path:
     """Directory for generated marker textures (created on demand)."""
-    env = os.environ.get("PMAF_DRAKE_CACHE")
+    return _cache_dir(os.environ.get("PMAF_DRAKE_CACHE"), os.environ.get("XDG_CACHE_HOME"))
+
+
+@functools.lru_cache(maxsize=8)
+def _cache_dir(env, xdg) -> Path:
     if env:
         base = Path(env)
     else:
-        xdg = os.environ.get("XDG_CACHE_HOME")
         base = Path(xdg) / "pmaf_drake" if xdg else Path.home() / ".cache" / "pmaf_drake"
     path = base / "markers"
     try:
@@ -109,6 +118,7 @@ def marker_texture_path(marker_id: int, dictionary: str = "DICT_4X4_50",
     """Path of a PNG texture of marker ``marker_id`` (generated once, then cached)."""
     path = cache_dir() / f"{dictionary}_id{int(marker_id)}_q{int(quiet_zone_cells)}.png"
     if not path.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
         img = marker_image(marker_id, dictionary, quiet_zone_cells)
         # Drake's texture loader wants RGB(A); write atomically (parallel runs share the cache).
         rgb = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
@@ -138,15 +148,17 @@ def facing_toward(center, camera_position) -> np.ndarray:
     return _unit(np.asarray(camera_position, float) - np.asarray(center, float), "camera - center")
 
 
-def _rotation_with_z(z) -> np.ndarray:
+def _rotation_with_z(z, roll_deg: float = 0.0) -> np.ndarray:
     """A rotation whose third column is ``z``; its y axis ("up" on the marker) as close to world +z
-    as possible (world +x when z is vertical)."""
+    as possible (world +x when z is vertical), then turned by ``roll_deg`` about z."""
     z = _unit(z)
     up = np.array([0.0, 0.0, 1.0]) if abs(z[2]) < 0.95 else np.array([1.0, 0.0, 0.0])
     x = np.cross(up, z)
     x /= np.linalg.norm(x)
     y = np.cross(z, x)
-    return np.column_stack([x, y, z])
+    a = np.radians(roll_deg)
+    ca, sa = np.cos(a), np.sin(a)
+    return np.column_stack([ca * x + sa * y, -sa * x + ca * y, z])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -175,9 +187,11 @@ def marker_object_points(marker_size: float) -> np.ndarray:
 
 
 def marker_placement(marker_id: int, radii, marker_size: float, facing=(1.0, 0.0, 0.0),
-                     thickness: float = PLATE_THICKNESS) -> MarkerPlacement:
+                     thickness: float = PLATE_THICKNESS, roll_deg: float = DEFAULT_ROLL_DEG
+                     ) -> MarkerPlacement:
     """Placement of a plate touching the ellipsoid with semi-axes ``radii`` where its outward
-    normal is ``facing``; the marker face is ``thickness`` outside the surface."""
+    normal is ``facing``; the marker face is ``thickness`` outside the surface, turned by
+    ``roll_deg`` about its normal (edges not aligned with the pixel grid give sub-pixel corners)."""
     radii = np.asarray(radii, dtype=float).reshape(3)
     if not np.all(np.isfinite(radii)) or np.any(radii <= 0):
         raise ValueError(f"radii must be positive and finite, got {radii}")
@@ -187,14 +201,15 @@ def marker_placement(marker_id: int, radii, marker_size: float, facing=(1.0, 0.0
     # Surface point whose outward normal is n: p = D² n / sqrt(nᵀ D² n), D = diag(radii).
     d2n = radii**2 * n
     p_surface = d2n / np.sqrt(n @ d2n)
-    R_OM = _rotation_with_z(n)
+    R_OM = _rotation_with_z(n, roll_deg)
     p_OM = p_surface + thickness * n
     return MarkerPlacement(int(marker_id), float(marker_size), R_OM, p_OM)
 
 
 def marker_geometry_instances(obstacle_index: int, marker_id: int, radii, marker_size: float,
                               facing=(1.0, 0.0, 0.0), dictionary: str = "DICT_4X4_50",
-                              quiet_zone_cells: int = 1, thickness: float = PLATE_THICKNESS):
+                              quiet_zone_cells: int = 1, thickness: float = PLATE_THICKNESS,
+                              roll_deg: float = DEFAULT_ROLL_DEG):
     """The marker plate of obstacle ``obstacle_index`` as Drake geometry.
 
     Returns a list of ``(X_OG, GeometryInstance)``; each instance already carries ``X_OG`` as its
@@ -207,7 +222,7 @@ def marker_geometry_instances(obstacle_index: int, marker_id: int, radii, marker
                                   PerceptionProperties, RenderLabel, Rgba)
     from pydrake.math import RigidTransform, RotationMatrix
 
-    placement = marker_placement(marker_id, radii, marker_size, facing, thickness)
+    placement = marker_placement(marker_id, radii, marker_size, facing, thickness, roll_deg)
     side = plate_side(marker_size, dictionary, quiet_zone_cells)
     R_OG = placement.R_OM @ _R_GM.T
     # Box centre half a thickness behind the marker face.
@@ -226,3 +241,75 @@ def marker_geometry_instances(obstacle_index: int, marker_id: int, radii, marker
     illustration.AddProperty("phong", "diffuse", Rgba(1.0, 1.0, 1.0, 1.0))
     instance.set_illustration_properties(illustration)
     return [(X_OG, instance)]
+
+
+# ------------------------------------------------------------------ scenario-level helpers
+def marker_facing(config, center) -> np.ndarray:
+    """Marker normal for an obstacle whose initial centre is ``center`` under a PerceptionConfig:
+    ``config.marker_facing`` if set, else toward the camera."""
+    if config.marker_facing:
+        return _unit(config.marker_facing, "marker_facing")
+    return facing_toward(center, config.camera_position)
+
+
+def obstacle_list(obstacles_or_scenario) -> list:
+    """The obstacle configs (objects with ``center``, ``radii``, ``marker_id``) of a Scenario or a
+    list."""
+    obs = getattr(obstacles_or_scenario, "obstacles", obstacles_or_scenario)
+    return list(obs or [])
+
+
+def resolve_marker_ids(obstacles) -> list:
+    """Marker id of each obstacle: its ``marker_id`` when >= 0, else its index."""
+    ids = []
+    for i, o in enumerate(obstacles):
+        mid = getattr(o, "marker_id", -1)
+        ids.append(int(mid) if mid is not None and mid >= 0 else i)
+    return ids
+
+
+def marker_placements(config, centers, radii, marker_ids=None) -> list:
+    """The :class:`MarkerPlacement` of every obstacle (id ``marker_ids[i]``, default i).
+
+    ``centers`` are the obstacles' scenario centres (they fix which way each marker faces). The
+    estimator needs exactly these placements; :func:`obstacle_marker_instances` builds the matching
+    geometry.
+    """
+    centers = np.asarray(centers, float).reshape(-1, 3)
+    n = centers.shape[0]
+    radii = np.asarray(radii, float).reshape(n, 3)
+    ids = list(range(n)) if marker_ids is None else list(marker_ids)
+    return [marker_placement(ids[i], radii[i], config.marker_size, marker_facing(config, centers[i]),
+                             roll_deg=config.marker_roll_deg)
+            for i in range(n)]
+
+
+def obstacle_marker_instances(config, obstacle_index: int, center, radii, marker_id=None):
+    """Marker plate geometry for obstacle ``obstacle_index`` under a PerceptionConfig (same
+    placement as :func:`marker_placements`): list of ``(X_OG, GeometryInstance)`` to register on
+    the obstacle's SceneGraph frame."""
+    mid = obstacle_index if marker_id is None else marker_id
+    return marker_geometry_instances(obstacle_index, mid, radii, config.marker_size,
+                                     marker_facing(config, center), config.marker_dictionary,
+                                     config.marker_quiet_zone_cells, roll_deg=config.marker_roll_deg)
+
+
+def scenario_marker_placements(obstacles_or_scenario, config) -> list:
+    """:func:`marker_placements` for a Scenario (or a list of ObstacleConfig)."""
+    obs = obstacle_list(obstacles_or_scenario)
+    return marker_placements(config, [o.center for o in obs], [o.radii for o in obs],
+                             resolve_marker_ids(obs))
+
+
+def obstacle_marker_geometry(obstacles_or_scenario, config):
+    """For ``ObstacleSource(marker_geometry=...)``: a callable ``i -> [GeometryInstance, ...]``
+    giving obstacle i's marker plate (poses relative to the obstacle frame), matching
+    :func:`scenario_marker_placements`."""
+    obs = obstacle_list(obstacles_or_scenario)
+    ids = resolve_marker_ids(obs)
+
+    def geometry(i: int) -> list:
+        o = obs[i]
+        return [inst for _, inst in obstacle_marker_instances(config, i, o.center, o.radii, ids[i])]
+
+    return geometry

@@ -12,26 +12,9 @@ import numpy as np
 from pmaf_drake.interfaces import pack_obstacles
 
 from .config import PerceptionConfig
-from .markers import facing_toward, marker_geometry_instances, marker_placement
+from .markers import marker_placements, obstacle_marker_instances
 
 PARKED = np.array([0.0, 0.0, -50.0])
-
-
-def marker_placements(config: PerceptionConfig, centers, radii):
-    """The MarkerPlacement of every obstacle per ``config`` (facing rule included)."""
-    centers = np.asarray(centers, float).reshape(-1, 3)
-    radii = np.asarray(radii, float).reshape(-1, 3)
-    out = []
-    for i, (c, r) in enumerate(zip(centers, radii)):
-        facing = config.marker_facing or facing_toward(c, config.camera_position)
-        out.append(marker_placement(config.marker_id(i), r, config.marker_size, facing))
-    return out
-
-
-def marker_facings(config: PerceptionConfig, centers) -> list:
-    centers = np.asarray(centers, float).reshape(-1, 3)
-    return [np.asarray(config.marker_facing, float) if config.marker_facing
-            else facing_toward(c, config.camera_position) for c in centers]
 
 
 def _make_source_class():
@@ -49,16 +32,16 @@ def _make_source_class():
 
         def __init__(self, scene_graph, config: PerceptionConfig, centers, radii, velocities=None,
                      start_times=None, marker_ids=None, color=(0.8, 0.35, 0.2, 1.0)):
+            # marker_ids: None (obstacle i carries id i) or a list of ids, None where an obstacle
+            # has no marker.
             super().__init__()
             self._c0 = np.asarray(centers, float).reshape(-1, 3)
             n = self._c0.shape[0]
             self._r = np.asarray(radii, float).reshape(n, 3)
             self._v = np.zeros((n, 3)) if velocities is None else np.asarray(velocities, float).reshape(n, 3)
             self._t0 = np.zeros(n) if start_times is None else np.asarray(start_times, float).reshape(n)
-            ids = [config.marker_id(i) for i in range(n)] if marker_ids is None else list(marker_ids)
             self._source_id = scene_graph.RegisterSource("moving_marked_obstacles")
             self._frames = []
-            facings = marker_facings(config, self._c0)
             for i in range(n):
                 fid = scene_graph.RegisterFrame(self._source_id, GeometryFrame(f"obstacle_{i}"))
                 self._frames.append(fid)
@@ -70,11 +53,10 @@ def _make_source_class():
                 illustration.AddProperty("phong", "diffuse", Rgba(*color))
                 inst.set_illustration_properties(illustration)
                 scene_graph.RegisterGeometry(self._source_id, fid, inst)
-                if ids[i] is None:
+                if marker_ids is not None and marker_ids[i] is None:
                     continue
-                for _, plate in marker_geometry_instances(
-                        i, ids[i], self._r[i], config.marker_size, facings[i],
-                        config.marker_dictionary, config.marker_quiet_zone_cells):
+                mid = i if marker_ids is None else marker_ids[i]
+                for _, plate in obstacle_marker_instances(config, i, self._c0[i], self._r[i], mid):
                     scene_graph.RegisterGeometry(self._source_id, fid, plate)
             self.DeclareAbstractOutputPort("geometry_pose",
                                            lambda: AbstractValue.Make(FramePoseVector()),
@@ -120,8 +102,10 @@ def MovingMarkedObstacles(*args, **kwargs):  # noqa: N802 (factory keeps pydrake
 
 
 def build_camera_scene(config: PerceptionConfig, centers, radii, velocities=None, start_times=None,
-                       marker_ids=None, with_estimator=True, discrete_camera=True):
-    """Diagram: SceneGraph + MovingMarkedObstacles + camera (+ ObstacleEstimator).
+                       marker_ids=None, with_estimator=True, discrete_camera=False,
+                       estimator_ids=None, table=True):
+    """Diagram: SceneGraph + MovingMarkedObstacles (+ the project's table slab) + camera
+    (+ ObstacleEstimator expecting ids ``estimator_ids``, default 0..n-1).
 
     Returns ``(diagram, parts)`` where ``parts`` is a dict with ``source``, ``camera``,
     ``estimator`` (or None), ``scene_graph``, ``X_WC``, ``info``, ``placements``.
@@ -129,7 +113,7 @@ def build_camera_scene(config: PerceptionConfig, centers, radii, velocities=None
     from pydrake.geometry import SceneGraph
     from pydrake.systems.framework import DiagramBuilder
 
-    from .camera import add_camera, ensure_renderer, make_rgbd_sensor
+    from .camera import add_camera, ensure_renderer
 
     builder = DiagramBuilder()
     scene_graph = builder.AddSystem(SceneGraph())
@@ -137,21 +121,35 @@ def build_camera_scene(config: PerceptionConfig, centers, radii, velocities=None
     source = builder.AddSystem(MovingMarkedObstacles(scene_graph, config, centers, radii, velocities,
                                                      start_times, marker_ids))
     builder.Connect(source.get_output_port(0), scene_graph.get_source_pose_port(source.source_id()))
-    if discrete_camera:
-        camera, info, X_WC = add_camera(builder, scene_graph, config)
-    else:
-        sensor, info, X_WC = make_rgbd_sensor(scene_graph, config)
-        camera = builder.AddSystem(sensor)
-        builder.Connect(scene_graph.get_query_output_port(), camera.query_object_input_port())
-    placements = marker_placements(config, centers, radii)
+    camera, info, X_WC = add_camera(builder, scene_graph, config, discrete=discrete_camera)
+    if table:
+        _add_table(scene_graph)
+    placements = marker_placements(config, centers, radii, estimator_ids)
     estimator = None
     if with_estimator:
         from pmaf_drake.systems.perception import ObstacleEstimator
 
-        estimator = builder.AddSystem(ObstacleEstimator(config, radii, placements, X_WC, info))
+        delay = 1.0 / config.rate_hz if discrete_camera else 0.0
+        estimator = builder.AddSystem(ObstacleEstimator.from_placements(config, radii, placements,
+                                                                        X_WC, info, delay))
         builder.Connect(camera.GetOutputPort("color_image"), estimator.GetInputPort("color_image"))
-        if discrete_camera:
-            builder.Connect(camera.GetOutputPort("image_time"), estimator.GetInputPort("image_time"))
     diagram = builder.Build()
     return diagram, dict(source=source, camera=camera, estimator=estimator, scene_graph=scene_graph,
                          X_WC=X_WC, info=info, placements=placements)
+
+
+def _add_table(scene_graph):
+    """The table slab of models/table.sdf (2.4 x 2.0 x 0.03 m, top at z = 0.07), perception and
+    illustration roles only, welded to the world."""
+    from pydrake.geometry import Box, GeometryInstance, IllustrationProperties, PerceptionProperties, Rgba
+    from pydrake.math import RigidTransform
+
+    sid = scene_graph.RegisterSource("table")
+    inst = GeometryInstance(RigidTransform([0.0, 0.0, 0.055]), Box(2.4, 2.0, 0.03), "table")
+    perception = PerceptionProperties()
+    perception.AddProperty("phong", "diffuse", Rgba(0.72, 0.6, 0.45, 1.0))
+    inst.set_perception_properties(perception)
+    illustration = IllustrationProperties()
+    illustration.AddProperty("phong", "diffuse", Rgba(0.72, 0.6, 0.45, 1.0))
+    inst.set_illustration_properties(illustration)
+    scene_graph.RegisterAnchoredGeometry(sid, inst)

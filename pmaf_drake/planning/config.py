@@ -4,7 +4,6 @@ Defaults are the paper's common parameter set (§IX-A): n_a = 10, r_r = 0.05, r_
 k_cf = 0.015, k_a = k_d = 4, k_r = 0.08, v_max = 0.2 m/s, a_max = 13 m/s², w_pl = 10, w_gd = 100,
 w_od = 0.001, w_ws = 1. Every paper/code choice is documented in docs/paper-map-planner.md.
 """
-from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
@@ -72,6 +71,9 @@ class PlannerConfig:
     force_law: str = "code"
     # Closeness factor of Eq. (6): 'paper' = 1 - exp(-d/r_d); 'code' = 1 - exp(-sqrt(d)/r_d).
     closeness: str = "code"
+    # Attractor switch-off test of Eq. (8): 'paper' = the attractor decelerates (v . F_g <= 0);
+    # 'code' = the velocity points away from the goal (v . (p_g - p) <= 0).
+    goal_switch: str = "paper"
     # Cost details: 'paper' = Eqs. (35)-(37) as printed; 'code' = weight inside the workspace square and
     # the goal term only beyond approach_dist (reference facts §4.3).
     cost: str = "paper"
@@ -96,7 +98,7 @@ class PlannerConfig:
 
         if self.kind not in PLANNER_KINDS:
             err("kind", f"must be one of {', '.join(PLANNER_KINDS)}, got '{self.kind}'")
-        for name in ("force_law", "closeness", "cost", "adopt"):
+        for name in ("force_law", "closeness", "goal_switch", "cost", "adopt"):
             if getattr(self, name) not in ("paper", "code"):
                 err(name, f"must be 'paper' or 'code', got '{getattr(self, name)}'")
         if self.n_agents < 1:

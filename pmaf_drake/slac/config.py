@@ -80,8 +80,13 @@ class LandingConfig:
     # Dead-zone half widths f_o (landing study: 6 N for forces, 1.5 N·m for moments).
     force_dead_zone_n: float = 6.0
     moment_dead_zone_nm: float = 1.5
-    # Damping gain k_ω (landing study: 0.5).
-    k_omega: float = 0.5
+    # Damping gain k_ω (landing study: 0.5; see docs/readme-landing.md for why our default differs).
+    k_omega: float = 20.0
+    # Which ω Eq. (52) damps: "commanded" (the absolute angular velocity the admittance commands,
+    # i.e. the controller's kinematic model, as in the authors' kinematic CoSTP) or "measured"
+    # (from the arms' joint velocities). With stiff position-controlled arms pressed flat the
+    # measured ω is ~0, which leaves the integral undamped; "commanded" keeps it damped.
+    omega_source: str = "commanded"
     # Damping of the pseudo-inverse of the rotational Jacobian (J^T (J J^T + λ² I)^-1).
     jacobian_damping: float = 0.01
     # Limit on the commanded angular velocity (norm of the integral of Eq. 52), rad/s.
@@ -138,6 +143,9 @@ class LandingConfig:
                      "min_align_time_s", "release_hold_s", "retreat_distance_m"):
             _finite(getattr(self, name), p + name, lo=0.0)
         _finite(self.start_tolerance_m, p + "start_tolerance_m")
+        if self.omega_source not in ("commanded", "measured"):
+            raise ScenarioError(p + "omega_source",
+                                f"must be 'commanded' or 'measured', got {self.omega_source!r}")
         if not isinstance(self.tare, bool):
             raise ScenarioError(p + "tare", f"must be true or false, got {self.tare!r}")
         if self.force_dead_zone_n >= self.force_threshold_n:
@@ -167,3 +175,16 @@ class LandingConfig:
     def approach_point(self):
         """World point the landing starts from (above the landing location)."""
         return [self.target_xy[0], self.target_xy[1], self.touchdown_height() + self.approach_distance_m]
+
+
+def surface_pose(cfg: LandingConfig):
+    """Pose of the landing surface's top-face frame (``models/landing_surface.sdf``) in the world."""
+    import numpy as np
+    from pydrake.math import RigidTransform, RollPitchYaw
+
+    return RigidTransform(RollPitchYaw(np.radians(cfg.surface_rpy_deg)), np.asarray(cfg.surface_position, float))
+
+
+def surface_normal(cfg: LandingConfig):
+    """World normal of the (true) landing surface."""
+    return surface_pose(cfg).rotation().matrix()[:, 2].copy()

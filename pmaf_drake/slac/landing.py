@@ -129,7 +129,9 @@ def landing_update(x, t: float, dt: float, wrench, p_abs, omega, cfg: LandingCon
 
     if mode == Mode.ALIGN:
         ws = wrench_dead_zone(wt, cfg.force_dead_zone_n, cfg.moment_dead_zone_nm)
-        x[S] = admittance_step(x[S], ws[3:], om, cfg.k_omega, dt, cfg.moment_gain, cfg.max_angular_speed)
+        om_damp = x[S] if cfg.omega_source == "commanded" else om
+        x[S] = admittance_step(x[S], ws[3:], om_damp, cfg.k_omega, dt, cfg.moment_gain,
+                               cfg.max_angular_speed)
         # Normal force regulation (environment pushes up: f_z > 0) and the slide.
         vz = float(np.clip(cfg.press_gain_mps_per_n * (cfg.press_force_n - wt[2]),
                            -cfg.approach_speed_mps, cfg.approach_speed_mps))

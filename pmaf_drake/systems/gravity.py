@@ -39,13 +39,25 @@ class GravityFeedforward(LeafSystem):
     def __init__(
         self,
         plant: MultibodyPlant,
-        left_instance: ModelInstanceIndex,
-        right_instance: ModelInstanceIndex,
+        left_instance,
+        right_instance: ModelInstanceIndex | None = None,
         *,
-        payload_mass: float = 0.0,
+        payload_mass: float | None = None,
         ee_frame_name: str = "panda_ee",
     ):
+        """``GravityFeedforward(plant, scene_handles)`` (arms and payload mass from the
+        :class:`pmaf_drake.scene.SceneHandles`) or ``GravityFeedforward(plant, left_instance,
+        right_instance, payload_mass=...)`` (payload mass 0 unless given)."""
         super().__init__()
+        if right_instance is None:
+            handles = left_instance
+            if not all(hasattr(handles, a) for a in ("left", "right", "payload_mass")):
+                raise ValueError("GravityFeedforward: pass SceneHandles, or both arm model instances")
+            left_instance, right_instance = handles.left, handles.right
+            if payload_mass is None:
+                payload_mass = handles.payload_mass
+        if payload_mass is None:
+            payload_mass = 0.0
         if not plant.is_finalized():
             raise ValueError("GravityFeedforward: the plant must be finalized")
         if not (np.isfinite(payload_mass) and payload_mass >= 0.0):
@@ -96,12 +108,14 @@ class GravityFeedforward(LeafSystem):
         out = np.empty(14)
         f = scale * self._f_half
         for k in range(2):
-            Jv = plant.CalcJacobianTranslationalVelocity(
-                ctx, JacobianWrtVariable.kV, self._frames[k], self._p_origin, self._world, self._world)
             idx = self._v_idx[k]
-            out[7 * k: 7 * k + 7] = -tau_g[idx] + Jv[:, idx].T @ f
+            out[7 * k: 7 * k + 7] = -tau_g[idx]
+            if f[2] != 0.0 or f[0] != 0.0 or f[1] != 0.0:
+                Jv = plant.CalcJacobianTranslationalVelocity(
+                    ctx, JacobianWrtVariable.kV, self._frames[k], self._p_origin, self._world, self._world)
+                out[7 * k: 7 * k + 7] += Jv[:, idx].T @ f
         abstract_value.set_value(out)
 
     def _copy(self, context, output: BasicVector, k: int) -> None:
-        value = self.get_cache_entry(self._cache.cache_index()).Eval(context)
+        value = self._cache.Eval(context)
         output.SetFromVector(value[7 * k: 7 * k + 7])

@@ -1,0 +1,216 @@
+"""``python -m pmaf_drake.benchmark {generate,run,report,perf}``.
+
+    python -m pmaf_drake.benchmark generate --n 100 --seed 0 --out scenes/
+    python -m pmaf_drake.benchmark run --planners cfp,cf,mfi,apf --mode point_mass --n 100 --seed 0 \\
+        --workers 2 --static --out bench/
+    python -m pmaf_drake.benchmark run ... --ray local            # or --ray ray://head:10001
+    python -m pmaf_drake.benchmark report --out bench/            # remake report.md from results.csv
+    python -m pmaf_drake.benchmark perf --out perf.md
+
+Exit codes: 0 done (whatever the runs' success), 2 bad input, 1 internal error.
+"""
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+import time
+from pathlib import Path
+
+from pmaf_drake.errors import ScenarioError
+
+PROG = "python -m pmaf_drake.benchmark"
+
+
+def _planners(text: str) -> list[str]:
+    from pmaf_drake.planning.config import PLANNER_KINDS
+
+    out = [p.strip() for p in text.split(",") if p.strip()]
+    if not out:
+        raise argparse.ArgumentTypeError("give at least one planner, e.g. cfp,cf,mfi,apf")
+    for p in out:
+        if p not in PLANNER_KINDS:
+            raise argparse.ArgumentTypeError(f"unknown planner '{p}' (choose from {', '.join(PLANNER_KINDS)})")
+    return out
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got '{text}'") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {v}")
+    return v
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got '{text}'") from None
+    if not v > 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a positive finite number, got {text}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=PROG, description="pmaf-drake benchmark: random dynamic scenes, batch runs "
+                                "(process pool or Ray), Table III/IV report, performance table.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    g = sub.add_parser("generate", help="write random dynamic scenes as scenario YAML files")
+    g.add_argument("--n", type=_nonneg_int, default=100, help="number of scenes (default 100)")
+    g.add_argument("--seed", type=_nonneg_int, default=0, help="generator seed (default 0)")
+    g.add_argument("--out", required=True, help="directory for the YAML files")
+
+    r = sub.add_parser("run", help="run scenes x planners and write results.csv, report.md and plots")
+    r.add_argument("--planners", type=_planners, default=["cfp", "cf", "mfi", "apf"],
+                   help="comma-separated planner kinds (default cfp,cf,mfi,apf)")
+    r.add_argument("--mode", choices=("point_mass", "full"), default="point_mass")
+    r.add_argument("--n", type=_nonneg_int, default=100, help="generated dynamic scenes (default 100; 0 = none)")
+    r.add_argument("--seed", type=_nonneg_int, default=0, help="generator seed (default 0)")
+    r.add_argument("--static", action="store_true",
+                   help="also run the static scenes of Table IV (dual_arm_static_1, dual_arm_static_2, dual_arm_trap)")
+    r.add_argument("--scenes", nargs="+", default=[], metavar="PATH",
+                   help="also run these scenario YAML files (or every *.yaml in these directories)")
+    r.add_argument("--workers", type=_nonneg_int, default=2,
+                   help="worker processes (default 2; 0 = serial in this process); with --ray: tasks in flight")
+    r.add_argument("--ray", metavar="ADDRESS", help="run on Ray: an address (ray.init(address=...)) or 'local'")
+    r.add_argument("--timeout", type=_positive_float, default=1800.0,
+                   help="per-run wall-time limit in seconds (default 1800); a run past it is killed and recorded")
+    r.add_argument("--scenario_text", help="YAML merged on top of every scene, e.g. '{duration: 20}'")
+    r.add_argument("--run_fn", default="pmaf_drake.runner:run",
+                   help="module:function that runs one scenario (default pmaf_drake.runner:run)")
+    r.add_argument("--cost_scene", help="scene whose CFP per-agent costs are plotted (default: the first scene)")
+    r.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
+    r.add_argument("--out", required=True, help="output directory")
+
+    rep = sub.add_parser("report", help="remake report.md and the plots from an existing results.csv")
+    rep.add_argument("--out", required=True, help="directory holding results.csv")
+
+    pf = sub.add_parser("perf", help="performance table from one full run plus the component benchmarks")
+    pf.add_argument("--scenario_name", default=None, help="scene of the full run (default: the default scene)")
+    pf.add_argument("--out", default="perf.md", help="markdown file to write (default perf.md)")
+    pf.add_argument("--skip-full-run", dest="full_run", action="store_false",
+                    help="only the component benchmarks (no full simulation)")
+    return p
+
+
+def _collect_scene_files(paths) -> list[Path]:
+    files = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            files += sorted(p.glob("*.yaml"))
+        elif p.is_file():
+            files.append(p)
+        else:
+            raise ScenarioError("--scenes", f"'{p}' is neither a file nor a directory")
+    return files
+
+
+def cmd_generate(args) -> int:
+    from pmaf_drake.benchmark.generator import generate_scenes, write_scenes
+
+    t0 = time.perf_counter()
+    paths = write_scenes(generate_scenes(args.n, args.seed), args.out)
+    print(f"wrote {len(paths)} scenes to {args.out} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    return 0
+
+
+def cmd_run(args, argv) -> int:
+    from pmaf_drake.benchmark import batch, report
+    from pmaf_drake.benchmark.generator import generate_scenes, write_scenes
+    from pmaf_drake.scenario import load_scenario, scenario_to_yaml
+
+    if args.ray and args.workers == 0:
+        args.workers = None  # Ray: as many in flight as the cluster has CPUs
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    scenes = []
+    if args.n:
+        generated = generate_scenes(args.n, args.seed)
+        write_scenes(generated, out / "scenes")
+        scenes += generated
+    if args.static:
+        scenes += [load_scenario(name=n) for n in batch.STATIC_SCENES]
+    for f in _collect_scene_files(args.scenes):
+        s = load_scenario(file=f)
+        scenes.append(s)
+    if not scenes:
+        raise ScenarioError("--n", "no scenes to run: give --n > 0, --static or --scenes")
+    cost_scene = args.cost_scene or scenes[0].name
+    if cost_scene not in {s.name for s in scenes}:
+        raise ScenarioError("--cost_scene", f"'{cost_scene}' is not one of this batch's scenes")
+    if args.scenario_text:
+        batch.merge_yaml(scenario_to_yaml(scenes[0]), args.scenario_text)  # fail early on bad YAML
+        for s in scenes[:1]:  # and on a bad field
+            load_scenario(text=batch.merge_yaml(scenario_to_yaml(s), args.scenario_text))
+    tasks = batch.make_tasks(scenes, args.planners, args.mode, run_fn=args.run_fn, overrides=args.scenario_text,
+                             log_dir=str(out / "logs"), log_scenes=[cost_scene])
+    progress = batch.Progress(len(tasks), enabled=args.progress)
+    jsonl = batch.JsonlWriter(out / "results.jsonl")
+    t0 = time.perf_counter()
+    try:
+        rows = batch.run_tasks(tasks, workers=args.workers, timeout_s=args.timeout, ray_address=args.ray,
+                               progress=progress, on_row=jsonl)
+    finally:
+        jsonl.close()
+    wall = time.perf_counter() - t0
+    batch.write_csv(rows, out / "results.csv")
+    errors = [r for r in rows if r.get("traceback")]
+    if errors:
+        (out / "errors.log").write_text("\n\n".join(f"== {r['scene']} / {r['planner']}: {r['error']}\n{r['traceback']}"
+                                                    for r in errors))
+    command = f"{PROG} " + " ".join(shlex.quote(a) for a in argv)
+    path = report.write_report(rows, out, command=command, wall_s=wall)
+    n_ok = sum(1 for r in rows if r.get("success") is True)
+    print(f"{len(rows)} runs ({n_ok} successful) in {wall:.0f} s; wrote {out / 'results.csv'} and {path}",
+          file=sys.stderr)
+    return 0
+
+
+def cmd_report(args) -> int:
+    from pmaf_drake.benchmark import batch, report
+
+    out = Path(args.out)
+    csv_path = out / "results.csv"
+    if not csv_path.exists():
+        raise ScenarioError("--out", f"'{csv_path}' does not exist (run the batch first)")
+    path = report.write_report(batch.read_csv(csv_path), out, command=f"{PROG} report --out {args.out}")
+    print(f"wrote {path}", file=sys.stderr)
+    return 0
+
+
+def cmd_perf(args, argv) -> int:
+    from pmaf_drake.benchmark import perf
+
+    command = f"{PROG} " + " ".join(shlex.quote(a) for a in argv)
+    path = perf.write_perf(args.out, scenario_name=args.scenario_name, full_run=args.full_run, command=command)
+    print(f"wrote {path}", file=sys.stderr)
+    return 0
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)
+    try:
+        if args.command == "generate":
+            return cmd_generate(args)
+        if args.command == "run":
+            return cmd_run(args, argv)
+        if args.command == "report":
+            return cmd_report(args)
+        if args.command == "perf":
+            return cmd_perf(args, argv)
+    except (ScenarioError, ValueError) as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 1
+    return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,472 @@
+"""Cooperative dual task space (paper §V) for the two Pandas, plain numpy.
+
+Conventions (binding; see also docs/readme-kinematics.md)
+--------------------------------------------------------
+* Joint vector ``q = [q_left(7), q_right(7)]``; robot 1 = left arm, robot 2 = right arm.  Every
+  x14 Jacobian has its columns in this order.
+* Poses are unit dual quaternions ``[P; D]`` (``[w,x,y,z]`` quaternions), ``x = r + eps t r / 2``,
+  with the sign DQ Robotics' ``DQ_SerialManipulatorMDH.fkm`` gives (see panda_kinematics).
+* Relative pose (38): ``x_r = x2* x1`` -- the left EE pose expressed in the right EE frame.
+  Its translation ``t_r`` and angular velocity ``w_r`` are in right-EE (frame 2) axes.
+* Absolute pose (39): ``x_a = x2 x_r^(1/2)`` with DQ Robotics' ``x^(1/2) = exp(log(x)/2)``.
+  Hence ``p_a`` is exactly the midpoint of the two EE positions, and ``r_a = r2 sqrt(r_r)`` with
+  ``sqrt([w, v]) = [c, v/(2c)]``, ``c = sqrt((1+w)/2)`` (undefined only at ``w_r = -1``).
+* Geometric quantities (``p_a``, ``J_pa``, ``J_wa``, ``R_a``) are in **world** axes.
+* Dual-quaternion Jacobians map ``qdot`` to ``d vec8(x)/dt`` (DQ Robotics' convention).
+
+Jacobians provided by :class:`Cdts`
+----------------------------------
+* ``Jr`` (8x14) exact ``d vec8(x_r)/dq``; equals (41) ``[H+(x2*) J_x1, H-(x1) C8 J_x2]`` and DQ
+  Robotics' ``relative_pose_jacobian``.
+* ``Ja`` (8x14) the **exact** ``d vec8(x_a)/dq`` (matches finite differences).
+* ``Ja_dqrobotics`` (8x14) the paper's (42) / DQ Robotics' ``absolute_pose_jacobian``.  (42) takes
+  ``d sqrt(r_r) = 1/2 H-(sqrt(r_r)*) d r_r``, which is exact only while the relative rotation axis
+  does not turn; it is equivalent to an absolute angular velocity ``(w1 + w2)/2``.  It equals
+  ``Ja`` for every ``qdot`` that keeps the relative pose fixed (``Jr qdot = 0``).
+* ``J_wa`` (3x14) exact absolute angular velocity (world):
+  ``w_a = (w1 + w2)/2 - (u x (w1 - w2))/2`` with ``u = R2 vec3(s)/w(s)``, ``s = sqrt(r_r)``;
+  ``J_wa_mean = [J_w1, J_w2]/2`` is the DQ Robotics-equivalent one.
+* ``J_pa`` (3x14) = ``[J_v1, J_v2]/2``: world velocity of the absolute point.
+* ``J_wr`` (3x14) relative angular velocity ``R2^T (w1 - w2)`` (frame 2 axes), ``J_tr`` (3x14)
+  ``d t_r/dq`` (frame 2 axes).
+* Translation Jacobians (43) as 4-row quaternion Jacobians: :func:`translation_jacobian`.
+
+Tilt (paper §V-D and reference facts §5.3 / §9.2 item 21)
+--------------------------------------------------------
+* **Code variant** (what the authors' controller does, used by default): ``l = r_a* k r_a`` =
+  ``R_a^T e_z``, the world vertical seen from the absolute frame, ``Cdts.tilt_l`` and
+  ``Cdts.J_tilt_l`` = ``R_a^T [e_z]x J_wa`` (3x14).  Keeping ``l`` at its start value limits the tray
+  tilt and leaves yaw about the world vertical free.
+* **Paper variant** (46)-(47): ``l_z = r_a k r_a*`` = ``R_a e_z``, the absolute frame's z axis in
+  world, with its Pluecker line ``l_z + eps (p_a x l_z)``; :meth:`Cdts.paper_tilt_line` returns
+  ``(l_z, J_lz)`` with ``J_lz = -[l_z]x J_wa``.  For this grasp the absolute z axis is horizontal,
+  so fixing it also fixes yaw.
+* Error primitive (48): :func:`tilt_error` ``f = |l_d - l|^2``, ``J_f = -2 (l_d - l)^T J_l``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import dq as _dq
+from .panda_kinematics import (_BASIS, _SKEW_Z_IDX, _SKEW_Z_SGN, LEFT_BASE, N_JOINTS,
+                               Q_MAX, Q_MIN, RIGHT_BASE, ArmKinematics, PandaChain,
+                               panda_kinematics)
+
+__all__ = [
+    "Cdts", "CdtsEvaluator", "evaluate_cdts", "relative_pose", "absolute_pose",
+    "relative_pose_jacobian", "absolute_pose_jacobian_dqrobotics", "translation_jacobian",
+    "distance_jacobian", "paper_tilt_line_jacobian", "code_tilt_line_jacobian", "tilt_error",
+    "tilt_angle", "joint_limit_primitive", "Q_MID14", "Q_MIN14", "Q_MAX14",
+    "min_singular_value_primitive",
+]
+
+Q_MIN14 = np.concatenate([Q_MIN, Q_MIN])
+Q_MAX14 = np.concatenate([Q_MAX, Q_MAX])
+Q_MID14 = 0.5 * (Q_MIN14 + Q_MAX14)
+_K = np.array([0.0, 0.0, 0.0, 1.0])                 # quaternion k
+
+# reference points for _axes_and_velocities: (own EE, right EE p2) for both arms
+_ENDS_IDX = np.array([[[3, 64 + 3], [11, 64 + 11], [19, 64 + 19]],
+                      [[64 + 3, 64 + 3], [64 + 11, 64 + 11], [64 + 19, 64 + 19]]])
+_SIGN14 = np.concatenate([np.ones(N_JOINTS), -np.ones(N_JOINTS)])
+# 1/2 H-(x) restricted to the pure columns (1,2,3 | 5,6,7):  vec8(dx) = Hs @ [w; v0]
+_HM8_IDX = np.zeros((8, 8), dtype=int)
+_HM8_SGN = np.zeros((8, 8))
+for _i in range(4):
+    for _j in range(4):
+        _HM8_IDX[_i, _j] = _dq._HP_IDX[_i, _j]
+        _HM8_SGN[_i, _j] = _dq._HM_SGN[_i, _j]
+        _HM8_IDX[4 + _i, 4 + _j] = _dq._HP_IDX[_i, _j]
+        _HM8_SGN[4 + _i, 4 + _j] = _dq._HM_SGN[_i, _j]
+        _HM8_IDX[4 + _i, _j] = 4 + _dq._HP_IDX[_i, _j]
+        _HM8_SGN[4 + _i, _j] = _dq._HM_SGN[_i, _j]
+_PURE_COLS = np.array([1, 2, 3, 5, 6, 7])
+_HS_IDX = _HM8_IDX[:, _PURE_COLS]
+_HS_SGN = 0.5 * _HM8_SGN[:, _PURE_COLS]
+
+
+def _half_haminus8_pure(x):
+    """(8, 6): 1/2 H-(x)[:, pure columns]; ``vec8(1/2 xi x) = this @ [w; v0]``."""
+    return x[_HS_IDX] * _HS_SGN
+
+
+class Cdts:
+    """Cooperative dual task space at one joint vector (result of :func:`evaluate_cdts`).
+
+    Eager attributes (computed every call, the 1 kHz path):
+      ``q`` (14), ``x1``, ``x2`` (8) EE poses, ``p1``, ``p2`` (3) EE positions,
+      ``xr`` (8), ``r_r`` (4), ``t_r`` (3, frame 2), ``Jr`` (8x14), ``J_wr`` (3x14, frame 2),
+      ``xa`` (8), ``r_a`` (4), ``R_a`` (3x3), ``p_a`` (3), ``J_pa`` (3x14), ``J_wa`` (3x14),
+      ``J_w`` = [J_w1, J_w2] (3x14), ``J_v`` = [J_v1, J_v2] (3x14) (each arm's columns only),
+      ``tilt_l`` (3) = R_a^T e_z and ``J_tilt_l`` (3x14) (code variant, see module doc).
+    Lazy properties: ``Ja``, ``Ja_dqrobotics``, ``J_wa_mean``, ``J_tr``, ``arms``
+    (:class:`ArmKinematics` of both arms, batch 2: per-arm pose Jacobians, 4x4 transforms).
+    """
+
+    __slots__ = ("q", "bases", "p1", "p2", "xr", "r_r", "t_r", "Jr", "J_wr", "xa", "r_a",
+                 "R_a", "p_a", "J_pa", "J_wa", "J_w", "J_v", "tilt_l", "J_tilt_l",
+                 "_cache")
+
+    # -- lazy extras ---------------------------------------------------------------------------
+    def _cached(self, key, fn):
+        c = self._cache
+        if key not in c:
+            c[key] = fn()
+        return c[key]
+
+    @property
+    def arms(self) -> ArmKinematics:
+        """Per-arm kinematics (batch of 2: index 0 left, 1 right), recomputed on first access."""
+        return self._cached("arms", lambda: panda_kinematics(self.q.reshape(2, N_JOINTS),
+                                                             self.bases))
+
+    @property
+    def x1(self) -> np.ndarray:
+        """Left EE pose (8)."""
+        return self.arms.x[0]
+
+    @property
+    def x2(self) -> np.ndarray:
+        """Right EE pose (8)."""
+        return self.arms.x[1]
+
+    @property
+    def J_wa_mean(self) -> np.ndarray:
+        """(J_w1 + J_w2)/2 as [J_w1, J_w2]/2 (3x14): DQ Robotics' / (42)'s angular velocity."""
+        return 0.5 * self.J_w
+
+    @property
+    def Ja(self) -> np.ndarray:
+        """Exact absolute pose Jacobian d vec8(x_a)/dq (8x14)."""
+        return self._cached("Ja", lambda: _pose_jacobian_from_twist(self.xa, self.p_a, self.J_wa,
+                                                                    self.J_pa))
+
+    @property
+    def Ja_dqrobotics(self) -> np.ndarray:
+        """Paper (42) / DQ Robotics ``absolute_pose_jacobian`` (8x14)."""
+        return self._cached("Ja_dqr", lambda: _pose_jacobian_from_twist(
+            self.xa, self.p_a, self.J_wa_mean, self.J_pa))
+
+    @property
+    def J_tr(self) -> np.ndarray:
+        """d t_r / dq (3x14), t_r = R2^T (p1 - p2) in frame-2 axes:
+        R2^T [J_v1, -J_v2 + (p1 - p2) x J_w2]."""
+        def f():
+            lin = self.J_v * _SIGN14
+            lin[:, N_JOINTS:] += _dq.skew(self.p1 - self.p2) @ self.J_w[:, N_JOINTS:]
+            return self.arms.R[1].T @ lin
+        return self._cached("J_tr", f)
+
+    @property
+    def J_absolute_distance(self) -> np.ndarray:
+        """(44) for the absolute position: d |p_a|^2 / dq = 2 p_a^T J_pa (14,)."""
+        return 2.0 * self.p_a @ self.J_pa
+
+    @property
+    def J_relative_distance(self) -> np.ndarray:
+        """(44) for the relative translation: d |t_r|^2 / dq = 2 t_r^T J_tr (14,)."""
+        return 2.0 * self.t_r @ self.J_tr
+
+    def paper_tilt_line(self):
+        """Paper (46)-(47): ``(l_z, m_z, J_lz)``: absolute z axis ``R_a e_z`` in world, its moment
+        ``p_a x l_z`` and ``J_lz = d l_z/dq = -[l_z]x J_wa`` (3x14)."""
+        lz = self.R_a[:, 2].copy()
+        return lz, _dq.skew(self.p_a) @ lz, -_dq.skew(lz) @ self.J_wa
+
+    def __repr__(self):
+        return (f"Cdts(p_a={self.p_a}, xr={self.xr}, xa={self.xa})")
+
+
+def _pose_jacobian_from_twist(x, p, J_w, J_p):
+    """d vec8(x)/dq for a unit DQ with translation p, given angular-velocity and point-velocity
+    Jacobians (world): vec8(dx) = 1/2 H-(x) vec8(w + eps (pdot + p x w))."""
+    v0 = J_p + _dq.skew(p) @ J_w
+    return _half_haminus8_pure(x) @ np.vstack([J_w, v0])
+
+
+# Layout of the value vector built once per evaluation (python floats -> one np.array call).
+_V_XR, _V_XA, _V_RA, _V_P1, _V_P2, _V_TR, _V_PA, _V_SKU, _V_EZ = (
+    slice(0, 8), slice(8, 16), slice(16, 25), slice(25, 28), slice(28, 31), slice(31, 34),
+    slice(34, 37), slice(37, 46), slice(46, 55))
+_V_TILT = slice(22, 25)            # last row of R_a = R_a^T e_z
+# flat indices into the last chain block (2 arms x 64): r1 (4), r2 (4), p1 (3), p2 (3), R2 (9)
+_LAST_IDX = np.array([36, 44, 52, 60, 64 + 36, 64 + 44, 64 + 52, 64 + 60, 3, 11, 19,
+                      64 + 3, 64 + 11, 64 + 19, 64 + 0, 64 + 1, 64 + 2, 64 + 8, 64 + 9, 64 + 10,
+                      64 + 16, 64 + 17, 64 + 18])
+
+
+class CdtsEvaluator:
+    """Evaluates the CDTS for the dual-arm set-up (bases fixed at construction).
+
+    Holds scratch buffers (not state): one evaluator must not be used from two threads at once.
+    The returned :class:`Cdts` owns its arrays (nothing aliases the scratch buffers).
+    """
+
+    def __init__(self, left_base=LEFT_BASE, right_base=RIGHT_BASE):
+        self.bases = np.stack([np.asarray(left_base, float), np.asarray(right_base, float)])
+        pc = PandaChain(self.bases)
+        self._S, self._shift, self._base_block = pc._S, pc._shift, pc._base_block
+        n = N_JOINTS
+        self._k = np.empty(n * 2 * 5)
+        self._K = self._k.reshape(n, 2, 5)
+        self._M = np.empty((n, 2, 64))
+        M4 = self._M.reshape(n, 2, 8, 8)
+        self._Mv = [M4[i] for i in range(n)]
+        self._chain = np.empty((n, 2, 8, 8))
+        self._Cv = [self._chain[i] for i in range(n)]
+        self._flat = self._chain.reshape(n, 2, 64)
+        self._last_flat = self._chain[n - 1].reshape(-1)
+        self._zsk = np.empty((n, 2, 9))
+        self._zsk4 = self._zsk.reshape(n, 2, 3, 3)
+        self._ends = np.empty(_ENDS_IDX.shape)
+        self._O = self._chain[:, :, 0:3, 3:4]
+        self._d = np.empty((n, 2, 3, 2))
+        self._ZV = np.empty((n, 2, 3, 3))
+        self._ZV0 = self._ZV[..., 0]
+        self._ZV12 = self._ZV[..., 1:]
+        self._Zsrc = self._chain[:, :, 0:3, 2]
+        self._R2T = self._chain[n - 1, 1, 0:3, 0:3].T
+
+    def __call__(self, q) -> Cdts:
+        return self.evaluate(q)
+
+    def evaluate(self, q) -> Cdts:
+        q = np.array(q, dtype=float)                 # own copy (kept in the result)
+        if q.shape != (14,):
+            raise ValueError(f"evaluate_cdts: q must have shape (14,) = [q_left(7), q_right(7)], "
+                             f"got {q.shape}")
+        if not math.isfinite(float(np.dot(q, q))):
+            raise ValueError(f"evaluate_cdts: joint positions contain NaN/inf: {q}")
+        # --- both arms' chains: 8x8 blocks diag(X_W,i, H+(r_W,i)) ---------------------------
+        k = self._k
+        np.dot(q, self._S, out=k)
+        np.subtract(k, self._shift, out=k)
+        np.cos(k, out=k)
+        np.matmul(self._K, _BASIS, out=self._M)
+        Cv, Mv = self._Cv, self._Mv
+        np.matmul(self._base_block, Mv[0], out=Cv[0])
+        for i in range(1, N_JOINTS):
+            np.matmul(Cv[i - 1], Mv[i], out=Cv[i])
+        # joint axes z_i, and velocities z_i x (c - o_i) of c = own EE and c = p2
+        np.take(self._flat, _SKEW_Z_IDX, axis=2, out=self._zsk)
+        np.multiply(self._zsk, _SKEW_Z_SGN, out=self._zsk)
+        np.take(self._last_flat, _ENDS_IDX, out=self._ends)
+        np.subtract(self._ends, self._O, out=self._d)
+        np.copyto(self._ZV0, self._Zsrc)
+        np.matmul(self._zsk4, self._d, out=self._ZV12)
+        WV = self._ZV.transpose(3, 2, 1, 0).reshape(3, 3, 2 * N_JOINTS)   # new array
+        (a0, a1, a2, a3, b0, b1, b2, b3, p1x, p1y, p1z, p2x, p2y, p2z,
+         m00, m01, m02, m10, m11, m12, m20, m21, m22) = self._last_flat[_LAST_IDX].tolist()
+
+        # --- scalar part (python floats) -----------------------------------------------------
+        # relative rotation r_r = r2* r1
+        w = b0 * a0 + b1 * a1 + b2 * a2 + b3 * a3
+        x = b0 * a1 - b1 * a0 - b2 * a3 + b3 * a2
+        y = b0 * a2 + b1 * a3 - b2 * a0 - b3 * a1
+        z = b0 * a3 - b1 * a2 + b2 * a1 - b3 * a0
+        # relative translation t_r = R2^T (p1 - p2)
+        dx, dy, dz = p1x - p2x, p1y - p2y, p1z - p2z
+        tx = m00 * dx + m10 * dy + m20 * dz
+        ty = m01 * dx + m11 * dy + m21 * dz
+        tz = m02 * dx + m12 * dy + m22 * dz
+        # sqrt(r_r) = [c, v / (2c)]
+        c2 = 0.5 * (1.0 + w)
+        if c2 <= 1e-12:
+            raise ValueError("evaluate_cdts: relative rotation is 360 deg (w = -1): the absolute "
+                             "pose x2 x_r^(1/2) is undefined")
+        c = math.sqrt(c2)
+        h = 0.5 / c
+        s0, s1, s2, s3 = c, x * h, y * h, z * h
+        # r_a = r2 s
+        ra0 = b0 * s0 - b1 * s1 - b2 * s2 - b3 * s3
+        ra1 = b0 * s1 + b1 * s0 + b2 * s3 - b3 * s2
+        ra2 = b0 * s2 - b1 * s3 + b2 * s0 + b3 * s1
+        ra3 = b0 * s3 + b1 * s2 - b2 * s1 + b3 * s0
+        pax, pay, paz = 0.5 * (p1x + p2x), 0.5 * (p1y + p2y), 0.5 * (p1z + p2z)
+        # R_a
+        n00 = 1 - 2 * (ra2 * ra2 + ra3 * ra3)
+        n01 = 2 * (ra1 * ra2 - ra0 * ra3)
+        n02 = 2 * (ra1 * ra3 + ra0 * ra2)
+        n10 = 2 * (ra1 * ra2 + ra0 * ra3)
+        n11 = 1 - 2 * (ra1 * ra1 + ra3 * ra3)
+        n12 = 2 * (ra2 * ra3 - ra0 * ra1)
+        # u = R2 (vec3(s) / w(s)) in world; half of it enters w_a
+        ux, uy, uz = s1 / s0, s2 / s0, s3 / s0
+        hux = 0.5 * (m00 * ux + m01 * uy + m02 * uz)
+        huy = 0.5 * (m10 * ux + m11 * uy + m12 * uz)
+        huz = 0.5 * (m20 * ux + m21 * uy + m22 * uz)
+        V = np.array([
+            # xr = [r_r; 1/2 t_r r_r]
+            w, x, y, z,
+            0.5 * (-tx * x - ty * y - tz * z), 0.5 * (tx * w + ty * z - tz * y),
+            0.5 * (-tx * z + ty * w + tz * x), 0.5 * (tx * y - ty * x + tz * w),
+            # xa = [r_a; 1/2 p_a r_a]
+            ra0, ra1, ra2, ra3,
+            0.5 * (-pax * ra1 - pay * ra2 - paz * ra3), 0.5 * (pax * ra0 + pay * ra3 - paz * ra2),
+            0.5 * (-pax * ra3 + pay * ra0 + paz * ra1), 0.5 * (pax * ra2 - pay * ra1 + paz * ra0),
+            # R_a (last row = R_a^T e_z, the code's tilt line)
+            n00, n01, n02, n10, n11, n12, 2 * (ra1 * ra3 - ra0 * ra2), 2 * (ra2 * ra3 + ra0 * ra1),
+            1 - 2 * (ra1 * ra1 + ra2 * ra2),
+            p1x, p1y, p1z, p2x, p2y, p2z, tx, ty, tz, pax, pay, paz,
+            # [u/2]x
+            0.0, -huz, huy, huz, 0.0, -hux, -huy, hux, 0.0,
+            # R_a^T [e_z]x: row i = (R_a[1, i], -R_a[0, i], 0)
+            n10, -n00, 0.0, n11, -n01, 0.0, n12, -n02, 0.0])
+
+        # --- Jacobians ----------------------------------------------------------------------
+        # relative twist in frame 2: w_r = R2^T (w1 - w2) and, at frame 2's origin,
+        # v0_r = R2^T (v1 - v2 + (p1 - p2) x w1) = R2^T (V_p2,left - V_p2,right)
+        WVd = WV[0::2] * _SIGN14                     # [w1, -w2], [V_p2,1, -V_p2,2]
+        rel = np.matmul(self._R2T, WVd)              # (2, 3, 14)
+        Jr = np.matmul(V[_HS_IDX] * _HS_SGN, rel.reshape(6, 2 * N_JOINTS))
+        half = WV[:2] * 0.5
+        J_wa = half[0] - np.matmul(V[_V_SKU].reshape(3, 3), WVd[0])
+
+        out = Cdts.__new__(Cdts)
+        out.q = q
+        out.bases = self.bases
+        out.xr = V[_V_XR]
+        out.r_r = V[0:4]
+        out.t_r = V[_V_TR]
+        out.Jr = Jr
+        out.J_wr = rel[0]
+        out.xa = V[_V_XA]
+        out.r_a = V[8:12]
+        out.R_a = V[_V_RA].reshape(3, 3)
+        out.p1 = V[_V_P1]
+        out.p2 = V[_V_P2]
+        out.p_a = V[_V_PA]
+        out.J_pa = half[1]
+        out.J_wa = J_wa
+        out.J_w = WV[0]
+        out.J_v = WV[1]
+        out.tilt_l = V[_V_TILT]
+        out.J_tilt_l = np.matmul(V[_V_EZ].reshape(3, 3), J_wa)
+        out._cache = {}
+        return out
+
+
+_DEFAULT_EVALUATOR: CdtsEvaluator | None = None
+
+
+def evaluate_cdts(q, evaluator: CdtsEvaluator | None = None) -> Cdts:
+    """CDTS of the default dual-arm set-up (bases of reference facts §1.2) at ``q`` (14,)."""
+    global _DEFAULT_EVALUATOR
+    if evaluator is None:
+        if _DEFAULT_EVALUATOR is None:
+            _DEFAULT_EVALUATOR = CdtsEvaluator()
+        evaluator = _DEFAULT_EVALUATOR
+    return evaluator.evaluate(q)
+
+
+# ------------------------------------------------------------------------------------------
+# Literal (Hamilton-operator) forms of the paper's equations.  Slower; for tests and off-line use.
+def relative_pose(x1, x2):
+    """(38) x_r = x2* x1."""
+    return _dq.dq_mul(_dq.dq_conj(x2), x1)
+
+
+def absolute_pose(x1, x2):
+    """(39) x_a = x2 x_r^(1/2)."""
+    return _dq.dq_mul(x2, _dq.dq_sqrt(relative_pose(x1, x2)))
+
+
+def relative_pose_jacobian(x1, x2, J1, J2):
+    """(41) J_r = [H+(x2*) J1, H-(x1) C8 J2] (8 x (n1+n2))."""
+    return np.hstack([_dq.hamiplus8(_dq.dq_conj(x2)) @ J1, _dq.haminus8(x1) @ _dq.C8 @ J2])
+
+
+def translation_jacobian(J_x, x):
+    """(43) 4-row Jacobian of the translation quaternion t = 2 D P*:
+    J_t = 2 H-(P*) J_D + 2 H+(D) C4 J_P (row 0 is zero)."""
+    J_x = np.asarray(J_x, dtype=float)
+    x = np.asarray(x, dtype=float)
+    return 2.0 * _dq.haminus4(_dq.quat_conj(x[:4])) @ J_x[4:] + \
+        2.0 * _dq.hamiplus4(x[4:]) @ _dq.C4 @ J_x[:4]
+
+
+def absolute_pose_jacobian_dqrobotics(x1, x2, J1, J2):
+    """(42) literally, as DQ Robotics' ``absolute_pose_jacobian`` computes it:
+    J_a = H-(x_r^(1/2)) [0, J2] + H+(x2) J_{x_r/2} with
+    J_{x_r/2} = [1/2 H-(s*) J_P(x_r); 1/4 (H-(s) J_t_r + H+(t_r) J_P(x_r/2))], s = P(x_r^(1/2))."""
+    xr = relative_pose(x1, x2)
+    Jr = relative_pose_jacobian(x1, x2, J1, J2)
+    xs = _dq.dq_sqrt(xr)
+    s = xs[:4]
+    tr = _dq.pure(_dq.translation(xr))
+    Jt = translation_jacobian(Jr, xr)
+    Js = 0.5 * _dq.haminus4(_dq.quat_conj(s)) @ Jr[:4]
+    Jsd = 0.25 * (_dq.haminus4(s) @ Jt + _dq.hamiplus4(tr) @ Js)
+    n1 = np.shape(J1)[1]
+    J2ext = np.hstack([np.zeros((8, n1)), J2])
+    return _dq.haminus8(xs) @ J2ext + _dq.hamiplus8(x2) @ np.vstack([Js, Jsd])
+
+
+def distance_jacobian(p, J_p, p_ref=None):
+    """(44) gradient of the squared distance |p - p_ref|^2: 2 (p - p_ref)^T J_p.
+
+    ``J_p`` is 3xn (or the 4-row quaternion form with a zero first row, then ``p`` may be 4)."""
+    p = np.asarray(p, dtype=float)
+    J_p = np.asarray(J_p, dtype=float)
+    if J_p.shape[0] == 4 and p.shape[0] == 3:
+        J_p = J_p[1:]
+    e = p if p_ref is None else p - np.asarray(p_ref, dtype=float)
+    return 2.0 * e @ J_p
+
+
+def paper_tilt_line_jacobian(r, J_P):
+    """(47) literally: l_z = r k r*, J_lz = H-(k r*) J_P + H+(r k) C4 J_P (4 rows).
+    ``J_P`` are the first 4 rows of the pose Jacobian whose rotation is ``r``."""
+    r = np.asarray(r, dtype=float)
+    lz = _dq.quat_mul(_dq.quat_mul(r, _K), _dq.quat_conj(r))
+    J = _dq.haminus4(_dq.quat_mul(_K, _dq.quat_conj(r))) @ J_P + \
+        _dq.hamiplus4(_dq.quat_mul(r, _K)) @ _dq.C4 @ J_P
+    return lz, J
+
+
+def code_tilt_line_jacobian(r, J_P):
+    """Reference facts §5.3 (the authors' code): l = r* k r,
+    J_l = H-(k r) C4 J_P + H+(r* k) J_P (4 rows)."""
+    r = np.asarray(r, dtype=float)
+    l = _dq.quat_mul(_dq.quat_mul(_dq.quat_conj(r), _K), r)
+    J = _dq.haminus4(_dq.quat_mul(_K, r)) @ _dq.C4 @ J_P + \
+        _dq.hamiplus4(_dq.quat_mul(_dq.quat_conj(r), _K)) @ J_P
+    return l, J
+
+
+def tilt_error(l, J_l, l_desired):
+    """(48): f = |l_d - l|^2 and J_f = -2 (l_d - l)^T J_l (works for 3- or 4-row forms)."""
+    e = np.asarray(l_desired, dtype=float) - np.asarray(l, dtype=float)
+    return float(e @ e), -2.0 * e @ np.asarray(J_l, dtype=float)
+
+
+def tilt_angle(l, l_desired) -> float:
+    """Angle (rad) between the unit lines' directions: acos(<l, l_d>) (clipped)."""
+    c = float(np.dot(l, l_desired))
+    return math.acos(min(1.0, max(-1.0, c)))
+
+
+def joint_limit_primitive(q, q_min=Q_MIN14, q_max=Q_MAX14):
+    """§V-E: s = 1/2 sum (q_i - q_mid,i)^2 and J_q = ds/dq = (q - q_mid)^T."""
+    q = np.asarray(q, dtype=float)
+    e = q - 0.5 * (np.asarray(q_min) + np.asarray(q_max))
+    return 0.5 * float(e @ e), e
+
+
+def min_singular_value_primitive(q, jacobian="J_pa", evaluator: CdtsEvaluator | None = None,
+                                 h=1e-6):
+    """Table II singular-value primitive: sigma_min of a CDTS Jacobian attribute and its gradient
+    d sigma_min / dq by central differences (28 extra evaluations, ~2-3 ms: not for 1 kHz)."""
+    q = np.asarray(q, dtype=float)
+
+    def smin(qq):
+        return np.linalg.svd(getattr(evaluate_cdts(qq, evaluator), jacobian), compute_uv=False)[-1]
+
+    grad = np.empty(q.shape[0])
+    for i in range(q.shape[0]):
+        e = np.zeros_like(q)
+        e[i] = h
+        grad[i] = (smin(q + e) - smin(q - e)) / (2 * h)
+    return smin(q), grad

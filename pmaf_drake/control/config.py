@@ -1,0 +1,181 @@
+"""`ControllerConfig`: settings of the funnel / CoSTP controller (scenario section `controller`).
+
+Defaults are the paper's and the authors' code's values (reference facts §2.2, §5) where those exist;
+choices of this re-implementation are marked as such.  Units: s, m, rad unless a name says `_deg`.
+
+Gain semantics (see docs/paper-map-control.md):
+- ``relative_gain``, ``absolute_gain``: fraction of the error removed per control step, i.e. the
+  task-space error rate is gain * e / control_period (paper Eq. 57 has the 1/T; code: ‖e‖/T_c).
+- ``tilt_gain``, ``joint_limit_gain``: rates in 1/s (desired error rate = -gain * error), as in the
+  authors' code (u = κ J# e).
+"""
+
+import math
+from dataclasses import dataclass, field
+
+from pmaf_drake.errors import ScenarioError
+
+#: Task names, in the order used for every per-task array (activations, errors, logging).
+TASK_NAMES = ("relative_pose", "absolute_funnel", "tilt", "joint_limits", "singular_value")
+#: Short aliases accepted in `priority_order` / `fixed_order`.
+TASK_ALIASES = {
+    "rel": "relative_pose", "relative": "relative_pose", "relative_pose": "relative_pose",
+    "abs": "absolute_funnel", "absolute": "absolute_funnel", "absolute_position": "absolute_funnel",
+    "absolute_funnel": "absolute_funnel", "funnel": "absolute_funnel",
+    "tilt": "tilt", "ee_tilt": "tilt",
+    "jl": "joint_limits", "joint_limits": "joint_limits", "joint_limit_avoidance": "joint_limits",
+    "sv": "singular_value", "singular_value": "singular_value",
+}
+
+
+def canonical_task(name: str) -> str:
+    return TASK_ALIASES.get(str(name).strip().lower(), "")
+
+
+@dataclass
+class ControllerConfig:
+    # --- rates ---
+    control_period: float = 0.001  # T_c, s (1 kHz)
+    planner_period: float = 0.01  # T of Eq. 55 (segment speed = |Δp_d| / T), s
+
+    # --- gains (reference facts §2.2: rel 0.005, tilt 0.1, jl 3.0 (static1), abs 1.0) ---
+    relative_gain: float = 0.005  # per step
+    absolute_gain: float = 1.0  # per step (1 = dead-beat, as the code)
+    tilt_gain: float = 0.1  # 1/s
+    joint_limit_gain: float = 3.0  # 1/s
+    singular_value_gain: float = 1.0  # 1/s
+
+    # --- damping λ of the robust pseudo-inverse M# = Mᵀ(MMᵀ + λI)⁻¹ per task (code §5.3) ---
+    relative_damping: float = 0.001
+    absolute_damping: float = 0.01
+    tilt_damping: float = 0.1
+    joint_limit_damping: float = 0.001
+    singular_value_damping: float = 0.01
+
+    # --- tilt (set-based, bound on the tray tilt against its start orientation) ---
+    tilt_bound_deg: float = 5.0  # the set: tilt <= bound (code: 5°)
+    tilt_activation_margin_deg: float = 0.5  # activate this far inside the bound
+    tilt_hysteresis_deg: float = 1.0  # deactivate only this much below the activation threshold
+
+    # --- funnel around the planner reference (Eq. 45), radius tied to d_min ---
+    funnel_radius_min: float = 0.001  # m, radius when d_min <= funnel_dmin_near
+    funnel_radius_max: float = 0.005  # m, radius when d_min >= funnel_dmin_far
+    funnel_dmin_near: float = 0.05  # m
+    funnel_dmin_far: float = 0.35  # m (the planner's detection shell r_d)
+    funnel_inner_gain: float = 0.2  # fraction of the correction applied at the funnel centre
+    funnel_hysteresis: float = 0.3  # deactivate below (1 - this) * radius
+    funnel_rows: int = 3  # rows stacked for lower tasks: 3 = J_p (code), 1 = J_d of Eq. 44 (paper)
+    max_correction_speed: float = 0.5  # m/s cap on the funnel correction
+    # Largest factor by which a damped feed-forward / correction velocity is rescaled to its exact
+    # Cartesian speed (near singular configurations the damped inverse shrinks it).
+    max_rescale: float = 50.0
+    max_joint_speed: float = 2.0  # rad/s: q̇ is scaled down uniformly above this (inf-norm)
+
+    # --- joint limits (set-based per joint; centring primitive s = ½Σ(q - q_c)², ṡ* = -½ κ s) ---
+    joint_limit_margin: float = 0.05  # activation band: fraction of the half range inside each limit
+    joint_limit_hysteresis: float = 0.03  # fraction of the half range
+    # Range reduction per joint (7 values, applied to both arms, or 14), fraction of the range.
+    # Ablation of §IX-C: [0.12, 0.12, 0.12, 0.12, 0.12, 0.05, 0.12].
+    joint_range_reduction: list[float] = field(default_factory=list)
+    # Centring primitive: the paper's s = ½Σ(q - q_mid)² (normalized false, exponent 1), or the
+    # range-normalised s ∝ Σ n^(2p) that pushes hardest on the joints nearest a limit.
+    joint_limit_normalized: bool = False
+    joint_limit_exponent: int = 1
+    joint_limit_max_speed: float = 0.3  # rad/s cap on the centring velocity (inf-norm)
+    # Last-resort clamp of the commanded joints at the (reduced) limits.
+    clamp_joints: bool = True
+
+    # --- switching (§VI-A) ---
+    switching: bool = True
+    # Nominal order among the *active* tasks (the yaml order of the authors' task files; the
+    # relative pose is always first whatever is written here).
+    priority_order: list[str] = field(
+        default_factory=lambda: ["relative_pose", "tilt", "joint_limits", "absolute_funnel"])
+    # Order of the *deactivated* tasks, which drop below all active ones and act in their
+    # self-motion. The default reverses the active order, which reproduces the four orders of the
+    # authors' code (reference facts §5.5): all satisfied -> [rel, abs, jl, tilt]; tilt active ->
+    # [rel, tilt, abs, jl]; joint limits active -> [rel, jl, abs, tilt]; both -> [rel, tilt, jl, abs].
+    inactive_order: list[str] = field(
+        default_factory=lambda: ["absolute_funnel", "joint_limits", "tilt"])
+    # Order used when switching is false (the ablation Exp. 2: rel, jl, abs, tilt).
+    fixed_order: list[str] = field(
+        default_factory=lambda: ["relative_pose", "joint_limits", "absolute_funnel", "tilt"])
+    blend_time: float = 0.05  # s, duration of the linear blending Λ: 0 -> 1 between two modes
+    rate_deadband: float = 1e-4  # |ė| below this counts as 0 in conditions (ii)/(iii)
+    min_dwell_time: float = 0.1  # s a task stays active before (ii)/(iii) may release it
+    singular_value_task: bool = False  # add the σ_min primitive (off in the paper's runs)
+    singular_value_min: float = 0.05  # set: σ_min(J_a,p) >= this
+
+    # --- reference interpolation (Eqs. 54-57) ---
+    v_max: float = 0.2  # m/s, segment speed cap (the scenario `velocity`)
+    speed_ramp: float = 0.05  # m/s² (code: 5e-5 m/s per 1 ms step)
+    goal_filter: float = 0.1  # ig_f <- (1-a) ig_f + a ig; 1.0 = no filter (code: 0.1)
+    target_buffer: int = 64  # planner targets queued (the code's lock-step never skips one)
+
+    def validate(self, prefix: str) -> None:
+        def err(name, problem):
+            raise ScenarioError(f"{prefix}.{name}", problem)
+
+        positive = ["control_period", "planner_period", "absolute_gain", "v_max", "speed_ramp",
+                    "funnel_radius_min", "funnel_radius_max", "max_correction_speed",
+                    "max_rescale", "max_joint_speed", "joint_limit_max_speed"]
+        nonneg = ["relative_gain", "tilt_gain", "joint_limit_gain", "singular_value_gain",
+                  "relative_damping", "absolute_damping", "tilt_damping", "joint_limit_damping",
+                  "singular_value_damping", "tilt_activation_margin_deg", "tilt_hysteresis_deg",
+                  "funnel_dmin_near", "funnel_hysteresis", "joint_limit_margin",
+                  "joint_limit_hysteresis", "blend_time", "rate_deadband", "min_dwell_time", "singular_value_min",
+                  "funnel_inner_gain"]
+        for name in positive + nonneg + ["tilt_bound_deg", "funnel_dmin_far", "goal_filter"]:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                err(name, f"must be a finite number, got {v!r}")
+        for name in positive:
+            if getattr(self, name) <= 0:
+                err(name, f"must be > 0, got {getattr(self, name)}")
+        for name in nonneg:
+            if getattr(self, name) < 0:
+                err(name, f"must be >= 0, got {getattr(self, name)}")
+        if not 0 < self.tilt_bound_deg < 90:
+            err("tilt_bound_deg", f"must be in (0, 90), got {self.tilt_bound_deg}")
+        if self.tilt_activation_margin_deg + self.tilt_hysteresis_deg >= self.tilt_bound_deg:
+            err("tilt_hysteresis_deg", "activation margin + hysteresis must be smaller than tilt_bound_deg")
+        if self.absolute_gain > 1.0:
+            err("absolute_gain", f"must be <= 1 (1 = dead-beat), got {self.absolute_gain}")
+        if self.relative_gain > 1.0:
+            err("relative_gain", f"must be <= 1 (fraction per step), got {self.relative_gain}")
+        if self.funnel_radius_min > self.funnel_radius_max:
+            err("funnel_radius_min", "must be <= funnel_radius_max")
+        if self.funnel_dmin_far <= self.funnel_dmin_near:
+            err("funnel_dmin_far", "must be > funnel_dmin_near")
+        if not 0 <= self.funnel_inner_gain <= 1:
+            err("funnel_inner_gain", "must be in [0, 1]")
+        if not 0 <= self.funnel_hysteresis < 1:
+            err("funnel_hysteresis", "must be in [0, 1)")
+        if self.funnel_rows not in (1, 3):
+            err("funnel_rows", f"must be 1 or 3, got {self.funnel_rows}")
+        if not 0 < self.goal_filter <= 1:
+            err("goal_filter", f"must be in (0, 1], got {self.goal_filter}")
+        if self.joint_limit_margin + self.joint_limit_hysteresis >= 0.5:
+            err("joint_limit_hysteresis", "joint_limit_margin + joint_limit_hysteresis must be < 0.5")
+        if len(self.joint_range_reduction) not in (0, 7, 14):
+            err("joint_range_reduction", f"needs 0, 7 or 14 values, got {len(self.joint_range_reduction)}")
+        for i, r in enumerate(self.joint_range_reduction):
+            if not isinstance(r, (int, float)) or not math.isfinite(r) or not 0 <= r < 0.9:
+                err(f"joint_range_reduction[{i}]", f"must be a fraction in [0, 0.9), got {r!r}")
+        if not isinstance(self.joint_limit_exponent, int) or not 1 <= self.joint_limit_exponent <= 4:
+            err("joint_limit_exponent", f"must be an integer in [1, 4], got {self.joint_limit_exponent!r}")
+        if not isinstance(self.target_buffer, int) or self.target_buffer < 2:
+            err("target_buffer", f"must be an integer >= 2, got {self.target_buffer!r}")
+        for name in ("priority_order", "inactive_order", "fixed_order"):
+            order = getattr(self, name)
+            seen = []
+            for i, t in enumerate(order):
+                c = canonical_task(t)
+                if not c:
+                    err(f"{name}[{i}]", f"unknown task {t!r}; known: {', '.join(TASK_NAMES)} "
+                                        f"(aliases rel, abs, tilt, jl, sv)")
+                if c in seen:
+                    err(f"{name}[{i}]", f"task {t!r} listed twice")
+                seen.append(c)
+            if name == "fixed_order" and seen and seen[0] != "relative_pose":
+                err(f"{name}[0]", "the relative pose must be first (it is never disturbed)")

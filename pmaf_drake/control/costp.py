@@ -1,0 +1,518 @@
+"""Cooperative set-based task priority (CoSTP) controller core: paper §V, §VI, §VIII in plain numpy.
+
+`CostpCore.step(x, p_target, d_min)` advances the flat controller state ``x`` by one control period
+(1 ms) in place. ``x`` layout: :class:`StateLayout` (documented field by field below); the Drake
+system stores it as its discrete state, so nothing evolving lives on the object.
+
+One step:
+1. reference interpolation (Eqs. 54-55, `reference.py`) -> filtered goal p̂ and its velocity;
+2. kinematics of the *commanded* joints (perfect low-level control, as paper and code);
+3. task primitives: relative pose (equality, first, never disturbed), absolute funnel (Eq. 45,
+   radius from d_min), tray tilt (Eqs. 46-48, set-based bound), joint limits (set-based per joint),
+   optional σ_min;
+4. set-based activation by conditions (i)-(iii) of §VI-A with hysteresis; active tasks keep their
+   nominal order, deactivated ones drop below all active ones; or a fixed order (ablation);
+5. prioritised resolution q̇ = u_1 + P_1 u_2 + P_{1:2} u_3 + ... with damped pseudo-inverses and
+   exact projectors of the augmented Jacobians, linear blending Λ q̇_new + (1 − Λ) q̇_old over
+   `blend_time` after each mode switch;
+6. q <- q + q̇ T (clamped at the joint limits as a last resort).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from pmaf_drake.control import tasks as tk
+from pmaf_drake.control.config import TASK_NAMES, ControllerConfig, canonical_task
+from pmaf_drake.control.kinematics import PANDA_Q_MAX, PANDA_Q_MIN, DualArmKinematics
+from pmaf_drake.control.reference import ReferenceLayout, reference_initialize, reference_step
+
+REL, ABS, TILT, JL, SV = range(5)
+N_TASKS = len(TASK_NAMES)
+
+#: Layout of the `task_activations` logging vector (length ACTIVATION_SIZE), per TASK_NAMES order:
+#: [activation Λ_i (5), priority rank (5; 0 = top, -1 = not scheduled), error (5), relative rotation
+#: error deg, blend Λ, funnel radius m, v_act m/s].  Errors: relative position error m, funnel
+#: distance d_CF m, tilt deg, max normalised joint offset |q - q_mid|/Δ, σ_min.
+ACTIVATION_SIZE = 3 * N_TASKS + 4
+ACT_SLICE = slice(0, N_TASKS)
+RANK_SLICE = slice(N_TASKS, 2 * N_TASKS)
+ERR_SLICE = slice(2 * N_TASKS, 3 * N_TASKS)
+REL_ROT_IDX = 3 * N_TASKS
+LAMBDA_IDX = 3 * N_TASKS + 1
+RADIUS_IDX = 3 * N_TASKS + 2
+VACT_IDX = 3 * N_TASKS + 3
+
+
+class StateLayout:
+    """Flat controller state. Every field is a slice or index into one float vector.
+
+    q (14)             commanded joints, [left, right]
+    qd (14)            last commanded joint velocity
+    initialized (1)    1 once `initialize` ran
+    p_rel0 (3), R_rel0 (9)   relative pose at the start (left EE in the right EE frame)
+    H0 (9)             x_r^{1/2} rotation at the start (absolute frame = right EE * H0)
+    l0 (3)             initial tilt line (world vertical seen from the absolute frame)
+    active (5)         set-based activation flag per task (TASK_NAMES order)
+    blocked (14)       joints whose limit row is stacked (set-based joint limits), current mode
+    blocked_prev (14)  the same for the previous mode (during blending)
+    order (5), order_prev (5)   task indices of the current / previous mode, -1 padded
+    n_active (1), n_active_prev (1)   how many tasks of each order are active (the rest dropped)
+    lam (1)            blending Λ from the previous mode (0) to the current one (1)
+    tilt_prev, dcf_prev, sv_prev (1 each)   previous errors (their time evolution ė)
+    errors (5), rel_rot_err (1), radius (1)   last task errors (for outputs/logging)
+    since (5)          time since each task's activation flag last changed, s
+    since_joint (14)   the same per joint (set-based joint limits)
+    switches (1)       number of mode switches so far
+    clamped (1)        number of steps in which the last-resort joint clamp acted
+    reference (...)    see reference.ReferenceLayout
+    """
+
+    def __init__(self, buffer_size: int):
+        o = 0
+
+        def take(n):
+            nonlocal o
+            s = slice(o, o + n)
+            o += n
+            return s
+
+        def one():
+            nonlocal o
+            o += 1
+            return o - 1
+
+        self.q = take(14)
+        self.qd = take(14)
+        self.initialized = one()
+        self.p_rel0 = take(3)
+        self.R_rel0 = take(9)
+        self.H0 = take(9)
+        self.l0 = take(3)
+        self.active = take(N_TASKS)
+        self.blocked = take(14)
+        self.blocked_prev = take(14)
+        self.order = take(N_TASKS)
+        self.order_prev = take(N_TASKS)
+        self.n_active = one()
+        self.n_active_prev = one()
+        self.lam = one()
+        self.tilt_prev = one()
+        self.dcf_prev = one()
+        self.sv_prev = one()
+        self.errors = take(N_TASKS)
+        self.rel_rot_err = one()
+        self.radius = one()
+        self.since = take(N_TASKS)
+        self.since_joint = take(14)
+        self.switches = one()
+        self.clamped = one()
+        self.ref = ReferenceLayout(o, buffer_size)
+        self.size = self.ref.end
+
+
+def _parse_order(names) -> list[int]:
+    return [TASK_NAMES.index(canonical_task(n)) for n in names]
+
+
+class CostpCore:
+    """The CoSTP controller of the paper (numerical core, no Drake).
+
+    Parameters: a validated :class:`ControllerConfig`; optional per-arm joint limits (7 or 14) and a
+    kinematics object (default: the two Pandas of docs/architecture.md).
+    """
+
+    def __init__(self, config: ControllerConfig | None = None, q_min=None, q_max=None,
+                 kinematics: DualArmKinematics | None = None):
+        cfg = config or ControllerConfig()
+        cfg.validate("controller")
+        self.cfg = cfg
+        self.kin = kinematics or DualArmKinematics()
+        self.layout = StateLayout(cfg.target_buffer)
+        qmin = np.resize(np.asarray(PANDA_Q_MIN if q_min is None else q_min, float), 14)
+        qmax = np.resize(np.asarray(PANDA_Q_MAX if q_max is None else q_max, float), 14)
+        if np.any(qmax <= qmin):
+            raise ValueError("joint limits: every q_max must exceed q_min")
+        red = np.zeros(14) if not cfg.joint_range_reduction else np.resize(
+            np.asarray(cfg.joint_range_reduction, float), 14)
+        mid = 0.5 * (qmin + qmax)
+        half = 0.5 * (qmax - qmin) * (1.0 - red)
+        self.q_min, self.q_max = mid - half, mid + half  # effective (possibly reduced) limits
+        self.q_mid, self.half_range = mid, half
+        self.T = cfg.control_period
+        # activation thresholds
+        self.tilt_bound = math.radians(cfg.tilt_bound_deg)
+        self.tilt_on = math.radians(cfg.tilt_bound_deg - cfg.tilt_activation_margin_deg)
+        self.tilt_off = math.radians(cfg.tilt_bound_deg - cfg.tilt_activation_margin_deg
+                                     - cfg.tilt_hysteresis_deg)
+        self.jl_on = 1.0 - cfg.joint_limit_margin
+        self.jl_off = 1.0 - cfg.joint_limit_margin - cfg.joint_limit_hysteresis
+        prio = [t for t in _parse_order(cfg.priority_order) if t != REL]
+        inact = [t for t in _parse_order(cfg.inactive_order) if t != REL]
+        fixed = [t for t in _parse_order(cfg.fixed_order) if t != REL]
+        for t in prio:  # every scheduled task needs a place among the inactive ones too
+            if t not in inact:
+                inact.append(t)
+        inact = [t for t in inact if t in prio]
+        if not cfg.singular_value_task:
+            prio = [t for t in prio if t != SV]
+            inact = [t for t in inact if t != SV]
+            fixed = [t for t in fixed if t != SV]
+        else:
+            if SV not in prio:
+                prio.append(SV)
+            if SV not in inact:
+                inact.append(SV)
+        self.priority = prio
+        self.inactive = inact
+        self.fixed = fixed
+        self.blend_step = 1.0 if cfg.blend_time <= 0 else self.T / cfg.blend_time
+        # scratch (not state): reused every step
+        self._Jrel = np.empty((6, 14))
+        self._Jrp = np.empty((9, 14))
+        self._rhs2 = np.zeros((9, 2))
+        self._sel = np.eye(14)
+        self.last = {}  # last step's task quantities, for outputs and tests (scratch, not state)
+
+    # ------------------------------------------------------------------------------------------
+    def new_state(self) -> np.ndarray:
+        return np.zeros(self.layout.size)
+
+    def initialize(self, x: np.ndarray, q0: np.ndarray) -> None:
+        """Start at the joints q0 (14): at rest, reference at the start absolute position."""
+        q0 = np.asarray(q0, float).reshape(14)
+        if not np.all(np.isfinite(q0)):
+            raise ValueError(f"controller initial joints contain non-finite values: {q0}")
+        S = self.layout
+        x[:] = 0.0
+        x[S.q] = q0
+        self.kin.evaluate(q0)
+        p, R = self.kin.p, self.kin.R
+        p_rel, R_rel = tk.relative_pose(p, R)
+        x[S.p_rel0] = p_rel
+        x[S.R_rel0] = R_rel.reshape(-1)
+        H0 = tk.rotation_sqrt(R_rel)
+        x[S.H0] = H0.reshape(-1)
+        x[S.l0] = tk.tilt_line(R[1] @ H0)
+        order = [REL] + (self.fixed if not self.cfg.switching else self.inactive)
+        x[S.order] = -1
+        x[S.order.start:S.order.start + len(order)] = order
+        x[S.order_prev] = x[S.order]
+        n_act = len(order) if not self.cfg.switching else 1
+        x[S.n_active] = n_act
+        x[S.n_active_prev] = n_act
+        # start blending from the relative-pose-only mode (at rest: zero velocity), so that the
+        # commanded velocity rises continuously from 0 at t = 0
+        x[S.order_prev] = -1
+        x[S.order_prev.start] = REL
+        x[S.n_active_prev] = 1
+        x[S.lam] = 0.0
+        reference_initialize(x, S.ref, 0.5 * (p[0] + p[1]))
+        x[S.initialized] = 1.0
+
+    # ------------------------------------------------------------------------------------------
+    def _lower_task_quantities(self, x, q, qd_prev, d_min):
+        """Errors, Jacobian rows and joint velocities of every task; updates activation flags."""
+        cfg, S, T = self.cfg, self.layout, self.T
+        kin = self.kin
+        p, R, Jv, Jw = kin.p, kin.R, kin.Jv, kin.Jw
+        L = {}
+        # --- relative pose (equality task, first) ---
+        p_rel, R_rel = tk.relative_pose(p, R)
+        e_rel = tk.relative_error(x[S.p_rel0], x[S.R_rel0].reshape(3, 3), p_rel, R_rel)
+        Jrel = tk.relative_jacobian(p, R, Jv, Jw, out=self._Jrel)
+        V, w = tk.row_space_basis(Jrel)
+        A = V.T @ Jrel
+        u_rel = (A.T / (w + cfg.relative_damping)) @ (V.T @ ((cfg.relative_gain / T) * e_rel))
+        P_rel = np.eye(14) - (A.T / w) @ A
+        L["e_rel"], L["J_rel"], L["u_rel"], L["P_rel"] = e_rel, Jrel, u_rel, P_rel
+        # --- absolute position funnel + feed-forward (Eqs. 45, 56, 57) ---
+        ref = S.ref
+        p_a = 0.5 * (p[0] + p[1])
+        J_pa = 0.5 * Jv  # midpoint: ½[J_v,1  J_v,2]
+        e_old = x[ref.igf_prev] - p_a  # error before this step's reference advance
+        v_ff = (x[ref.igf] - x[ref.igf_prev]) / T
+        d_cf = math.sqrt(float(e_old @ e_old))
+        rho = tk.funnel_radius(d_min, cfg.funnel_radius_min, cfg.funnel_radius_max,
+                               cfg.funnel_dmin_near, cfg.funnel_dmin_far)
+        g = cfg.funnel_inner_gain + (1.0 - cfg.funnel_inner_gain) * min(1.0, (d_cf / rho) ** 2)
+        v_c = (cfg.absolute_gain * g / T) * e_old
+        vc_n = math.sqrt(float(v_c @ v_c))
+        if vc_n > cfg.max_correction_speed:
+            v_c *= cfg.max_correction_speed / vc_n
+        Jrp = self._Jrp
+        Jrp[:6] = Jrel
+        Jrp[6:] = J_pa
+        # Feed-forward (56) and correction (57) through the damped inverse of [J_xr; J_pa] (the
+        # relative pose is respected), each rescaled so that its absolute-position speed is exact
+        # (the damping only picks the direction), as Eqs. (56)-(57) and the code normalise.
+        rhs = self._rhs2
+        rhs[6:, 0] = v_ff
+        rhs[6:, 1] = v_c
+        U = tk.damped_pinv_apply(Jrp, rhs, cfg.absolute_damping)  # (14, 2)
+        JU = J_pa @ U
+        n_want = np.sqrt(np.einsum("ij,ij->j", rhs[6:], rhs[6:]))
+        n_have = np.sqrt(np.einsum("ij,ij->j", JU, JU))
+        scale = np.minimum(n_want / np.maximum(n_have, 1e-12), cfg.max_rescale)
+        u_abs = U @ scale
+        if cfg.funnel_rows == 3 or d_cf < 1e-9:
+            rows_abs = J_pa
+        else:
+            rows_abs = (2.0 * e_old) @ J_pa
+            rows_abs = rows_abs[None, :]
+        L["p_a"], L["J_pa"], L["e_abs"], L["d_cf"], L["radius"] = p_a, J_pa, e_old, d_cf, rho
+        L["u_abs"], L["rows_abs"] = u_abs, rows_abs
+        # --- tilt (Eqs. 46-48, code's line variant) ---
+        R_a = R[1] @ x[S.H0].reshape(3, 3)
+        l = tk.tilt_line(R_a)
+        l0 = x[S.l0]
+        Jw_a = 0.5 * Jw  # ½(J_ω,1 + J_ω,2): exact while the relative rotation is held
+        J_l = tk.tilt_line_jacobian(R_a, Jw_a)
+        dl = l - l0
+        f = float(dl @ dl)
+        J_f = (2.0 * dl) @ J_l
+        phi = tk.tilt_angle(l, l0)
+        nJ = float(J_f @ J_f)
+        u_tilt = J_f * ((-cfg.tilt_gain * f) / (nJ + cfg.tilt_damping))
+        if nJ < 1e-16:
+            # at zero tilt the gradient of f vanishes: stack the 2 tilt directions instead
+            rows_tilt = (J_l - np.outer(l0, l0 @ J_l))[:2]
+        else:
+            rows_tilt = J_f[None, :]
+        L["tilt"], L["f_tilt"], L["J_f"], L["u_tilt"], L["rows_tilt"] = phi, f, J_f, u_tilt, rows_tilt
+        L["l"], L["R_a"] = l, R_a
+        # --- joint limits (set-based per joint; centring primitive s) ---
+        s, J_s, n = tk.joint_limit_primitive(q, self.q_mid, self.half_range,
+                                             cfg.joint_limit_exponent, cfg.joint_limit_normalized)
+        nJs = float(J_s @ J_s)
+        u_jl = J_s * ((-0.5 * cfg.joint_limit_gain * s) / (nJs + cfg.joint_limit_damping))
+        m = float(np.max(np.abs(u_jl)))
+        if m > cfg.joint_limit_max_speed:
+            u_jl *= cfg.joint_limit_max_speed / m
+        L["s"], L["J_s"], L["n"], L["u_jl"] = s, J_s, n, u_jl
+        # --- optional σ_min of the cooperative position Jacobian [J_rel; J_pa] ---
+        if cfg.singular_value_task:
+            sig, J_sig = self._sigma_gradient(q)
+            nJ = float(J_sig @ J_sig)
+            u_sv = J_sig * (cfg.singular_value_gain * max(0.0, cfg.singular_value_min * 2.0 - sig)
+                            / (nJ + cfg.singular_value_damping))
+            L["sigma"], L["J_sig"], L["u_sv"] = sig, J_sig, u_sv
+        # --- activation flags (conditions (i)-(iii), hysteresis), ė from the last step ---
+        act = x[S.active]
+        since = x[S.since]
+        since += T
+        dwell = cfg.min_dwell_time
+        db = cfg.rate_deadband
+        inf = math.inf
+        act[REL] = 1.0
+        old = act.copy()
+        dphi = (phi - x[S.tilt_prev]) / T
+        act[TILT] = tk.update_activation(bool(act[TILT]), phi, dphi, -inf, self.tilt_bound, -inf,
+                                         self.tilt_on, -inf, self.tilt_off, db, since[TILT] >= dwell)
+        dd = (d_cf - x[S.dcf_prev]) / T
+        act[ABS] = tk.update_activation(bool(act[ABS]), d_cf, dd, -inf, rho, -inf, rho, -inf,
+                                        (1.0 - cfg.funnel_hysteresis) * rho, db, since[ABS] >= dwell)
+        # per joint, on the normalised offset n_i (set |n_i| < 1, activation at jl_on, release
+        # below jl_off); the joint's own velocity is its ė
+        blocked_old = x[S.blocked] > 0.5
+        an = np.abs(n)
+        outward = np.sign(n) * qd_prev  # > 0: moving toward the nearer limit
+        sj = x[S.since_joint]
+        sj += T
+        on = (an >= self.jl_on) & (outward > db)
+        release = (an < self.jl_off) | ((an >= 1.0) & (outward < -db) & (sj >= dwell))
+        blocked = np.where(blocked_old, ~release, on)
+        sj[blocked != blocked_old] = 0.0
+        act[JL] = float(blocked.any())
+        if cfg.singular_value_task:
+            dsig = (L["sigma"] - x[S.sv_prev]) / T
+            smin = cfg.singular_value_min
+            act[SV] = tk.update_activation(bool(act[SV]), L["sigma"], dsig, smin, inf, smin, inf,
+                                           1.2 * smin, inf, db, since[SV] >= dwell)
+            x[S.sv_prev] = L["sigma"]
+        since[act != old] = 0.0
+        x[S.tilt_prev] = phi
+        x[S.dcf_prev] = d_cf
+        L["blocked"] = blocked
+        # errors for logging
+        err = x[S.errors]
+        err[REL] = math.sqrt(float(e_rel[:3] @ e_rel[:3]))
+        err[ABS] = d_cf
+        err[TILT] = math.degrees(phi)
+        err[JL] = float(an.max())
+        err[SV] = L.get("sigma", 0.0)
+        x[S.rel_rot_err] = math.degrees(math.sqrt(float(e_rel[3:] @ e_rel[3:])))
+        x[S.radius] = rho
+        return L
+
+    def _sigma_gradient(self, q):
+        """σ_min of [J_rel; J_pa] and its gradient by central differences (optional task, slow)."""
+        kin = self.kin
+
+        def sigma(qq):
+            kin.evaluate(qq)
+            J = np.vstack([tk.relative_jacobian(kin.p, kin.R, kin.Jv, kin.Jw), 0.5 * kin.Jv])
+            return float(np.linalg.svd(J, compute_uv=False)[-1])
+
+        h = 1e-6
+        grad = np.empty(14)
+        for i in range(14):
+            dq = np.zeros(14)
+            dq[i] = h
+            grad[i] = (sigma(q + dq) - sigma(q - dq)) / (2 * h)
+        s0 = sigma(q)  # leaves kin evaluated at q again
+        return s0, grad
+
+    # ------------------------------------------------------------------------------------------
+    def _task_u_rows(self, L, t, blocked):
+        if t == ABS:
+            return L["u_abs"], L["rows_abs"]
+        if t == TILT:
+            return L["u_tilt"], L["rows_tilt"]
+        if t == JL:
+            # The set-based constraint is the blocked joints' rows; the centring gradient is not
+            # stacked (it is a preference, and would cost the tasks below one more DOF).
+            return L["u_jl"], self._sel[blocked] if blocked.any() else None
+        return L["u_sv"], L["J_sig"][None, :]
+
+    def mode_velocity(self, L, order, blocked) -> np.ndarray:
+        us, rows = [], []
+        for t in order:
+            if t <= 0:
+                continue
+            u, r = self._task_u_rows(L, t, blocked)
+            us.append(u)
+            rows.append(r)
+        return tk.prioritized_velocity(L["u_rel"], L["P_rel"], us, rows)
+
+    def desired_mode(self, x):
+        """(order, n_active): relative pose first, active set-based tasks in nominal order, then the
+        deactivated ones (still executed, in the self-motion of all active ones)."""
+        S = self.layout
+        if not self.cfg.switching:
+            order = [REL] + self.fixed
+            return order, len(order)
+        act = x[S.active]
+        on = [t for t in self.priority if act[t] > 0.5]
+        off = [t for t in self.inactive if act[t] <= 0.5]
+        return [REL] + on + off, 1 + len(on)
+
+    # ------------------------------------------------------------------------------------------
+    def step(self, x: np.ndarray, p_target: np.ndarray, d_min: float) -> np.ndarray:
+        """Advance the state by one control period; returns the commanded joint velocity (view)."""
+        S, cfg, T = self.layout, self.cfg, self.T
+        if x[S.initialized] < 0.5:
+            raise ValueError("CostpCore.step: state not initialised (call initialize(x, q0) first)")
+        p_target = np.asarray(p_target, float)
+        if not (math.isfinite(p_target[0]) and math.isfinite(p_target[1]) and math.isfinite(p_target[2])):
+            raise ValueError(f"controller reference position is not finite: {p_target}")
+        if math.isnan(d_min):
+            raise ValueError("controller input d_min is NaN")
+        reference_step(x, S.ref, p_target, T, cfg.planner_period, cfg.v_max, cfg.speed_ramp,
+                       cfg.goal_filter)
+        q = x[S.q]
+        self.kin.evaluate(q)
+        qd_prev = x[S.qd].copy()
+        L = self._lower_task_quantities(x, q, qd_prev, d_min)
+        # --- mode switching with blending ---
+        order_new, n_new = self.desired_mode(x)
+        blocked_new = L["blocked"]
+        cur = [int(t) for t in x[S.order] if t >= 0]
+        blocked_cur = x[S.blocked] > 0.5
+        lam = x[S.lam]
+        # A mode is the order plus the stacked joint-limit rows; the activation count alone does
+        # not change the velocity (e.g. the funnel leaving its set while already first inactive).
+        same_cur = order_new == cur and np.array_equal(blocked_new, blocked_cur)
+        if same_cur:
+            x[S.n_active] = n_new
+        else:
+            prev = [int(t) for t in x[S.order_prev] if t >= 0]
+            same_prev = order_new == prev and np.array_equal(blocked_new, x[S.blocked_prev] > 0.5)
+            if lam >= 1.0 or same_prev:
+                # start a blend from the current mode (or reverse the running one)
+                x[S.order_prev] = x[S.order]
+                x[S.n_active_prev] = x[S.n_active]
+                x[S.blocked_prev] = x[S.blocked]
+                x[S.order] = -1
+                x[S.order.start:S.order.start + len(order_new)] = order_new
+                x[S.n_active] = n_new
+                x[S.blocked] = blocked_new
+                lam = 0.0 if lam >= 1.0 else 1.0 - lam
+                x[S.switches] += 1
+            # else: a blend is running; the new request waits until it has finished
+        lam = min(1.0, lam + self.blend_step)
+        x[S.lam] = lam
+        order = [int(t) for t in x[S.order] if t >= 0]
+        qd = self.mode_velocity(L, order, x[S.blocked] > 0.5)
+        if lam < 1.0:
+            order_p = [int(t) for t in x[S.order_prev] if t >= 0]
+            qd_p = self.mode_velocity(L, order_p, x[S.blocked_prev] > 0.5)
+            qd = lam * qd + (1.0 - lam) * qd_p
+        # --- speed cap (uniform scaling keeps every task's direction and the priorities) ---
+        vmax = float(np.max(np.abs(qd)))
+        if vmax > cfg.max_joint_speed:
+            qd = qd * (cfg.max_joint_speed / vmax)
+        # --- integrate (perfect low-level control), last-resort clamp at the limits ---
+        q_new = q + qd * T
+        if cfg.clamp_joints:
+            q_cl = np.minimum(np.maximum(q_new, self.q_min), self.q_max)
+            if not np.array_equal(q_cl, q_new):
+                x[S.clamped] += 1
+                q_new = q_cl
+                qd = (q_new - q) / T
+        x[S.q] = q_new
+        x[S.qd] = qd
+        self.last = L
+        return x[S.qd]
+
+    # ------------------------------------------------------------------------------------------
+    # Read-outs for the Drake system's outputs and for logging
+    # ------------------------------------------------------------------------------------------
+    def activations(self, x: np.ndarray, out: np.ndarray) -> None:
+        """Fill the `task_activations` vector (layout: ACTIVATION_SIZE, see module constants)."""
+        S = self.layout
+        lam = x[S.lam]
+        out[:] = 0.0
+        for which, weight in ((S.order, S.n_active), (S.order_prev, S.n_active_prev)):
+            w = lam if which is S.order else 1.0 - lam
+            order = x[which]
+            n_act = int(x[weight])
+            for rank, t in enumerate(order):
+                if t < 0:
+                    break
+                if rank < n_act:
+                    out[int(t)] += w
+        out[REL] = 1.0
+        out[RANK_SLICE] = -1.0
+        for rank, t in enumerate(x[S.order]):
+            if t < 0:
+                break
+            out[N_TASKS + int(t)] = rank
+        out[ERR_SLICE] = x[S.errors]
+        out[REL_ROT_IDX] = x[S.rel_rot_err]
+        out[LAMBDA_IDX] = lam
+        out[RADIUS_IDX] = x[S.radius]
+        out[VACT_IDX] = x[S.ref.v_act]
+
+    def task_stack(self, x: np.ndarray) -> list[dict]:
+        """Ordered list of {name, error, activation, active} of the current mode."""
+        S = self.layout
+        acts = np.zeros(ACTIVATION_SIZE)
+        self.activations(x, acts)
+        out = []
+        n_act = int(x[S.n_active])
+        for rank, t in enumerate(x[S.order]):
+            if t < 0:
+                break
+            t = int(t)
+            out.append({"name": TASK_NAMES[t], "error": float(x[S.errors][t]),
+                        "activation": float(acts[t]), "active": rank < n_act})
+        return out
+
+    def absolute_position(self, q: np.ndarray) -> np.ndarray:
+        self.kin.evaluate(q)
+        return 0.5 * (self.kin.p[0] + self.kin.p[1])
+
+    def filtered_goal(self, x: np.ndarray) -> np.ndarray:
+        return x[self.layout.ref.igf]

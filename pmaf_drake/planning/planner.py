@@ -1,0 +1,277 @@
+"""The predictive multi-agent planner (CFP, paper §IV-F/H) and its baselines as a pure function.
+
+    consts = make_consts(config, goal, n_obstacles, seed)
+    state = initial_state(consts, start_position)
+    state, out = planner_step(consts, state, obstacles, jacobian=None, joints=None, measured=None)
+
+``planner_step`` never mutates its input state: it returns a new :class:`PlannerState`. One call is
+one planning cycle T_c: for ``cfp`` (every ``prediction_multiple``-th cycle) all agents are rolled out
+from the real agent's state until they are near the goal or take ``max_pred_steps`` steps, the costs
+(35)-(37) are evaluated, the best agent is chosen with hysteresis, and then the real agent takes one
+step with the best agent's parameter set.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+from pmaf_drake.interfaces import OBSTACLE_STRIDE
+from pmaf_drake.planning import fields
+from pmaf_drake.planning import heuristics as H
+from pmaf_drake.planning.agents import AgentGroup, FieldParams, Obstacles, apf_step, field_step, rollout
+from pmaf_drake.planning.config import PlannerConfig
+from pmaf_drake.planning.cost import CostWeights, agent_costs, workspace_limits
+from pmaf_drake.planning.ellipsoid import closest_point, is_sphere
+
+STATUS_OK = 0
+STATUS_REACHED = 1
+STATUS_ALL_AGENTS_FAIL = 2   # every predicted agent collides or leaves the workspace
+STATUS_HOLD = 3              # planner kind 'none' (holds the start)
+STATUS_IN_COLLISION = 4      # the executed control sphere touches an obstacle
+STATUS_NAMES = {STATUS_OK: "ok", STATUS_REACHED: "reached", STATUS_ALL_AGENTS_FAIL: "all_agents_fail",
+                STATUS_HOLD: "hold", STATUS_IN_COLLISION: "in_collision"}
+
+
+@dataclass
+class PlannerConsts:
+    config: PlannerConfig
+    kind: str
+    goal: np.ndarray
+    goal_tolerance: float
+    n_obstacles: int
+    heuristics: list
+    group: AgentGroup
+    fp: FieldParams
+    weights: CostWeights
+    q_min: Optional[np.ndarray]
+    q_max: Optional[np.ndarray]
+    singles: list = field(default_factory=list)   # one-agent groups, for the real agent
+
+    @property
+    def n_agents(self) -> int:
+        return self.group.n
+
+
+@dataclass
+class PlannerState:
+    initialized: bool
+    p: np.ndarray                # real agent position (the reference), (3,)
+    v: np.ndarray                # real agent velocity, (3,)
+    p_start: np.ndarray          # plan start
+    known: np.ndarray            # (O,) real agent's "obstacle known" flags
+    b: np.ndarray                # (O, 3) real agent's field vectors
+    b_pred: np.ndarray           # (A, O, 3) each predictive agent's field vectors
+    committed: np.ndarray        # (A, O) b_pred fixed for obstacles the real agent knows
+    best: int = 0
+    costs: np.ndarray = None     # (A,) last evaluated costs
+    step: int = 0
+    path_length: float = 0.0
+    switches: int = 0
+    reached: bool = False
+    status: int = STATUS_OK
+    d_min: float = np.inf        # distance from the measured position to the nearest obstacle surface
+    paths: tuple = ()            # predicted paths of the last prediction, one (k_i, 3) array per agent
+    pred_steps: int = 0          # steps of the longest rollout of the last prediction
+    all_fail: bool = False
+
+    def replace(self, **kw) -> "PlannerState":
+        return dataclasses.replace(self, **kw)
+
+
+@dataclass
+class PlannerOutput:
+    reference: np.ndarray        # (6,) [p, v]
+    d_min: float
+    best_agent: int
+    agent_costs: np.ndarray
+    predicted_paths: tuple
+    status: int
+    reached: bool
+
+
+def make_consts(config: PlannerConfig, goal, n_obstacles: int, seed: int = 0, goal_tolerance: float = 0.01,
+                q_min=None, q_max=None) -> PlannerConsts:
+    """Precomputes everything constant over a plan (agent parameter sets, random vectors from the seed)."""
+    config.validate("planner")
+    names = config.agent_heuristics()
+    A = len(names)
+    kinds = np.array([H.KIND_BY_NAME.get(nm, H.GOAL_VECTOR) for nm in names], dtype=int)
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x504D4146]))
+    rnd = H.random_vectors(rng, A, max(n_obstacles, 1))[:, :n_obstacles]
+
+    def per_agent(values, default):
+        return np.asarray(values, dtype=float) if values else np.full(A, default)
+
+    k_circ = config.k_circ * per_agent(config.agent_k_circ_scale, 1.0)
+    v_max = config.v_max * per_agent(config.agent_v_max_scale, 1.0)
+    radius = config.agent_radius + per_agent(config.agent_margin, 0.0)
+    group = AgentGroup(kinds, k_circ, v_max, radius, rnd)
+    sc = np.asarray(config.self_collision_spheres, dtype=float).reshape(-1, 4)
+    fp = FieldParams(k_attr=config.k_attr, k_damp=config.k_damp, k_repel=config.k_repel,
+                     r_d=config.detect_shell_radius, a_max=config.a_max, mass=config.mass, dt=1.0 / config.rate_hz,
+                     approach_dist=config.approach_dist, start_gate=config.start_gate,
+                     v_min_factor=config.v_min_factor, goal_vicinity=config.goal_vicinity,
+                     force_law=config.force_law, closeness=config.closeness,
+                     goal_switch=config.goal_switch,
+                     sc_centers=sc[:, :3].copy(), sc_radii=sc[:, 3].copy())
+    upper, lower = workspace_limits(config.workspace_limits)
+    weights = CostWeights(config.w_path_len, config.w_goal_dist, config.w_safe_dist, config.w_workspace,
+                          upper, lower, config.collision_penalty, config.approach_dist, config.cost)
+    goal = np.asarray(goal, dtype=float).reshape(3)
+    if not np.all(np.isfinite(goal)):
+        raise ValueError(f"planner goal must be finite, got {goal}")
+    return PlannerConsts(config, config.kind, goal, float(goal_tolerance), int(n_obstacles), names, group, fp,
+                         weights, None if q_min is None else np.asarray(q_min, float),
+                         None if q_max is None else np.asarray(q_max, float),
+                         [group.subset(a) for a in range(A)])
+
+
+def initial_state(consts: PlannerConsts, start_position) -> PlannerState:
+    p = np.asarray(start_position, dtype=float).reshape(3)
+    if not np.all(np.isfinite(p)):
+        raise ValueError(f"planner start position must be finite, got {p}")
+    O, A = consts.n_obstacles, consts.n_agents
+    b0 = np.zeros((O, 3))
+    b0[:, 2] = 1.0
+    return PlannerState(initialized=True, p=p.copy(), v=np.asarray(consts.config.initial_velocity, float).copy(),
+                        p_start=p.copy(), known=np.zeros(O, bool), b=b0, b_pred=np.broadcast_to(b0, (A, O, 3)).copy(),
+                        committed=np.zeros((A, O), bool), best=0, costs=np.zeros(A),
+                        status=STATUS_HOLD if consts.kind == "none" else STATUS_OK)
+
+
+def uninitialized_state(consts: PlannerConsts) -> PlannerState:
+    s = initial_state(consts, np.zeros(3))
+    return s.replace(initialized=False)
+
+
+def split_obstacles(obstacles, n_obstacles: int):
+    """(C, R, W, valid) from the flat obstacle list (docs/architecture.md) or pass a 4-tuple through."""
+    if isinstance(obstacles, tuple):
+        C, R, W, valid = obstacles
+        return (np.asarray(C, float).reshape(-1, 3), np.asarray(R, float).reshape(-1, 3),
+                np.asarray(W, float).reshape(-1, 3), np.asarray(valid, bool).reshape(-1))
+    v = np.asarray(obstacles, dtype=float).reshape(-1)
+    if v.size != OBSTACLE_STRIDE * n_obstacles:
+        raise ValueError(f"obstacle list has {v.size} numbers, expected {OBSTACLE_STRIDE} x {n_obstacles}")
+    m = v.reshape(n_obstacles, OBSTACLE_STRIDE)
+    return m[:, 0:3], m[:, 3:6], m[:, 6:9], m[:, 9] > 0.5
+
+
+def distance_to_obstacles(p, C, R, valid) -> float:
+    """Distance from p to the nearest valid obstacle surface (negative inside), inf with none."""
+    idx = np.flatnonzero(valid)
+    if idx.size == 0:
+        return float("inf")
+    p = np.asarray(p, float)
+    Rv = R[idx]
+    sph = is_sphere(Rv)
+    best = np.inf
+    if sph.any():
+        d = np.linalg.norm(C[idx][sph] - p, axis=1) - Rv[sph, 0]
+        best = float(d.min())
+    if not sph.all():
+        _, sd, _ = closest_point(p[None], C[idx][~sph], Rv[~sph])
+        best = min(best, float(sd.min()))
+    return best
+
+
+def outputs(state: PlannerState, consts: PlannerConsts) -> PlannerOutput:
+    v = np.zeros(3) if (state.reached or consts.kind == "none") else state.v
+    return PlannerOutput(np.concatenate([state.p, v]), state.d_min, state.best,
+                         state.costs, state.paths, state.status, state.reached)
+
+
+def _guidance(consts: PlannerConsts, jacobian, joints):
+    cfg = consts.config
+    extra, manip = None, None
+    if jacobian is None or (cfg.k_manip == 0.0 and cfg.k_jl == 0.0):
+        return extra, manip
+    J = np.asarray(jacobian, dtype=float).reshape(3, -1)
+    if cfg.k_manip > 0.0:
+        sigma, w = fields.manipulability_direction(J)
+        manip = (fields.manipulability_gain(sigma, cfg.k_manip, cfg.manip_sigma_eps), w)
+    if cfg.k_jl > 0.0 and joints is not None and consts.q_min is not None:
+        extra = fields.joint_limit_force(J, joints, consts.q_min, consts.q_max, cfg.k_jl, cfg.jl_range_fraction)
+    return extra, manip
+
+
+def planner_step(consts: PlannerConsts, state: PlannerState, obstacles, jacobian=None, joints=None,
+                 measured=None):
+    """One planning cycle. Returns (new_state, PlannerOutput)."""
+    if not state.initialized:
+        raise ValueError("planner state is not initialized (call initial_state with the start position)")
+    C, R, W, valid = split_obstacles(obstacles, consts.n_obstacles)
+    if not (np.all(np.isfinite(C[valid])) and np.all(np.isfinite(R[valid])) and np.all(np.isfinite(W[valid]))):
+        raise ValueError("obstacle input contains NaN or inf for a valid obstacle")
+    if np.any(R[valid] <= 0.0):
+        raise ValueError(f"obstacle semi-axes must be > 0, got {R[valid].tolist()}")
+    p_meas = state.p if measured is None else np.asarray(measured, dtype=float).reshape(3)
+    d_min = distance_to_obstacles(p_meas, C, R, valid)
+    kind = consts.kind
+    if kind == "none" or state.reached:
+        new = state.replace(d_min=d_min, step=state.step + 1,
+                            status=STATUS_HOLD if kind == "none" else STATUS_REACHED)
+        return new, outputs(new, consts)
+
+    idx = np.flatnonzero(valid)
+    obs = Obstacles(C[idx].copy(), R[idx].copy(), W[idx].copy(), bool(np.all(is_sphere(R[idx]))) if idx.size else True)
+    fp, goal, group, cfg = consts.fp, consts.goal, consts.group, consts.config
+    extra, manip = _guidance(consts, jacobian, joints)
+    known, b = state.known.copy(), state.b.copy()
+    b_pred, committed = state.b_pred, state.committed
+    best, costs, paths, pred_steps, switches = state.best, state.costs, state.paths, state.pred_steps, state.switches
+    all_fail = state.all_fail
+    entered = None
+
+    if kind == "apf":
+        Pn, Vn, _ = apf_step(state.p[None], state.v[None], obs, group, fp, goal)
+    else:
+        if kind == "cfp" and state.step % cfg.prediction_multiple == 0:
+            A = group.n
+            known0 = known[idx][None, :] & committed[:, idx]
+            ro = rollout(np.broadcast_to(state.p, (A, 3)), np.broadcast_to(state.v, (A, 3)), known0,
+                         b_pred[:, idx], obs, group, group.rnd[:, idx], fp, goal, state.p_start,
+                         cfg.max_pred_steps, cfg.prediction_goal_dist, extra, manip)
+            costs, terms = agent_costs(ro.paths, ro.lengths, ro.clear_min, ro.collided, goal, consts.weights)
+            b_pred = b_pred.copy()
+            b_pred[:, idx] = ro.B
+            entered = np.zeros_like(committed)
+            entered[:, idx] = ro.known
+            all_fail = bool(np.all(ro.collided | terms["left_workspace"]))
+            if cfg.switching:
+                j = int(np.argmin(costs))
+                if j != best and costs[j] < cfg.switching_hysteresis * costs[best]:
+                    best = j
+                    switches += 1
+            paths = tuple(ro.paths[: ro.lengths[a] + 1, a].copy() for a in range(A))
+            pred_steps = ro.steps
+        real = consts.singles[best]
+        B_use = b[idx]
+        if cfg.adopt == "paper" and kind == "cfp":
+            use_pred = committed[best, idx]
+            B_use = np.where(use_pred[:, None], b_pred[best, idx], B_use)
+        Pn, Vn, kn, Bn, _ = field_step(state.p[None], state.v[None], known[idx][None], B_use[None], obs, real,
+                                       real.rnd[:, idx], fp, goal, state.p_start, extra, manip)
+        newly = kn[0] & ~known[idx]
+        b_sub = b[idx]
+        b_sub[newly] = Bn[0][newly]
+        b[idx] = b_sub
+        known[idx] = kn[0]
+    p_new, v_new = Pn[0], Vn[0]
+    if entered is not None:
+        committed = committed | (known[None, :] & entered)
+    reached = bool(np.linalg.norm(goal - p_new) < consts.goal_tolerance)
+    status = STATUS_OK
+    if all_fail and kind == "cfp":
+        status = STATUS_ALL_AGENTS_FAIL
+    if idx.size and distance_to_obstacles(p_new, C, R, valid) <= cfg.agent_radius:
+        status = STATUS_IN_COLLISION
+    if reached:
+        status = STATUS_REACHED
+    new = PlannerState(True, p_new, v_new, state.p_start, known, b, b_pred, committed, best, costs,
+                       state.step + 1, state.path_length + float(np.linalg.norm(p_new - state.p)), switches,
+                       reached, status, d_min, paths, pred_steps, all_fail)
+    return new, outputs(new, consts)

@@ -1,0 +1,305 @@
+"""Obstacle estimation systems (thin Drake wrappers around pmaf_drake.perception).
+
+* :class:`ObstacleEstimator`: camera image → ArUco → obstacle centres → constant-velocity Kalman
+  filters → estimated obstacle list. 30 Hz periodic discrete update; the filter state is the
+  system's discrete state.
+* :class:`GroundTruthNoise`: the true obstacle list + Gaussian noise + dropout (seeded,
+  deterministic) through the same filters: tests the planner against estimation without rendering.
+* :class:`EstimatedObstacleVisualizer`: draws the estimated obstacles in Meshcat.
+* :func:`add_obstacle_estimation`: wires the right one for ``PerceptionConfig.source``.
+
+Common output ports (n = number of scenario obstacles):
+``obstacles`` (10 n, the layout of pmaf_drake.interfaces; centres extrapolated to the current time
+with the estimated velocity; radii from the scenario; valid = 0 when never seen or stale),
+``age`` (n, seconds since the last accepted measurement; inf when never seen),
+``position_std`` / ``velocity_std`` (n, √ of the largest eigenvalue of the filter covariance, inf
+when never seen), ``detected`` (n, 1 where the last processed frame measured the obstacle).
+"""
+from __future__ import annotations
+
+import logging
+from types import SimpleNamespace
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+from pydrake.systems.sensors import ImageRgba8U
+
+from pmaf_drake.errors import SensorError
+from pmaf_drake.interfaces import OBSTACLE_STRIDE, pack_obstacles, unpack_obstacles
+from pmaf_drake.perception.aruco import ObstacleMeasurer
+from pmaf_drake.perception.config import PerceptionConfig
+from pmaf_drake.perception.kalman import ConstantVelocityTracker, TrackState
+from pmaf_drake.perception.markers import obstacle_list, scenario_marker_placements
+
+log = logging.getLogger(__name__)
+
+
+def _as_matrix4(X) -> np.ndarray:
+    if hasattr(X, "GetAsMatrix4"):
+        return np.asarray(X.GetAsMatrix4())
+    X = np.asarray(X, dtype=float)
+    if X.shape != (4, 4):
+        raise ValueError(f"camera pose must be a RigidTransform or a 4x4 matrix, got shape {X.shape}")
+    return X
+
+
+class _TrackingSystem(LeafSystem):
+    """Shared part: the filter state, the periodic update, and the outputs."""
+
+    def __init__(self, config: PerceptionConfig, radii):
+        super().__init__()
+        config.validate("perception")
+        self._config = config
+        self._radii = np.asarray(radii, dtype=float).reshape(-1, 3)
+        if np.any(~np.isfinite(self._radii)) or np.any(self._radii <= 0):
+            raise ValueError("obstacle radii must be positive and finite")
+        self._n = n = self._radii.shape[0]
+        self._tracker = ConstantVelocityTracker.from_config(config)
+        self._period = 1.0 / config.rate_hz
+        self._state_index = self.DeclareDiscreteState(TrackState.empty(n).to_vector())
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
+        deps = {self.time_ticket(), self.xd_ticket()}
+        self.DeclareVectorOutputPort("obstacles", OBSTACLE_STRIDE * n, self._calc_obstacles,
+                                     prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("age", n, self._calc_age, prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("position_std", n, self._calc_pos_std, prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("velocity_std", n, self._calc_vel_std, prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("detected", n, self._calc_detected,
+                                     prerequisites_of_calc={self.xd_ticket()})
+
+    @property
+    def num_obstacles(self) -> int:
+        return self._n
+
+    @property
+    def tracker(self) -> ConstantVelocityTracker:
+        return self._tracker
+
+    def track_state(self, context) -> TrackState:
+        """The filter state stored in ``context`` (this system's context)."""
+        return TrackState.from_vector(context.get_discrete_state(self._state_index).value(), self._n)
+
+    def _measure(self, context):
+        """Return ``(t_measurement, seen, z, R)`` or None when there is nothing new."""
+        raise NotImplementedError
+
+    def _update(self, context, discrete_state):
+        meas = self._measure(context)
+        if meas is None:
+            return
+        t_meas, seen, z, R = meas
+        state = self.track_state(context)
+        if t_meas <= state.t_state:
+            return
+        new_state, _ = self._tracker.step(state, t_meas, seen, z, R)
+        discrete_state.get_mutable_vector(self._state_index).SetFromVector(new_state.to_vector())
+
+    # ------------------------------------------------------------------ outputs
+    def _calc_obstacles(self, context, output):
+        s = self.track_state(context)
+        t = context.get_time()
+        dt = max(t - s.t_state, 0.0) if np.isfinite(s.t_state) else 0.0
+        pos = s.x[:, :3] + dt * s.x[:, 3:]
+        valid = self._tracker.valid(s, t)
+        output.SetFromVector(pack_obstacles(pos, self._radii, s.x[:, 3:], valid))
+
+    def _outputs(self, context):
+        return self._tracker.outputs(self.track_state(context), context.get_time())
+
+    def _calc_age(self, context, output):
+        output.SetFromVector(self._outputs(context)[3])
+
+    def _calc_pos_std(self, context, output):
+        output.SetFromVector(self._outputs(context)[4])
+
+    def _calc_vel_std(self, context, output):
+        output.SetFromVector(self._outputs(context)[5])
+
+    def _calc_detected(self, context, output):
+        s = self.track_state(context)
+        output.SetFromVector((s.initialized & (s.t_seen == s.t_state)).astype(float))
+
+
+def _radii_of(obstacles) -> np.ndarray:
+    return np.array([o.radii for o in obstacles], dtype=float).reshape(len(obstacles), 3)
+
+
+class ObstacleEstimator(_TrackingSystem):
+    """Camera-based obstacle estimation at ``perception.rate_hz``.
+
+    ``ObstacleEstimator(scenario, perception, camera_info, X_WC)``: ``scenario`` is a Scenario or a
+    list of ObstacleConfig (``center``, ``radii``, ``marker_id``): radii and marker placements come
+    from it (:func:`~pmaf_drake.perception.markers.scenario_marker_placements`, the same rule the
+    obstacle source's plates follow). ``X_WC`` is the calibrated camera pose, ``camera_info`` its
+    CameraInfo. ``image_delay_s``: age of the image the input delivers at an update (0 for a plain
+    RgbdSensor, which renders when evaluated; one period for an RgbdSensorDiscrete whose hold
+    updates at the same instants as this system).
+
+    Input ``color_image`` (ImageRgba8U). Outputs: see the module docstring.
+    """
+
+    def __init__(self, scenario, perception: PerceptionConfig, camera_info, X_WC,
+                 image_delay_s: float = 0.0, placements=None):
+        obstacles = obstacle_list(scenario)
+        super().__init__(perception, _radii_of(obstacles))
+        config = perception
+        if placements is None:
+            placements = scenario_marker_placements(obstacles, config)
+        if len(placements) != self._n:
+            raise ValueError(f"got {len(placements)} marker placements for {self._n} obstacles")
+        K = np.asarray(camera_info.intrinsic_matrix())
+        self._image_size = (camera_info.width(), camera_info.height())
+        self._measurer = ObstacleMeasurer(
+            placements, _as_matrix4(X_WC), K, config.marker_dictionary,
+            config.min_marker_distance_rate, config.use_marker_rotation, config.corner_noise_px,
+            config.corner_refinement)
+        self._image_delay = float(image_delay_s)
+        if not (np.isfinite(self._image_delay) and self._image_delay >= 0):
+            raise ValueError(f"image_delay_s must be >= 0, got {image_delay_s}")
+        # Warn once per unknown id (logging de-duplication only; not system state).
+        self._warned_ids: set[int] = set()
+        self.DeclareAbstractInputPort("color_image", AbstractValue.Make(ImageRgba8U()))
+
+    @classmethod
+    def from_placements(cls, perception: PerceptionConfig, radii, placements, X_WC, camera_info,
+                        image_delay_s: float = 0.0) -> "ObstacleEstimator":
+        """Explicit form: obstacle radii (n, 3) and a MarkerPlacement (or None) per obstacle."""
+        radii = np.asarray(radii, dtype=float).reshape(-1, 3)
+        obstacles = [SimpleNamespace(center=[0.0, 0.0, 0.0], radii=r.tolist(), marker_id=-1)
+                     for r in radii]
+        return cls(obstacles, perception, camera_info, X_WC, image_delay_s, placements=list(placements))
+
+    @property
+    def measurer(self) -> ObstacleMeasurer:
+        return self._measurer
+
+    def _measure(self, context):
+        t = context.get_time() - self._image_delay
+        if t < -1e-12:
+            return None
+        port = self.get_input_port(0)
+        if not port.HasValue(context):
+            raise SensorError("ObstacleEstimator: input port 'color_image' is not connected")
+        image = port.Eval(context)
+        w, h = image.width(), image.height()
+        if (w, h) != tuple(self._image_size):
+            raise SensorError(f"ObstacleEstimator: color_image is {w}x{h}, the calibrated camera "
+                              f"is {self._image_size[0]}x{self._image_size[1]}")
+        m = self._measurer.measure(np.asarray(image.data))
+        for mid in m.unknown_ids:
+            if mid not in self._warned_ids:
+                self._warned_ids.add(mid)
+                log.warning("ObstacleEstimator: marker id %d belongs to no scenario obstacle; ignored",
+                            mid)
+        z = np.where(m.seen[:, None], m.centers, 0.0)
+        return t, m.seen, z, m.covariances
+
+
+class GroundTruthNoise(_TrackingSystem):
+    """True obstacle list + Gaussian noise (``perception.noise_std`` per axis) + dropout
+    (``perception.dropout`` per obstacle and frame), through the same constant-velocity filters as
+    the camera path: the planner sees estimation effects without rendering.
+
+    ``GroundTruthNoise(scenario, perception)``; input ``obstacles`` (the true list, 10 n), outputs
+    as ObstacleEstimator. Deterministic: the noise of frame k comes from
+    ``numpy.random.default_rng([perception.seed, scenario.seed, k])``; no random state is kept.
+    Obstacles whose true ``valid`` is 0 (not yet appeared) are not measured.
+    """
+
+    def __init__(self, scenario, perception: PerceptionConfig):
+        obstacles = obstacle_list(scenario)
+        super().__init__(perception, _radii_of(obstacles))
+        self._seed = [int(perception.seed), int(getattr(scenario, "seed", 0) or 0)]
+        self.DeclareVectorInputPort("obstacles", OBSTACLE_STRIDE * self._n)
+        self._std = max(perception.noise_std, 1e-4)
+
+    def _measure(self, context):
+        v = self.get_input_port(0).Eval(context)
+        if not np.all(np.isfinite(v)):
+            raise SensorError("GroundTruthNoise: input 'obstacles' contains NaN or inf")
+        centers, _, _, valid = unpack_obstacles(v)
+        t = context.get_time()
+        k = int(round(t * self._config.rate_hz))
+        rng = np.random.default_rng(self._seed + [k])
+        noise = rng.standard_normal((self._n, 3)) * self._config.noise_std
+        keep = rng.random(self._n) >= self._config.dropout
+        seen = valid & keep
+        R = np.tile(self._std**2 * np.eye(3), (self._n, 1, 1))
+        return t, seen, centers + noise, R
+
+
+class EstimatedObstacleVisualizer(LeafSystem):
+    """Draws the estimated obstacles as translucent ellipsoids under ``path`` in Meshcat (hidden
+    while not valid). Input ``obstacles`` (10 n). Publishes at ``rate_hz``; while the Meshcat is
+    recording, the poses also go into the recording."""
+
+    def __init__(self, meshcat, radii, path: str = "/perception/estimated", rate_hz: float = 30.0,
+                 rgba=None):
+        super().__init__()
+        from pydrake.geometry import Ellipsoid, Rgba
+
+        self._meshcat = meshcat
+        self._path = path
+        self._radii = np.asarray(radii, float).reshape(-1, 3)
+        n = self._radii.shape[0]
+        rgba = rgba or Rgba(0.1, 0.6, 1.0, 0.35)
+        for i, r in enumerate(self._radii):
+            meshcat.SetObject(f"{path}/{i}", Ellipsoid(*r), rgba)
+            meshcat.SetProperty(f"{path}/{i}", "visible", False)
+        self.DeclareVectorInputPort("obstacles", OBSTACLE_STRIDE * n)
+        self.DeclarePeriodicPublishEvent(1.0 / rate_hz, 0.0, self._publish)
+
+    def _publish(self, context):
+        from pydrake.math import RigidTransform
+
+        centers, _, _, valid = unpack_obstacles(self.get_input_port(0).Eval(context))
+        t = context.get_time()  # used only while the Meshcat is recording
+        for i, (c, ok) in enumerate(zip(centers, valid)):
+            p = f"{self._path}/{i}"
+            self._meshcat.SetProperty(p, "visible", bool(ok), t)
+            if ok:
+                self._meshcat.SetTransform(p, RigidTransform(c), t)
+
+
+def add_obstacle_estimation(builder, scenario, perception: PerceptionConfig, true_obstacles_port,
+                            scene_graph=None, meshcat=None):
+    """Add what ``perception.source`` asks for; return ``(obstacles_output_port, parts)``.
+
+    * ``ground_truth``: ``true_obstacles_port`` itself.
+    * ``noisy_ground_truth``: a GroundTruthNoise fed by ``true_obstacles_port``.
+    * ``camera``: the camera (:func:`pmaf_drake.perception.camera.add_camera`, a plain RgbdSensor
+      rendering at the estimator's updates) and an ObstacleEstimator; needs ``scene_graph``. The
+      obstacle source must carry the plates of
+      :func:`~pmaf_drake.perception.markers.obstacle_marker_geometry` (same scenario).
+
+    With ``meshcat``: estimated obstacles drawn (and the camera frustum for ``camera``).
+    ``parts`` holds the added systems (``estimator``, ``camera``, ``X_WC``, ``camera_info``).
+    """
+    perception.validate("perception")
+    radii = _radii_of(obstacle_list(scenario))
+    parts = {}
+    if perception.source == "ground_truth":
+        return true_obstacles_port, parts
+    if perception.source == "noisy_ground_truth":
+        est = builder.AddSystem(GroundTruthNoise(scenario, perception))
+        est.set_name("obstacle_noise")
+        builder.Connect(true_obstacles_port, est.GetInputPort("obstacles"))
+    else:
+        from pmaf_drake.perception.camera import add_camera, draw_camera_frustum
+
+        if scene_graph is None:
+            raise ValueError("perception.source 'camera' needs the scene_graph")
+        camera, info, X_WC = add_camera(builder, scene_graph, perception)
+        est = builder.AddSystem(ObstacleEstimator(scenario, perception, info, X_WC))
+        est.set_name("obstacle_estimator")
+        builder.Connect(camera.GetOutputPort("color_image"), est.GetInputPort("color_image"))
+        parts.update(camera=camera, X_WC=X_WC, camera_info=info)
+        if meshcat is not None:
+            draw_camera_frustum(meshcat, X_WC, info)
+    parts["estimator"] = est
+    if meshcat is not None:
+        vis = builder.AddSystem(EstimatedObstacleVisualizer(meshcat, radii, rate_hz=perception.rate_hz))
+        builder.Connect(est.GetOutputPort("obstacles"), vis.get_input_port(0))
+        parts["visualizer"] = vis
+    return est.GetOutputPort("obstacles"), parts

@@ -1,0 +1,181 @@
+"""Batch runner: pool and serial runs give identical rows; crashing, hanging and dying runs are
+recorded as failures and the batch completes; CSV round trip; progress bar; CLI."""
+import io
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pmaf_drake.benchmark import batch
+from pmaf_drake.benchmark.generator import generate_scenes
+from pmaf_drake.scenario import load_scenario
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+class FakeResult:
+    def __init__(self, metrics, logs=None):
+        self.metrics = metrics
+        self.logs = logs or {}
+
+
+def fake_run(scenario, mode="full", plots=True, **kwargs):
+    """A stand-in for pmaf_drake.runner.run: metrics are a pure function of (scene, planner, seed)."""
+    rng = np.random.default_rng([scenario.seed, len(scenario.planner.kind), int(1e4 * scenario.obstacles[0].center[0]) % 997])
+    name = scenario.name
+    if "crash" in name:
+        raise RuntimeError("simulated crash in the planner")
+    if "hang" in name:
+        time.sleep(3600)
+    if "die" in name:
+        os._exit(7)
+    n_a = 10 if scenario.planner.kind == "cfp" else 1
+    return FakeResult(
+        metrics={"scenario": name, "planner": scenario.planner.kind, "mode": mode,
+                 "success": bool(rng.random() < 0.8), "reached_goal": True, "collision": None,
+                 "path_length_m": float(1.3 + rng.random()), "tracking_error_mm": {"mean": None, "max": None},
+                 "agent_switches": int(rng.integers(0, 3)), "control_point_clearance_m": float(rng.random()),
+                 "initial_absolute_position": [-0.757, 0.0063, 0.6185], "duration_used": scenario.duration,
+                 "failure_reason": None,
+                 "timing": {"wall_time_s": time.perf_counter(), "planner_cycle_us": {"median": rng.random()}}},
+        logs={"t": np.arange(50) * 0.01, "agent_costs": rng.random((50, n_a)) + 1.0,
+              "best_agent": np.zeros(50)})
+
+
+def _named(scenes, names):
+    out = []
+    for s, n in zip(scenes, names):
+        s.name = n
+        out.append(s)
+    return out
+
+
+@pytest.fixture(scope="module")
+def two_scenes():
+    return generate_scenes(2, seed=11)
+
+
+def test_pool_and_serial_rows_identical(two_scenes, tmp_path):
+    tasks = batch.make_tasks(two_scenes, ["cfp", "apf"], "point_mass", run_fn=fake_run,
+                             log_dir=str(tmp_path / "logs"), log_scenes=[two_scenes[0].name])
+    serial = batch.run_tasks(tasks, workers=0)
+    pool = batch.run_tasks(tasks, workers=2, timeout_s=120)
+    assert [r["status"] for r in serial] == ["ok"] * 4, serial
+    assert [batch.comparable(r) for r in serial] == [batch.comparable(r) for r in pool]
+    # The CSVs match too (timing columns aside) and read back to the same values.
+    a = batch.read_csv(batch.write_csv(serial, tmp_path / "a.csv"))
+    b = batch.read_csv(batch.write_csv(pool, tmp_path / "b.csv"))
+    assert [batch.comparable(r) for r in a] == [batch.comparable(r) for r in b]
+    assert a[0]["scene"] == two_scenes[0].name and a[0]["planner"] == "cfp" and a[1]["planner"] == "apf"
+    assert a[0]["initial_absolute_position.2"] == pytest.approx(0.6185)
+    assert a[0]["seed"] == two_scenes[0].seed
+    # Only the chosen scene's CFP run saved its cost log.
+    assert sorted(p.name for p in (tmp_path / "logs").iterdir()) == [f"{two_scenes[0].name}__cfp__agent_costs.npz"]
+
+
+def test_crash_hang_and_dying_worker_are_recorded(two_scenes):
+    base = load_scenario(name="dual_arm_dyn_1")
+    names = ["ok_a", "crash_b", "hang_c", "die_d", "ok_e"]
+    scenes = _named([load_scenario(name="dual_arm_dyn_1") for _ in names], names)
+    tasks = batch.make_tasks(scenes, ["cf"], "point_mass", run_fn=fake_run)
+    t0 = time.monotonic()
+    rows = batch.run_tasks(tasks, workers=2, timeout_s=8.0)
+    assert time.monotonic() - t0 < 90
+    by = {r["scene"]: r for r in rows}
+    assert [r["scene"] for r in rows] == names
+    assert by["ok_a"]["status"] == by["ok_e"]["status"] == "ok"
+    assert by["crash_b"]["status"] == "error" and "simulated crash" in by["crash_b"]["error"]
+    assert by["crash_b"]["success"] is False and "RuntimeError" in by["crash_b"]["failure_reason"]
+    assert by["hang_c"]["status"] == "timeout" and by["hang_c"]["task_wall_s"] >= 8.0
+    assert by["die_d"]["status"] == "crashed" and "exit code 7" in by["die_d"]["error"]
+    assert base.name == "dual_arm_dyn_1"
+
+
+def test_serial_timeout_and_error():
+    names = ["crash_x", "hang_y", "ok_z"]
+    scenes = _named([load_scenario(name="dual_arm_dyn_1") for _ in names], names)
+    rows = batch.run_tasks(batch.make_tasks(scenes, ["apf"], run_fn=fake_run), workers=0, timeout_s=1.0)
+    assert [r["status"] for r in rows] == ["error", "timeout", "ok"]
+
+
+def test_bad_scenario_is_an_error_row():
+    s = load_scenario(name="dual_arm_dyn_1")
+    tasks = batch.make_tasks([s], ["cfp"], run_fn=fake_run, overrides="{duration: -3}")
+    row = batch.run_tasks(tasks, workers=0)[0]
+    assert row["status"] == "error" and "duration" in row["error"]
+    # Overrides merge field by field.
+    tasks = batch.make_tasks([s], ["cfp"], run_fn=fake_run, overrides="{duration: 12.5, planner: {v_max: 0.1}}")
+    row = batch.run_tasks(tasks, workers=0)[0]
+    assert row["status"] == "ok" and row["duration_used"] == 12.5
+
+
+def test_make_tasks_validation():
+    s = load_scenario(name="dual_arm_dyn_1")
+    with pytest.raises(ValueError, match="unknown planner"):
+        batch.make_tasks([s], ["rrt"], run_fn=fake_run)
+    with pytest.raises(ValueError, match="mode"):
+        batch.make_tasks([s], ["cf"], mode="fast", run_fn=fake_run)
+    with pytest.raises(ValueError, match="unique"):
+        batch.make_tasks([s, s], ["cf"], run_fn=fake_run)
+    with pytest.raises(ValueError, match="top-level"):
+        batch.make_tasks([s], ["cf"], run_fn=lambda sc, **k: None)
+    assert batch.make_tasks([load_scenario(name="dual_arm_static_1")], ["cf"], run_fn=fake_run)[0].scene_set == "static"
+    assert batch.make_tasks([s], ["cf"], run_fn=fake_run)[0].scene_set == "dynamic"
+    with pytest.raises(ValueError, match="workers"):
+        batch.run_pool([], workers=0)
+
+
+def test_flatten_metrics():
+    flat = batch.flatten_metrics({"a": 1, "b": {"c": 2.5, "d": {"e": None}}, "p": [1, 2, 3], "big": list(range(50)),
+                                  "s": "x", "f": np.float64(0.5), "flag": np.bool_(True)})
+    assert flat == {"a": 1, "b.c": 2.5, "b.d.e": None, "p.0": 1, "p.1": 2, "p.2": 3, "s": "x", "f": 0.5,
+                    "flag": True}
+    assert type(flat["flag"]) is bool and type(flat["f"]) is float
+
+
+def test_progress_bar_eta():
+    now = [0.0]
+    buf = io.StringIO()
+    p = batch.Progress(4, stream=buf, every=0.0, clock=lambda: now[0])
+    now[0] = 10.0
+    p.update({"status": "ok"})
+    assert p.eta() == pytest.approx(30.0)
+    now[0] = 20.0
+    p.update({"status": "error"})
+    line = buf.getvalue().strip().splitlines()[-1]
+    assert "2/4" in line and "ok 1 fail 1" in line and "ETA 00:20" in line and "00:20 elapsed" in line
+
+
+def test_cli_run_with_fake(tmp_path):
+    out = tmp_path / "bench"
+    r = subprocess.run([sys.executable, "-m", "pmaf_drake.benchmark", "run", "--planners", "cfp,cf", "--n", "2",
+                        "--seed", "4", "--static", "--workers", "2", "--run_fn", "test_benchmark_batch:fake_run",
+                        "--out", str(out)], cwd=REPO, capture_output=True, text=True, timeout=300,
+                       env={**os.environ, "PYTHONPATH": os.pathsep.join(
+                           [str(REPO / "tests")] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])})
+    assert r.returncode == 0, r.stderr
+    assert "10/10" in r.stderr and "ETA" in r.stderr
+    rows = batch.read_csv(out / "results.csv")
+    assert len(rows) == 10 and {r["scene_set"] for r in rows} == {"dynamic", "static"}
+    assert len(list((out / "scenes").glob("*.yaml"))) == 2
+    text = (out / "report.md").read_text()
+    assert "Table III" in text and "96.67" in text and "Dual Arm Static 1" in text
+    assert (out / "success_rate.png").stat().st_size > 1000
+    assert list(out.glob("agent_costs_*.png"))
+    # Remake the report from the CSV.
+    r2 = subprocess.run([sys.executable, "-m", "pmaf_drake.benchmark", "report", "--out", str(out)], cwd=REPO,
+                        capture_output=True, text=True, timeout=120)
+    assert r2.returncode == 0, r2.stderr
+
+
+def test_cli_bad_input(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "pmaf_drake.benchmark", "run", "--planners", "cfp,xyz", "--out",
+                        str(tmp_path)], cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "unknown planner 'xyz'" in r.stderr
+    r = subprocess.run([sys.executable, "-m", "pmaf_drake.benchmark", "run", "--n", "0", "--out", str(tmp_path)],
+                       cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "no scenes" in r.stderr

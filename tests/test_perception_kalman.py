@@ -1,0 +1,164 @@
+"""Constant-velocity Kalman filter (pure numpy), checked against an independent 1-D filter."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pmaf_drake.perception.kalman import ConstantVelocityTracker, TrackState
+
+DT = 1.0 / 30.0
+
+
+def _run(tracker, times, truth, sigma, seen=None, seed=0):
+    """Feed noisy measurements of ``truth(t)`` (n, 3); returns states after each step."""
+    rng = np.random.default_rng(seed)
+    n = truth(0.0).shape[0]
+    s = TrackState.empty(n)
+    R = np.tile(sigma**2 * np.eye(3), (n, 1, 1))
+    out = []
+    for k, t in enumerate(times):
+        z = truth(t) + sigma * rng.standard_normal((n, 3))
+        mask = np.ones(n, bool) if seen is None else seen(t)
+        s, _ = tracker.step(s, t, mask, z, R)
+        out.append(s)
+    return out
+
+
+def test_one_step_matches_textbook_1d_filter():
+    """Per axis with isotropic R, the 6-D filter equals three independent 2-state filters."""
+    q, v0, r = 0.2**2, 0.3, 0.004
+    tr = ConstantVelocityTracker(process_noise_accel=0.2, initial_velocity_std=v0, stale_after_s=5,
+                                 gate_sigma=0)
+    zs = [np.array([[0.1, -0.2, 0.5]]), np.array([[0.104, -0.199, 0.507]]),
+          np.array([[0.109, -0.197, 0.513]])]
+    ts = [0.0, 0.05, 0.12]
+    s = TrackState.empty(1)
+    for t, z in zip(ts, zs):
+        s, _ = tr.step(s, t, [True], z, (r**2 * np.eye(3))[None])
+    # Independent scalar-by-scalar implementation (textbook formulas).
+    for axis in range(3):
+        x = np.array([zs[0][0, axis], 0.0])
+        P = np.diag([r**2, v0**2])
+        for k in (1, 2):
+            dt = ts[k] - ts[k - 1]
+            F = np.array([[1, dt], [0, 1]])
+            Q = q * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
+            x = F @ x
+            P = F @ P @ F.T + Q
+            S = P[0, 0] + r**2
+            Kg = P[:, 0] / S
+            x = x + Kg * (zs[k][0, axis] - x[0])
+            P = P - np.outer(Kg, P[0, :])
+        np.testing.assert_allclose(s.x[0, [axis, 3 + axis]], x, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(s.P[0][np.ix_([axis, 3 + axis], [axis, 3 + axis])], P,
+                                   rtol=1e-8, atol=1e-14)
+
+
+def test_velocity_on_constant_velocity_track():
+    v = np.array([[0.0, 0.0, 0.04], [-0.1, 0.0, 0.08]])
+    c0 = np.array([[-0.2, 0.0, 0.9], [1.1, 0.0, 0.1]])
+    tr = ConstantVelocityTracker(process_noise_accel=0.02, stale_after_s=1.0)
+    times = np.arange(0, 6.0, DT)
+    states = _run(tr, times, lambda t: c0 + v * t, sigma=0.002)
+    late = [s for s, t in zip(states, times) if t > 2.0]
+    verr = np.array([np.linalg.norm(s.x[:, 3:] - v, axis=1) for s in late])
+    perr = np.array([np.linalg.norm(s.x[:, :3] - (c0 + v * s.t_state), axis=1) for s in late])
+    assert np.median(verr) < 0.01, np.median(verr)
+    assert np.median(perr) < 0.002  # better than a single 2 mm-per-axis measurement (3.5 mm)
+    # Extrapolated output between frames follows the line.
+    pos, vel, valid, age, pstd, vstd = tr.outputs(states[-1], states[-1].t_state + 0.02)
+    np.testing.assert_allclose(pos, c0 + v * (states[-1].t_state + 0.02), atol=0.005)
+    assert valid.all() and np.allclose(age, 0.02)
+    assert np.all(pstd < 0.004) and np.all(vstd < 0.02)
+
+
+def test_dropout_of_half_a_second_is_bridged_without_jump():
+    v = np.array([[0.05, 0.0, 0.1]])
+    c0 = np.array([[0.0, 0.0, 0.4]])
+    truth = lambda t: c0 + v * t  # noqa: E731
+    tr = ConstantVelocityTracker(process_noise_accel=0.02, stale_after_s=1.0)
+    gap = (3.0, 3.5)
+    s = TrackState.empty(1)
+    rng = np.random.default_rng(3)
+    R = (0.002**2 * np.eye(3))[None]
+    outputs, stds = [], []
+    for t in np.arange(0, 5.0, DT):
+        if not gap[0] <= t < gap[1]:
+            s, _ = tr.step(s, t, [True], truth(t) + 0.002 * rng.standard_normal((1, 3)), R)
+        pos, _, valid, age, pstd, _ = tr.outputs(s, t)
+        outputs.append((t, pos[0].copy(), bool(valid[0]), age[0]))
+        stds.append(pstd[0])
+    t_arr = np.array([o[0] for o in outputs])
+    pos = np.array([o[1] for o in outputs])
+    err = np.linalg.norm(pos - (c0 + v * t_arr[:, None]), axis=1)
+    in_gap = (t_arr >= gap[0]) & (t_arr < gap[1])
+    assert all(o[2] for o in outputs[30:])  # valid throughout (0.5 s < stale_after_s)
+    # Holding the last position would be off by |v| 0.5 s = 56 mm at the end of the gap.
+    assert err[in_gap].max() < 0.01, err[in_gap].max()
+    # No jump when the marker comes back: the step of the output is the motion of one frame.
+    k = np.flatnonzero(t_arr >= gap[1])[0]
+    step = np.linalg.norm(pos[k] - pos[k - 1])
+    assert step < np.linalg.norm(v) * DT + 0.003, step
+    # Uncertainty grew during the gap and shrank after.
+    stds = np.array(stds)
+    assert stds[k - 1] > 1.5 * stds[np.flatnonzero(in_gap)[0] - 1]
+    assert stds[k + 5] < stds[k - 1]
+    # Last frame before the gap at 3.0 - DT, last output in the gap at 3.5 - DT.
+    assert max(o[3] for o in outputs) == pytest.approx(0.5, abs=1e-6)
+
+
+def test_stale_then_reacquired_and_late_appearance():
+    tr = ConstantVelocityTracker(process_noise_accel=0.05, stale_after_s=0.5)
+    s = TrackState.empty(2)
+    R = np.tile(1e-6 * np.eye(3), (2, 1, 1))
+    z = np.array([[0.0, 0.0, 0.5], [1.0, 0.0, 0.5]])
+    # Obstacle 1 is not there yet.
+    s, rep = tr.step(s, 0.0, [True, False], z, R)
+    assert rep.initialized.tolist() == [True, False]
+    pos, vel, valid, age, pstd, vstd = tr.outputs(s, 0.0)
+    assert valid.tolist() == [True, False] and np.isinf(age[1]) and np.isinf(pstd[1])
+    np.testing.assert_allclose(vel[0], 0.0)  # initialised at rest
+    # Not seen for 0.6 s → stale (valid 0), but still predicted.
+    for t in np.arange(DT, 0.6, DT):
+        s, _ = tr.step(s, t, [False, False], z, R)
+    assert tr.outputs(s, 0.6)[2].tolist() == [False, False]
+    # Both seen at 0.7 s: 0 re-initialised (stale), 1 initialised for the first time.
+    z2 = np.array([[0.3, 0.0, 0.5], [1.0, 0.1, 0.5]])
+    s, rep = tr.step(s, 0.7, [True, True], z2, R)
+    assert rep.initialized.tolist() == [True, True]
+    pos, _, valid, age, _, _ = tr.outputs(s, 0.7)
+    np.testing.assert_allclose(pos, z2, atol=1e-12)
+    assert valid.all() and np.allclose(age, 0.0)
+
+
+def test_gate_rejects_outlier():
+    tr = ConstantVelocityTracker(process_noise_accel=0.05, stale_after_s=1.0, gate_sigma=6.0)
+    s = TrackState.empty(1)
+    R = (0.002**2 * np.eye(3))[None]
+    for t in np.arange(0, 1.0, DT):
+        s, _ = tr.step(s, t, [True], np.array([[0.0, 0.0, 0.5]]), R)
+    before = s.x.copy()
+    s2, rep = tr.step(s, 1.0, [True], np.array([[0.0, 0.3, 0.5]]), R)
+    assert rep.rejected.tolist() == [True] and not rep.updated[0]
+    np.testing.assert_allclose(s2.x, before, atol=1e-6)
+    assert s2.t_seen[0] == s.t_seen[0]
+
+
+def test_state_vector_round_trip_and_errors():
+    tr = ConstantVelocityTracker()
+    s = TrackState.empty(3)
+    s, _ = tr.step(s, 0.1, [True, False, True], np.ones((3, 3)), np.tile(np.eye(3) * 1e-6, (3, 1, 1)))
+    v = s.to_vector()
+    assert v.size == TrackState.vector_size(3) and np.all(np.isfinite(v))
+    s2 = TrackState.from_vector(v, 3)
+    np.testing.assert_array_equal(s2.x, s.x)
+    np.testing.assert_array_equal(s2.P, s.P)
+    np.testing.assert_array_equal(s2.t_seen, s.t_seen)  # -inf survives the round trip
+    assert s2.initialized.tolist() == [True, False, True] and s2.t_state == s.t_state
+    assert np.isinf(TrackState.from_vector(TrackState.empty(2).to_vector(), 2).t_state)
+    with pytest.raises(ValueError, match="not finite"):
+        tr.step(s, 0.2, [True, False, False], np.full((3, 3), np.nan), np.tile(np.eye(3), (3, 1, 1)))
+    with pytest.raises(ValueError, match="backwards"):
+        tr.predict(s, 0.0)
+    with pytest.raises(ValueError, match="process_noise_accel"):
+        ConstantVelocityTracker(process_noise_accel=-1)
