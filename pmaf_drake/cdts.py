@@ -50,9 +50,8 @@ import math
 import numpy as np
 
 from . import dq as _dq
-from .panda_kinematics import (_BASIS, _SKEW_Z_IDX, _SKEW_Z_SGN, LEFT_BASE, N_JOINTS,
-                               Q_MAX, Q_MIN, RIGHT_BASE, ArmKinematics, PandaChain,
-                               panda_kinematics)
+from .panda_kinematics import (LEFT_BASE, N_JOINTS, Q_MAX, Q_MIN, RIGHT_BASE, ArmKinematics,
+                               PandaChain, panda_kinematics)
 
 __all__ = [
     "Cdts", "CdtsEvaluator", "evaluate_cdts", "relative_pose", "absolute_pose",
@@ -67,9 +66,6 @@ Q_MAX14 = np.concatenate([Q_MAX, Q_MAX])
 Q_MID14 = 0.5 * (Q_MIN14 + Q_MAX14)
 _K = np.array([0.0, 0.0, 0.0, 1.0])                 # quaternion k
 
-# reference points for _axes_and_velocities: (own EE, right EE p2) for both arms
-_ENDS_IDX = np.array([[[3, 64 + 3], [11, 64 + 11], [19, 64 + 19]],
-                      [[64 + 3, 64 + 3], [64 + 11, 64 + 11], [64 + 19, 64 + 19]]])
 _SIGN14 = np.concatenate([np.ones(N_JOINTS), -np.ones(N_JOINTS)])
 # 1/2 H-(x) restricted to the pure columns (1,2,3 | 5,6,7):  vec8(dx) = Hs @ [w; v0]
 _HM8_IDX = np.zeros((8, 8), dtype=int)
@@ -95,19 +91,54 @@ def _half_haminus8_pure(x):
 class Cdts:
     """Cooperative dual task space at one joint vector (result of :func:`evaluate_cdts`).
 
-    Eager attributes (computed every call, the 1 kHz path):
-      ``q`` (14), ``x1``, ``x2`` (8) EE poses, ``p1``, ``p2`` (3) EE positions,
-      ``xr`` (8), ``r_r`` (4), ``t_r`` (3, frame 2), ``Jr`` (8x14), ``J_wr`` (3x14, frame 2),
-      ``xa`` (8), ``r_a`` (4), ``R_a`` (3x3), ``p_a`` (3), ``J_pa`` (3x14), ``J_wa`` (3x14),
-      ``J_w`` = [J_w1, J_w2] (3x14), ``J_v`` = [J_v1, J_v2] (3x14) (each arm's columns only),
-      ``tilt_l`` (3) = R_a^T e_z and ``J_tilt_l`` (3x14) (code variant, see module doc).
-    Lazy properties: ``Ja``, ``Ja_dqrobotics``, ``J_wa_mean``, ``J_tr``, ``arms``
-    (:class:`ArmKinematics` of both arms, batch 2: per-arm pose Jacobians, 4x4 transforms).
+    Attributes computed every call (the 1 kHz path): ``xr`` (8), ``Jr`` (8x14), ``xa`` (8),
+    ``R_a`` (3x3), ``p_a`` (3), ``J_pa`` (3x14), ``J_wa`` (3x14, exact), ``tilt_l`` (3) = R_a^T e_z
+    and ``J_tilt_l`` (3x14) (code variant, see module doc), ``q`` (14, a copy).
+    Cheap views (properties): ``r_r``, ``r_a`` (4), ``t_r`` (3, frame-2 axes), ``p1``, ``p2`` (3)
+    EE positions, ``J_w`` = [J_w1, J_w2], ``J_v`` = [J_v1, J_v2] (3x14, each arm's own columns),
+    ``J_wr`` (3x14, frame-2 axes).
+    Lazy (computed on first access, cached): ``x1``, ``x2``, ``arms`` (:class:`ArmKinematics`,
+    batch 2: per-arm pose Jacobians ``J_x`` and 4x4 transforms ``T``), ``Ja``, ``Ja_dqrobotics``,
+    ``J_wa_mean``, ``J_g`` ([J_wa; J_pa]), ``J_tr``, ``J_absolute_distance``,
+    ``J_relative_distance``, :meth:`paper_tilt_line`.
+    The arrays are read-only (they share memory); copy before modifying.
     """
 
-    __slots__ = ("q", "bases", "p1", "p2", "xr", "r_r", "t_r", "Jr", "J_wr", "xa", "r_a",
-                 "R_a", "p_a", "J_pa", "J_wa", "J_w", "J_v", "tilt_l", "J_tilt_l",
-                 "_cache")
+    __slots__ = ("q", "bases", "xr", "Jr", "xa", "R_a", "p_a", "J_pa", "J_wa", "tilt_l",
+                 "J_tilt_l", "_V", "_J", "_cache")
+
+    # -- cheap views of the value vector / Jacobian stack ------------------------------------
+    @property
+    def r_r(self) -> np.ndarray:
+        return self._V[0:4]
+
+    @property
+    def r_a(self) -> np.ndarray:
+        return self._V[8:12]
+
+    @property
+    def t_r(self) -> np.ndarray:
+        return self._V[_V_TR]
+
+    @property
+    def p1(self) -> np.ndarray:
+        return self._V[_V_P1]
+
+    @property
+    def p2(self) -> np.ndarray:
+        return self._V[_V_P2]
+
+    @property
+    def J_w(self) -> np.ndarray:
+        return self._J[0:3]
+
+    @property
+    def J_v(self) -> np.ndarray:
+        return self._J[3:6]
+
+    @property
+    def J_wr(self) -> np.ndarray:
+        return self._J[6:9]
 
     # -- lazy extras ---------------------------------------------------------------------------
     def _cached(self, key, fn):
@@ -160,6 +191,11 @@ class Cdts:
         return self._cached("J_tr", f)
 
     @property
+    def J_g(self) -> np.ndarray:
+        """(6x14) geometric Jacobian of the absolute frame: [J_wa; J_pa] (world axes)."""
+        return np.vstack([self.J_wa, self.J_pa])
+
+    @property
     def J_absolute_distance(self) -> np.ndarray:
         """(44) for the absolute position: d |p_a|^2 / dq = 2 p_a^T J_pa (14,)."""
         return 2.0 * self.p_a @ self.J_pa
@@ -179,22 +215,62 @@ class Cdts:
         return (f"Cdts(p_a={self.p_a}, xr={self.xr}, xa={self.xa})")
 
 
+_SKEW_IDX = np.array([0, 2, 1, 2, 0, 0, 1, 0, 0])
+_SKEW_SGN = np.array([0.0, -1.0, 1.0, 1.0, 0.0, -1.0, -1.0, 1.0, 0.0])
+
+
 def _pose_jacobian_from_twist(x, p, J_w, J_p):
     """d vec8(x)/dq for a unit DQ with translation p, given angular-velocity and point-velocity
     Jacobians (world): vec8(dx) = 1/2 H-(x) vec8(w + eps (pdot + p x w))."""
-    v0 = J_p + _dq.skew(p) @ J_w
-    return _half_haminus8_pure(x) @ np.vstack([J_w, v0])
+    tw = np.empty((6, J_w.shape[1]))
+    tw[0:3] = J_w
+    tw[3:6] = J_p
+    tw[3:6] += np.matmul((p[_SKEW_IDX] * _SKEW_SGN).reshape(3, 3), J_w)
+    return np.matmul(_half_haminus8_pure(x), tw)
 
 
-# Layout of the value vector built once per evaluation (python floats -> one np.array call).
-_V_XR, _V_XA, _V_RA, _V_P1, _V_P2, _V_TR, _V_PA, _V_SKU, _V_EZ = (
+# ---------------------------------------------------------------------------- fast path
+# Value vector V (python floats -> one np.array per evaluation); slices:
+_V_XR, _V_XA, _V_RA, _V_P1, _V_P2, _V_TR, _V_PA, _V_EZ = (
     slice(0, 8), slice(8, 16), slice(16, 25), slice(25, 28), slice(28, 31), slice(31, 34),
-    slice(34, 37), slice(37, 46), slice(46, 55))
+    slice(34, 37), slice(37, 46))
 _V_TILT = slice(22, 25)            # last row of R_a = R_a^T e_z
-# flat indices into the last chain block (2 arms x 64): r1 (4), r2 (4), p1 (3), p2 (3), R2 (9)
-_LAST_IDX = np.array([36, 44, 52, 60, 64 + 36, 64 + 44, 64 + 52, 64 + 60, 3, 11, 19,
-                      64 + 3, 64 + 11, 64 + 19, 64 + 0, 64 + 1, 64 + 2, 64 + 8, 64 + 9, 64 + 10,
-                      64 + 16, 64 + 17, 64 + 18])
+_V_R2T, _V_R2TP2, _V_HU, _V_ONE = 46, 55, 64, 67
+_NV = 68
+# flat indices into the last chain block (2 arms x 100): r (4), R (9), [p]x R (9) per arm
+_LAST_IDX = np.array([b * 100 + i for b in range(2) for i in
+                      [66, 76, 86, 96, 0, 1, 2, 10, 11, 12, 20, 21, 22,
+                       30, 31, 32, 40, 41, 42, 50, 51, 52]])
+# skew: [v]x[i, j] = sign * v[index]
+_SK = {(0, 1): (2, -1.0), (0, 2): (1, 1.0), (1, 0): (2, 1.0), (1, 2): (0, -1.0),
+       (2, 0): (1, -1.0), (2, 1): (0, 1.0)}
+
+
+def _coef_tables():
+    """Coefficients (per arm, 18 x 6) mapping each joint's twist column [z; o x z] to the
+    columns of J_w, J_v, w_r, v0_r, J_wa, J_pa (3 rows each): C[b] = V[IDX[b]] * SGN[b]."""
+    idx = np.full((2, 18, 6), _V_ONE)
+    sgn = np.zeros((2, 18, 6))
+    for b, s in ((0, 1.0), (1, -1.0)):
+        pb = 25 if b == 0 else 28
+        for i in range(3):
+            idx[b, i, i], sgn[b, i, i] = _V_ONE, 1.0                       # J_w = z
+            idx[b, 3 + i, 3 + i], sgn[b, 3 + i, 3 + i] = _V_ONE, 1.0       # J_v = m - [p_b]x z
+            idx[b, 15 + i, 3 + i], sgn[b, 15 + i, 3 + i] = _V_ONE, 0.5     # J_pa = J_v / 2
+            idx[b, 12 + i, i], sgn[b, 12 + i, i] = _V_ONE, 0.5             # J_wa = z/2 - s[u/2]x z
+            for j in range(3):
+                idx[b, 6 + i, j], sgn[b, 6 + i, j] = _V_R2T + 3 * i + j, s           # w_r
+                idx[b, 9 + i, j], sgn[b, 9 + i, j] = _V_R2TP2 + 3 * i + j, -s        # v0_r
+                idx[b, 9 + i, 3 + j], sgn[b, 9 + i, 3 + j] = _V_R2T + 3 * i + j, s
+                if (i, j) in _SK:
+                    k, sg = _SK[(i, j)]
+                    idx[b, 3 + i, j], sgn[b, 3 + i, j] = pb + k, -sg
+                    idx[b, 15 + i, j], sgn[b, 15 + i, j] = pb + k, -0.5 * sg
+                    idx[b, 12 + i, j], sgn[b, 12 + i, j] = _V_HU + k, -s * sg
+    return idx, sgn
+
+
+_COEF_IDX, _COEF_SGN = _coef_tables()
 
 
 class CdtsEvaluator:
@@ -205,29 +281,33 @@ class CdtsEvaluator:
     """
 
     def __init__(self, left_base=LEFT_BASE, right_base=RIGHT_BASE):
-        self.bases = np.stack([np.asarray(left_base, float), np.asarray(right_base, float)])
-        pc = PandaChain(self.bases)
-        self._S, self._shift, self._base_block = pc._S, pc._shift, pc._base_block
+        pc = PandaChain([left_base, right_base])
+        self.bases = pc.bases
+        self._S, self._shift, self._basis = pc._S, pc._shift, pc._basis
         n = N_JOINTS
+        # both arms in one 20x20 block-diagonal matrix per link (np.dot on 2-D arrays is the
+        # cheapest small product); K for link i is [K_left(5), K_right(5)]
         self._k = np.empty(n * 2 * 5)
-        self._K = self._k.reshape(n, 2, 5)
-        self._M = np.empty((n, 2, 64))
-        M4 = self._M.reshape(n, 2, 8, 8)
-        self._Mv = [M4[i] for i in range(n)]
-        self._chain = np.empty((n, 2, 8, 8))
+        self._K = self._k.reshape(n, 1, 10)
+        b = self._basis.reshape(n, 2, 5, 10, 10)
+        basis20 = np.zeros((n, 2, 5, 20, 20))
+        basis20[:, 0, :, :10, :10] = b[:, 0]
+        basis20[:, 1, :, 10:, 10:] = b[:, 1]
+        self._basis20 = basis20.reshape(n, 10, 400)
+        self._links = np.empty((n, 1, 400))
+        links = self._links.reshape(n, 20, 20)
+        self._chain = np.empty((n, 20, 20))
+        self._Mv = [links[i] for i in range(n)]
         self._Cv = [self._chain[i] for i in range(n)]
-        self._flat = self._chain.reshape(n, 2, 64)
+        self._chain_flat = self._chain.reshape(n, 400)
+        # last block of arm b is at rows/cols 10 b + (0..9): translate _LAST_IDX (2 x 100 layout)
+        li = _LAST_IDX % 100
+        arm = _LAST_IDX // 100
+        self._last_idx = (10 * arm + li // 10) * 20 + 10 * arm + li % 10
         self._last_flat = self._chain[n - 1].reshape(-1)
-        self._zsk = np.empty((n, 2, 9))
-        self._zsk4 = self._zsk.reshape(n, 2, 3, 3)
-        self._ends = np.empty(_ENDS_IDX.shape)
-        self._O = self._chain[:, :, 0:3, 3:4]
-        self._d = np.empty((n, 2, 3, 2))
-        self._ZV = np.empty((n, 2, 3, 3))
-        self._ZV0 = self._ZV[..., 0]
-        self._ZV12 = self._ZV[..., 1:]
-        self._Zsrc = self._chain[:, :, 0:3, 2]
-        self._R2T = self._chain[n - 1, 1, 0:3, 0:3].T
+        # twist columns [z; o x z] of each joint: rows 10 b + (0..5), column 10 b + 2
+        self._tw_idx = np.array([[(10 * bb + r) * 20 + 10 * bb + 2 for r in range(6)]
+                                 for bb in range(2)])
 
     def __call__(self, q) -> Cdts:
         return self.evaluate(q)
@@ -239,28 +319,30 @@ class CdtsEvaluator:
                              f"got {q.shape}")
         if not math.isfinite(float(np.dot(q, q))):
             raise ValueError(f"evaluate_cdts: joint positions contain NaN/inf: {q}")
-        # --- both arms' chains: 8x8 blocks diag(X_W,i, H+(r_W,i)) ---------------------------
+        # --- both arms: world prefix blocks diag(Ad(X_W,i), H+(r_W,i)) -----------------------
         k = self._k
         np.dot(q, self._S, out=k)
         np.subtract(k, self._shift, out=k)
         np.cos(k, out=k)
-        np.matmul(self._K, _BASIS, out=self._M)
-        Cv, Mv = self._Cv, self._Mv
-        np.matmul(self._base_block, Mv[0], out=Cv[0])
+        np.matmul(self._K, self._basis20, out=self._links)
+        # prefix products, sequential (fewer small products than a parallel scan)
+        M, C = self._Mv, self._Cv
+        np.copyto(C[0], M[0])           # the first prefix product is the first link (base folded)
         for i in range(1, N_JOINTS):
-            np.matmul(Cv[i - 1], Mv[i], out=Cv[i])
-        # joint axes z_i, and velocities z_i x (c - o_i) of c = own EE and c = p2
-        np.take(self._flat, _SKEW_Z_IDX, axis=2, out=self._zsk)
-        np.multiply(self._zsk, _SKEW_Z_SGN, out=self._zsk)
-        np.take(self._last_flat, _ENDS_IDX, out=self._ends)
-        np.subtract(self._ends, self._O, out=self._d)
-        np.copyto(self._ZV0, self._Zsrc)
-        np.matmul(self._zsk4, self._d, out=self._ZV12)
-        WV = self._ZV.transpose(3, 2, 1, 0).reshape(3, 3, 2 * N_JOINTS)   # new array
-        (a0, a1, a2, a3, b0, b1, b2, b3, p1x, p1y, p1z, p2x, p2y, p2z,
-         m00, m01, m02, m10, m11, m12, m20, m21, m22) = self._last_flat[_LAST_IDX].tolist()
+            np.dot(C[i - 1], M[i], out=C[i])
+        (a0, a1, a2, a3, e00, e01, e02, e10, e11, e12, e20, e21, e22,
+         f00, f01, f02, f10, f11, f12, f20, f21, f22,
+         b0, b1, b2, b3, m00, m01, m02, m10, m11, m12, m20, m21, m22,
+         g00, g01, g02, g10, g11, g12, g20, g21, g22) = self._last_flat[self._last_idx].tolist()
 
         # --- scalar part (python floats) -----------------------------------------------------
+        # EE positions from [p]x = (Ad lower-left) R^T
+        p1x = f20 * e10 + f21 * e11 + f22 * e12
+        p1y = f00 * e20 + f01 * e21 + f02 * e22
+        p1z = f10 * e00 + f11 * e01 + f12 * e02
+        p2x = g20 * m10 + g21 * m11 + g22 * m12
+        p2y = g00 * m20 + g01 * m21 + g02 * m22
+        p2z = g10 * m00 + g11 * m01 + g12 * m02
         # relative rotation r_r = r2* r1
         w = b0 * a0 + b1 * a1 + b2 * a2 + b3 * a3
         x = b0 * a1 - b1 * a0 - b2 * a3 + b3 * a2
@@ -294,10 +376,7 @@ class CdtsEvaluator:
         n12 = 2 * (ra2 * ra3 - ra0 * ra1)
         # u = R2 (vec3(s) / w(s)) in world; half of it enters w_a
         ux, uy, uz = s1 / s0, s2 / s0, s3 / s0
-        hux = 0.5 * (m00 * ux + m01 * uy + m02 * uz)
-        huy = 0.5 * (m10 * ux + m11 * uy + m12 * uz)
-        huz = 0.5 * (m20 * ux + m21 * uy + m22 * uz)
-        V = np.array([
+        V = np.fromiter([
             # xr = [r_r; 1/2 t_r r_r]
             w, x, y, z,
             0.5 * (-tx * x - ty * y - tz * z), 0.5 * (tx * w + ty * z - tz * y),
@@ -310,40 +389,47 @@ class CdtsEvaluator:
             n00, n01, n02, n10, n11, n12, 2 * (ra1 * ra3 - ra0 * ra2), 2 * (ra2 * ra3 + ra0 * ra1),
             1 - 2 * (ra1 * ra1 + ra2 * ra2),
             p1x, p1y, p1z, p2x, p2y, p2z, tx, ty, tz, pax, pay, paz,
-            # [u/2]x
-            0.0, -huz, huy, huz, 0.0, -hux, -huy, hux, 0.0,
             # R_a^T [e_z]x: row i = (R_a[1, i], -R_a[0, i], 0)
-            n10, -n00, 0.0, n11, -n01, 0.0, n12, -n02, 0.0])
+            n10, -n00, 0.0, n11, -n01, 0.0, n12, -n02, 0.0,
+            # R2^T
+            m00, m10, m20, m01, m11, m21, m02, m12, m22,
+            # R2^T [p2]x
+            m10 * p2z - m20 * p2y, -m00 * p2z + m20 * p2x, m00 * p2y - m10 * p2x,
+            m11 * p2z - m21 * p2y, -m01 * p2z + m21 * p2x, m01 * p2y - m11 * p2x,
+            m12 * p2z - m22 * p2y, -m02 * p2z + m22 * p2x, m02 * p2y - m12 * p2x,
+            # u/2 (world)
+            0.5 * (m00 * ux + m01 * uy + m02 * uz), 0.5 * (m10 * ux + m11 * uy + m12 * uz),
+            0.5 * (m20 * ux + m21 * uy + m22 * uz),
+            1.0], float, _NV)
 
-        # --- Jacobians ----------------------------------------------------------------------
-        # relative twist in frame 2: w_r = R2^T (w1 - w2) and, at frame 2's origin,
-        # v0_r = R2^T (v1 - v2 + (p1 - p2) x w1) = R2^T (V_p2,left - V_p2,right)
-        WVd = WV[0::2] * _SIGN14                     # [w1, -w2], [V_p2,1, -V_p2,2]
-        rel = np.matmul(self._R2T, WVd)              # (2, 3, 14)
-        Jr = np.matmul(V[_HS_IDX] * _HS_SGN, rel.reshape(6, 2 * N_JOINTS))
-        half = WV[:2] * 0.5
-        J_wa = half[0] - np.matmul(V[_V_SKU].reshape(3, 3), WVd[0])
+        # --- Jacobians: one batched matmul maps each joint's twist [z; o x z] to all columns --
+        #  rows: J_w | J_v | w_r = R2^T (w1 - w2) | v0_r = R2^T (v0_1 - v0_2 - p2 x (w1 - w2)) |
+        #        J_wa = (w1 + w2)/2 - (u/2) x (w1 - w2) | J_pa = (v1 + v2)/2
+        tw = self._chain_flat[:, self._tw_idx].transpose(1, 2, 0)      # (2, 6, 7)
+        G = np.matmul(V[_COEF_IDX] * _COEF_SGN, tw)                    # (2, 18, 7)
+        J = G.transpose(1, 0, 2).reshape(18, 2 * N_JOINTS)
+        rel = J[6:12]
+        J_wa = J[12:15]
 
+        Jr = np.matmul(V[_HS_IDX] * _HS_SGN, rel)
+        J_tilt = np.matmul(V[_V_EZ].reshape(3, 3), J_wa)
+        V.flags.writeable = False
+        J.flags.writeable = False
+        q.flags.writeable = False
         out = Cdts.__new__(Cdts)
         out.q = q
         out.bases = self.bases
+        out._V = V
+        out._J = J
         out.xr = V[_V_XR]
-        out.r_r = V[0:4]
-        out.t_r = V[_V_TR]
         out.Jr = Jr
-        out.J_wr = rel[0]
         out.xa = V[_V_XA]
-        out.r_a = V[8:12]
         out.R_a = V[_V_RA].reshape(3, 3)
-        out.p1 = V[_V_P1]
-        out.p2 = V[_V_P2]
         out.p_a = V[_V_PA]
-        out.J_pa = half[1]
+        out.J_pa = J[15:18]
         out.J_wa = J_wa
-        out.J_w = WV[0]
-        out.J_v = WV[1]
         out.tilt_l = V[_V_TILT]
-        out.J_tilt_l = np.matmul(V[_V_EZ].reshape(3, 3), J_wa)
+        out.J_tilt_l = J_tilt
         out._cache = {}
         return out
 
@@ -455,18 +541,26 @@ def joint_limit_primitive(q, q_min=Q_MIN14, q_max=Q_MAX14):
     return 0.5 * float(e @ e), e
 
 
-def min_singular_value_primitive(q, jacobian="J_pa", evaluator: CdtsEvaluator | None = None,
-                                 h=1e-6):
-    """Table II singular-value primitive: sigma_min of a CDTS Jacobian attribute and its gradient
-    d sigma_min / dq by central differences (28 extra evaluations, ~2-3 ms: not for 1 kHz)."""
-    q = np.asarray(q, dtype=float)
+_TRIU7 = np.triu(np.ones((N_JOINTS, N_JOINTS)))          # [k, i]: k <= i
+_STRICT_TRIU7 = np.triu(np.ones((N_JOINTS, N_JOINTS)), 1)  # [i, k]: i < k
 
-    def smin(qq):
-        return np.linalg.svd(getattr(evaluate_cdts(qq, evaluator), jacobian), compute_uv=False)[-1]
 
-    grad = np.empty(q.shape[0])
-    for i in range(q.shape[0]):
-        e = np.zeros_like(q)
-        e[i] = h
-        grad[i] = (smin(q + e) - smin(q - e)) / (2 * h)
-    return smin(q), grad
+def min_singular_value_primitive(c):
+    """Table II singular-value primitive for the absolute position: ``sigma_min(J_pa)`` and its
+    gradient ``d sigma_min / dq`` (14,), analytic.
+
+    ``c`` is a :class:`Cdts` (or a joint vector, evaluated with the default evaluator).  Uses
+    d sigma = u^T dJ v (u, v the singular vectors of sigma_min, assumed simple) and the serial-chain
+    Hessian of the EE point velocity: dJ_v[:, i]/dq_k = z_k x J_v[:, i] for k <= i, else
+    z_i x J_v[:, k] (same arm; zero across arms).  About 50 us; not needed every tick."""
+    if not isinstance(c, Cdts):
+        c = evaluate_cdts(c)
+    U, S, Vt = np.linalg.svd(c.J_pa, full_matrices=False)
+    u, v = U[:, -1], Vt[-1]
+    # u . (z_k x Jv_i) = z_k . (Jv_i x u) = M[k, i] with W = Jv x u = -[u]x Jv
+    W = -np.matmul(_dq.skew(u), c.J_v).reshape(3, 2, N_JOINTS).transpose(1, 0, 2)   # (2, 3, 7)
+    Z = c.J_w.reshape(3, 2, N_JOINTS).transpose(1, 2, 0)                           # (2, 7, 3)
+    M = np.matmul(Z, W)                                                             # (2, 7, 7)
+    vb = v.reshape(2, N_JOINTS, 1)
+    grad = np.matmul(M * _TRIU7, vb) + np.matmul((M * _STRICT_TRIU7).transpose(0, 2, 1), vb)
+    return float(S[-1]), 0.5 * grad.reshape(-1)

@@ -62,14 +62,7 @@ def quat_mul(a, b):
     """Hamilton product of quaternions ``(..., 4)``."""
     a = _arr(a, 4, "quat_mul a")
     b = _arr(b, 4, "quat_mul b")
-    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    return np.stack([
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    ], axis=-1)
+    return np.matmul(a[..., _HP_IDX] * _HP_SGN, b[..., None])[..., 0]
 
 
 def quat_conj(q):
@@ -170,13 +163,14 @@ def pure(v):
     return np.concatenate([np.zeros(v.shape[:-1] + (1,)), v], axis=-1)
 
 
+_SKEW_IDX = np.array([0, 2, 1, 2, 0, 0, 1, 0, 0])
+_SKEW_SGN = np.array([0.0, -1.0, 1.0, 1.0, 0.0, -1.0, -1.0, 1.0, 0.0])
+
+
 def skew(v):
     """Cross-product matrix ``[v]x`` with ``[v]x u = v x u``; ``(..., 3) -> (..., 3, 3)``."""
     v = _arr(v, 3, "skew")
-    z = np.zeros(v.shape[:-1])
-    x, y, w = v[..., 0], v[..., 1], v[..., 2]
-    return np.stack([np.stack([z, -w, y], -1), np.stack([w, z, -x], -1),
-                     np.stack([-y, x, z], -1)], -2)
+    return (v[..., _SKEW_IDX] * _SKEW_SGN).reshape(v.shape[:-1] + (3, 3))
 
 
 # ------------------------------------------------------------------------------ log / exp

@@ -22,8 +22,9 @@ What :func:`panda_kinematics` returns (all in **world** axes)
 * ``T`` (4x4) homogeneous ``X_WE``; ``R`` (3x3), ``p`` (3).
 
 Everything is vectorised over a leading batch axis ``q.shape == (..., 7)``.  The chain is computed
-with 8x8 block matrices ``diag(T_i, H+(r_i))`` so that one batched ``matmul`` per link propagates
-the homogeneous transform and the quaternion (with its sign) together.
+with 10x10 block matrices ``diag(Ad(X_i), H+(r_i))`` (twist adjoint and quaternion Hamilton
+matrix), so a few batched ``matmul`` calls propagate the pose, the joint-axis twists (the spatial
+Jacobian) and the quaternion with its sign together (see the implementation notes below).
 """
 from __future__ import annotations
 
@@ -96,37 +97,50 @@ class ArmKinematics(NamedTuple):
         return np.concatenate([self.J_w, self.J_v], axis=-2)
 
 
+# ------------------------------------------------------------------------------------------
+# Implementation.  Each link i is represented by a 10x10 block diag(Ad(L_i), H+(r_i)): the 6x6
+# twist adjoint Ad(X) = [[R, 0], [[p]x R, R]] and the 4x4 Hamilton matrix of the link quaternion.
+# Both are products-preserving, so prefix products give, for the frame after joint i,
+# diag(Ad(X_W,i), H+(r_W,i)).  Column 2 of Ad(X_W,i) is the joint axis as a twist at the world
+# origin, (z_i; o_i x z_i): the columns of the spatial Jacobian, with no cross products.
+# Every block entry is linear in K = (1, cos q, sin q, cos q/2, sin q/2), so all links are built
+# by one matmul K @ BASIS, and the prefix products by a 3-step (Hillis-Steele) scan.
+_NB = 10
+
+
+def _skew3(v):
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
 def _link_basis() -> np.ndarray:
-    """(7, 5, 8, 8) basis so that block_i = sum_k K_k basis[i, k] with
-    K = (1, cos q, sin q, cos q/2, sin q/2)."""
-    B = np.zeros((N_JOINTS, 5, 8, 8))
+    """(7, 5, 10, 10) basis: block_i = sum_k K_k basis[i, k]."""
+    B = np.zeros((N_JOINTS, 5, _NB, _NB))
     ca, sa = np.cos(DH_ALPHA), np.sin(DH_ALPHA)
     cha, sha = np.cos(DH_ALPHA / 2), np.sin(DH_ALPHA / 2)
     for i in range(N_JOINTS):
-        # constant part of the homogeneous transform Rx(a) Tx(a) Rz(q) Tz(d)
-        B[i, 0, 0:3, 2] = [0.0, -sa[i], ca[i]]
-        B[i, 0, 0:3, 3] = [DH_A[i], -sa[i] * DH_D[i], ca[i] * DH_D[i]]
-        B[i, 0, 3, 3] = 1.0
-        # column 0 = (c, ca s, sa s), column 1 = (-s, ca c, sa c)
-        B[i, 1, 0:3, 0] = [1.0, 0.0, 0.0]
-        B[i, 1, 0:3, 1] = [0.0, ca[i], sa[i]]
-        B[i, 2, 0:3, 0] = [0.0, ca[i], sa[i]]
-        B[i, 2, 0:3, 1] = [-1.0, 0.0, 0.0]
+        # Rx(a) Rz(q) = R0 + cos q R1 + sin q R2;  position of L_i = (a, -sa d, ca d)
+        R = np.zeros((3, 3, 3))
+        R[0][:, 2] = [0.0, -sa[i], ca[i]]
+        R[1][:, 0] = [1.0, 0.0, 0.0]
+        R[1][:, 1] = [0.0, ca[i], sa[i]]
+        R[2][:, 0] = [0.0, ca[i], sa[i]]
+        R[2][:, 1] = [-1.0, 0.0, 0.0]
+        P = _skew3([DH_A[i], -sa[i] * DH_D[i], ca[i] * DH_D[i]])
+        for k in range(3):
+            B[i, k, 0:3, 0:3] = R[k]
+            B[i, k, 3:6, 3:6] = R[k]
+            B[i, k, 3:6, 0:3] = P @ R[k]
         # link quaternion (cha + i sha)(cz + k sz) = cha cz + i sha cz - j sha sz + k cha sz
-        B[i, 3, 4:, 4:] = _dq.hamiplus4(np.array([cha[i], sha[i], 0.0, 0.0]))
-        B[i, 4, 4:, 4:] = _dq.hamiplus4(np.array([0.0, 0.0, -sha[i], cha[i]]))
+        B[i, 3, 6:, 6:] = _dq.hamiplus4(np.array([cha[i], sha[i], 0.0, 0.0]))
+        B[i, 4, 6:, 6:] = _dq.hamiplus4(np.array([0.0, 0.0, -sha[i], cha[i]]))
     return B
 
 
-_BASIS = _link_basis().reshape(N_JOINTS, 5, 64)
+_BASIS = _link_basis().reshape(N_JOINTS, 5, _NB * _NB)
 _TRIG_SCALE = np.array([0.0, 1.0, 1.0, 0.5, 0.5])
 _TRIG_SHIFT = np.array([0.0, 0.0, np.pi / 2, 0.0, np.pi / 2])
 _HP_IDX = _dq._HP_IDX
 _HM_SGN = _dq._HM_SGN
-# skew(z) of the joint axis z = block[0:3, 2] read straight from a flattened 8x8 chain block
-# (flat index 8 k + 2); index 4 (block[0, 4]) is always 0 (off-diagonal block).
-_SKEW_Z_IDX = np.array([4, 18, 10, 18, 4, 2, 10, 2, 4])
-_SKEW_Z_SGN = np.array([0.0, -1.0, 1.0, 1.0, 0.0, -1.0, -1.0, 1.0, 0.0])
 
 
 def _trig_matrix(n_arms: int):
@@ -141,50 +155,67 @@ def _trig_matrix(n_arms: int):
 
 
 def _base_block(base) -> np.ndarray:
+    """diag(Ad(X_WB), H+(r_B)) (..., 10, 10) of base pose(s) given as unit dual quaternions."""
     base = np.asarray(base, dtype=float)
-    if base.shape[-1] != 8 or not np.all(_dq.is_unit(base, 1e-9)):
-        raise ValueError(f"base: expected unit dual quaternion(s) of shape (..., 8), got {base.shape}")
-    blk = np.zeros(base.shape[:-1] + (8, 8))
-    blk[..., :4, :4] = _dq.to_homogeneous(base)
-    blk[..., 4:, 4:] = _dq.hamiplus4(base[..., :4])
+    if base.ndim == 0 or base.shape[-1] != 8 or not np.all(_dq.is_unit(base, 1e-9)):
+        raise ValueError(f"base: expected unit dual quaternion(s) of shape (..., 8), got "
+                         f"{base.shape}")
+    R = _dq.rotmat_from_quat(base[..., :4])
+    blk = np.zeros(base.shape[:-1] + (_NB, _NB))
+    blk[..., 0:3, 0:3] = R
+    blk[..., 3:6, 3:6] = R
+    blk[..., 3:6, 0:3] = _dq.skew(_dq.translation(base)) @ R
+    blk[..., 6:, 6:] = _dq.hamiplus4(base[..., :4])
     return blk
 
 
-def _chain(K, base_block, n_arms):
-    """Prefix products chain[i, b] = diag(X_W,i, H+(r_W,i)) (8x8) for links i = 1..7 of arm b,
-    from K (7, n_arms, 5) = (1, cos q, sin q, cos q/2, sin q/2).  Returns a new (7, B, 8, 8) array."""
-    M = np.matmul(K, _BASIS).reshape(N_JOINTS, n_arms, 8, 8)
-    chain = np.empty((N_JOINTS, n_arms, 8, 8))
-    np.matmul(base_block, M[0], out=chain[0])
-    for i in range(1, N_JOINTS):
-        np.matmul(chain[i - 1], M[i], out=chain[i])
+def _basis_with_bases(base_blocks) -> np.ndarray:
+    """(7, B, 5, 100) basis with each arm's base folded into link 1 (block_1 = base @ L_1)."""
+    B = base_blocks.shape[0]
+    basis = np.empty((N_JOINTS, B, 5, _NB * _NB))
+    basis[:] = _BASIS[:, None]
+    lb = _BASIS[0].reshape(5, _NB, _NB)
+    basis[0] = np.matmul(base_blocks[:, None], lb[None]).reshape(B, 5, _NB * _NB)
+    return basis
+
+
+def _scan(links):
+    """Prefix products along axis 0: chain[i] = links[0] @ ... @ links[i] (new array)."""
+    chain = np.empty_like(links)
+    chain[0] = links[0]
+    for i in range(1, links.shape[0]):
+        np.matmul(chain[i - 1], links[i], out=chain[i])
     return chain
 
 
-def _axes_and_velocities(chain, ends_idx=None):
-    """Joint axes and point-velocity Jacobian columns from a chain (7, B, 8, 8).
-
-    Returns (1 + k, 3, B*7): plane 0 = J_w columns (joint axes z_i, world), plane 1 + j = the
-    velocity Jacobian of reference point j of that arm, ``z_i x (c_j - o_i)``; columns are
-    arm-major (arm b, joint i -> b*7 + i).  ``ends_idx`` (B, 3, k) picks the reference points from
-    the flattened last chain block (positions of arm b's EE are flat indices 64 b + (3, 11, 19));
-    by default k = 1 and the point is the arm's own EE."""
+def _from_chain(chain) -> ArmKinematics:
+    """ArmKinematics (batch B) from prefix-product blocks chain (7, B, 10, 10) in world."""
     n, B = chain.shape[0], chain.shape[1]
-    if ends_idx is None:
-        ends_idx = (64 * np.arange(B)[:, None, None] + np.array([3, 11, 19])[None, :, None])
-    k = ends_idx.shape[2]
-    flat = chain.reshape(n, B, 64)
-    zsk = (flat[..., _SKEW_Z_IDX] * _SKEW_Z_SGN).reshape(n, B, 3, 3)
-    ends = chain[n - 1].reshape(-1)[ends_idx]                         # (B, 3, k)
-    d = ends - chain[:, :, 0:3, 3:4]                                 # (7, B, 3, k)
-    ZV = np.empty((n, B, 3, 1 + k))
-    ZV[..., 0] = chain[:, :, 0:3, 2]
-    np.matmul(zsk, d, out=ZV[..., 1:])
-    return ZV.transpose(3, 2, 1, 0).reshape(1 + k, 3, B * n)
+    last = chain[n - 1]
+    R = last[:, 0:3, 0:3].copy()
+    Px = np.matmul(last[:, 3:6, 0:3], R.transpose(0, 2, 1))          # [p]x
+    p = np.stack([Px[:, 2, 1], Px[:, 0, 2], Px[:, 1, 0]], axis=-1)
+    r = last[:, 6:, 6].copy()                                        # first column of H+(r)
+    tw = chain[:, :, 0:6, 2].transpose(1, 2, 0)                      # (B, 6, 7): [z; o x z]
+    J_w = tw[:, 0:3].copy()
+    J_v = tw[:, 3:6] - np.matmul(_dq.skew(p), J_w)                   # v = v0 + w x p
+    x = np.empty((B, 8))
+    x[:, :4] = r
+    x[:, 4:] = 0.5 * _dq.quat_mul(_dq.pure(p), r)
+    # d vec8(x)/dt = 1/2 H-(x) vec8(xi), xi = w + eps v0 (twist at the world origin)
+    xi = np.zeros((B, 8, n))
+    xi[:, 1:4] = J_w
+    xi[:, 5:8] = tw[:, 3:6]
+    J_x = 0.5 * np.matmul(_dq.haminus8(x), xi)
+    T = np.zeros((B, 4, 4))
+    T[:, :3, :3] = R
+    T[:, :3, 3] = p
+    T[:, 3, 3] = 1.0
+    return ArmKinematics(x=x, R=R, p=p, J_w=J_w, J_v=J_v, J_x=J_x, T=T)
 
 
 class PandaChain:
-    """Panda kinematics for a fixed set of ``n_arms`` bases (precomputed base blocks).
+    """Panda kinematics for a fixed set of ``n_arms`` bases (bases folded into the link basis).
 
     ``PandaChain([LEFT_BASE, RIGHT_BASE]).compute(q)`` with ``q`` of shape ``(n_arms, 7)`` (or the
     flat arm-major ``n_arms*7`` vector) returns an :class:`ArmKinematics` of batch shape ``(n_arms,)``.
@@ -193,42 +224,24 @@ class PandaChain:
     def __init__(self, bases):
         bases = np.asarray(bases, dtype=float).reshape(-1, 8)
         self.n_arms = bases.shape[0]
-        self._base_block = _base_block(bases)          # (B, 8, 8)
+        self.bases = bases.copy()
+        self._basis = _basis_with_bases(_base_block(bases))
         self._S, self._shift = _trig_matrix(self.n_arms)
 
     def chain(self, q) -> np.ndarray:
-        """Validated joint vector -> (7, n_arms, 8, 8) chain of 8x8 blocks."""
+        """Validated joint vector -> new (7, n_arms, 10, 10) array of world prefix blocks."""
         q = np.asarray(q, dtype=float).reshape(-1)
         if q.shape[0] != self.n_arms * N_JOINTS:
             raise ValueError(f"joint positions: expected {self.n_arms * N_JOINTS} values "
                              f"({self.n_arms} arms x 7), got {q.shape[0]}")
         if not math.isfinite(float(np.dot(q, q))):
             raise ValueError(f"joint positions contain NaN/inf: {q}")
-        K = np.cos(np.dot(q, self._S) - self._shift).reshape(N_JOINTS, self.n_arms, 5)
-        return _chain(K, self._base_block, self.n_arms)
+        K = np.cos(np.dot(q, self._S) - self._shift).reshape(N_JOINTS, self.n_arms, 1, 5)
+        chain = np.matmul(K, self._basis).reshape(N_JOINTS, self.n_arms, _NB, _NB)
+        return _scan(chain)
 
     def compute(self, q) -> ArmKinematics:
         return _from_chain(self.chain(q))
-
-
-def _from_chain(chain) -> ArmKinematics:
-    n, B = chain.shape[0], chain.shape[1]
-    last = chain[n - 1]
-    T = last[:, :4, :4].copy()
-    r = last[:, 4:, 4].copy()                            # first column of H+(r) is r
-    p = T[:, :3, 3]
-    WV = _axes_and_velocities(chain).reshape(2, 3, B, n).transpose(0, 2, 1, 3)
-    J_w = WV[0].copy()
-    J_v = WV[1].copy()
-    x = np.empty((B, 8))
-    x[:, :4] = r
-    x[:, 4:] = 0.5 * _dq.quat_mul(_dq.pure(p), r)
-    # d vec8(x)/dt = 1/2 H-(x) vec8(xi), xi = w + eps (v + p x w) (twist at the world origin)
-    xi = np.zeros((B, 8, n))
-    xi[:, 1:4] = J_w
-    xi[:, 5:8] = J_v + np.cross(p[:, :, None], J_w, axis=1)
-    J_x = 0.5 * np.matmul(_dq.haminus8(x), xi)
-    return ArmKinematics(x=x, R=T[:, :3, :3], p=p, J_w=J_w, J_v=J_v, J_x=J_x, T=T)
 
 
 def panda_kinematics(q, base=LEFT_BASE) -> ArmKinematics:
@@ -241,11 +254,13 @@ def panda_kinematics(q, base=LEFT_BASE) -> ArmKinematics:
         raise ValueError("joint positions contain NaN/inf")
     batch = q.shape[:-1]
     bb = _base_block(base)
-    bb = np.ascontiguousarray(np.broadcast_to(bb, batch + (8, 8)).reshape(-1, 8, 8))
+    bb = np.broadcast_to(bb, batch + (_NB, _NB)).reshape(-1, _NB, _NB)
     qf = q.reshape(-1, N_JOINTS)
     n = qf.shape[0]
-    K = np.cos(qf.T[..., None] * _TRIG_SCALE - _TRIG_SHIFT)
-    res = _from_chain(_chain(K, bb, n))
+    K = np.cos(qf.T[..., None] * _TRIG_SCALE - _TRIG_SHIFT)           # (7, n, 5)
+    chain = _scan(np.matmul(K, _BASIS).reshape(N_JOINTS, n, _NB, _NB))
+    chain = np.matmul(bb, chain)                                      # into world
+    res = _from_chain(chain)
     return ArmKinematics(*(a.reshape(batch + a.shape[1:]) for a in res))
 
 

@@ -88,24 +88,23 @@ def test_three_spheres_two_form_a_barrier(scenes):
 
 def test_start_and_goal_free(scenes):
     cfg = G.GeneratorConfig()
+    dt = 0.02
     for s in scenes:
         start = start_absolute_position(s)
         goal = np.array(s.goal.position)
-        occupied = []
-        for t in np.arange(0.0, s.duration + 1e-9, 0.02):
-            c, r = _spheres_at(s, t)
-            if t <= cfg.start_window_s:
-                assert np.all(np.linalg.norm(c - start, axis=1) - r >= cfg.start_clearance - 1e-9), (s.name, t)
-            occupied.append(bool(np.any(np.linalg.norm(c - goal, axis=1) - r < CONTROL_POINT_RADIUS)))
-        occupied = np.array(occupied)
+        t = np.arange(0.0, s.duration + 1e-9, dt)
+        c = np.array([[np.add(o.center, np.multiply(o.velocity, tk)) for o in s.obstacles] for tk in t])
+        r = np.array([o.radii[0] for o in s.obstacles])
+        early = t <= cfg.start_window_s
+        assert np.all(np.linalg.norm(c[early] - start, axis=2) - r >= cfg.start_clearance - 1e-9), s.name
+        occupied = np.any(np.linalg.norm(c - goal, axis=2) - r < CONTROL_POINT_RADIUS, axis=1)
         assert not occupied[0], s.name
-        assert not occupied[-int(cfg.goal_final_window_s / 0.02):].any(), s.name
-        # Longest occupied stretch.
+        assert not occupied[t >= s.duration - cfg.goal_final_window_s].any(), s.name
         longest = run = 0
         for o in occupied:
             run = run + 1 if o else 0
             longest = max(longest, run)
-        assert longest * 0.02 <= cfg.max_goal_blocked_s + 0.1, s.name
+        assert longest * dt <= cfg.max_goal_blocked_s + 0.1, s.name
 
 
 def test_arms_free_at_start(scenes):

@@ -1,5 +1,5 @@
 """The Ray path: a two-scene batch on a local Ray (``ray.init()`` with no address) gives the same rows
-as a serial run, and a hanging task is cancelled at its timeout."""
+as a serial run; a hanging task is cancelled at its timeout (slow)."""
 import time
 
 import pytest
@@ -13,15 +13,21 @@ from test_benchmark_batch import fake_run  # noqa: E402
 
 
 def test_ray_local_two_scene_batch_matches_serial():
-    scenes = generate_scenes(2, seed=5)
+    tasks = batch.make_tasks(generate_scenes(2, seed=5), ["cfp"], "point_mass", run_fn=fake_run)
+    rows = batch.run_tasks(tasks, workers=2, timeout_s=120.0, ray_address="local")
+    assert not ray.is_initialized()  # shut down again
+    serial = batch.run_tasks(tasks, workers=0)
+    assert [r["status"] for r in rows] == ["ok", "ok"]
+    assert [batch.comparable(r) for r in rows] == [batch.comparable(r) for r in serial]
+
+
+@pytest.mark.slow
+def test_ray_cancels_a_hanging_task():
     hang = load_scenario(name="dual_arm_dyn_1")
     hang.name = "hang_on_ray"
-    tasks = batch.make_tasks(scenes + [hang], ["cfp"], "point_mass", run_fn=fake_run)
+    tasks = batch.make_tasks(generate_scenes(1, seed=5) + [hang], ["cf"], "point_mass", run_fn=fake_run)
     t0 = time.monotonic()
-    rows = batch.run_tasks(tasks, workers=2, timeout_s=20.0, ray_address="local")
-    assert time.monotonic() - t0 < 180
-    assert not ray.is_initialized()  # shut down again
-    serial = batch.run_tasks(tasks[:2], workers=0)
-    assert [batch.comparable(r) for r in rows[:2]] == [batch.comparable(r) for r in serial]
-    assert [r["status"] for r in rows] == ["ok", "ok", "timeout"]
-    assert "Ray task cancelled" in rows[2]["error"]
+    rows = batch.run_tasks(tasks, workers=1, timeout_s=60.0, ray_address="local")
+    assert time.monotonic() - t0 < 240
+    assert [r["status"] for r in rows] == ["ok", "timeout"]
+    assert "Ray task cancelled" in rows[1]["error"]

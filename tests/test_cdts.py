@@ -166,14 +166,13 @@ def test_tilt_angle():
 
 
 def test_min_singular_value_primitive(qs):
-    q = qs[0]
-    s, g = cdts.min_singular_value_primitive(q)
-    assert np.isclose(s, np.linalg.svd(E(q).J_pa, compute_uv=False)[-1])
-    h = 1e-4
-    e = np.zeros(14)
-    e[3] = h
     sv = lambda qq: np.linalg.svd(E(qq).J_pa, compute_uv=False)[-1]  # noqa: E731
-    assert np.isclose(g[3], (sv(q + e) - sv(q - e)) / (2 * h), atol=1e-6)
+    for q in qs[:4]:
+        s, g = cdts.min_singular_value_primitive(E(q))
+        assert np.isclose(s, sv(q))
+        assert np.allclose(g, _fd(sv, q), atol=1e-7)
+    s2, g2 = cdts.min_singular_value_primitive(qs[0])
+    assert np.isclose(s2, sv(qs[0]))
 
 
 def test_start_configuration_matches_reference_facts():
@@ -253,3 +252,47 @@ def test_start_absolute_position_with_dqrobotics(dqr_cdts):
     t1 = np.asarray(dqr.vec3(dqr.translation(r1.fkm(pk.START_Q_LEFT))))
     t2 = np.asarray(dqr.vec3(dqr.translation(r2.fkm(pk.START_Q_RIGHT))))
     assert np.isclose(np.linalg.norm(t1 - t2), 0.4275, atol=1e-4)
+
+
+def test_primitive_jacobians_match_dqrobotics(dqr_cdts):
+    dqr, coop, _ = dqr_cdts
+    from dqrobotics.robot_modeling import DQ_Kinematics
+    rng = np.random.default_rng(14)
+    for q in _random_q(rng, 8):
+        c = E(q)
+        if c.xr[0] < -0.999:
+            continue
+        xa, xr = dqr.DQ(c.xa), dqr.DQ(c.xr)
+        # (43) translation Jacobians
+        assert np.allclose(cdts.translation_jacobian(c.Jr, c.xr),
+                           np.asarray(DQ_Kinematics.translation_jacobian(c.Jr, xr)), atol=1e-9)
+        assert np.allclose(cdts.translation_jacobian(c.Ja, c.xa),
+                           np.asarray(DQ_Kinematics.translation_jacobian(c.Ja, xa)), atol=1e-9)
+        # (44) squared distance to a point
+        p = rng.normal(size=3)
+        Jd = DQ_Kinematics.point_to_point_distance_jacobian(
+            DQ_Kinematics.translation_jacobian(c.Ja, xa), dqr.translation(xa), dqr.DQ(p))
+        assert np.allclose(cdts.distance_jacobian(c.p_a, c.J_pa, p), np.asarray(Jd).ravel(),
+                           atol=1e-9)
+        # (46)-(47) direction part of the absolute z line (DQ Robotics line_jacobian rows 0-3)
+        Jl = np.asarray(DQ_Kinematics.line_jacobian(c.Ja, xa, dqr.k_))
+        lz, mz, Jlz = c.paper_tilt_line()
+        assert np.allclose(Jl[1:4], Jlz, atol=1e-9)
+        # the moment rows: d(p_a x l_z)/dq
+        assert np.allclose(Jl[5:8], _fd(lambda qq: E(qq).paper_tilt_line()[1], q), atol=1e-7)
+
+
+def test_results_do_not_alias_scratch_buffers():
+    ev = cdts.CdtsEvaluator()
+    rng = np.random.default_rng(15)
+    q1, q2 = _random_q(rng, 2)
+    c1 = ev.evaluate(q1)
+    snap = {k: np.array(getattr(c1, k)) for k in ("xr", "Jr", "xa", "p_a", "J_pa", "J_wa",
+                                                 "tilt_l", "J_tilt_l", "J_w", "J_v", "t_r")}
+    ev.evaluate(q2)
+    for k, v in snap.items():
+        assert np.array_equal(getattr(c1, k), v), k
+    # lazy extras of an old result still describe its own q
+    assert np.allclose(c1.Ja, cdts.CdtsEvaluator().evaluate(q1).Ja)
+    with pytest.raises(ValueError):
+        c1.J_pa[0, 0] = 1.0                                # read-only

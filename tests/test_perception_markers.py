@@ -166,10 +166,8 @@ def test_rendered_marker_pose_matches_truth(rendered):
 
 def test_rendered_obstacle_centres_and_unknown_id(rendered):
     parts, cfg = rendered["parts"], rendered["cfg"]
-    m = ObstacleMeasurer(parts["placements"], parts["X_WC"].GetAsMatrix4(),
-                         np.asarray(parts["info"].intrinsic_matrix()), cfg.marker_dictionary,
-                         cfg.min_marker_distance_rate, cfg.use_marker_rotation, cfg.corner_noise_px,
-                         cfg.corner_refinement)
+    m = ObstacleMeasurer.from_config(parts["placements"], parts["X_WC"].GetAsMatrix4(),
+                                     np.asarray(parts["info"].intrinsic_matrix()), cfg)
     meas = m.measure(rendered["rgba"])
     # Obstacle 2 carries id 17, but the estimator expects id 2: not seen, id 17 reported unknown.
     assert meas.seen.tolist() == [True, True, False]
@@ -181,3 +179,25 @@ def test_rendered_obstacle_centres_and_unknown_id(rendered):
     x_cam = parts["X_WC"].rotation().matrix()[:, 0]
     for C in meas.covariances[:2]:
         assert z_cam @ C @ z_cam > 4 * (x_cam @ C @ x_cam)
+
+
+def test_distorted_quad_is_rejected():
+    """A marker whose corner slid along an occluder (no longer the known square) is dropped."""
+    K = np.array([[466.0, 0, 319.5], [0, 466.0, 239.5], [0, 0, 1]])
+    X_WC = np.eye(4)
+    X_WC[:3, :3] = [[0, 0, -1], [1, 0, 0], [0, -1, 0]]  # looking along world -x... any rotation
+    X_WC[:3, :3] = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]]).T
+    X_WC[:3, 3] = [2.0, 0.0, 0.5]
+    pl = M.marker_placement(4, [0.1] * 3, 0.16, facing=[1, 0, 0])
+    center = np.array([0.0, 0.05, 0.55])
+    corners_W = pl.corners_O() + center
+    Rc, pc = X_WC[:3, :3], X_WC[:3, 3]
+    q = (corners_W - pc) @ Rc  # camera frame
+    uv = q[:, :2] / q[:, 2:] * 466.0 + [319.5, 239.5]
+    m = ObstacleMeasurer([pl], X_WC, K)
+    good = m.measure_corners({4: uv})
+    assert good.seen[0] and np.linalg.norm(good.centers[0] - center) < 1e-6
+    bad = uv.copy()
+    bad[2] += [-1.5, -1.0]  # one corner pulled inwards
+    meas = m.measure_corners({4: bad})
+    assert not meas.seen[0] and meas.distorted_ids == [4]

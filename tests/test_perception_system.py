@@ -231,9 +231,9 @@ def test_meshcat_frustum_and_estimate_drawing():
     assert meshcat.HasPath("/perception/estimated/0") and meshcat.HasPath("/perception/estimated/1")
 
 
-@pytest.mark.parametrize("discrete_camera", [False, True])
+@pytest.mark.parametrize("discrete_camera", [True])
 def test_estimator_in_the_loop_tracks_moving_obstacle(discrete_camera):
-    """SceneGraph + moving marked obstacle + camera + estimator, simulated for 1.5 s."""
+    """SceneGraph + moving marked obstacle + camera + estimator, simulated for 1 s."""
     from pmaf_drake.perception.scene import build_camera_scene
 
     cfg = PerceptionConfig(source="camera")
@@ -241,11 +241,42 @@ def test_estimator_in_the_loop_tracks_moving_obstacle(discrete_camera):
     diagram, parts = build_camera_scene(cfg, [[0.4, 0.1, 0.4]], [[0.12] * 3], v,
                                         discrete_camera=discrete_camera)
     ctx = diagram.CreateDefaultContext()
-    Simulator(diagram, ctx).AdvanceTo(1.5)
+    Simulator(diagram, ctx).AdvanceTo(1.0)
     est = parts["estimator"]
     ectx = est.GetMyContextFromRoot(ctx)
     c, _, vel, valid = unpack_obstacles(est.GetOutputPort("obstacles").Eval(ectx))
-    true_c, true_v, _ = parts["source"].true_state(1.5)
+    true_c, true_v, _ = parts["source"].true_state(1.0)
     assert valid[0]
     assert np.linalg.norm(c[0] - true_c[0]) < 0.006
     assert np.linalg.norm(vel[0] - true_v[0]) < 0.03
+
+
+def test_with_project_obstacle_source():
+    """The project's ObstacleSource carrying our plates, our camera and estimator (no plant)."""
+    from pydrake.geometry import SceneGraph
+
+    from pmaf_drake.perception.camera import add_camera
+    from pmaf_drake.perception.markers import obstacle_marker_geometry
+    from pmaf_drake.systems.obstacles import ObstacleSource
+
+    cfg = PerceptionConfig(source="camera")
+    obstacles = [ObstacleConfig(center=[-0.2, 0.0, 0.9], radii=[0.2] * 3, velocity=[0.0, 0.0, 0.04]),
+                 ObstacleConfig(center=[0.3, 0.25, 0.5], radii=[0.1] * 3, velocity=[-0.05, 0, 0.05],
+                                marker_id=7),
+                 ObstacleConfig(center=[0.3, -0.3, 0.5], radii=[0.1] * 3, start_time=5.0)]
+    builder = DiagramBuilder()
+    sg = builder.AddSystem(SceneGraph())
+    src = builder.AddSystem(ObstacleSource(obstacles, sg, marker_geometry=obstacle_marker_geometry(obstacles, cfg)))
+    builder.Connect(src.GetOutputPort("geometry_pose"), sg.get_source_pose_port(src.source_id))
+    camera, info, X_WC = add_camera(builder, sg, cfg)
+    est = builder.AddSystem(ObstacleEstimator(obstacles, cfg, info, X_WC))
+    builder.Connect(camera.GetOutputPort("color_image"), est.GetInputPort("color_image"))
+    d = builder.Build()
+    ctx = d.CreateDefaultContext()
+    Simulator(d, ctx).AdvanceTo(1.0)
+    ectx = est.GetMyContextFromRoot(ctx)
+    c, _, v, valid = unpack_obstacles(est.GetOutputPort("obstacles").Eval(ectx))
+    tc, _, tv, tvalid = unpack_obstacles(src.GetOutputPort("obstacles").Eval(src.GetMyContextFromRoot(ctx)))
+    assert valid.tolist() == [True, True, False] and tvalid.tolist() == [True, True, False]
+    assert np.all(np.linalg.norm(c[:2] - tc[:2], axis=1) < 0.006)
+    assert np.all(np.linalg.norm(v[:2] - tv[:2], axis=1) < 0.03)

@@ -183,8 +183,33 @@ def test_no_surface_fails_without_release():
     assert not L.release_requested(x)
 
 
+def test_tare_averages_then_detection_needs_consecutive_samples():
+    cfg = LandingConfig(start_tolerance_m=-1.0, tare_time_s=0.1, detect_samples=3)
+    near = np.array([cfg.target_xy[0], cfg.target_xy[1], cfg.touchdown_height() + 0.01])
+    x = L.initial_state()
+    rng = np.random.default_rng(0)
+    ws = [np.r_[0, 0, -7.0, 0, 0.2, 0] + rng.normal(scale=0.5, size=6) for _ in range(101)]
+    t = 0.0
+    for w in ws:
+        x, v = L.landing_update(x, t, 1e-3, w, near, np.zeros(3), cfg)
+        np.testing.assert_array_equal(v, 0.0)  # holds still while taring
+        t += 1e-3
+    assert x[L.PHASE] == 0.0
+    np.testing.assert_allclose(x[L.TARE], np.mean(ws, axis=0), atol=1e-12)
+    hit = x[L.TARE] + [0, 0, 11.0, 0, 0, 0]
+    for k in range(3):
+        assert x[L.MODE] == L.Mode.APPROACH
+        x, _ = L.landing_update(x, t, 1e-3, hit if k != 1 else x[L.TARE], near, np.zeros(3), cfg)
+        t += 1e-3
+    assert x[L.MODE] == L.Mode.APPROACH  # the run of samples was interrupted
+    for _ in range(3):
+        x, _ = L.landing_update(x, t, 1e-3, hit, near, np.zeros(3), cfg)
+        t += 1e-3
+    assert x[L.MODE] == L.Mode.ALIGN
+
+
 def test_contact_outside_window_is_not_a_landing():
-    cfg = LandingConfig(start_tolerance_m=-1.0)
+    cfg = LandingConfig(start_tolerance_m=-1.0, tare_time_s=0.0, detect_samples=1)
     x = L.initial_state()
     x, _ = L.landing_update(x, 0.0, 1e-3, np.zeros(6), [0.3, 0.3, 0.9], np.zeros(3), cfg)
     assert x[L.MODE] == L.Mode.APPROACH

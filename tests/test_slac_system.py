@@ -70,26 +70,32 @@ def test_idle_passes_planner_reference_and_approach_moves_at_speed(plant_and_sce
     np.testing.assert_array_equal(_out(slac, ctx, "reference"), np.arange(6.0))
     assert _out(slac, ctx, "tilt_enabled")[0] == 1.0
 
-    slac2, ctx2, cfg2 = _slac(plant_and_scene, start_tolerance_m=-1.0)
+    slac2, ctx2, cfg2 = _slac(plant_and_scene, start_tolerance_m=-1.0, tare_time_s=0.3)
     _fix(slac2, ctx2, [0, 0, -7.0, 0, 0, 0])  # payload weight: tared away at the start
     p0 = slac2.absolute_kinematics(np.r_[Q_LEFT_START, np.zeros(7)], np.r_[Q_RIGHT_START, np.zeros(7)])[0]
     _step(slac2, ctx2, 1)
     assert _out(slac2, ctx2, "mode")[0] == L.Mode.APPROACH
-    _step(slac2, ctx2, 100)
+    _step(slac2, ctx2, 300)  # taring: holds still
+    np.testing.assert_allclose(_out(slac2, ctx2, "reference"), np.r_[p0, 0, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(_out(slac2, ctx2, "landing_state")[L.TARE], [0, 0, -7.0, 0, 0, 0])
+    n = 100
+    _step(slac2, ctx2, n)  # accelerating towards the approach point at approach_accel_mps2
     ref = _out(slac2, ctx2, "reference")
     goal = np.array(cfg2.approach_point())
     u = (goal - p0) / np.linalg.norm(goal - p0)
-    np.testing.assert_allclose(ref[3:], cfg2.approach_speed_mps * u, atol=1e-12)
-    np.testing.assert_allclose(ref[:3], p0 + 100 * 1e-3 * cfg2.approach_speed_mps * u, atol=1e-9)
+    a, dt = cfg2.approach_accel_mps2, 1e-3
+    np.testing.assert_allclose(ref[3:], a * n * dt * u, atol=1e-12)
+    np.testing.assert_allclose(ref[:3], p0 + a * dt * dt * n * (n + 1) / 2 * u, atol=1e-12)
+    _step(slac2, ctx2, 1000)
+    np.testing.assert_allclose(_out(slac2, ctx2, "reference")[3:], cfg2.approach_speed_mps * u, atol=1e-12)
     assert _out(slac2, ctx2, "contact")[0] == 0.0  # the tare removed the payload weight
-    np.testing.assert_allclose(_out(slac2, ctx2, "landing_state")[L.TARE], [0, 0, -7.0, 0, 0, 0])
 
 
 def test_contact_hands_over_to_admittance(plant_and_scene):
     """At the landing location a wrench above threshold switches to ALIGN; a constant moment then
     integrates as s_n = (g m*/k)(1 - (1 - k dt)^n) (commanded-ω damping), mapped through J_rot⁺."""
     plant, scene = plant_and_scene
-    slac, ctx, cfg = _slac(plant_and_scene, start_tolerance_m=-1.0)
+    slac, ctx, cfg = _slac(plant_and_scene, start_tolerance_m=-1.0, tare_time_s=0.0, detect_samples=1)
     p0 = slac.absolute_kinematics(np.r_[Q_LEFT_START, np.zeros(7)], np.r_[Q_RIGHT_START, np.zeros(7)])[0]
     cfg.target_xy = [float(p0[0]), float(p0[1])]      # pretend the start is above the landing spot
     cfg.rough_height_m = float(p0[2]) - cfg.tray_offset_m

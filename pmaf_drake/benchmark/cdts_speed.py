@@ -20,6 +20,7 @@ from pmaf_drake.panda_kinematics import DH_A, DH_ALPHA, DH_D, PandaChain, LEFT_B
 
 
 def _time(fn, inputs):
+    """Per-call wall times (us) of fn over inputs."""
     out = np.empty(len(inputs))
     clock = time.perf_counter_ns
     for i, q in enumerate(inputs):
@@ -29,7 +30,12 @@ def _time(fn, inputs):
     return out * 1e-3
 
 
-def _stats(name, us):
+def _summary(us):
+    return {"median": float(np.median(us)), "p99": float(np.percentile(us, 99)),
+            "mean": float(np.mean(us)), "n": int(len(us))}
+
+
+def _print(name, us):
     print(f"{name:<44s} median {np.median(us):7.1f} us   p99 {np.percentile(us, 99):7.1f} us"
           f"   mean {us.mean():7.1f} us")
 
@@ -61,39 +67,64 @@ def _dqrobotics_cdts():
     return f
 
 
+DQR = "DQ Robotics xr, Jr, xa, Ja"
+OURS = "evaluate_cdts (eager fields)"
+
+
+def bench(calls: int = 5000, seed: int = 0) -> dict:
+    """Interleaved timing: each input goes through every function in turn, so all of them see the
+    same machine load (the machine is shared).  Returns per-function samples (us) and summaries."""
+    rng = np.random.default_rng(seed)
+    inputs = list(START_Q + rng.uniform(-0.3, 0.3, size=(calls, 14)))
+    ev = CdtsEvaluator()
+
+    def with_ja(q):
+        return ev.evaluate(q).Ja
+
+    chain = PandaChain([LEFT_BASE, RIGHT_BASE])
+    fns = {OURS: ev.evaluate,
+           "evaluate_cdts + exact Ja (8x14)": with_ja,
+           "PandaChain.compute (both arms, FK + J_x)": chain.compute}
+    dqr = _dqrobotics_cdts()
+    if dqr is not None:
+        fns[DQR] = dqr
+    times = {name: np.empty(len(inputs)) for name in fns}
+    clock = time.perf_counter_ns
+    for q in inputs[:200]:
+        for fn in fns.values():
+            fn(q)
+    for i, q in enumerate(inputs):
+        for name, fn in fns.items():
+            t0 = clock()
+            fn(q)
+            times[name][i] = (clock() - t0) * 1e-3
+    out = {"samples_us": times, "load_average": os.getloadavg(),
+           "cdts_us": _summary(times[OURS]),
+           "functions": {name: _summary(us) for name, us in times.items()}}
+    if dqr is None:
+        out["todo_ratio"] = "dqrobotics not installed: no ratio"
+    else:
+        out["dqrobotics_us"] = _summary(times[DQR])
+        out["ratio_median"] = float(np.median(times[DQR]) / np.median(times[OURS]))
+        out["ratio_p99"] = float(np.percentile(times[DQR], 99) / np.percentile(times[OURS], 99))
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--calls", type=int, default=5000)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
-    rng = np.random.default_rng(args.seed)
-    inputs = list(START_Q + rng.uniform(-0.3, 0.3, size=(args.calls, 14)))
-    warm = inputs[:200]
-
+    load = os.getloadavg()
+    res = bench(args.calls, args.seed)
     print(f"numpy {np.__version__}, {os.cpu_count()} CPUs, load average "
-          f"{', '.join(f'{x:.2f}' for x in os.getloadavg())}, {args.calls} calls")
-    ev = CdtsEvaluator()
-    _time(ev.evaluate, warm)
-    t_cdts = _time(ev.evaluate, inputs)
-    _stats("evaluate_cdts (eager fields)", t_cdts)
-
-    def with_ja(q):
-        ev.evaluate(q).Ja
-    _time(with_ja, warm)
-    _stats("evaluate_cdts + exact Ja (8x14)", _time(with_ja, inputs))
-
-    chain = PandaChain([LEFT_BASE, RIGHT_BASE])
-    _time(chain.compute, warm)
-    _stats("PandaChain.compute (both arms, FK + J_x)", _time(chain.compute, inputs))
-
-    dqr = _dqrobotics_cdts()
-    if dqr is None:
+          f"{', '.join(f'{x:.2f}' for x in load)}, {args.calls} calls (interleaved)")
+    for name, us in res["samples_us"].items():
+        _print(name, us)
+    if "ratio_median" in res:
+        print(f"ratio DQ Robotics / evaluate_cdts (median): {res['ratio_median']:.2f}")
+    else:
         print("dqrobotics not installed: no comparison")
-        return
-    _time(dqr, warm)
-    t_dqr = _time(dqr, inputs)
-    _stats("DQ Robotics xr, Jr, xa, Ja", t_dqr)
-    print(f"ratio DQ Robotics / evaluate_cdts (median): {np.median(t_dqr) / np.median(t_cdts):.2f}")
 
 
 if __name__ == "__main__":

@@ -50,10 +50,8 @@ def bench_speed(frames: int = 60, config: PerceptionConfig | None = None) -> dic
     cam = parts["camera"]
     cam_context = cam.GetMyContextFromRoot(context)
     port = cam.GetOutputPort("color_image")
-    measurer = ObstacleMeasurer(parts["placements"], parts["X_WC"].GetAsMatrix4(),
-                                np.asarray(parts["info"].intrinsic_matrix()), config.marker_dictionary,
-                                config.min_marker_distance_rate, config.use_marker_rotation,
-                                config.corner_noise_px, config.corner_refinement)
+    measurer = ObstacleMeasurer.from_config(parts["placements"], parts["X_WC"].GetAsMatrix4(),
+                                            np.asarray(parts["info"].intrinsic_matrix()), config)
     port.Eval(cam_context)  # first render initialises VTK
     render, detect = [], []
     for k in range(frames):
@@ -72,7 +70,8 @@ def bench_speed(frames: int = 60, config: PerceptionConfig | None = None) -> dic
 
 
 def bench_accuracy(scene: str = "dyn1", duration: float = 20.0,
-                   config: PerceptionConfig | None = None) -> dict:
+                   config: PerceptionConfig | None = None, series: dict | None = None) -> dict:
+    """Run the accuracy benchmark; if ``series`` is a dict it receives the sampled time series."""
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder  # noqa: F401  (diagram built below)
 
@@ -110,6 +109,10 @@ def bench_accuracy(scene: str = "dyn1", duration: float = 20.0,
     m = perception_metrics(tc, np.array([r[2] for r in rows]), np.array([r[4] for r in rows]),
                            np.array([r[5] for r in rows]), np.array([r[7] for r in rows]), t,
                            present, np.array([r[6] for r in rows]))
+    if series is not None:
+        series.update(t=t, true_c=tc, true_v=np.array([r[2] for r in rows]), present=present,
+                      est_c=np.array([r[4] for r in rows]), est_v=np.array([r[5] for r in rows]),
+                      est_valid=np.array([r[6] for r in rows]), detected=np.array([r[7] for r in rows]))
     m["real_time_factor"] = duration / wall
     m["scene"] = scene
     m["duration_s"] = duration

@@ -95,7 +95,8 @@ def summarize(rows: Sequence[dict]) -> dict:
             if not rs:
                 continue
             ok = [r for r in rs if _truthy(r.get("success"))]
-            coll = [r.get("collision") for r in rs]
+            # Point-mass mode has no body: its `collision` is the control sphere's (counted apart).
+            coll = [r.get("collision") for r in rs if r.get("mode") != "point_mass"]
             known = [c for c in coll if c is not None and c != ""]
             cp_hit = [r for r in rs if (_num(r.get("control_point_clearance_m")) is not None
                                         and _num(r.get("control_point_clearance_m")) < 0)]
@@ -184,7 +185,7 @@ def table_iv(rows: Sequence[dict]) -> str:
 def failure_breakdown(rows: Sequence[dict], limit: int = 20) -> str:
     from collections import Counter
 
-    c = Counter((r.get("planner"), str(r.get("failure_reason")))
+    c = Counter((r.get("planner"), str(r.get("failure_reason") or "(no reason recorded)"))
                 for r in rows if not _truthy(r.get("success")))
     if not c:
         return "_No failures._\n"
@@ -244,7 +245,11 @@ def extract_agent_costs(logs) -> Optional[tuple[np.ndarray, np.ndarray, Optional
             return np.asarray(v[0], dtype=float).ravel(), np.asarray(v[1], dtype=float)
         return None, np.asarray(v, dtype=float)
 
-    src = logs.get("logs") if isinstance(logs.get("logs"), dict) else logs
+    src = logs
+    for nested in ("trajectories", "logs"):  # point-mass mode keeps its arrays under "trajectories"
+        if isinstance(logs.get(nested), dict) and not any(k in logs for k in ("agent_costs", "costs")):
+            src = logs[nested]
+            break
     for key in ("agent_costs", "costs", "cost"):
         if key in src and src[key] is not None:
             t, c = as_pair(src[key])

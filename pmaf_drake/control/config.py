@@ -4,10 +4,10 @@ Defaults are the paper's and the authors' code's values (reference facts §2.2, 
 choices of this re-implementation are marked as such.  Units: s, m, rad unless a name says `_deg`.
 
 Gain semantics (see docs/paper-map-control.md):
-- ``relative_gain``, ``absolute_gain``: fraction of the error removed per control step, i.e. the
-  task-space error rate is gain * e / control_period (paper Eq. 57 has the 1/T; code: ‖e‖/T_c).
-- ``tilt_gain``, ``joint_limit_gain``: rates in 1/s (desired error rate = -gain * error), as in the
-  authors' code (u = κ J# e).
+- ``relative_gain``, ``absolute_gain``, ``tilt_gain``: fraction of the error removed per control
+  step, i.e. the desired task-error rate is gain * e / control_period (paper Eq. 57 has the 1/T;
+  the code's correction speed is ‖e‖/T_c);
+- ``joint_limit_gain``: 1/s, desired ṡ = -½ gain s as in the authors' code (u = κ J_q#(-½ s)).
 """
 
 import math
@@ -41,8 +41,8 @@ class ControllerConfig:
     # --- gains (reference facts §2.2: rel 0.005, tilt 0.1, jl 3.0 (static1), abs 1.0) ---
     relative_gain: float = 0.005  # per step
     absolute_gain: float = 1.0  # per step (1 = dead-beat, as the code)
-    tilt_gain: float = 0.1  # 1/s
-    joint_limit_gain: float = 3.0  # 1/s
+    tilt_gain: float = 0.1  # per step
+    joint_limit_gain: float = 10.0  # 1/s (dyn1-3; static1 file: 3.0, paper text: 5.0)
     singular_value_gain: float = 1.0  # 1/s
 
     # --- damping λ of the robust pseudo-inverse M# = Mᵀ(MMᵀ + λI)⁻¹ per task (code §5.3) ---
@@ -54,7 +54,7 @@ class ControllerConfig:
 
     # --- tilt (set-based, bound on the tray tilt against its start orientation) ---
     tilt_bound_deg: float = 5.0  # the set: tilt <= bound (code: 5°)
-    tilt_activation_margin_deg: float = 0.5  # activate this far inside the bound
+    tilt_activation_margin_deg: float = 1.5  # activate this far inside the bound
     tilt_hysteresis_deg: float = 1.0  # deactivate only this much below the activation threshold
 
     # --- funnel around the planner reference (Eq. 45), radius tied to d_min ---
@@ -81,9 +81,16 @@ class ControllerConfig:
     # range-normalised s ∝ Σ n^(2p) that pushes hardest on the joints nearest a limit.
     joint_limit_normalized: bool = False
     joint_limit_exponent: int = 1
-    joint_limit_max_speed: float = 0.3  # rad/s cap on the centring velocity (inf-norm)
+    joint_limit_max_speed: float = 5.0  # rad/s cap on the centring velocity (inf-norm)
     # Last-resort clamp of the commanded joints at the (reduced) limits.
     clamp_joints: bool = True
+
+    # --- prioritised resolution ---
+    # "recursive": each task is resolved in the nullspace of the augmented Jacobian of the tasks
+    # above and compensates what they already do (exact for feasible tasks);
+    # "paper": the printed form q̇ = J1# e1 + P1 u2 + P12 u3 + ... with every u_i computed from its
+    # own task alone and the feed-forward through [J_xr; J_pa]# (Eqs. 49, 53, 56; the code's form).
+    resolution: str = "recursive"
 
     # --- switching (§VI-A) ---
     switching: bool = True
@@ -100,7 +107,7 @@ class ControllerConfig:
     # Order used when switching is false (the ablation Exp. 2: rel, jl, abs, tilt).
     fixed_order: list[str] = field(
         default_factory=lambda: ["relative_pose", "joint_limits", "absolute_funnel", "tilt"])
-    blend_time: float = 0.05  # s, duration of the linear blending Λ: 0 -> 1 between two modes
+    blend_time: float = 0.02  # s, duration of the linear blending Λ: 0 -> 1 between two modes
     rate_deadband: float = 1e-4  # |ė| below this counts as 0 in conditions (ii)/(iii)
     min_dwell_time: float = 0.1  # s a task stays active before (ii)/(iii) may release it
     singular_value_task: bool = False  # add the σ_min primitive (off in the paper's runs)
@@ -151,6 +158,8 @@ class ControllerConfig:
             err("funnel_inner_gain", "must be in [0, 1]")
         if not 0 <= self.funnel_hysteresis < 1:
             err("funnel_hysteresis", "must be in [0, 1)")
+        if self.resolution not in ("recursive", "paper"):
+            err("resolution", f"must be 'recursive' or 'paper', got {self.resolution!r}")
         if self.funnel_rows not in (1, 3):
             err("funnel_rows", f"must be 1 or 3, got {self.funnel_rows}")
         if not 0 < self.goal_filter <= 1:

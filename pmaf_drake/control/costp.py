@@ -241,28 +241,31 @@ class CostpCore:
         vc_n = math.sqrt(float(v_c @ v_c))
         if vc_n > cfg.max_correction_speed:
             v_c *= cfg.max_correction_speed / vc_n
-        Jrp = self._Jrp
-        Jrp[:6] = Jrel
-        Jrp[6:] = J_pa
-        # Feed-forward (56) and correction (57) through the damped inverse of [J_xr; J_pa] (the
-        # relative pose is respected), each rescaled so that its absolute-position speed is exact
-        # (the damping only picks the direction), as Eqs. (56)-(57) and the code normalise.
-        rhs = self._rhs2
-        rhs[6:, 0] = v_ff
-        rhs[6:, 1] = v_c
-        U = tk.damped_pinv_apply(Jrp, rhs, cfg.absolute_damping)  # (14, 2)
-        JU = J_pa @ U
-        n_want = np.sqrt(np.einsum("ij,ij->j", rhs[6:], rhs[6:]))
-        n_have = np.sqrt(np.einsum("ij,ij->j", JU, JU))
-        scale = np.minimum(n_want / np.maximum(n_have, 1e-12), cfg.max_rescale)
-        u_abs = U @ scale
+        v_abs = v_ff + v_c
+        L["v_abs"] = v_abs
+        if cfg.resolution == "paper":
+            # Feed-forward (56) and correction (57) through the damped inverse of [J_xr; J_pa] (the
+            # relative pose is respected), each rescaled so that its absolute-position speed is
+            # exact (the damping only picks the direction), as Eqs. (56)-(57) and the code do.
+            Jrp = self._Jrp
+            Jrp[:6] = Jrel
+            Jrp[6:] = J_pa
+            rhs = self._rhs2
+            rhs[6:, 0] = v_ff
+            rhs[6:, 1] = v_c
+            U = tk.damped_pinv_apply(Jrp, rhs, cfg.absolute_damping)  # (14, 2)
+            JU = J_pa @ U
+            n_want = np.sqrt(np.einsum("ij,ij->j", rhs[6:], rhs[6:]))
+            n_have = np.sqrt(np.einsum("ij,ij->j", JU, JU))
+            scale = np.minimum(n_want / np.maximum(n_have, 1e-12), cfg.max_rescale)
+            L["u_abs"] = U @ scale
         if cfg.funnel_rows == 3 or d_cf < 1e-9:
             rows_abs = J_pa
         else:
             rows_abs = (2.0 * e_old) @ J_pa
             rows_abs = rows_abs[None, :]
         L["p_a"], L["J_pa"], L["e_abs"], L["d_cf"], L["radius"] = p_a, J_pa, e_old, d_cf, rho
-        L["u_abs"], L["rows_abs"] = u_abs, rows_abs
+        L["rows_abs"] = rows_abs
         # --- tilt (Eqs. 46-48, code's line variant) ---
         R_a = R[1] @ x[S.H0].reshape(3, 3)
         l = tk.tilt_line(R_a)
@@ -274,7 +277,9 @@ class CostpCore:
         J_f = (2.0 * dl) @ J_l
         phi = tk.tilt_angle(l, l0)
         nJ = float(J_f @ J_f)
-        u_tilt = J_f * ((-cfg.tilt_gain * f) / (nJ + cfg.tilt_damping))
+        fdot = -cfg.tilt_gain / T * f  # desired ḟ (drive the line back to its start value)
+        u_tilt = J_f * (fdot / (nJ + cfg.tilt_damping))
+        L["fdot"] = fdot
         if nJ < 1e-16:
             # at zero tilt the gradient of f vanishes: stack the 2 tilt directions instead
             rows_tilt = (J_l - np.outer(l0, l0 @ J_l))[:2]
@@ -295,9 +300,9 @@ class CostpCore:
         if cfg.singular_value_task:
             sig, J_sig = self._sigma_gradient(q)
             nJ = float(J_sig @ J_sig)
-            u_sv = J_sig * (cfg.singular_value_gain * max(0.0, cfg.singular_value_min * 2.0 - sig)
-                            / (nJ + cfg.singular_value_damping))
-            L["sigma"], L["J_sig"], L["u_sv"] = sig, J_sig, u_sv
+            sdot = cfg.singular_value_gain * max(0.0, cfg.singular_value_min * 2.0 - sig)
+            u_sv = J_sig * (sdot / (nJ + cfg.singular_value_damping))
+            L["sigma"], L["J_sig"], L["u_sv"], L["sdot"] = sig, J_sig, u_sv, sdot
         # --- activation flags (conditions (i)-(iii), hysteresis), ė from the last step ---
         act = x[S.active]
         since = x[S.since]
@@ -377,14 +382,71 @@ class CostpCore:
         return L["u_sv"], L["J_sig"][None, :]
 
     def mode_velocity(self, L, order, blocked) -> np.ndarray:
-        us, rows = [], []
-        for t in order:
-            if t <= 0:
-                continue
-            u, r = self._task_u_rows(L, t, blocked)
-            us.append(u)
-            rows.append(r)
-        return tk.prioritized_velocity(L["u_rel"], L["P_rel"], us, rows)
+        """Joint velocity of one mode (task order + blocked joints)."""
+        if self.cfg.resolution == "paper":
+            us, rows = [], []
+            for t in order:
+                if t <= 0:
+                    continue
+                u, r = self._task_u_rows(L, t, blocked)
+                us.append(u)
+                rows.append(r)
+            return tk.prioritized_velocity(L["u_rel"], L["P_rel"], us, rows)
+        return self._recursive_velocity(L, order, blocked)
+
+    def _recursive_velocity(self, L, order, blocked) -> np.ndarray:
+        """Recursive resolution: each task adds (J_i P_{1:i-1})# (ẋ_i* − J_i q̇_{1:i-1}), i.e. it is
+        executed exactly in the nullspace of the augmented Jacobian of all tasks above it,
+        compensating what they already do (the damped inverse only picks the direction; the abs
+        task is rescaled to its exact Cartesian speed like Eqs. 56-57)."""
+        cfg = self.cfg
+        qd = L["u_rel"].copy()
+        P = L["P_rel"]
+        n = len(order)
+        for k in range(1, n):
+            t = order[k]
+            last = k == n - 1
+            if t == ABS:
+                J = L["J_pa"]
+                A = J @ P
+                r = L["v_abs"] - J @ qd
+                d = tk.damped_pinv_apply(A, r, cfg.absolute_damping)
+                Ad = A @ d
+                nh = math.sqrt(float(Ad @ Ad))
+                nw = math.sqrt(float(r @ r))
+                if nh > 1e-12:
+                    d *= min(nw / nh, cfg.max_rescale)
+                qd += d
+                if not last:
+                    P = tk.project_out_rows(P, L["rows_abs"])
+            elif t == TILT:
+                J = L["J_f"]
+                a = J @ P
+                n2 = float(a @ a)
+                qd += a * ((L["fdot"] - float(J @ qd)) / (n2 + cfg.tilt_damping))
+                if not last:
+                    P = tk.project_out_rows(P, L["rows_tilt"])
+            elif t == JL:
+                qd += P @ L["u_jl"]  # centring in the remaining self-motion
+                if blocked.any():
+                    Sb = self._sel[blocked]
+                    A = Sb @ P
+                    # blocked joints: cancel any outward velocity the tasks above command
+                    qb = Sb @ qd
+                    out = np.sign(L["n"][blocked])
+                    r = -np.where(qb * out > 0.0, qb, 0.0)
+                    if np.any(r != 0.0):
+                        qd += tk.damped_pinv_apply(A, r, cfg.joint_limit_damping)
+                    if not last:
+                        P = tk.project_out_rows(P, Sb)
+            elif t == SV:
+                J = L["J_sig"]
+                a = J @ P
+                n2 = float(a @ a)
+                qd += a * ((L["sdot"] - float(J @ qd)) / (n2 + cfg.singular_value_damping))
+                if not last:
+                    P = tk.project_out_rows(P, J[None, :])
+        return qd
 
     def desired_mode(self, x):
         """(order, n_active): relative pose first, active set-based tasks in nominal order, then the

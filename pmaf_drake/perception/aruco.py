@@ -20,6 +20,11 @@ log = logging.getLogger(__name__)
 
 #: Depth-noise factor of the measurement model (see ObstacleMeasurer.measure_corners).
 DEPTH_FACTOR = 0.25
+#: Markers with a corner closer to the image border than BORDER_MARGIN_PX or
+#: BORDER_MARGIN_SIDES marker sides (whichever is larger; the quiet zone must be in the image for the
+#: corner refinement) are not used.
+BORDER_MARGIN_PX = 4.0
+BORDER_MARGIN_SIDES = 0.3
 
 
 CORNER_REFINEMENTS = {
@@ -89,11 +94,14 @@ def marker_pose_ippe(corners: np.ndarray, marker_size: float, K: np.ndarray):
 
 
 def marker_position_known_rotation(corners: np.ndarray, marker_size: float, K: np.ndarray,
-                                   R_CM: np.ndarray, iterations: int = 3) -> np.ndarray:
+                                   R_CM: np.ndarray, iterations: int = 3,
+                                   return_residual: bool = False):
     """Marker position p_CM when its orientation R_CM is known.
 
     Linear least squares on the projection equations (two per corner), then a few Gauss-Newton
-    steps on the reprojection error, which is linear-fractional in p.
+    steps on the reprojection error, which is linear-fractional in p. With ``return_residual``
+    also returns the largest corner reprojection error [px] of the fit: a partly occluded marker
+    whose quad is no longer the known square shows up here.
     """
     obj = marker_object_points(marker_size) @ np.asarray(R_CM).T  # (4, 3) corners relative to p
     uv = np.asarray(corners, float).reshape(4, 2)
@@ -121,7 +129,19 @@ def marker_position_known_rotation(corners: np.ndarray, marker_size: float, K: n
         J[1::2, 1] = 1.0 / z
         J[1::2, 2] = -q[:, 1] / z**2
         p = p + np.linalg.lstsq(J, meas - pred, rcond=None)[0]
-    return p
+    if not return_residual:
+        return p
+    q = obj + p
+    uv_fit = q[:, :2] / q[:, 2:3] * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+    return p, float(np.max(np.linalg.norm(uv_fit - uv, axis=1)))
+
+
+def reprojection_error(corners, marker_size: float, K: np.ndarray, R_CM, p_CM) -> float:
+    """Largest distance [px] between the detected corners and the corners of the marker at pose
+    (R_CM, p_CM) projected with K."""
+    q = marker_object_points(marker_size) @ np.asarray(R_CM).T + np.asarray(p_CM)
+    uv = q[:, :2] / q[:, 2:3] * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+    return float(np.max(np.linalg.norm(uv - np.asarray(corners, float).reshape(4, 2), axis=1)))
 
 
 @dataclasses.dataclass
@@ -132,6 +152,7 @@ class Measurement:
     centers: np.ndarray     # (n, 3) world [m] (NaN where not seen)
     covariances: np.ndarray  # (n, 3, 3) world [m²]
     unknown_ids: list       # marker ids found in the image that belong to no obstacle
+    distorted_ids: list = dataclasses.field(default_factory=list)  # rejected: corner residual too big
 
 
 class ObstacleMeasurer:
@@ -143,7 +164,8 @@ class ObstacleMeasurer:
 
     def __init__(self, placements, X_WC: np.ndarray, K: np.ndarray, dictionary: str = "DICT_4X4_50",
                  min_marker_distance_rate: float = 0.05, use_marker_rotation: bool = False,
-                 corner_noise_px: float = 0.2, corner_refinement: str = "apriltag"):
+                 corner_noise_px: float = 0.2, corner_refinement: str = "apriltag",
+                 max_corner_residual_px: float = 0.4):
         X_WC = np.asarray(X_WC, dtype=float)
         if X_WC.shape != (4, 4):
             raise ValueError(f"X_WC must be a 4x4 matrix, got shape {X_WC.shape}")
@@ -163,17 +185,28 @@ class ObstacleMeasurer:
         self.detector = MarkerDetector(dictionary, min_marker_distance_rate, corner_refinement)
         self.use_marker_rotation = bool(use_marker_rotation)
         self.corner_noise_px = float(corner_noise_px)
+        self.max_corner_residual_px = float(max_corner_residual_px)
+
+    @classmethod
+    def from_config(cls, placements, X_WC: np.ndarray, K: np.ndarray, config) -> "ObstacleMeasurer":
+        """Detector and measurement settings from a PerceptionConfig."""
+        return cls(placements, X_WC, K, config.marker_dictionary, config.min_marker_distance_rate,
+                   config.use_marker_rotation, config.corner_noise_px, config.corner_refinement,
+                   config.max_corner_residual_px)
 
     def obstacle_of(self, marker_id: int):
         return self._index.get(int(marker_id))
 
-    def measure_corners(self, detections: dict[int, np.ndarray]) -> Measurement:
-        """Obstacle centres from already detected corners ``{id: (4, 2)}``."""
+    def measure_corners(self, detections: dict[int, np.ndarray], image_size=None) -> Measurement:
+        """Obstacle centres from already detected corners ``{id: (4, 2)}``. With ``image_size``
+        (width, height), markers with a corner within ``BORDER_MARGIN_PX`` of the image border are
+        dropped (cut by the border, their corners are biased)."""
         n = self.n
         seen = np.zeros(n, dtype=bool)
         centers = np.full((n, 3), np.nan)
         covs = np.tile(np.eye(3), (n, 1, 1))
         unknown = []
+        distorted = []
         f = 0.5 * (self.K[0, 0] + self.K[1, 1])
         for mid, corners in detections.items():
             i = self._index.get(int(mid))
@@ -181,16 +214,31 @@ class ObstacleMeasurer:
                 unknown.append(int(mid))
                 continue
             pl = self.placements[i]
+            if image_size is not None:
+                c = np.asarray(corners)
+                side = np.sqrt(max(cv2.contourArea(c.astype(np.float32)), 0.0))
+                margin = max(BORDER_MARGIN_PX, BORDER_MARGIN_SIDES * side)
+                if (c.min() < margin or np.any(c[:, 0] > image_size[0] - 1 - margin)
+                        or np.any(c[:, 1] > image_size[1] - 1 - margin)):
+                    distorted.append(int(mid))
+                    continue
             R_CM_known = self.R_WC.T @ pl.R_OM
             if self.use_marker_rotation:
                 pose = marker_pose_ippe(corners, pl.marker_size, self.K)
                 if pose is None:
                     continue
                 R_CM, p_CM = pose
+                residual = reprojection_error(corners, pl.marker_size, self.K, R_CM, p_CM)
             else:
                 R_CM = R_CM_known
-                p_CM = marker_position_known_rotation(corners, pl.marker_size, self.K, R_CM)
+                p_CM, residual = marker_position_known_rotation(corners, pl.marker_size, self.K, R_CM,
+                                                                return_residual=True)
             if not np.all(np.isfinite(p_CM)) or p_CM[2] <= 0:
+                continue
+            if residual > self.max_corner_residual_px:
+                # Not the known square: typically partly occluded (a corner sits on the occluder's
+                # silhouette) and biased by centimetres. Drop it; the filter predicts instead.
+                distorted.append(int(mid))
                 continue
             p_CO = p_CM + R_CM @ pl.p_MO
             centers[i] = self.R_WC @ p_CO + self.p_WC
@@ -207,8 +255,9 @@ class ObstacleMeasurer:
                 s_dep *= 4.0
             Rc = np.diag([s_lat**2, s_lat**2, s_dep**2])
             covs[i] = self.R_WC @ Rc @ self.R_WC.T
-        return Measurement(seen, centers, covs, unknown)
+        return Measurement(seen, centers, covs, unknown, distorted)
 
     def measure(self, image: np.ndarray) -> Measurement:
         """Detect markers in ``image`` and measure the obstacle centres."""
-        return self.measure_corners(self.detector.detect(image))
+        image = np.asarray(image)
+        return self.measure_corners(self.detector.detect(image), (image.shape[1], image.shape[0]))

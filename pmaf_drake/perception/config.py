@@ -59,6 +59,9 @@ class PerceptionConfig:
     #: only translate, so the marker's world orientation is known and only its position is
     #: estimated (from the 4 corners, least squares), which avoids IPPE's pose ambiguity.
     use_marker_rotation: bool = False
+    #: A detection whose corners are farther than this [px] from the best fit of the known square
+    #: is dropped (a partly occluded marker: its corners slide along the occluder).
+    max_corner_residual_px: float = 0.4
     #: Assumed std of a detected corner [px]; sets the measurement covariance (depth error grows
     #: with the square of the distance, lateral error linearly).
     corner_noise_px: float = 0.2
@@ -90,7 +93,7 @@ class PerceptionConfig:
         if self.source not in SOURCES:
             bad("source", f"unknown source {self.source!r}; choose one of {', '.join(SOURCES)}")
         for name in ("rate_hz", "fov_x_deg", "marker_size", "min_marker_distance_rate",
-                     "marker_roll_deg", "corner_noise_px", "process_noise_accel", "initial_velocity_std",
+                     "marker_roll_deg", "corner_noise_px", "max_corner_residual_px", "process_noise_accel", "initial_velocity_std",
                      "stale_after_s", "gate_sigma", "noise_std", "dropout"):
             if not _finite(getattr(self, name)):
                 bad(name, f"must be a finite number, got {getattr(self, name)!r}")
@@ -132,7 +135,7 @@ class PerceptionConfig:
                 f"{', '.join(CORNER_REFINEMENTS)}")
         if not 0.0 < self.min_marker_distance_rate < 1.0:
             bad("min_marker_distance_rate", f"must be in (0, 1), got {self.min_marker_distance_rate}")
-        for name in ("corner_noise_px", "process_noise_accel", "initial_velocity_std", "stale_after_s"):
+        for name in ("corner_noise_px", "max_corner_residual_px", "process_noise_accel", "initial_velocity_std", "stale_after_s"):
             if not getattr(self, name) > 0:
                 bad(name, f"must be > 0, got {getattr(self, name)}")
         if self.gate_sigma < 0:

@@ -77,6 +77,7 @@ class FieldParams:
     goal_switch: str      # Eq. (8) test: 'paper' = v . F_g <= 0; 'code' = v . (p_g - p) <= 0
     sc_centers: np.ndarray  # (S, 3) self-collision spheres
     sc_radii: np.ndarray    # (S,)
+    backend: str = "auto"   # 'auto' | 'numpy' | 'numba' (rollouts)
 
 
 @dataclass
@@ -94,7 +95,7 @@ class Obstacles:
 
 
 def field_step(P, V, known, B, obs: Obstacles, group: AgentGroup, rnd_valid, fp: FieldParams,
-               goal, p_start, extra_force=None, manip=None):
+               goal, p_start, extra_force=None, manip=None, run=None):
     """Advances all agents by one step dt. Returns (P, V, known, B, clearance_min (A,)).
 
     rnd_valid: (A, O, 3) random vectors of the valid obstacles. extra_force: (3,) constant force
@@ -137,6 +138,8 @@ def field_step(P, V, known, B, obs: Obstacles, group: AgentGroup, rnd_valid, fp:
             active &= ~gated[:, None]
         if active.any():
             new = active & ~known
+            if run is not None:
+                new &= run[:, None]
             if new.any():
                 ent = H.entry_field_vectors(group.kinds, g, rel, n, H.neighbour_vectors(obs.C), rnd_valid,
                                             single_obstacle=O < 2)
@@ -246,6 +249,8 @@ def apf_step(P, V, obs: Obstacles, group: AgentGroup, fp: FieldParams, goal):
 
 @dataclass
 class Rollout:
+    P: np.ndarray            # (A, 3) final positions
+    V: np.ndarray            # (A, 3) final velocities
     paths: np.ndarray        # (K+1, A, 3), rows past an agent's length repeat its last point
     lengths: np.ndarray      # (A,) number of steps taken by each agent
     clear_min: np.ndarray    # (A,) smallest clearance along the rollout (capped at r_d)
@@ -261,6 +266,9 @@ def rollout(P0, V0, known0, B0, obs: Obstacles, group: AgentGroup, rnd_valid, fp
     """Rolls every agent out from its initial state with constant-velocity obstacle prediction until it
     is within ``goal_dist`` of the goal, touches an obstacle (clearance at the floor) or takes
     ``max_steps`` steps; finished agents are frozen, the loop stops when all are finished."""
+    if use_kernel(fp):
+        return _rollout_kernel(P0, V0, known0, B0, obs, group, rnd_valid, fp, goal, p_start, max_steps, goal_dist,
+                               extra_force, manip)
     A = P0.shape[0]
     P, V, known, B = P0.copy(), V0.copy(), known0.copy(), B0.copy()
     if buffer is None or buffer.shape[0] < max_steps + 1 or buffer.shape[1] != A:
@@ -278,9 +286,9 @@ def rollout(P0, V0, known0, B0, obs: Obstacles, group: AgentGroup, rnd_valid, fp
     while k < max_steps and not done.all():
         if moving:
             step_obs.C = C0 + (k * fp.dt) * W
-        Pn, Vn, known, B, cl = field_step(P, V, known, B, step_obs, group, rnd_valid, fp, goal, p_start,
-                                          extra_force, manip)
         run = ~done
+        Pn, Vn, known, B, cl = field_step(P, V, known, B, step_obs, group, rnd_valid, fp, goal, p_start,
+                                          extra_force, manip, run)
         np.copyto(Pn, P, where=done[:, None])
         np.copyto(Vn, V, where=done[:, None])
         P, V = Pn, Vn
@@ -294,4 +302,45 @@ def rollout(P0, V0, known0, B0, obs: Obstacles, group: AgentGroup, rnd_valid, fp
         done = done | hit | (_dot(gd, gd) < goal_dist * goal_dist)
     gd = goal - P
     reached = np.sqrt(_dot(gd, gd)) < goal_dist * (1.0 + 1e-9)
-    return Rollout(paths[: k + 1], lengths, cmin, known, B, reached, collided, k)
+    return Rollout(P, V, paths[: k + 1], lengths, cmin, known, B, reached, collided, k)
+
+
+def use_kernel(fp: FieldParams) -> bool:
+    from pmaf_drake.planning.kernel import HAVE_NUMBA
+
+    if fp.backend == "numba" and not HAVE_NUMBA:
+        raise ValueError("planner backend 'numba' requested but numba is not installed (pip install numba)")
+    return fp.backend == "numba" or (fp.backend == "auto" and HAVE_NUMBA)
+
+
+_ZERO3 = np.zeros(3)
+
+
+def _rollout_kernel(P0, V0, known0, B0, obs, group, rnd_valid, fp, goal, p_start, max_steps, goal_dist,
+                    extra_force, manip):
+    from pmaf_drake.planning.kernel import rollout_kernel
+
+    A = P0.shape[0]
+    P = np.array(P0, dtype=float)
+    V = np.array(V0, dtype=float)
+    known = np.array(known0, dtype=np.bool_)
+    B = np.array(B0, dtype=float)
+    paths = np.empty((max_steps + 1, A, 3))
+    lengths = np.zeros(A, dtype=np.int64)
+    cmin = np.empty(A)
+    collided = np.zeros(A, dtype=np.bool_)
+    sphere = np.all(np.abs(obs.R - obs.R[:, :1]) <= 1e-12 * obs.R[:, :1], axis=1) if obs.n else np.zeros(0, bool)
+    sc = np.concatenate([fp.sc_centers, fp.sc_radii[:, None]], axis=1) if fp.sc_radii.size else np.zeros((0, 4))
+    lam, w = (0.0, _ZERO3) if manip is None else (float(manip[0]), np.asarray(manip[1], float))
+    extra = _ZERO3 if extra_force is None else np.asarray(extra_force, float)
+    k = rollout_kernel(P, V, known, B, np.ascontiguousarray(obs.C, float), np.ascontiguousarray(obs.R, float),
+                       np.ascontiguousarray(obs.W, float), sphere, group.kinds.astype(np.int64), group.k_circ,
+                       group.v_max, group.radius, np.ascontiguousarray(rnd_valid, float),
+                       fp.k_attr, fp.k_damp, fp.k_repel, fp.r_d, fp.a_max, fp.mass, fp.dt, fp.approach_dist,
+                       bool(fp.start_gate), fp.v_min_factor, fp.goal_vicinity, fp.force_law == "code",
+                       fp.closeness == "code", fp.goal_switch == "code", sc, np.asarray(goal, float),
+                       np.asarray(p_start, float), extra, lam, w, int(max_steps), float(goal_dist),
+                       paths, lengths, cmin, collided)
+    gd = np.linalg.norm(goal - P, axis=1)
+    reached = gd < goal_dist * (1.0 + 1e-9)
+    return Rollout(P, V, paths[: k + 1], lengths, cmin, known, B, reached, collided, k)

@@ -89,6 +89,8 @@ class PlannerConfig:
     manip_sigma_eps: float = 0.05
     k_jl: float = 0.0
     jl_range_fraction: float = 0.5
+    # Rollout implementation: 'auto' (numba when installed, else numpy), 'numpy' or 'numba'.
+    backend: str = "auto"
     # Self-collision spheres for the repulsive field (Eq. 10), 4 numbers each: cx, cy, cz, r.
     self_collision_spheres: list[float] = field(default_factory=list)
 
@@ -101,6 +103,8 @@ class PlannerConfig:
         for name in ("force_law", "closeness", "goal_switch", "cost", "adopt"):
             if getattr(self, name) not in ("paper", "code"):
                 err(name, f"must be 'paper' or 'code', got '{getattr(self, name)}'")
+        if self.backend not in ("auto", "numpy", "numba"):
+            err("backend", f"must be auto, numpy or numba, got '{self.backend}'")
         if self.n_agents < 1:
             err("n_agents", f"must be >= 1, got {self.n_agents}")
         for i, h in enumerate(self.heuristics):

@@ -115,7 +115,7 @@ def make_consts(config: PlannerConfig, goal, n_obstacles: int, seed: int = 0, go
                      approach_dist=config.approach_dist, start_gate=config.start_gate,
                      v_min_factor=config.v_min_factor, goal_vicinity=config.goal_vicinity,
                      force_law=config.force_law, closeness=config.closeness,
-                     goal_switch=config.goal_switch,
+                     goal_switch=config.goal_switch, backend=config.backend,
                      sc_centers=sc[:, :3].copy(), sc_radii=sc[:, 3].copy())
     upper, lower = workspace_limits(config.workspace_limits)
     weights = CostWeights(config.w_path_len, config.w_goal_dist, config.w_safe_dist, config.w_workspace,
@@ -253,8 +253,9 @@ def planner_step(consts: PlannerConsts, state: PlannerState, obstacles, jacobian
         if cfg.adopt == "paper" and kind == "cfp":
             use_pred = committed[best, idx]
             B_use = np.where(use_pred[:, None], b_pred[best, idx], B_use)
-        Pn, Vn, kn, Bn, _ = field_step(state.p[None], state.v[None], known[idx][None], B_use[None], obs, real,
-                                       real.rnd[:, idx], fp, goal, state.p_start, extra, manip)
+        one = rollout(state.p[None], state.v[None], known[idx][None], B_use[None], obs, real, real.rnd[:, idx], fp,
+                      goal, state.p_start, 1, 0.0, extra, manip)
+        Pn, Vn, kn, Bn = one.P, one.V, one.known, one.B
         newly = kn[0] & ~known[idx]
         b_sub = b[idx]
         b_sub[newly] = Bn[0][newly]

@@ -58,6 +58,9 @@ class LandingConfig:
     approach_distance_m: float = 0.08
     # Speed of the carry to the approach point and of the descent, m/s.
     approach_speed_mps: float = 0.03
+    # Acceleration limit of every reference motion (carry, descent, slide, retreat), m/s².
+    # Keeps the arms' inertia (which the quasi-static wrench estimate reads as a contact) small.
+    approach_accel_mps2: float = 0.05
     # Landing starts when the absolute point is within this distance of the approach point, m.
     # A negative value starts the landing at t = 0 from wherever the tray is.
     start_tolerance_m: float = 0.03
@@ -73,8 +76,12 @@ class LandingConfig:
     force_threshold_n: float = 10.0
     moment_threshold_nm: float = 3.0
     # Subtract the combined wrench measured at the start of the landing (a tare, as with a
-    # force/torque sensor), so the payload's weight does not read as contact.
+    # force/torque sensor), so the payload's weight does not read as contact: the landing first
+    # holds still for tare_time_s and averages the wrench.
     tare: bool = True
+    tare_time_s: float = 0.3
+    # A contact needs the threshold exceeded in this many consecutive 1 ms samples.
+    detect_samples: int = 3
 
     # --- rotational admittance (Eqs. 51-52) -----------------------------------------------------
     # Dead-zone half widths f_o (landing study: 6 N for forces, 1.5 N·m for moments).
@@ -137,15 +144,18 @@ class LandingConfig:
                      "moment_threshold_nm", "k_omega", "jacobian_damping", "max_angular_speed",
                      "moment_gain", "press_force_n", "press_gain_mps_per_n", "slide_speed_mps",
                      "settle_omega", "settle_force_change_n", "settle_moment_change_nm",
-                     "settle_time_s", "max_align_time_s", "retreat_speed_mps"):
+                     "settle_time_s", "max_align_time_s", "retreat_speed_mps", "approach_accel_mps2"):
             _finite(getattr(self, name), p + name, lo=0.0, lo_open=True)
         for name in ("force_dead_zone_n", "moment_dead_zone_nm", "slide_distance_m",
-                     "min_align_time_s", "release_hold_s", "retreat_distance_m"):
+                     "min_align_time_s", "release_hold_s", "retreat_distance_m", "tare_time_s"):
             _finite(getattr(self, name), p + name, lo=0.0)
         _finite(self.start_tolerance_m, p + "start_tolerance_m")
         if self.omega_source not in ("commanded", "measured"):
             raise ScenarioError(p + "omega_source",
                                 f"must be 'commanded' or 'measured', got {self.omega_source!r}")
+        if isinstance(self.detect_samples, bool) or not isinstance(self.detect_samples, int) \
+                or self.detect_samples < 1:
+            raise ScenarioError(p + "detect_samples", f"must be an integer >= 1, got {self.detect_samples!r}")
         if not isinstance(self.tare, bool):
             raise ScenarioError(p + "tare", f"must be true or false, got {self.tare!r}")
         if self.force_dead_zone_n >= self.force_threshold_n:

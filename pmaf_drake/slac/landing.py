@@ -44,8 +44,10 @@ P_REF = slice(19, 22)     # reference position of the absolute point
 P_MODE0 = slice(22, 25)   # reference position when the current mode was entered
 SETTLED = 25              # 1 when released because settled, 0 when released on the time limit
 T_RELEASE = 26            # time of the release request (nan before)
-PHASE = 27                # APPROACH: 0 = carrying to the approach point, 1 = descending
-STATE_SIZE = 28
+PHASE = 27                # APPROACH: -1 = taring (holding still), 0 = carrying, 1 = descending
+N_OVER = 28               # consecutive samples with the wrench above threshold
+V_REF = slice(29, 32)     # reference velocity (acceleration-limited)
+STATE_SIZE = 32
 
 
 def initial_state() -> np.ndarray:
@@ -62,15 +64,27 @@ def _enter(x: np.ndarray, mode: Mode, t: float) -> None:
     x[P_MODE0] = x[P_REF]
 
 
-def _move_towards(p, goal, speed: float, dt: float):
-    """Returns (new point, velocity, reached) for a point moving towards ``goal`` at ``speed``."""
+def _move_towards(x, goal, speed: float, accel: float, dt: float) -> bool:
+    """Moves the reference (``x[P_REF]``, ``x[V_REF]``) towards ``goal`` at up to ``speed`` with
+    acceleration up to ``accel`` (so the arms' inertia does not show up as a wrench); True when
+    it has arrived and stopped."""
+    p = x[P_REF]
+    v = x[V_REF]
     d = goal - p
     n = float(np.sqrt(d @ d))
-    step = speed * dt
-    if n <= step:
-        return goal.copy(), (d / dt if dt > 0 else np.zeros(3)), True
-    v = d * (speed / n)
-    return p + v * dt, v, False
+    if n < 1e-6 and float(np.sqrt(v @ v)) < accel * dt:
+        x[P_REF] = goal
+        x[V_REF] = 0.0
+        return True
+    # desired velocity: towards the goal, slowing down to stop on it
+    v_des = d * (min(speed, np.sqrt(2.0 * accel * n), n / dt) / n) if n > 1e-12 else np.zeros(3)
+    dv = v_des - v
+    dvn = float(np.sqrt(dv @ dv))
+    if dvn > accel * dt:
+        dv *= accel * dt / dvn
+    x[V_REF] = v + dv
+    x[P_REF] = p + x[V_REF] * dt
+    return False
 
 
 def _slide_dir(cfg: LandingConfig) -> np.ndarray:
@@ -96,36 +110,49 @@ def landing_update(x, t: float, dt: float, wrench, p_abs, omega, cfg: LandingCon
 
     if mode == Mode.IDLE:
         x[P_REF] = p
+        x[V_REF] = 0.0
         start = np.asarray(cfg.approach_point())
         if cfg.start_tolerance_m < 0 or np.linalg.norm(p - start) <= cfg.start_tolerance_m:
-            if cfg.tare:
-                x[TARE] = w
-            x[PHASE] = 0.0
+            x[TARE] = w if cfg.tare else 0.0
+            x[PHASE] = -1.0 if cfg.tare and cfg.tare_time_s > 0 else 0.0
+            x[N_OVER] = 0.0
             _enter(x, Mode.APPROACH, t)
-        return x, v_ref
+        return x, x[V_REF].copy()
 
     if mode == Mode.APPROACH:
+        if x[PHASE] < -0.5:
+            # Taring: hold still, average the wrench (payload weight, model errors).
+            # running mean over the second half of the window (the first half lets transients die)
+            k = (t - x[T_MODE] - 0.5 * cfg.tare_time_s) / dt
+            if k < 0.5:
+                x[TARE] = w
+            else:
+                x[TARE] += (w - x[TARE]) / (round(k) + 1.0)
+            _move_towards(x, x[P_MODE0], cfg.approach_speed_mps, cfg.approach_accel_mps2, dt)
+            if t - x[T_MODE] >= cfg.tare_time_s:
+                x[PHASE] = 0.0
+            return x, x[V_REF].copy()
         touchdown = cfg.touchdown_height()
         near = (np.hypot(p[0] - cfg.target_xy[0], p[1] - cfg.target_xy[1]) <= cfg.contact_window_xy_m
                 and abs(p[2] - touchdown) <= cfg.contact_window_z_m)
-        if near and contact_detected(wt, cfg.force_threshold_n, cfg.moment_threshold_nm):
+        over = contact_detected(wt, cfg.force_threshold_n, cfg.moment_threshold_nm)
+        x[N_OVER] = x[N_OVER] + 1.0 if over else 0.0
+        if near and x[N_OVER] >= cfg.detect_samples:
             x[S] = 0.0
             x[T_CONTACT] = t
             x[T_WINDOW] = t
             x[W_WINDOW] = w
             _enter(x, Mode.ALIGN, t)
-            return x, v_ref
+            return x, x[V_REF].copy()
         if x[PHASE] < 0.5:
             goal = np.asarray(cfg.approach_point(), dtype=float)
-            x[P_REF], v_ref, reached = _move_towards(x[P_REF], goal, cfg.approach_speed_mps, dt)
-            if reached:
+            if _move_towards(x, goal, cfg.approach_speed_mps, cfg.approach_accel_mps2, dt):
                 x[PHASE] = 1.0
         else:
             bottom = np.array([cfg.target_xy[0], cfg.target_xy[1], touchdown - cfg.max_overshoot_m])
-            x[P_REF], v_ref, reached = _move_towards(x[P_REF], bottom, cfg.approach_speed_mps, dt)
-            if reached:
+            if _move_towards(x, bottom, cfg.approach_speed_mps, cfg.approach_accel_mps2, dt):
                 _enter(x, Mode.FAILED, t)
-        return x, v_ref
+        return x, x[V_REF].copy()
 
     if mode == Mode.ALIGN:
         ws = wrench_dead_zone(wt, cfg.force_dead_zone_n, cfg.moment_dead_zone_nm)
@@ -136,17 +163,22 @@ def landing_update(x, t: float, dt: float, wrench, p_abs, omega, cfg: LandingCon
         vz = float(np.clip(cfg.press_gain_mps_per_n * (cfg.press_force_n - wt[2]),
                            -cfg.approach_speed_mps, cfg.approach_speed_mps))
         t_in = t - x[T_CONTACT]
-        d = _slide_dir(cfg)
-        travelled = min(cfg.slide_distance_m, cfg.slide_speed_mps * (t_in + dt))
-        sliding = cfg.slide_speed_mps * (t_in + dt) < cfg.slide_distance_m
-        v_ref = d * (cfg.slide_speed_mps if sliding else 0.0)
-        v_ref[2] = -vz
+        # Horizontal: slide to P_MODE0 + slide_distance * d (acceleration-limited); vertical: the
+        # force regulation.
         z_new = x[P_REF.start + 2] - vz * dt
-        x[P_REF] = x[P_MODE0] + d * travelled
+        goal = x[P_MODE0] + _slide_dir(cfg) * cfg.slide_distance_m
+        goal[2] = 0.0
+        x[P_REF.start + 2] = 0.0
+        x[V_REF.start + 2] = 0.0
+        sliding = not _move_towards(x, goal, cfg.slide_speed_mps, cfg.approach_accel_mps2, dt)
         x[P_REF.start + 2] = z_new
+        x[V_REF.start + 2] = -vz
         # Settle detection.
         dw = np.abs(w - x[W_WINDOW])
+        # Settled: the tray is still, the wrench steady, and the admittance has nothing left to do
+        # (every moment inside its dead zone).
         quiet = (float(np.sqrt(om @ om)) < cfg.settle_omega
+                 and not np.any(ws[3:])
                  and np.all(dw[:3] < cfg.settle_force_change_n)
                  and np.all(dw[3:] < cfg.settle_moment_change_nm))
         if sliding or t_in < cfg.min_align_time_s - cfg.settle_time_s or not quiet:
@@ -156,29 +188,31 @@ def landing_update(x, t: float, dt: float, wrench, p_abs, omega, cfg: LandingCon
             x[SETTLED] = 1.0
             x[T_RELEASE] = t
             x[S] = 0.0
+            x[V_REF] = 0.0
             _enter(x, Mode.RELEASE, t)
             return x, np.zeros(3)
         if t_in >= cfg.max_align_time_s:
             x[SETTLED] = 0.0
             x[T_RELEASE] = t
             x[S] = 0.0
+            x[V_REF] = 0.0
             _enter(x, Mode.RELEASE, t)
             return x, np.zeros(3)
-        return x, v_ref
+        return x, x[V_REF].copy()
 
     if mode == Mode.RELEASE:
         if t - x[T_MODE] >= cfg.release_hold_s:
             _enter(x, Mode.RETREAT, t)
-        return x, v_ref
+        return x, x[V_REF].copy()
 
     if mode == Mode.RETREAT:
         goal = x[P_MODE0] + np.array([0.0, 0.0, cfg.retreat_distance_m])
-        x[P_REF], v_ref, reached = _move_towards(x[P_REF], goal, cfg.retreat_speed_mps, dt)
-        if reached:
+        if _move_towards(x, goal, cfg.retreat_speed_mps, cfg.approach_accel_mps2, dt):
             _enter(x, Mode.DONE, t)
-        return x, v_ref
+        return x, x[V_REF].copy()
 
-    return x, v_ref  # DONE, FAILED: hold
+    x[V_REF] = 0.0
+    return x, x[V_REF].copy()  # DONE, FAILED: hold
 
 
 def landing_contact(x, wrench, cfg: LandingConfig) -> bool:

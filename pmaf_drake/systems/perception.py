@@ -150,10 +150,7 @@ class ObstacleEstimator(_TrackingSystem):
             raise ValueError(f"got {len(placements)} marker placements for {self._n} obstacles")
         K = np.asarray(camera_info.intrinsic_matrix())
         self._image_size = (camera_info.width(), camera_info.height())
-        self._measurer = ObstacleMeasurer(
-            placements, _as_matrix4(X_WC), K, config.marker_dictionary,
-            config.min_marker_distance_rate, config.use_marker_rotation, config.corner_noise_px,
-            config.corner_refinement)
+        self._measurer = ObstacleMeasurer.from_config(placements, _as_matrix4(X_WC), K, config)
         self._image_delay = float(image_delay_s)
         if not (np.isfinite(self._image_delay) and self._image_delay >= 0):
             raise ValueError(f"image_delay_s must be >= 0, got {image_delay_s}")

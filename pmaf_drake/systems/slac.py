@@ -49,7 +49,7 @@ class Slac(LeafSystem):
       - ``contact`` (1): tared combined wrench outside the element-wise thresholds;
       - ``release`` (1): 1 once the welds must be off;
       - ``payload_scale`` (1): 1 before the release, 0 after (for ``GravityFeedforward``);
-      - ``landing_state`` (28): the raw landing state (for logs).
+      - ``landing_state`` (``landing.STATE_SIZE``): the raw landing state (for logs).
     """
 
     def __init__(self, plant, cfg: LandingConfig, left_instance, right_instance, *,

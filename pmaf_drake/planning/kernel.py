@@ -1,0 +1,318 @@
+"""Compiled (numba) rollout kernel: the same step as :func:`agents.field_step`, as scalar loops.
+
+Used by :func:`agents.rollout` when numba is installed (optional dependency) and the backend is
+'auto' or 'numba'; ``tests/test_planning_kernel.py`` checks it against the numpy step. Agents are
+independent given the predicted obstacle motion, so each agent is rolled out on its own and stops
+at its own end condition.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+try:  # pragma: no cover - depends on the environment
+    import numba
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover
+    numba = None
+    HAVE_NUMBA = False
+
+# heuristic ids (keep in sync with heuristics.py)
+_GV, _PL, _OD, _PLO, _VEL, _RAND = 0, 1, 2, 3, 4, 5
+
+
+def _njit(f):
+    if HAVE_NUMBA:
+        return numba.njit(cache=True, fastmath=False)(f)
+    return f
+
+
+@_njit
+def _perp(nx, ny, nz):
+    ax, ay, az = abs(nx), abs(ny), abs(nz)
+    if ax <= ay and ax <= az:
+        ex, ey, ez = 1.0, 0.0, 0.0
+    elif ay <= az:
+        ex, ey, ez = 0.0, 1.0, 0.0
+    else:
+        ex, ey, ez = 0.0, 0.0, 1.0
+    cx, cy, cz = ny * ez - nz * ey, nz * ex - nx * ez, nx * ey - ny * ex
+    m = math.sqrt(cx * cx + cy * cy + cz * cz)
+    if m < 1e-10:
+        return 0.0, 0.0, 0.0
+    return cx / m, cy / m, cz / m
+
+
+@_njit
+def _unit_fb(tx, ty, tz, nx, ny, nz):
+    m = math.sqrt(tx * tx + ty * ty + tz * tz)
+    if m < 1e-10:
+        return _perp(nx, ny, nz)
+    return tx / m, ty / m, tz / m
+
+
+@_njit
+def _ellipsoid(px, py, pz, cx, cy, cz, a0, a1, a2):
+    """Signed distance and unit outward normal at the closest point (see ellipsoid.py)."""
+    y = np.empty(3)
+    a = np.empty(3)
+    y[0], y[1], y[2] = px - cx, py - cy, pz - cz
+    a[0], a[1], a[2] = a0, a1, a2
+    km = 0
+    for k in range(1, 3):
+        if a[k] < a[km]:
+            km = k
+    tiny = 1e-9 * a[km]
+    if abs(y[km]) < tiny:
+        y[km] = tiny
+    s = 0.0
+    t = -1e300
+    for k in range(3):
+        s += (y[k] / a[k]) ** 2
+        v = abs(a[k] * y[k]) - a[k] * a[k]
+        if v > t:
+            t = v
+    outside = s >= 1.0
+    if outside and t < 0.0:
+        t = 0.0
+    for _ in range(40):
+        f = 0.0
+        fp = 0.0
+        for k in range(3):
+            u = a[k] * a[k] + t
+            w = (a[k] * y[k]) ** 2
+            f += w / (u * u)
+            fp += w / (u * u * u)
+        g = f ** -0.5 - 1.0
+        gp = f ** -1.5 * fp
+        step = g / gp
+        t -= step
+        if abs(step) <= 1e-13 * (1.0 + abs(t)):
+            break
+    dd = 0.0
+    nn = 0.0
+    n = np.empty(3)
+    for k in range(3):
+        xk = a[k] * a[k] * y[k] / (a[k] * a[k] + t)
+        dd += (xk - y[k]) ** 2
+        n[k] = xk / (a[k] * a[k])
+        nn += n[k] * n[k]
+    nn = math.sqrt(nn)
+    d = math.sqrt(dd)
+    if not outside:
+        d = -d
+    return d, n[0] / nn, n[1] / nn, n[2] / nn
+
+
+@_njit
+def _entry_b(kind, gx, gy, gz, rx, ry, rz, nx, ny, nz, o, Cx, rb, O):
+    """Unit field vector b at shell entry (heuristics.entry_field_vectors for one pair)."""
+    bx, by, bz = 0.0, 0.0, 1.0
+    if kind == _GV:
+        gn = math.sqrt(gx * gx + gy * gy + gz * gz)
+        hx, hy, hz = gx / gn, gy / gn, gz / gn
+        pr = hx * rx + hy * ry + hz * rz
+        c0x, c0y, c0z = hx * pr - rx, hy * pr - ry, hz * pr - rz
+        bx, by, bz = c0y * nz - c0z * ny, c0z * nx - c0x * nz, c0x * ny - c0y * nx
+    elif kind == _OD or kind == _PLO:
+        ox, oy, oz = rb[0], rb[1], rb[2]
+        if O >= 2:
+            best = 1e300
+            j = -1
+            for i in range(O):
+                if i != o:
+                    dx, dy, dz = Cx[i, 0] - Cx[o, 0], Cx[i, 1] - Cx[o, 1], Cx[i, 2] - Cx[o, 2]
+                    dist = dx * dx + dy * dy + dz * dz
+                    if dist < best:
+                        best = dist
+                        j = i
+            dx, dy, dz = Cx[j, 0] - Cx[o, 0], Cx[j, 1] - Cx[o, 1], Cx[j, 2] - Cx[o, 2]
+            pr = nx * dx + ny * dy + nz * dz
+            c0x, c0y, c0z = nx * pr - dx, ny * pr - dy, nz * pr - dz
+            tx, ty, tz = c0y * nz - c0z * ny, c0z * nx - c0x * nz, c0x * ny - c0y * nx
+            if math.sqrt(tx * tx + ty * ty + tz * tz) >= 1e-9:
+                ox, oy, oz = tx, ty, tz
+        if kind == _OD:
+            bx, by, bz = ox, oy, oz
+        else:
+            cx, cy, cz = ny * oz - nz * oy, nz * ox - nx * oz, nx * oy - ny * ox
+            m = math.sqrt(cx * cx + cy * cy + cz * cz)
+            if m < 1e-10:
+                cx, cy, cz = 0.0, 0.0, 0.0
+            else:
+                cx, cy, cz = cx / m, cy / m, cz / m
+            pr = nx * gx + ny * gy + nz * gz
+            px, py, pz = _unit_fb(gx - nx * pr, gy - ny * pr, gz - nz * pr, nx, ny, nz)
+            sx, sy, sz = px + cx, py + cy, pz + cz
+            bx, by, bz = sy * nz - sz * ny, sz * nx - sx * nz, sx * ny - sy * nx
+    elif kind == _RAND:
+        bx, by, bz = rb[0], rb[1], rb[2]
+    return _unit_fb(bx, by, bz, nx, ny, nz)
+
+
+@_njit
+def rollout_kernel(P0, V0, known, B, C0, R, W, sphere, kinds, kcirc, vmax_a, rad, rnd,
+                   k_attr, k_damp, k_repel, r_d, a_max, mass, dt, approach, start_gate, vmin_f, xi,
+                   law_code, clos_code, gs_code, sc, goal, pstart, extra, m_lam, m_w,
+                   max_steps, goal_dist, paths, lengths, cmin, collided):
+    """Rolls out every agent (in place: known, B, paths, lengths, cmin, collided). Returns max steps."""
+    A = P0.shape[0]
+    O = C0.shape[0]
+    S = sc.shape[0]
+    Ct = np.empty((O, 3))
+    kmax = 0
+    s_att = k_attr / k_damp
+    gd2 = goal_dist * goal_dist
+    for a in range(A):
+        px, py, pz = P0[a, 0], P0[a, 1], P0[a, 2]
+        vx, vy, vz = V0[a, 0], V0[a, 1], V0[a, 2]
+        paths[0, a, 0], paths[0, a, 1], paths[0, a, 2] = px, py, pz
+        kind = kinds[a]
+        vmax = vmax_a[a]
+        kc = kcirc[a]
+        ra = rad[a]
+        cm = r_d
+        hit = False
+        k = 0
+        gx, gy, gz = goal[0] - px, goal[1] - py, goal[2] - pz
+        done = gx * gx + gy * gy + gz * gz < gd2
+        while k < max_steps and not done:
+            t = k * dt
+            for o in range(O):
+                Ct[o, 0] = C0[o, 0] + t * W[o, 0]
+                Ct[o, 1] = C0[o, 1] + t * W[o, 1]
+                Ct[o, 2] = C0[o, 2] + t * W[o, 2]
+            gx, gy, gz = goal[0] - px, goal[1] - py, goal[2] - pz
+            gn = math.sqrt(gx * gx + gy * gy + gz * gz)
+            nu = min(1.0, vmax / max(s_att * gn, 1e-12))
+            fgx = k_damp * (nu * s_att * gx - vx)
+            fgy = k_damp * (nu * s_att * gy - vy)
+            fgz = k_damp * (nu * s_att * gz - vz)
+            vv = vx * vx + vy * vy + vz * vz
+            gated = gn < approach
+            if start_gate:
+                dx, dy, dz = px - pstart[0], py - pstart[1], pz - pstart[2]
+                if vv < (0.5 * vmax) ** 2 and dx * dx + dy * dy + dz * dz < 0.04:
+                    gated = True
+            Fx, Fy, Fz = 0.0, 0.0, 0.0
+            clmin = 1e300
+            best = 1e300
+            bnx, bny, bnz = 0.0, 0.0, 0.0
+            for o in range(O):
+                rx, ry, rz = Ct[o, 0] - px, Ct[o, 1] - py, Ct[o, 2] - pz
+                if sphere[o]:
+                    dc = math.sqrt(rx * rx + ry * ry + rz * rz)
+                    nx, ny, nz = rx / dc, ry / dc, rz / dc
+                    surf = dc - R[o, 0]
+                else:
+                    surf, nx, ny, nz = _ellipsoid(px, py, pz, Ct[o, 0], Ct[o, 1], Ct[o, 2], R[o, 0], R[o, 1], R[o, 2])
+                    nx, ny, nz = -nx, -ny, -nz
+                cl = max(surf - ra, 1e-5)
+                if cl < clmin:
+                    clmin = cl
+                wx, wy, wz = vx - W[o, 0], vy - W[o, 1], vz - W[o, 2]
+                if (nx * gx + ny * gy + nz * gz < -0.01 * gn) and (rx * wx + ry * wy + rz * wz < -0.01):
+                    continue
+                if gated or cl >= r_d:
+                    continue
+                if not known[a, o]:
+                    B[a, o, 0], B[a, o, 1], B[a, o, 2] = _entry_b(kind, gx, gy, gz, rx, ry, rz, nx, ny, nz, o, Ct,
+                                                                  rnd[a, o], O)
+                    known[a, o] = True
+                vrn = math.sqrt(wx * wx + wy * wy + wz * wz)
+                if vrn > 0.0:
+                    hx, hy, hz = wx / vrn, wy / vrn, wz / vrn
+                    if kind == _PL:
+                        pr = nx * gx + ny * gy + nz * gz
+                        cx, cy, cz = _unit_fb(gx - nx * pr, gy - ny * pr, gz - nz * pr, nx, ny, nz)
+                    elif kind == _VEL:
+                        pr = nx * hx + ny * hy + nz * hz
+                        cx, cy, cz = _unit_fb(hx - nx * pr, hy - ny * pr, hz - nz * pr, nx, ny, nz)
+                    else:
+                        b0, b1, b2 = B[a, o, 0], B[a, o, 1], B[a, o, 2]
+                        cx, cy, cz = ny * b2 - nz * b1, nz * b0 - nx * b2, nx * b1 - ny * b0
+                    if law_code:
+                        w = kc / (cl * cl)
+                        cv = cx * hx + cy * hy + cz * hz
+                        Fx += w * (cx - cv * hx)
+                        Fy += w * (cy - cv * hy)
+                        Fz += w * (cz - cv * hz)
+                    else:
+                        w = kc / cl
+                        ddx, ddy, ddz = nx * surf, ny * surf, nz * surf
+                        vd = hx * ddx + hy * ddy + hz * ddz
+                        vc = hx * cx + hy * cy + hz * cz
+                        Fx += w * (cx * vd - ddx * vc)
+                        Fy += w * (cy * vd - ddy * vc)
+                        Fz += w * (cz * vd - ddz * vc)
+                if cl < best:
+                    best = cl
+                    bnx, bny, bnz = nx, ny, nz
+            kg = 1.0
+            if best < 1e300:
+                dm = math.sqrt(best) if clos_code else best
+                kcl = 1.0 - math.exp(-dm / r_d)
+                cos = (gx * bnx + gy * bny + gz * bnz) / max(gn, 1e-12)
+                koc = (1.0 - cos) ** 2
+                if gs_code:
+                    ahead = vx * gx + vy * gy + vz * gz
+                else:
+                    ahead = vx * fgx + vy * fgy + vz * fgz
+                if ahead <= 0.0 and vv <= (vmin_f * vmax) ** 2 and gn > xi:
+                    kg = 0.0
+                else:
+                    kg = kcl * koc
+            for s in range(S):
+                ux, uy, uz = px - sc[s, 0], py - sc[s, 1], pz - sc[s, 2]
+                du = math.sqrt(ux * ux + uy * uy + uz * uz)
+                dd = max(du - sc[s, 3] - ra, 1e-5)
+                if dd < r_d:
+                    m = k_repel * (1.0 / dd - 1.0 / r_d) / (dd * dd) / max(du, 1e-12)
+                    Fx += m * ux
+                    Fy += m * uy
+                    Fz += m * uz
+            Fx += kg * fgx + extra[0]
+            Fy += kg * fgy + extra[1]
+            Fz += kg * fgz + extra[2]
+            if m_lam != 0.0:
+                sg = -1.0 if Fx * m_w[0] + Fy * m_w[1] + Fz * m_w[2] > 0.0 else 1.0
+                Fx += m_lam * sg * m_w[0]
+                Fy += m_lam * sg * m_w[1]
+                Fz += m_lam * sg * m_w[2]
+            ax, ay, az = Fx / mass, Fy / mass, Fz / mass
+            an = math.sqrt(ax * ax + ay * ay + az * az)
+            sa = min(1.0, a_max / max(an, 1e-12))
+            ax, ay, az = ax * sa, ay * sa, az * sa
+            px += dt * vx + 0.5 * dt * dt * ax
+            py += dt * vy + 0.5 * dt * dt * ay
+            pz += dt * vz + 0.5 * dt * dt * az
+            vx += dt * ax
+            vy += dt * ay
+            vz += dt * az
+            vn = math.sqrt(vx * vx + vy * vy + vz * vz)
+            sv = min(1.0, vmax / max(vn, 1e-12))
+            vx, vy, vz = vx * sv, vy * sv, vz * sv
+            k += 1
+            paths[k, a, 0], paths[k, a, 1], paths[k, a, 2] = px, py, pz
+            if clmin < cm:
+                cm = clmin
+            if clmin <= 2e-5:
+                hit = True
+                done = True
+            gx, gy, gz = goal[0] - px, goal[1] - py, goal[2] - pz
+            if gx * gx + gy * gy + gz * gz < gd2:
+                done = True
+        lengths[a] = k
+        cmin[a] = cm
+        collided[a] = hit
+        P0[a, 0], P0[a, 1], P0[a, 2] = px, py, pz
+        V0[a, 0], V0[a, 1], V0[a, 2] = vx, vy, vz
+        if k > kmax:
+            kmax = k
+    for a in range(A):
+        for k in range(lengths[a] + 1, kmax + 1):
+            paths[k, a, 0] = paths[lengths[a], a, 0]
+            paths[k, a, 1] = paths[lengths[a], a, 1]
+            paths[k, a, 2] = paths[lengths[a], a, 2]
+    return kmax

@@ -1,0 +1,154 @@
+"""Point-mass mode: the planner alone on the control point (no robots), as a small Drake diagram.
+
+    ObstacleSource --obstacles--> MultiAgentPlanner --reference[0:3]--> (its own absolute_position)
+
+The planner's reference position is fed back as the measured absolute position (perfect tracking),
+so the control point is the planner's real agent. The run ends when the planner reports ``reached``
+(within the scenario's goal tolerance) or at ``scenario.duration`` (then a failure).
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from pmaf_drake.planning.ellipsoid import closest_point
+
+CONTROL_POINT_RADIUS = 0.05
+
+
+def build_point_mass_diagram(scenario, meshcat=None, timing_log=None, start_position=None):
+    """Returns (diagram, planner, obstacle_source, loggers dict)."""
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import Demultiplexer, LogVectorOutput
+
+    from pmaf_drake.scenario import start_absolute_position
+    from pmaf_drake.systems.obstacles import ObstacleSource
+    from pmaf_drake.systems.planner import MultiAgentPlanner
+
+    p0 = start_absolute_position(scenario) if start_position is None else np.asarray(start_position, float)
+    builder = DiagramBuilder()
+    source = builder.AddNamedSystem("obstacles", ObstacleSource(scenario.obstacles))
+    planner = builder.AddNamedSystem("planner", MultiAgentPlanner(
+        scenario.planner, scenario.goal.position, len(scenario.obstacles), seed=scenario.seed,
+        goal_tolerance=scenario.goal.tolerance, start_position=p0, timing_log=timing_log))
+    demux = builder.AddNamedSystem("reference_split", Demultiplexer([3, 3]))
+    builder.Connect(source.GetOutputPort("obstacles"), planner.GetInputPort("obstacles"))
+    builder.Connect(planner.GetOutputPort("reference"), demux.get_input_port(0))
+    builder.Connect(demux.get_output_port(0), planner.GetInputPort("absolute_position"))
+    period = planner.period
+    loggers = {name: LogVectorOutput(planner.GetOutputPort(name), builder, publish_period=period)
+               for name in ("reference", "best_agent", "agent_costs", "status", "d_min")}
+    if meshcat is not None:
+        from pmaf_drake.systems.planner_viz import PlannerVisualizer
+
+        viz = builder.AddNamedSystem("planner_viz", PlannerVisualizer(meshcat, planner.heuristics))
+        builder.Connect(planner.GetOutputPort("predicted_paths"), viz.GetInputPort("predicted_paths"))
+        builder.Connect(planner.GetOutputPort("best_agent"), viz.GetInputPort("best_agent"))
+        builder.Connect(planner.GetOutputPort("reference"), viz.GetInputPort("reference"))
+        _draw_obstacles(meshcat, scenario)
+    return builder.Build(), planner, source, loggers
+
+
+def _draw_obstacles(meshcat, scenario):
+    from pydrake.geometry import Ellipsoid, Rgba
+    from pydrake.math import RigidTransform
+
+    for i, o in enumerate(scenario.obstacles):
+        if any(v != 0.0 for v in o.velocity):
+            continue  # moving ones are drawn by a SceneGraph visualiser in the full mode
+        meshcat.SetObject(f"obstacles_static/{i}", Ellipsoid(*o.radii), Rgba(0.85, 0.25, 0.2, 0.4))
+        meshcat.SetTransform(f"obstacles_static/{i}", RigidTransform(np.asarray(o.center, float)))
+
+
+def clearance_along(times, positions, source) -> np.ndarray:
+    """Distance from each logged position to the nearest true obstacle surface minus the 5 cm sphere."""
+    out = np.full(len(times), np.inf)
+    for k, (t, p) in enumerate(zip(times, positions)):
+        flat = source.obstacles_at(float(t)).reshape(-1, 10)
+        valid = flat[:, 9] > 0.5
+        if valid.any():
+            _, sd, _ = closest_point(p[None], flat[valid, 0:3], flat[valid, 3:6])
+            out[k] = float(sd.min()) - CONTROL_POINT_RADIUS
+    return out
+
+
+def run_point_mass(scenario, meshcat=None, start_position=None) -> dict:
+    """Simulates the planner alone until it reaches the goal or ``scenario.duration``; returns metrics.
+
+    Keys: scenario, planner, mode, success, reached_goal, time_to_goal_s, collision,
+    control_point_clearance_m, path_length_m, agent_switches, status, timing {planner_cycle_us {median,
+    p99, max, n}}, and ``trajectories`` (t, position, velocity, best_agent, agent_costs, clearance_m).
+    """
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import EventStatus
+
+    from pmaf_drake.planning.planner import STATUS_NAMES
+
+    timing: list = []
+    diagram, planner, source, loggers = build_point_mass_diagram(scenario, meshcat, timing, start_position)
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    planner_context = planner.GetMyContextFromRoot(context)
+    reached_port = planner.GetOutputPort("reached")
+
+    def monitor(root_context):
+        if reached_port.Eval(planner.GetMyContextFromRoot(root_context))[0] > 0.5:
+            return EventStatus.ReachedTermination(planner, "goal reached")
+        return EventStatus.DidNothing()
+
+    simulator.set_monitor(monitor)
+    recording = False
+    if meshcat is not None:
+        meshcat.StartRecording(set_visualizations_while_recording=True)
+        recording = True
+    wall0 = time.perf_counter()
+    simulator.Initialize()
+    simulator.AdvanceTo(float(scenario.duration))
+    wall = time.perf_counter() - wall0
+    if recording:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+    state = planner.get_planner_state(planner_context)
+    logs = {k: v.FindLog(context) for k, v in loggers.items()}
+    t = logs["reference"].sample_times()
+    ref = logs["reference"].data().T
+    pos, vel = ref[:, :3], ref[:, 3:]
+    clearance = clearance_along(t, pos, source)
+    reached = bool(state.reached)
+    if reached:
+        k_goal = int(np.argmax(np.linalg.norm(pos - np.asarray(scenario.goal.position), axis=1)
+                               < scenario.goal.tolerance))
+        time_to_goal = float(t[k_goal]) if np.linalg.norm(pos[k_goal] - scenario.goal.position) < \
+            scenario.goal.tolerance else float(context.get_time())
+    else:
+        k_goal = len(t) - 1
+        time_to_goal = None
+    seg = np.linalg.norm(np.diff(pos[: k_goal + 1], axis=0), axis=1)
+    min_clear = float(np.min(clearance)) if clearance.size else float("inf")
+    collision = bool(min_clear < 0.0)
+    best = logs["best_agent"].data()[0]
+    switches = int(np.count_nonzero(np.diff(best[: k_goal + 1]) != 0)) if best.size else 0
+    cyc = np.asarray(timing) * 1e6
+    timing_out = {"planner_cycle_us": {"median": float(np.median(cyc)) if cyc.size else None,
+                                       "p99": float(np.percentile(cyc, 99)) if cyc.size else None,
+                                       "max": float(cyc.max()) if cyc.size else None, "n": int(cyc.size)},
+                  "wall_time_s": wall, "simulated_s": float(context.get_time())}
+    return {
+        "scenario": scenario.name,
+        "planner": scenario.planner.kind,
+        "mode": "point_mass",
+        "success": bool(reached and not collision),
+        "reached_goal": reached,
+        "time_to_goal_s": time_to_goal,
+        "collision": collision,
+        "control_point_clearance_m": min_clear if np.isfinite(min_clear) else None,
+        "path_length_m": float(seg.sum()),
+        "agent_switches": switches,
+        "status": STATUS_NAMES.get(int(state.status), str(state.status)),
+        "heuristics": list(planner.heuristics),
+        "best_agents_used": sorted({int(b) for b in best}),
+        "timing": timing_out,
+        "trajectories": {"t": t, "position": pos, "velocity": vel, "best_agent": best,
+                         "agent_costs": logs["agent_costs"].data().T, "clearance_m": clearance},
+    }

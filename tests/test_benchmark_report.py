@@ -1,0 +1,119 @@
+"""Report: Table III/IV aggregation against hand-worked numbers, the paper's values beside ours,
+cost-log extraction, the Fig. 11 smoothing, and the plots."""
+import math
+
+import numpy as np
+import pytest
+
+from pmaf_drake.benchmark import report as R
+
+
+def _row(scene, planner, success, path=None, track=None, switches=None, collision=None, cp=0.1, status="ok",
+         scene_set="dynamic", mode="full", reached=True, reason=None):
+    return {"scene": scene, "scene_set": scene_set, "planner": planner, "mode": mode, "status": status,
+            "success": success, "path_length_m": path, "tracking_error_mm.mean": track, "agent_switches": switches,
+            "collision": collision, "control_point_clearance_m": cp, "reached_goal": reached,
+            "joint_limit_violation": False, "failure_reason": reason}
+
+
+ROWS = [
+    _row("s0", "cfp", True, 1.3, 2.0, 0, False),
+    _row("s1", "cfp", True, 1.5, 4.0, 2, True),
+    _row("s2", "cfp", False, 2.9, None, 5, False, cp=-0.01, reason="control sphere entered an obstacle"),
+    _row("s0", "apf", False, None, None, 0, None, reached=False, reason="timeout"),
+    _row("s1", "apf", False, status="timeout", reason="timeout: exceeded"),
+    _row("s2", "apf", True, 2.0, 11.0, 0, None),
+]
+
+
+def test_summary_matches_hand_computation():
+    s = R.summarize(ROWS)
+    cfp = s[("full", "cfp")]
+    assert cfp["runs"] == 3 and cfp["successes"] == 2
+    assert cfp["success_rate"] == pytest.approx(200 / 3)
+    # mean ± population std over the two successes only: (1.3, 1.5) -> 1.4 ± 0.1
+    assert cfp["path"][0] == pytest.approx(1.4) and cfp["path"][1] == pytest.approx(0.1)
+    assert cfp["track"][:2] == pytest.approx((3.0, 1.0))
+    assert cfp["switches"][:2] == pytest.approx((1.0, 1.0))
+    assert cfp["collision_rate"] == pytest.approx(100 / 3)
+    assert cfp["control_sphere_hits"] == 1
+    apf = s[("full", "apf")]
+    assert apf["success_rate"] == pytest.approx(100 / 3)
+    assert apf["path"][:2] == pytest.approx((2.0, 0.0))  # a single success: std 0, as the paper's APF
+    assert apf["collision_rate"] is None
+    assert apf["not_reached"] == 1 and apf["task_failures"] == 1
+
+
+def test_table_iii_has_ours_and_paper():
+    t = R.table_iii(ROWS)
+    lines = [l for l in t.splitlines() if l.startswith("| full")]
+    assert lines[0].startswith("| full | CFP | 3 | 66.67 (96.67) | 1.40 ± 0.10 (1.39 ± 0.07) | 3.0 ± 1.0 (2.7 ± 1.2)")
+    assert "1.00 ± 1.00 (0.57 ± 0.60)" in lines[0] and "| 33.3 | 1 |" in lines[0]
+    assert lines[1].startswith("| full | APF | 3 | 33.33 (3.33) | 2.00 ± 0.00 (1.99 ± 0.00)")
+    # Point-mass mode: `collision` is the control sphere's, not a whole-body one.
+    pm = [dict(r, mode="point_mass") for r in ROWS]
+    assert R.summarize(pm)[("point_mass", "cfp")]["collision_rate"] is None
+    line = [l for l in R.table_iii(pm).splitlines() if l.startswith("| point_mass | CFP")][0]
+    assert "n/a (point mass) | 1 |" in line
+
+
+def test_table_iv_per_scene():
+    rows = [_row("dual_arm_static_1", "cfp", True, 1.41, 1.5, 1, False, scene_set="static", mode="full"),
+            _row("dual_arm_static_1", "apf", False, scene_set="static", mode="full", reason="timeout"),
+            _row("dual_arm_trap", "mfi", True, 2.5, 0.7, 0, False, scene_set="static", mode="full")]
+    t = R.table_iv(rows)
+    assert "| Dual Arm Static 1 | full | CFP | Yes (Yes) | 1.41 (1.37) | 1.5 (1.9) | 1 (1) |" in t
+    assert "| Dual Arm Static 1 | full | APF | No (No) | – (–) | – (–) | – (–) | timeout |" in t
+    assert "| Dual Arm Static 3 (trap) | full | MFI | Yes (Yes) | 2.50 (2.35) | 0.7 (0.9) | – (–) |" in t
+    assert "No static scenes" in R.table_iv(ROWS)
+
+
+def test_extract_agent_costs_layouts():
+    t = np.arange(5) * 0.01
+    c = np.arange(15.0).reshape(5, 3)
+    # point-mass layout (run_point_mass's "trajectories")
+    got = R.extract_agent_costs({"success": True, "trajectories": {"t": t, "agent_costs": c,
+                                                                   "best_agent": np.array([0, 0, 2, 2, 2.0])}})
+    np.testing.assert_array_equal(got[1], c)
+    np.testing.assert_array_equal(got[2], [0, 0, 2, 2, 2])
+    # full-mode logger layout
+    got = R.extract_agent_costs({"agent_costs": (t, c), "best_agent": (t, np.array([[0], [0], [1], [1], [2]]))})
+    np.testing.assert_array_equal(got[0], t)
+    np.testing.assert_array_equal(got[1], c)
+    np.testing.assert_array_equal(got[2], [0, 0, 1, 1, 2])
+    # dict of arrays
+    got = R.extract_agent_costs({"time": t, "costs": c})
+    np.testing.assert_array_equal(got[0], t) and got[2] is None
+    assert R.extract_agent_costs({"x": 1}) is None
+    assert R.extract_agent_costs(None) is None
+
+
+def test_smoothing_is_a_gaussian_moving_average():
+    rng = np.random.default_rng(0)
+    y = rng.random((40, 2))
+    s = R._smooth(y, 10)
+    # Interior point against the direct weighted sum (sigma = window / 5, window of 10 samples).
+    k = np.arange(10) - 4.5
+    w = np.exp(-0.5 * (k / 2.0) ** 2)
+    i = 20
+    idx = i + np.arange(10) - 5  # np.convolve 'same' centring for an even window
+    direct = np.sum(w[::-1] * y[idx, 0]) / w.sum()
+    assert s[i, 0] == pytest.approx(direct)
+    # A constant stays constant, including at the edges (normalised weights).
+    np.testing.assert_allclose(R._smooth(np.full((30, 1), 3.0), 10), 3.0)
+
+
+def test_plots_and_report(tmp_path):
+    (tmp_path / "logs").mkdir()
+    rng = np.random.default_rng(1)
+    np.savez_compressed(tmp_path / "logs" / "s0__cfp__agent_costs.npz", t=np.arange(100) * 0.01,
+                        costs=rng.random((100, 10)) * 100, best=np.repeat([0, 3, 3, 5], 25))
+    rows = ROWS + [_row("dual_arm_static_2", "cfp", True, 1.7, None, 0, None, scene_set="static")]
+    path = R.write_report(rows, tmp_path, command="python -m pmaf_drake.benchmark run ...", wall_s=12.0)
+    text = path.read_text()
+    assert "## Table III" in text and "## Table IV" in text and "Dual Arm Static 2" in text
+    assert "control sphere entered an obstacle" in text
+    for png in ("success_rate.png", "agent_costs_s0_cfp.png"):
+        data = (tmp_path / png).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000
+        assert f"({png})" in text

@@ -1,0 +1,97 @@
+"""MultiAgentPlanner in isolation (fixed inputs, forced update) and a point-mass run of a shipped scene."""
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from pmaf_drake.interfaces import pack_obstacles
+from pmaf_drake.planning import fields as F
+from pmaf_drake.planning.config import PlannerConfig
+from pmaf_drake.planning.kernel import HAVE_NUMBA
+from pmaf_drake.planning.planner import STATUS_HOLD, STATUS_OK
+from pmaf_drake.systems.planner import MultiAgentPlanner
+
+
+def _planner(**kw):
+    cfg = PlannerConfig(n_agents=4, max_pred_steps=200, **kw)
+    return MultiAgentPlanner(cfg, [0.5, 0.0, 0.7], n_obstacles=2, seed=1, start_position=[-0.6, 0.0, 0.7])
+
+
+def _fix(planner, context, centers, p=(-0.6, 0.0, 0.7), valid=(1, 1)):
+    planner.GetInputPort("obstacles").FixValue(context, pack_obstacles(centers, np.full((2, 3), 0.1),
+                                                                        np.zeros((2, 3)), valid))
+    planner.GetInputPort("absolute_position").FixValue(context, np.asarray(p, float))
+
+
+def _forced_update(planner, context):
+    scratch = context.Clone()
+    state = scratch.get_mutable_state()
+    planner.CalcForcedUnrestrictedUpdate(context, state)
+    context.SetAbstractState(0, state.get_abstract_state(0).get_value())
+
+
+def test_forced_update_free_space_step_matches_the_attractor():
+    planner = _planner()
+    context = planner.CreateDefaultContext()
+    # obstacles far away (outside every shell) -> one step of the bounded attractor dynamics
+    _fix(planner, context, [[0.0, 2.0, 0.7], [0.0, -2.0, 0.7]])
+    _forced_update(planner, context)
+    p0, v0, goal = np.array([-0.6, 0.0, 0.7]), np.array([0.01, 0.0, 0.0]), np.array([0.5, 0.0, 0.7])
+    pe, ve = F.bounded_step(p0, v0, F.attractor_force(p0, v0, goal, 4.0, 4.0, 0.2), 0.01, 0.2, 13.0)
+    ref = planner.GetOutputPort("reference").Eval(context)
+    np.testing.assert_allclose(ref, np.r_[pe, ve], atol=1e-12)
+    d_min = planner.GetOutputPort("d_min").Eval(context)[0]
+    assert d_min == pytest.approx(np.hypot(0.6, 2.0) - 0.1)
+    assert planner.GetOutputPort("agent_costs").Eval(context).shape == (4,)
+    paths = planner.GetOutputPort("predicted_paths").Eval(context)
+    assert len(paths) == 4 and all(p.shape[1] == 3 and p.shape[0] > 10 for p in paths)
+    assert planner.GetOutputPort("status").Eval(context)[0] == STATUS_OK
+    assert planner.GetOutputPort("reached").Eval(context)[0] == 0.0
+
+
+def test_no_direct_feedthrough_and_unconnected_guidance_inputs():
+    planner = _planner()
+    for i in range(planner.num_input_ports()):
+        for j in range(planner.num_output_ports()):
+            assert not planner.HasDirectFeedthrough(i, j)
+
+
+def test_simulator_steps_at_100_hz_and_avoids_a_sphere():
+    planner = _planner()
+    context = planner.CreateDefaultContext()
+    _fix(planner, context, [[-0.3, 0.0, 0.7], [0.0, 2.0, 0.7]], valid=(1, 0))
+    sim = Simulator(planner, context)
+    sim.AdvanceTo(0.995)
+    s = planner.get_planner_state(context)
+    assert s.step == 100
+    assert s.known[0] or np.linalg.norm(s.p - [-0.3, 0, 0.7]) > 0.55   # entered (or never reached) the shell
+    assert not s.known[1]                                                # the invalid obstacle is ignored
+    assert planner.GetOutputPort("d_min").Eval(context)[0] > 0.0
+
+
+def test_nan_obstacles_raise_a_clear_error():
+    planner = _planner()
+    context = planner.CreateDefaultContext()
+    _fix(planner, context, [[np.nan, 0.0, 0.7], [0.0, 2.0, 0.7]])
+    with pytest.raises(Exception, match="NaN"):
+        _forced_update(planner, context)
+
+
+def test_none_kind_holds():
+    planner = _planner(kind="none")
+    context = planner.CreateDefaultContext()
+    _fix(planner, context, [[0.0, 2.0, 0.7], [0.0, -2.0, 0.7]])
+    _forced_update(planner, context)
+    np.testing.assert_array_equal(planner.GetOutputPort("reference").Eval(context), [-0.6, 0, 0.7, 0, 0, 0])
+    assert planner.GetOutputPort("status").Eval(context)[0] == STATUS_HOLD
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="the 10-agent point-mass run needs the numba backend to be fast")
+def test_point_mass_static_scene_succeeds():
+    from pmaf_drake.planning.point_mass import run_point_mass
+    from pmaf_drake.scenario import load_scenario
+
+    m = run_point_mass(load_scenario("dual_arm_static_2"))
+    assert m["success"] and m["reached_goal"] and not m["collision"]
+    assert m["control_point_clearance_m"] > 0.0
+    assert abs(m["path_length_m"] - 1.66) < 0.1 * 1.66        # paper Table IV: 1.66 m
+    assert m["timing"]["planner_cycle_us"]["n"] > 100

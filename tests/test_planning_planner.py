@@ -1,0 +1,117 @@
+"""Cost (Eqs. 35-37), best-agent choice, failure status, 'none' kind and config validation."""
+import numpy as np
+import pytest
+
+from pmaf_drake.errors import ScenarioError
+from pmaf_drake.planning.config import PlannerConfig
+from pmaf_drake.planning.cost import CostWeights, agent_costs, workspace_limits
+from pmaf_drake.planning.planner import (STATUS_ALL_AGENTS_FAIL, STATUS_HOLD, STATUS_IN_COLLISION, STATUS_REACHED, initial_state,
+                                         make_consts, planner_step)
+
+
+def test_cost_hand_worked():
+    # two agents, 3 points; agent 1 stops after 1 step (its tail repeats)
+    paths = np.array([[[0, 0, 0], [0, 0, 0]],
+                      [[0.1, 0, 0], [0, 0.5, 0]],
+                      [[0.2, 0, 0], [0, 0.5, 0]]], dtype=float)
+    up, lo = workspace_limits([1.0, -1.0, 0.3, -0.3, 1.0, -1.0])
+    np.testing.assert_allclose(up, [1.0, 0.3, 1.0])
+    w = CostWeights(10.0, 100.0, 0.001, 2.0, up, lo, 1e4, 0.25, "paper")
+    total, t = agent_costs(paths, np.array([2, 1]), np.array([0.05, 0.35]), np.array([False, True]),
+                           np.array([1.0, 0, 0]), w)
+    np.testing.assert_allclose(t["path_length"], [10 * 0.2, 10 * 0.5])
+    np.testing.assert_allclose(t["goal_dist"], [100 * 0.8, 100 * np.hypot(1.0, 0.5)])
+    np.testing.assert_allclose(t["safe_dist"], [0.001 / 0.05, 0.001 / 0.35])
+    np.testing.assert_allclose(t["workspace"], [0.0, 2.0 * 0.2 ** 2])  # one point 0.2 beyond y_max
+    np.testing.assert_allclose(t["collision"], [0.0, 1e4])
+    np.testing.assert_allclose(total, sum(t[k] for k in ("path_length", "goal_dist", "safe_dist", "workspace",
+                                                         "collision")))
+    w.variant = "code"
+    _, t = agent_costs(paths, np.array([2, 1]), np.array([0.05, 0.35]), np.array([False, True]),
+                       np.array([0.3, 0, 0]), w)
+    np.testing.assert_allclose(t["workspace"], [0.0, (2.0 * 0.2) ** 2])
+    assert t["goal_dist"][0] == 0.0                                     # within approach_dist
+
+
+def _obs_wall():
+    return (np.array([[0.0, 0.0, 0.7]]), np.array([[0.05, 2.0, 2.0]]), np.zeros((1, 3)), np.array([True]))
+
+
+def test_status_says_when_every_agent_fails():
+    # the whole plan lies below the workspace (z limits 0.9..1.1): every rollout leaves the workspace
+    cfg = PlannerConfig(n_agents=3, max_pred_steps=300, backend="numpy", workspace_limits=[1, -1, 0.3, -0.3, 1.1, 0.9])
+    consts = make_consts(cfg, [0.5, 0.0, 0.7], 1)
+    s = initial_state(consts, [-0.5, 0.0, 0.7])
+    s, out = planner_step(consts, s, _obs_wall())
+    assert out.status == STATUS_ALL_AGENTS_FAIL
+    assert len(out.predicted_paths) == 3 and out.agent_costs.shape == (3,)
+    # every agent touching an obstacle (start on the inflated surface) fails too
+    cfg = PlannerConfig(n_agents=3, max_pred_steps=50, backend="numpy", start_gate=False)
+    consts = make_consts(cfg, [0.5, 0.0, 0.7], 1)
+    s = initial_state(consts, [-0.1 + 1e-7, 0.0, 0.7])
+    obs = (np.array([[0.0, 0.0, 0.7]]), np.full((1, 3), 0.05), np.zeros((1, 3)), np.array([True]))
+    s, out = planner_step(consts, s, obs)
+    assert s.all_fail and out.status in (STATUS_ALL_AGENTS_FAIL, STATUS_IN_COLLISION)
+
+
+def test_none_kind_holds_the_start():
+    cfg = PlannerConfig(kind="none")
+    consts = make_consts(cfg, [0.5, 0.0, 0.7], 1)
+    s = initial_state(consts, [-0.5, 0.0, 0.7])
+    for _ in range(3):
+        s, out = planner_step(consts, s, _obs_wall())
+    np.testing.assert_array_equal(out.reference, [-0.5, 0.0, 0.7, 0, 0, 0])
+    assert out.status == STATUS_HOLD and out.d_min == pytest.approx(0.45)
+
+
+def test_reaches_goal_without_obstacles_and_latches():
+    cfg = PlannerConfig(kind="cf")
+    consts = make_consts(cfg, [0.0, 0.0, 0.7], 0)
+    s = initial_state(consts, [-0.2, 0.0, 0.7])
+    empty = (np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, bool))
+    for k in range(400):
+        s, out = planner_step(consts, s, empty)
+        if out.reached:
+            break
+    assert out.reached and out.status == STATUS_REACHED
+    p = out.reference[:3].copy()
+    s, out = planner_step(consts, s, empty)
+    np.testing.assert_array_equal(out.reference[:3], p)
+    assert s.path_length == pytest.approx(0.2, abs=0.011)
+
+
+def test_switching_hysteresis():
+    # with hysteresis 1e-9 the planner never leaves agent 0; with 1.0 it takes the cheapest agent
+    obs = (np.array([[-0.2, 0.0, 0.65], [0.15, 0.0, 0.75]]), np.full((2, 3), 0.1), np.zeros((2, 3)),
+           np.array([True, True]))
+    for hyst, expect_zero in ((1e-9, True), (1.0, False)):
+        cfg = PlannerConfig(n_agents=6, max_pred_steps=400, backend="auto", switching_hysteresis=hyst)
+        consts = make_consts(cfg, [0.5, 0.0, 0.7], 2)
+        s = initial_state(consts, [-0.6, 0.0063, 0.62])
+        s, out = planner_step(consts, s, obs)
+        if expect_zero:
+            assert out.best_agent == 0
+        else:
+            assert out.best_agent == int(np.argmin(out.agent_costs))
+
+
+@pytest.mark.parametrize("field,value,msg", [
+    ("kind", "rrt", "must be one of"), ("force_law", "x", "'paper' or 'code'"), ("v_max", -1.0, "> 0"),
+    ("workspace_limits", [1, 2, 0.3, -0.3, 1.1, 0.2], "x_max"), ("k_circ", float("nan"), "finite"),
+    ("heuristics", ["goal_vector", "nope"], "heuristics[1]"), ("agent_margin", [0.0], "one value per agent"),
+    ("self_collision_spheres", [0, 0, 0], "4 numbers"), ("switching_hysteresis", 1.5, "(0, 1]"),
+])
+def test_config_validation_names_the_field(field, value, msg):
+    cfg = PlannerConfig(**{field: value})
+    with pytest.raises(ScenarioError) as e:
+        cfg.validate("planner")
+    assert f"planner.{field}" in str(e.value) and msg in str(e.value)
+
+
+def test_bad_obstacle_input_is_reported():
+    consts = make_consts(PlannerConfig(kind="cf"), [0.5, 0, 0.7], 1)
+    s = initial_state(consts, [0, 0, 0.7])
+    with pytest.raises(ValueError, match="NaN"):
+        planner_step(consts, s, (np.array([[np.nan, 0, 0]]), np.ones((1, 3)), np.zeros((1, 3)), np.array([True])))
+    with pytest.raises(ValueError, match="expected 10 x 1"):
+        planner_step(consts, s, np.zeros(7))
