@@ -39,8 +39,16 @@ Tilt (paper §V-D and reference facts §5.3 / §9.2 item 21)
   tilt and leaves yaw about the world vertical free.
 * **Paper variant** (46)-(47): ``l_z = r_a k r_a*`` = ``R_a e_z``, the absolute frame's z axis in
   world, with its Pluecker line ``l_z + eps (p_a x l_z)``; :meth:`Cdts.paper_tilt_line` returns
-  ``(l_z, J_lz)`` with ``J_lz = -[l_z]x J_wa``.  For this grasp the absolute z axis is horizontal,
-  so fixing it also fixes yaw.
+  ``(l_z, m_z, J_lz)`` with ``J_lz = -[l_z]x J_wa``.  For this grasp the absolute z axis is
+  horizontal, so fixing it also fixes yaw.
+* The authors' code builds its tilt Jacobian from DQ Robotics' absolute Jacobian, i.e. from
+  ``J_wa_mean``: that version is ``Cdts.J_tilt_l_dqrobotics``.
+
+Sign of the absolute frame: x_r and -x_r are the same relative pose but have different square
+roots (absolute frames 180 deg apart about the relative axis).  We follow DQ Robotics (no sign
+normalisation, continuous in q).  At the start joints w(x_r) = -0.1615, which gives a different
+absolute orientation / tilt reference than the numbers in reference facts §1.4 (those belong to
+-x_r); the absolute position is the same.  See docs/readme-kinematics.md.
 * Error primitive (48): :func:`tilt_error` ``f = |l_d - l|^2``, ``J_f = -2 (l_d - l)^T J_l``.
 """
 from __future__ import annotations
@@ -191,6 +199,13 @@ class Cdts:
         return self._cached("J_tr", f)
 
     @property
+    def J_tilt_l_dqrobotics(self) -> np.ndarray:
+        """R_a^T [e_z]x J_wa_mean (3x14): the code's tilt Jacobian as built from DQ Robotics'
+        absolute pose Jacobian (equals J_tilt_l while the relative pose is held)."""
+        return self._cached("J_tilt_dqr", lambda: np.dot(self._V[_V_EZ].reshape(3, 3),
+                                                         self.J_wa_mean))
+
+    @property
     def J_g(self) -> np.ndarray:
         """(6x14) geometric Jacobian of the absolute frame: [J_wa; J_pa] (world axes)."""
         return np.vstack([self.J_wa, self.J_pa])
@@ -285,29 +300,15 @@ class CdtsEvaluator:
         self.bases = pc.bases
         self._S, self._shift, self._basis = pc._S, pc._shift, pc._basis
         n = N_JOINTS
-        # both arms in one 20x20 block-diagonal matrix per link (np.dot on 2-D arrays is the
-        # cheapest small product); K for link i is [K_left(5), K_right(5)]
         self._k = np.empty(n * 2 * 5)
-        self._K = self._k.reshape(n, 1, 10)
-        b = self._basis.reshape(n, 2, 5, 10, 10)
-        basis20 = np.zeros((n, 2, 5, 20, 20))
-        basis20[:, 0, :, :10, :10] = b[:, 0]
-        basis20[:, 1, :, 10:, 10:] = b[:, 1]
-        self._basis20 = basis20.reshape(n, 10, 400)
-        self._links = np.empty((n, 1, 400))
-        links = self._links.reshape(n, 20, 20)
-        self._chain = np.empty((n, 20, 20))
+        self._K = self._k.reshape(n, 2, 1, 5)
+        self._links_flat = np.empty((n, 2, 1, 100))
+        links = self._links_flat.reshape(n, 2, 10, 10)
+        self._chain = np.empty((n, 2, 10, 10))
         self._Mv = [links[i] for i in range(n)]
         self._Cv = [self._chain[i] for i in range(n)]
-        self._chain_flat = self._chain.reshape(n, 400)
-        # last block of arm b is at rows/cols 10 b + (0..9): translate _LAST_IDX (2 x 100 layout)
-        li = _LAST_IDX % 100
-        arm = _LAST_IDX // 100
-        self._last_idx = (10 * arm + li // 10) * 20 + 10 * arm + li % 10
         self._last_flat = self._chain[n - 1].reshape(-1)
-        # twist columns [z; o x z] of each joint: rows 10 b + (0..5), column 10 b + 2
-        self._tw_idx = np.array([[(10 * bb + r) * 20 + 10 * bb + 2 for r in range(6)]
-                                 for bb in range(2)])
+        self._tw = self._chain[:, :, 0:6, 2].transpose(1, 2, 0)       # (2, 6, 7) view
 
     def __call__(self, q) -> Cdts:
         return self.evaluate(q)
@@ -324,16 +325,16 @@ class CdtsEvaluator:
         np.dot(q, self._S, out=k)
         np.subtract(k, self._shift, out=k)
         np.cos(k, out=k)
-        np.matmul(self._K, self._basis20, out=self._links)
+        np.matmul(self._K, self._basis, out=self._links_flat)
         # prefix products, sequential (fewer small products than a parallel scan)
         M, C = self._Mv, self._Cv
         np.copyto(C[0], M[0])           # the first prefix product is the first link (base folded)
         for i in range(1, N_JOINTS):
-            np.dot(C[i - 1], M[i], out=C[i])
+            np.matmul(C[i - 1], M[i], out=C[i])
         (a0, a1, a2, a3, e00, e01, e02, e10, e11, e12, e20, e21, e22,
          f00, f01, f02, f10, f11, f12, f20, f21, f22,
          b0, b1, b2, b3, m00, m01, m02, m10, m11, m12, m20, m21, m22,
-         g00, g01, g02, g10, g11, g12, g20, g21, g22) = self._last_flat[self._last_idx].tolist()
+         g00, g01, g02, g10, g11, g12, g20, g21, g22) = self._last_flat[_LAST_IDX].tolist()
 
         # --- scalar part (python floats) -----------------------------------------------------
         # EE positions from [p]x = (Ad lower-left) R^T
@@ -405,14 +406,13 @@ class CdtsEvaluator:
         # --- Jacobians: one batched matmul maps each joint's twist [z; o x z] to all columns --
         #  rows: J_w | J_v | w_r = R2^T (w1 - w2) | v0_r = R2^T (v0_1 - v0_2 - p2 x (w1 - w2)) |
         #        J_wa = (w1 + w2)/2 - (u/2) x (w1 - w2) | J_pa = (v1 + v2)/2
-        tw = self._chain_flat[:, self._tw_idx].transpose(1, 2, 0)      # (2, 6, 7)
-        G = np.matmul(V[_COEF_IDX] * _COEF_SGN, tw)                    # (2, 18, 7)
+        G = np.matmul(V[_COEF_IDX] * _COEF_SGN, self._tw)           # (2, 18, 7)
         J = G.transpose(1, 0, 2).reshape(18, 2 * N_JOINTS)
         rel = J[6:12]
         J_wa = J[12:15]
 
-        Jr = np.matmul(V[_HS_IDX] * _HS_SGN, rel)
-        J_tilt = np.matmul(V[_V_EZ].reshape(3, 3), J_wa)
+        Jr = np.dot(V[_HS_IDX] * _HS_SGN, rel)
+        J_tilt = np.dot(V[_V_EZ].reshape(3, 3), J_wa)
         V.flags.writeable = False
         J.flags.writeable = False
         q.flags.writeable = False

@@ -72,12 +72,10 @@ def ellipsoid_surface_distance(points: np.ndarray, centers: np.ndarray, radii: n
 
     Exact closest point by the planner's ellipsoid routine; returns (T, n).
     """
-    from pmaf_drake.planning.ellipsoid import signed_distance_to_ellipsoid
+    from pmaf_drake.planning.ellipsoid import closest_point
 
-    T, n = centers.shape[0], centers.shape[1]
-    p = np.broadcast_to(np.asarray(points)[:, None, :], (T, n, 3)).reshape(-1, 3)
-    d = signed_distance_to_ellipsoid(p, centers.reshape(-1, 3), radii.reshape(-1, 3))
-    return np.asarray(d).reshape(T, n)
+    _, d, _ = closest_point(np.asarray(points)[:, None, :], centers, radii)
+    return np.asarray(d)
 
 
 def control_point_clearance(absolute_positions, obstacle_centers, obstacle_radii, obstacle_valid,

@@ -169,6 +169,24 @@ def _base_block(base) -> np.ndarray:
     return blk
 
 
+_BASE_CACHE: dict = {}
+
+
+def _base_block_cached(base) -> np.ndarray:
+    """_base_block with a small cache for single bases (the two fixed arm bases, mostly)."""
+    base = np.asarray(base, dtype=float)
+    if base.shape != (8,):
+        return _base_block(base)
+    key = base.tobytes()
+    blk = _BASE_CACHE.get(key)
+    if blk is None:
+        blk = _base_block(base)
+        blk.flags.writeable = False
+        if len(_BASE_CACHE) < 64:
+            _BASE_CACHE[key] = blk
+    return blk
+
+
 def _basis_with_bases(base_blocks) -> np.ndarray:
     """(7, B, 5, 100) basis with each arm's base folded into link 1 (block_1 = base @ L_1)."""
     B = base_blocks.shape[0]
@@ -192,25 +210,26 @@ def _from_chain(chain) -> ArmKinematics:
     """ArmKinematics (batch B) from prefix-product blocks chain (7, B, 10, 10) in world."""
     n, B = chain.shape[0], chain.shape[1]
     last = chain[n - 1]
-    R = last[:, 0:3, 0:3].copy()
-    Px = np.matmul(last[:, 3:6, 0:3], R.transpose(0, 2, 1))          # [p]x
-    p = np.stack([Px[:, 2, 1], Px[:, 0, 2], Px[:, 1, 0]], axis=-1)
-    r = last[:, 6:, 6].copy()                                        # first column of H+(r)
+    T = np.zeros((B, 4, 4))
+    T[:, :3, :3] = last[:, 0:3, 0:3]
+    T[:, 3, 3] = 1.0
+    R = T[:, :3, :3]
+    Px = np.matmul(last[:, 3:6, 0:3], R.transpose(0, 2, 1))          # [p]x = (Ad lower-left) R^T
+    T[:, :3, 3] = Px.reshape(B, 9)[:, [7, 2, 3]]
+    p = T[:, :3, 3]
+    x = np.empty((B, 8))
+    x[:, :4] = last[:, 6:, 6]                                        # first column of H+(r)
     tw = chain[:, :, 0:6, 2].transpose(1, 2, 0)                      # (B, 6, 7): [z; o x z]
     J_w = tw[:, 0:3].copy()
     J_v = tw[:, 3:6] - np.matmul(_dq.skew(p), J_w)                   # v = v0 + w x p
-    x = np.empty((B, 8))
-    x[:, :4] = r
-    x[:, 4:] = 0.5 * _dq.quat_mul(_dq.pure(p), r)
-    # d vec8(x)/dt = 1/2 H-(x) vec8(xi), xi = w + eps v0 (twist at the world origin)
-    xi = np.zeros((B, 8, n))
-    xi[:, 1:4] = J_w
-    xi[:, 5:8] = tw[:, 3:6]
-    J_x = 0.5 * np.matmul(_dq.haminus8(x), xi)
-    T = np.zeros((B, 4, 4))
-    T[:, :3, :3] = R
-    T[:, :3, 3] = p
-    T[:, 3, 3] = 1.0
+    # d vec8(x)/dt = 1/2 H-(x) vec8(w + eps v0):  J_P = 1/2 H-(r)[:, 1:] Z,
+    # J_D = 1/2 (H-(D)[:, 1:] Z + H-(r)[:, 1:] M);  D = 1/2 H-(r)[:, 1:] p
+    Hr = x[:, _HP_IDX[:, 1:]] * (0.5 * _HM_SGN[:, 1:])                # (B, 4, 3)
+    x[:, 4:] = np.matmul(Hr, p[:, :, None])[..., 0]
+    Hd = x[:, 4 + _HP_IDX[:, 1:]] * _HM_SGN[:, 1:]
+    J_x = np.empty((B, 8, n))
+    np.matmul(Hr, J_w, out=J_x[:, :4])
+    J_x[:, 4:] = np.matmul(0.5 * Hd, J_w) + np.matmul(Hr, tw[:, 3:6])
     return ArmKinematics(x=x, R=R, p=p, J_w=J_w, J_v=J_v, J_x=J_x, T=T)
 
 
@@ -253,7 +272,7 @@ def panda_kinematics(q, base=LEFT_BASE) -> ArmKinematics:
     if not np.isfinite(q).all():
         raise ValueError("joint positions contain NaN/inf")
     batch = q.shape[:-1]
-    bb = _base_block(base)
+    bb = _base_block_cached(base)
     bb = np.broadcast_to(bb, batch + (_NB, _NB)).reshape(-1, _NB, _NB)
     qf = q.reshape(-1, N_JOINTS)
     n = qf.shape[0]

@@ -77,6 +77,20 @@ def test_pool_and_serial_rows_identical(two_scenes, tmp_path):
     assert sorted(p.name for p in (tmp_path / "logs").iterdir()) == [f"{two_scenes[0].name}__cfp__agent_costs.npz"]
 
 
+def test_real_point_mass_is_deterministic_serial_vs_pool(two_scenes):
+    """The real runner (point-mass mode, 1.5 s of simulated time): pool rows == serial rows."""
+    tasks = batch.make_tasks(two_scenes, ["cfp"], "point_mass", overrides="{duration: 1.5}")
+    serial = batch.run_tasks(tasks, workers=0)
+    pool = batch.run_tasks(tasks, workers=2, timeout_s=300)
+    assert [r["status"] for r in serial] == ["ok"] * 2, [r.get("error") for r in serial]
+    assert [batch.comparable(r) for r in serial] == [batch.comparable(r) for r in pool]
+    for r in serial:
+        # 1.5 s at v_max = 0.2 m/s: at most 0.3 m of path.
+        assert 0.05 < r["path_length_m"] <= 1.5 * 0.2 + 1e-6
+        assert r["reached_goal"] is False and r["success"] is False
+        assert r["failure_reason"] == "timeout: goal not reached within duration"
+
+
 def test_crash_hang_and_dying_worker_are_recorded(two_scenes):
     base = load_scenario(name="dual_arm_dyn_1")
     names = ["ok_a", "crash_b", "hang_c", "die_d", "ok_e"]

@@ -13,12 +13,14 @@ from test_benchmark_batch import fake_run  # noqa: E402
 
 
 def test_ray_local_two_scene_batch_matches_serial():
-    tasks = batch.make_tasks(generate_scenes(2, seed=5), ["cfp"], "point_mass", run_fn=fake_run)
-    rows = batch.run_tasks(tasks, workers=2, timeout_s=120.0, ray_address="local")
+    """Real point-mass runs (1 s simulated) on a local Ray == the same runs serially."""
+    tasks = batch.make_tasks(generate_scenes(2, seed=5), ["cfp"], "point_mass", overrides="{duration: 1.0}")
+    rows = batch.run_tasks(tasks, workers=2, timeout_s=240.0, ray_address="local")
     assert not ray.is_initialized()  # shut down again
     serial = batch.run_tasks(tasks, workers=0)
-    assert [r["status"] for r in rows] == ["ok", "ok"]
+    assert [r["status"] for r in rows] == ["ok", "ok"], [r.get("error") for r in rows]
     assert [batch.comparable(r) for r in rows] == [batch.comparable(r) for r in serial]
+    assert rows[0]["scene"] == "gen_s5_000" and rows[0]["path_length_m"] > 0.05
 
 
 @pytest.mark.slow

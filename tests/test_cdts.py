@@ -118,6 +118,9 @@ def test_tilt_lines_match_finite_differences_and_literal_forms(qs):
         l4, J4 = cdts.code_tilt_line_jacobian(c.xa[:4], c.Ja[:4])
         assert np.allclose(l4[1:], c.tilt_l, atol=1e-13) and np.allclose(J4[1:], c.J_tilt_l,
                                                                             atol=1e-12)
+        # the authors' form: reference facts §5.3 formula on the first 4 rows of DQ Robotics' Ja
+        _, J4d = cdts.code_tilt_line_jacobian(c.xa[:4], c.Ja_dqrobotics[:4])
+        assert np.allclose(J4d[1:], c.J_tilt_l_dqrobotics, atol=1e-12)
         # paper (46)-(47): absolute z axis in world and its Pluecker moment
         lz, mz, Jlz = c.paper_tilt_line()
         assert np.allclose(Jlz, _fd(lambda qq: E(qq).paper_tilt_line()[0], q), atol=1e-8)

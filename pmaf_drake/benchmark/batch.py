@@ -160,6 +160,19 @@ def _failure_row(task: dict, status: str, reason: str, wall: Optional[float]) ->
     return row
 
 
+def derived_failure_reason(row: dict) -> str:
+    """A reason for a failed run whose metrics give none (point-mass mode), from its flat metrics."""
+    reasons = []
+    if row.get("reached_goal") is False:
+        reasons.append("timeout: goal not reached within duration")
+    cp = row.get("control_point_clearance_m")
+    if isinstance(cp, (int, float)) and cp < 0:
+        reasons.append("control sphere entered an obstacle")
+    if row.get("joint_limit_violation") is True:
+        reasons.append("joint limit violated")
+    return "; ".join(reasons) or "unsuccessful (no reason in the metrics)"
+
+
 class _Alarm(Exception):
     pass
 
@@ -189,6 +202,8 @@ def execute_task(task) -> dict:
         for k in ("scenario", "planner", "mode"):
             flat.pop(k, None)
         row.update(flat)
+        if row.get("success") is False and not row.get("failure_reason"):
+            row["failure_reason"] = derived_failure_reason(row)
         if task.get("log_dir"):
             _save_cost_log(getattr(result, "logs", None) or {}, task)
     except _Alarm:

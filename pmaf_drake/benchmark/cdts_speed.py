@@ -3,7 +3,10 @@
     python -m pmaf_drake.benchmark.cdts_speed [--calls 5000] [--seed 0]
 
 Each call gets a different random joint vector near the start configuration (so nothing is
-cached).  Prints median / p99 / mean in microseconds per call.  The DQ Robotics figure is the cost
+cached).  The functions are interleaved (each input goes through all of them in turn), so they
+all see the same load on a shared machine and their ratio is meaningful even when the absolute
+numbers move.  Prints median / p99 / mean in microseconds per call.  ``bench()`` returns the same
+as a dict (used by ``pmaf_drake.benchmark.perf``).  The DQ Robotics figure is the cost
 of the calls the controller needs from it: relative pose, relative pose Jacobian, absolute pose
 and absolute pose Jacobian (each re-runs the arms' FK inside DQ Robotics).
 """

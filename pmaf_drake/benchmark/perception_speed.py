@@ -73,7 +73,6 @@ def bench_accuracy(scene: str = "dyn1", duration: float = 20.0,
                    config: PerceptionConfig | None = None, series: dict | None = None) -> dict:
     """Run the accuracy benchmark; if ``series`` is a dict it receives the sampled time series."""
     from pydrake.systems.analysis import Simulator
-    from pydrake.systems.framework import DiagramBuilder  # noqa: F401  (diagram built below)
 
     from pmaf_drake.interfaces import unpack_obstacles
     from pmaf_drake.perception.metrics import perception_metrics

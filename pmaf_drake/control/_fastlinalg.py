@@ -4,7 +4,7 @@
 6x6 matrix; the underlying gufunc takes ~3 µs. `inv_small` calls the gufunc directly when numpy
 provides it (numpy >= 1.x keeps it in `numpy.linalg._umath_linalg`) and falls back to the public
 function otherwise. A singular matrix gives non-finite entries instead of an exception; callers
-check `isfinite` and fall back to a rank-revealing path.
+check `isfinite` and fall back to a rank-revealing path (numpy may warn "invalid value" once).
 """
 from __future__ import annotations
 
@@ -22,8 +22,7 @@ except Exception:  # pragma: no cover
 def inv_small(a: np.ndarray) -> np.ndarray:
     """Inverse of a small float64 square matrix; non-finite entries when it is singular."""
     if _raw_inv is not None:
-        with np.errstate(all="ignore"):
-            return _raw_inv(a)
+        return _raw_inv(a)  # (an errstate context would cost more than the inverse)
     try:
         return np.linalg.inv(a)
     except np.linalg.LinAlgError:

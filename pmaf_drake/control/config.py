@@ -12,6 +12,7 @@ Gain semantics (see docs/paper-map-control.md):
 
 import math
 from dataclasses import dataclass, field
+from typing import Optional
 
 from pmaf_drake.errors import ScenarioError
 
@@ -114,16 +115,24 @@ class ControllerConfig:
     singular_value_min: float = 0.05  # set: σ_min(J_a,p) >= this
 
     # --- reference interpolation (Eqs. 54-57) ---
-    v_max: float = 0.2  # m/s, segment speed cap (the scenario `velocity`)
+    # m/s, segment speed cap; None = the planner's v_max (the code uses the task file's `velocity`
+    # for both), or 0.2 when the controller is built without a scenario.
+    v_max: Optional[float] = None
     speed_ramp: float = 0.05  # m/s² (code: 5e-5 m/s per 1 ms step)
     goal_filter: float = 0.1  # ig_f <- (1-a) ig_f + a ig; 1.0 = no filter (code: 0.1)
-    target_buffer: int = 64  # planner targets queued (the code's lock-step never skips one)
+    # Planner targets queued (FIFO). The open-loop 100 Hz planner runs ahead of the slower speed ramp
+    # (about 0.4 m at 0.05 m/s²); the queue keeps every point, so the executed path is the planned
+    # one (the code runs planner and controller in lock-step, which has the same effect).
+    target_buffer: int = 1024
 
     def validate(self, prefix: str) -> None:
         def err(name, problem):
             raise ScenarioError(f"{prefix}.{name}", problem)
 
-        positive = ["control_period", "planner_period", "absolute_gain", "v_max", "speed_ramp",
+        if self.v_max is not None and (isinstance(self.v_max, bool) or not isinstance(self.v_max, (int, float))
+                                       or not math.isfinite(self.v_max) or self.v_max <= 0):
+            err("v_max", f"must be a finite number > 0 (or null), got {self.v_max!r}")
+        positive = ["control_period", "planner_period", "absolute_gain", "speed_ramp",
                     "funnel_radius_min", "funnel_radius_max", "max_correction_speed",
                     "max_rescale", "max_joint_speed", "joint_limit_max_speed"]
         nonneg = ["relative_gain", "tilt_gain", "joint_limit_gain", "singular_value_gain",

@@ -24,6 +24,7 @@ import math
 import numpy as np
 
 from pmaf_drake.control import tasks as tk
+from pmaf_drake.control._fastlinalg import inv_small
 from pmaf_drake.control.config import TASK_NAMES, ControllerConfig, canonical_task
 from pmaf_drake.control.kinematics import PANDA_Q_MAX, PANDA_Q_MIN, DualArmKinematics
 from pmaf_drake.control.reference import ReferenceLayout, reference_initialize, reference_step
@@ -124,10 +125,12 @@ class CostpCore:
     """
 
     def __init__(self, config: ControllerConfig | None = None, q_min=None, q_max=None,
-                 kinematics: DualArmKinematics | None = None):
+                 kinematics: DualArmKinematics | None = None, v_max: float | None = None):
         cfg = config or ControllerConfig()
         cfg.validate("controller")
         self.cfg = cfg
+        # segment speed cap: the config's, else the caller's (the planner's v_max), else 0.2 m/s
+        self.v_max = float(cfg.v_max if cfg.v_max is not None else (v_max if v_max is not None else 0.2))
         self.kin = kinematics or DualArmKinematics()
         self.layout = StateLayout(cfg.target_buffer)
         qmin = np.resize(np.asarray(PANDA_Q_MIN if q_min is None else q_min, float), 14)
@@ -172,6 +175,14 @@ class CostpCore:
         self._Jrel = np.empty((6, 14))
         self._Jrp = np.empty((9, 14))
         self._rhs2 = np.zeros((9, 2))
+        self._e6 = np.zeros(6)
+        self._vee_a = np.array([7, 2, 3])  # E[2,1], E[0,2], E[1,0]
+        self._vee_b = np.array([5, 6, 1])  # E[1,2], E[2,0], E[0,1]
+        self._I14 = np.eye(14)
+        self._lam_rel = cfg.relative_damping * np.eye(6)
+        self._lam_abs = cfg.absolute_damping * np.eye(3)
+        self._invT = 1.0 / self.T
+        self._k_rel = cfg.relative_gain / self.T
         self._sel = np.eye(14)
         self.last = {}  # last step's task quantities, for outputs and tests (scratch, not state)
 
@@ -212,6 +223,37 @@ class CostpCore:
         x[S.initialized] = 1.0
 
     # ------------------------------------------------------------------------------------------
+    def _relative_block(self, x, p, R, Jv, Jw):
+        """Relative pose task in world axes (same nullspace and same damped solution as the
+        right-end-effector-frame form of tasks.relative_jacobian, since the two differ by an
+        orthogonal row rotation). Returns (e6, J6, u_rel, P_rel)."""
+        cfg, S = self.cfg, self.layout
+        d12 = p[0] - p[1]
+        J = self._Jrel
+        J[:3] = Jv
+        J[3:] = Jw
+        d0, d1, d2 = float(d12[0]), float(d12[1]), float(d12[2])
+        sk = np.array([[0.0, -d2, d1], [d2, 0.0, -d0], [-d1, d0, 0.0]])
+        J[:3, 7:] = sk @ Jw[:, 7:] - Jv[:, 7:]
+        J[3:, 7:] = -Jw[:, 7:]
+        e = self._e6
+        e[:3] = R[1] @ x[S.p_rel0] - d12
+        E = (R[1] @ x[S.R_rel0].reshape(3, 3)) @ R[0].T  # rotation from current to desired R_1
+        e[3:] = 0.5 * (E.take(self._vee_a) - E.take(self._vee_b))  # sin(angle) * axis
+        G = J @ J.T
+        Gi = inv_small(G)
+        Gd = inv_small(G + self._lam_rel)
+        if not (math.isfinite(Gi[0, 0]) and math.isfinite(Gd[0, 0])) or \
+                np.trace(G) * np.trace(Gi) > 1e12:
+            V, w = tk.row_space_basis(J)  # rank-deficient: rank-revealing path
+            A = V.T @ J
+            u_rel = (A.T / (w + cfg.relative_damping)) @ (V.T @ (self._k_rel * e))
+            P_rel = self._I14 - (A.T / w) @ A
+        else:
+            u_rel = J.T @ (Gd @ (self._k_rel * e))
+            P_rel = self._I14 - J.T @ (Gi @ J)
+        return e, J, u_rel, P_rel
+
     def _lower_task_quantities(self, x, q, qd_prev, d_min):
         """Errors, Jacobian rows and joint velocities of every task; updates activation flags."""
         cfg, S, T = self.cfg, self.layout, self.T
@@ -219,28 +261,24 @@ class CostpCore:
         p, R, Jv, Jw = kin.p, kin.R, kin.Jv, kin.Jw
         L = {}
         # --- relative pose (equality task, first) ---
-        p_rel, R_rel = tk.relative_pose(p, R)
-        e_rel = tk.relative_error(x[S.p_rel0], x[S.R_rel0].reshape(3, 3), p_rel, R_rel)
-        Jrel = tk.relative_jacobian(p, R, Jv, Jw, out=self._Jrel)
-        V, w = tk.row_space_basis(Jrel)
-        A = V.T @ Jrel
-        u_rel = (A.T / (w + cfg.relative_damping)) @ (V.T @ ((cfg.relative_gain / T) * e_rel))
-        P_rel = np.eye(14) - (A.T / w) @ A
+        e_rel, Jrel, u_rel, P_rel = self._relative_block(x, p, R, Jv, Jw)
         L["e_rel"], L["J_rel"], L["u_rel"], L["P_rel"] = e_rel, Jrel, u_rel, P_rel
         # --- absolute position funnel + feed-forward (Eqs. 45, 56, 57) ---
         ref = S.ref
         p_a = 0.5 * (p[0] + p[1])
         J_pa = 0.5 * Jv  # midpoint: ½[J_v,1  J_v,2]
-        e_old = x[ref.igf_prev] - p_a  # error before this step's reference advance
-        v_ff = (x[ref.igf] - x[ref.igf_prev]) / T
+        igf_prev = x[ref.igf_prev]
+        e_old = igf_prev - p_a  # error before this step's reference advance
+        v_ff = (x[ref.igf] - igf_prev) * self._invT
         d_cf = math.sqrt(float(e_old @ e_old))
         rho = tk.funnel_radius(d_min, cfg.funnel_radius_min, cfg.funnel_radius_max,
                                cfg.funnel_dmin_near, cfg.funnel_dmin_far)
-        g = cfg.funnel_inner_gain + (1.0 - cfg.funnel_inner_gain) * min(1.0, (d_cf / rho) ** 2)
-        v_c = (cfg.absolute_gain * g / T) * e_old
-        vc_n = math.sqrt(float(v_c @ v_c))
-        if vc_n > cfg.max_correction_speed:
-            v_c *= cfg.max_correction_speed / vc_n
+        r2 = d_cf / rho
+        g = cfg.funnel_inner_gain + (1.0 - cfg.funnel_inner_gain) * min(1.0, r2 * r2)
+        gain = cfg.absolute_gain * g * self._invT
+        if gain * d_cf > cfg.max_correction_speed:
+            gain = cfg.max_correction_speed / d_cf
+        v_c = gain * e_old
         v_abs = v_ff + v_c
         L["v_abs"] = v_abs
         if cfg.resolution == "paper":
@@ -262,31 +300,36 @@ class CostpCore:
         if cfg.funnel_rows == 3 or d_cf < 1e-9:
             rows_abs = J_pa
         else:
-            rows_abs = (2.0 * e_old) @ J_pa
-            rows_abs = rows_abs[None, :]
+            rows_abs = ((2.0 * e_old) @ J_pa)[None, :]
         L["p_a"], L["J_pa"], L["e_abs"], L["d_cf"], L["radius"] = p_a, J_pa, e_old, d_cf, rho
         L["rows_abs"] = rows_abs
-        # --- tilt (Eqs. 46-48, code's line variant) ---
+        # --- tilt (Eqs. 46-48, the code's line variant l = r* k r) ---
+        # l = R_aᵀ e_z (row 2 of R_a); dl/dt = R_aᵀ [e_z]× ω_a with ω_a = ½(ω_1 + ω_2) (exact while
+        # the relative rotation is held); f = |l - l0|², J_f = 2 (l - l0)ᵀ R_aᵀ [e_z]× J_ω,a,
+        # which with w = R_a (l - l0) is w_y J_ω,x - w_x J_ω,y (the ½ of ω_a cancels the 2).
         R_a = R[1] @ x[S.H0].reshape(3, 3)
-        l = tk.tilt_line(R_a)
+        l = R_a[2]
         l0 = x[S.l0]
-        Jw_a = 0.5 * Jw  # ½(J_ω,1 + J_ω,2): exact while the relative rotation is held
-        J_l = tk.tilt_line_jacobian(R_a, Jw_a)
         dl = l - l0
         f = float(dl @ dl)
-        J_f = (2.0 * dl) @ J_l
-        phi = tk.tilt_angle(l, l0)
+        w = R_a @ dl
+        J_f = float(w[1]) * Jw[0] - float(w[0]) * Jw[1]
+        c = float(l @ l0)
+        phi = math.acos(c if c < 1.0 else 1.0)
         nJ = float(J_f @ J_f)
-        fdot = -cfg.tilt_gain / T * f  # desired ḟ (drive the line back to its start value)
-        u_tilt = J_f * (fdot / (nJ + cfg.tilt_damping))
+        fdot = -cfg.tilt_gain * self._invT * f  # desired ḟ (drive the line back to its start)
         L["fdot"] = fdot
         if nJ < 1e-16:
             # at zero tilt the gradient of f vanishes: stack the 2 tilt directions instead
+            J_l = tk.tilt_line_jacobian(R_a, 0.5 * Jw)
             rows_tilt = (J_l - np.outer(l0, l0 @ J_l))[:2]
         else:
             rows_tilt = J_f[None, :]
-        L["tilt"], L["f_tilt"], L["J_f"], L["u_tilt"], L["rows_tilt"] = phi, f, J_f, u_tilt, rows_tilt
+        L["tilt"], L["f_tilt"], L["J_f"], L["rows_tilt"] = phi, f, J_f, rows_tilt
+        L["nJ_f"] = nJ
         L["l"], L["R_a"] = l, R_a
+        if cfg.resolution == "paper":
+            L["u_tilt"] = J_f * (fdot / (nJ + cfg.tilt_damping))
         # --- joint limits (set-based per joint; centring primitive s) ---
         s, J_s, n = tk.joint_limit_primitive(q, self.q_mid, self.half_range,
                                              cfg.joint_limit_exponent, cfg.joint_limit_normalized)
@@ -409,23 +452,36 @@ class CostpCore:
             if t == ABS:
                 J = L["J_pa"]
                 A = J @ P
+                G = A @ A.T
+                Gd = inv_small(G + self._lam_abs)
                 r = L["v_abs"] - J @ qd
-                d = tk.damped_pinv_apply(A, r, cfg.absolute_damping)
+                d = A.T @ (Gd @ r)
                 Ad = A @ d
                 nh = math.sqrt(float(Ad @ Ad))
-                nw = math.sqrt(float(r @ r))
                 if nh > 1e-12:
+                    nw = math.sqrt(float(r @ r))
                     d *= min(nw / nh, cfg.max_rescale)
-                qd += d
+                if math.isfinite(d[0]):
+                    qd += d
                 if not last:
-                    P = tk.project_out_rows(P, L["rows_abs"])
+                    if L["rows_abs"] is J:
+                        Gi = inv_small(G)
+                        if math.isfinite(Gi[0, 0]) and np.trace(G) * np.trace(Gi) < 1e12:
+                            P = P - A.T @ (Gi @ A)
+                        else:
+                            P = tk.project_out_rows(P, J)
+                    else:
+                        P = tk.project_out_rows(P, L["rows_abs"])
             elif t == TILT:
                 J = L["J_f"]
                 a = J @ P
                 n2 = float(a @ a)
                 qd += a * ((L["fdot"] - float(J @ qd)) / (n2 + cfg.tilt_damping))
                 if not last:
-                    P = tk.project_out_rows(P, L["rows_tilt"])
+                    if n2 > 1e-9 * L["nJ_f"] and L["rows_tilt"].shape[0] == 1:
+                        P = P - np.outer(a, a * (1.0 / n2))
+                    else:
+                        P = tk.project_out_rows(P, L["rows_tilt"])
             elif t == JL:
                 qd += P @ L["u_jl"]  # centring in the remaining self-motion
                 if blocked.any():
@@ -471,7 +527,7 @@ class CostpCore:
             raise ValueError(f"controller reference position is not finite: {p_target}")
         if math.isnan(d_min):
             raise ValueError("controller input d_min is NaN")
-        reference_step(x, S.ref, p_target, T, cfg.planner_period, cfg.v_max, cfg.speed_ramp,
+        reference_step(x, S.ref, p_target, T, cfg.planner_period, self.v_max, cfg.speed_ramp,
                        cfg.goal_filter)
         q = x[S.q]
         self.kin.evaluate(q)

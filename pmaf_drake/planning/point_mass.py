@@ -76,7 +76,9 @@ def clearance_along(times, positions, source) -> np.ndarray:
 def run_point_mass(scenario, meshcat=None, start_position=None) -> dict:
     """Simulates the planner alone until it reaches the goal or ``scenario.duration``; returns metrics.
 
-    Keys: scenario, planner, mode, success, reached_goal, time_to_goal_s, collision,
+    Success = reached, no collision of the 5 cm control sphere, and within the workspace limits (to 1 mm;
+    the paper counts a workspace violation as a failure, Fig. 2). Keys: scenario, planner, mode,
+    success, failure_reason, workspace_violation_m, reached_goal, time_to_goal_s, collision,
     control_point_clearance_m, path_length_m, agent_switches, status, timing {planner_cycle_us {median,
     p99, max, n}}, and ``trajectories`` (t, position, velocity, best_agent, agent_costs, clearance_m).
     """
@@ -127,6 +129,18 @@ def run_point_mass(scenario, meshcat=None, start_position=None) -> dict:
     seg = np.linalg.norm(np.diff(pos[: k_goal + 1], axis=0), axis=1)
     min_clear = float(np.min(clearance)) if clearance.size else float("inf")
     collision = bool(min_clear < 0.0)
+    lim = np.asarray(scenario.planner.workspace_limits, float)
+    upto = pos[: k_goal + 1]
+    excess = np.maximum(upto - lim[0::2], 0.0) + np.maximum(lim[1::2] - upto, 0.0)
+    ws_excess = float(excess.max()) if excess.size else 0.0
+    left_ws = ws_excess > 1e-3
+    failure = None
+    if collision:
+        failure = "collision"
+    elif not reached:
+        failure = "timeout"
+    elif left_ws:
+        failure = "workspace"
     best = logs["best_agent"].data()[0]
     switches = int(np.count_nonzero(np.diff(best[: k_goal + 1]) != 0)) if best.size else 0
     cyc = np.asarray(timing) * 1e6
@@ -138,7 +152,9 @@ def run_point_mass(scenario, meshcat=None, start_position=None) -> dict:
         "scenario": scenario.name,
         "planner": scenario.planner.kind,
         "mode": "point_mass",
-        "success": bool(reached and not collision),
+        "success": bool(reached and not collision and not left_ws),
+        "failure_reason": failure,
+        "workspace_violation_m": ws_excess,
         "reached_goal": reached,
         "time_to_goal_s": time_to_goal,
         "collision": collision,
@@ -152,3 +168,68 @@ def run_point_mass(scenario, meshcat=None, start_position=None) -> dict:
         "trajectories": {"t": t, "position": pos, "velocity": vel, "best_agent": best,
                          "agent_costs": logs["agent_costs"].data().T, "clearance_m": clearance},
     }
+
+
+# Paper Table IV (Dual Arm Static 1-3) and the shipped dynamic examples of Table III's set.
+PAPER_TABLE_IV = {
+    "dual_arm_static_1": {"cfp": (True, 1.37, 1), "cf": (True, 1.37, None), "mfi": (False, None, None),
+                          "apf": (False, None, None)},
+    "dual_arm_static_2": {"cfp": (True, 1.66, 0), "cf": (True, 1.66, None), "mfi": (False, None, None),
+                          "apf": (False, None, None)},
+    "dual_arm_trap": {"cfp": (True, 1.51, 1), "cf": (True, 1.67, None), "mfi": (True, 2.35, None),
+                      "apf": (False, None, None)},
+}
+SHIPPED = ("dual_arm_static_1", "dual_arm_static_2", "dual_arm_trap", "dual_arm_dyn_1", "dual_arm_dyn_2",
+           "dual_arm_dyn_3")
+
+
+def paper_table(scenes=SHIPPED, planners=("cfp", "cf", "mfi", "apf"), text: str = "") -> list[dict]:
+    """Runs every (scene, planner) in point-mass mode; rows with our metrics and the paper's values."""
+    from pmaf_drake.scenario import load_scenario
+
+    rows = []
+    for name in scenes:
+        for kind in planners:
+            merged = "{planner: {kind: %s}}" % kind if not text else text.replace("KIND", kind)
+            sc = load_scenario(name, text=merged)
+            m = run_point_mass(sc)
+            paper = PAPER_TABLE_IV.get(name, {}).get(kind, (None, None, None))
+            rows.append({"scene": name, "planner": kind, "success": m["success"], "reached": m["reached_goal"],
+                         "collision": m["collision"], "clearance_m": m["control_point_clearance_m"],
+                         "path_length_m": m["path_length_m"] if m["reached_goal"] else None,
+                         "time_to_goal_s": m["time_to_goal_s"], "switches": m["agent_switches"],
+                         "cycle_median_us": m["timing"]["planner_cycle_us"]["median"],
+                         "paper_success": paper[0], "paper_path_length_m": paper[1], "paper_switches": paper[2]})
+            print(_row_text(rows[-1]), flush=True)
+    return rows
+
+
+def _row_text(r) -> str:
+    def f(v, fmt="{:.3f}"):
+        return "-" if v is None else (fmt.format(v) if isinstance(v, float) else str(v))
+
+    pp = r["paper_path_length_m"]
+    dev = "" if (pp is None or r["path_length_m"] is None) else f" ({100 * (r['path_length_m'] / pp - 1):+.1f}%)"
+    return (f"| {r['scene']} | {r['planner']} | {'yes' if r['success'] else 'no'} | {f(r['path_length_m'])}{dev} | "
+            f"{f(r['clearance_m'], '{:.4f}')} | {f(r['time_to_goal_s'], '{:.2f}')} | {r['switches'] if r['planner'] == 'cfp' else '-'} | "
+            f"{'-' if r['paper_success'] is None else ('yes' if r['paper_success'] else 'no')} | {f(pp, '{:.2f}')} | "
+            f"{f(r['paper_switches'])} |")
+
+
+TABLE_HEADER = ("| scene | planner | success | path length [m] (vs paper) | min clearance [m] | time to goal [s] | "
+                "switches | paper success | paper path [m] | paper switches |\n"
+                "|---|---|---|---|---|---|---|---|---|---|")
+
+
+if __name__ == "__main__":
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m pmaf_drake.planning.point_mass",
+                                 description="Point-mass runs of the shipped scenes vs the paper's Table IV.")
+    ap.add_argument("--scenes", default=",".join(SHIPPED))
+    ap.add_argument("--planners", default="cfp,cf,mfi,apf")
+    ap.add_argument("--scenario_text", default="",
+                    help="YAML merged on every scene; the word KIND is replaced by the planner kind")
+    a = ap.parse_args()
+    print(TABLE_HEADER)
+    paper_table(a.scenes.split(","), a.planners.split(","), a.scenario_text)

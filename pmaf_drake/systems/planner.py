@@ -55,6 +55,8 @@ class MultiAgentPlanner(LeafSystem):
               else initial_state(self._consts, start_position))
         self._state_index = self.DeclareAbstractState(AbstractValue.Make(s0))
         self.DeclarePeriodicUnrestrictedUpdateEvent(self.period, 0.0, self._update)
+        # The same cycle on demand (CalcForcedUnrestrictedUpdate), for tests and manual stepping.
+        self.DeclareForcedUnrestrictedUpdateEvent(self._update)
         ticket = {self.abstract_state_ticket(self._state_index)}
         self.DeclareVectorOutputPort("reference", 6, self._calc_reference, prerequisites_of_calc=ticket)
         self.DeclareVectorOutputPort("d_min", 1, lambda c, o: o.SetAtIndex(0, self._s(c).d_min),

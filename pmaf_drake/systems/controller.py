@@ -1,0 +1,164 @@
+"""``CostpController``: the funnel / CoSTP controller (paper §V, §VI, §VIII) as a 1 kHz Drake system.
+
+A thin wrapper around :class:`pmaf_drake.control.costp.CostpCore`. The whole controller state
+(commanded joints, reference interpolation, task activations, blending, …; layout in
+:class:`pmaf_drake.control.costp.StateLayout`) is one discrete state vector, advanced by a periodic
+discrete update every ``control_period``. Like the paper and the authors' code the controller
+integrates its own commanded joints ("assuming perfect low-level control"); the arms' PD actuators
+track the commanded state.
+
+Initialisation: an initialization discrete-update event reads the measured arm states and starts
+the commanded joints there (``Simulator.Initialize()`` runs it). A context that was never initialised
+(e.g. a bare ``CreateDefaultContext``) can be set with :meth:`CostpController.initialize_context`.
+
+Input ports
+  left_state (14), right_state (14)  measured [q, v] of each arm (initialisation, tracking error)
+  reference (6)                      the planner's [p_ref, v_ref]; only p_ref is used (Eqs. 54-55)
+  d_min (1)                          clearance to the closest obstacle: the funnel radius (§V-C)
+Output ports (all from the state only, except ``tracking_error``)
+  left_desired_state (14), right_desired_state (14)  [q_cmd, q̇_cmd] per arm for the PD actuators
+  absolute_position (3)       absolute (midpoint) position of the commanded joints
+  absolute_jacobian (42)      its 3x14 Jacobian, row-major
+  joint_positions (14)        commanded joints [left, right]
+  task_stack (abstract)       list of {"name", "error", "activation", "active"} in priority order
+  tracking_error (3)          filtered reference minus the *measured* absolute position
+  task_activations (19)       logging vector, layout `pmaf_drake.control.costp.ACTIVATION_SIZE`
+"""
+from __future__ import annotations
+
+import time
+from typing import Optional
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from pmaf_drake.control.config import ControllerConfig
+from pmaf_drake.control.costp import ACTIVATION_SIZE, CostpCore
+from pmaf_drake.control.kinematics import DualArmKinematics
+from pmaf_drake.errors import SensorError
+
+
+class CostpController(LeafSystem):
+    """Parameters: a :class:`pmaf_drake.scenario.Scenario` (uses ``scenario.controller`` and the
+    planner's ``v_max``) or a :class:`ControllerConfig`; optional joint limits (7 or 14 values).
+    ``record_step_times``: append the wall time of every update to ``self.step_times`` (s;
+    diagnostics for the benchmark, not simulation state)."""
+
+    def __init__(self, scenario_or_config=None, q_min=None, q_max=None, record_step_times: bool = True):
+        super().__init__()
+        if scenario_or_config is None:
+            cfg, v_max = ControllerConfig(), None
+        elif isinstance(scenario_or_config, ControllerConfig):
+            cfg, v_max = scenario_or_config, None
+        else:
+            cfg = scenario_or_config.controller
+            planner = getattr(scenario_or_config, "planner", None)
+            v_max = getattr(planner, "v_max", None)
+        self.core = CostpCore(cfg, q_min=q_min, q_max=q_max, v_max=v_max)
+        self.config = cfg
+        self.period = cfg.control_period
+        self._kin_out = DualArmKinematics()  # scratch for the output ports (not state)
+        self._kin_meas = DualArmKinematics()
+        self.step_times: Optional[list] = [] if record_step_times else None
+        S = self.core.layout
+        self._S = S
+        self._state_index = self.DeclareDiscreteState(self.core.new_state())
+        self._left = self.DeclareVectorInputPort("left_state", 14)
+        self._right = self.DeclareVectorInputPort("right_state", 14)
+        self._reference = self.DeclareVectorInputPort("reference", 6)
+        self._dmin = self.DeclareVectorInputPort("d_min", 1)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        ticket = {self.xd_ticket()}
+        self.DeclareVectorOutputPort("left_desired_state", 14, self._calc_left, prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort("right_desired_state", 14, self._calc_right, prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort("absolute_position", 3, self._calc_abs_pos, prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort("absolute_jacobian", 42, self._calc_abs_jac, prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort("joint_positions", 14, self._calc_q, prerequisites_of_calc=ticket)
+        self.DeclareAbstractOutputPort("task_stack", lambda: AbstractValue.Make([]), self._calc_stack,
+                                       prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort(
+            "tracking_error", 3, self._calc_tracking_error,
+            prerequisites_of_calc={self.xd_ticket(), self._left.ticket(), self._right.ticket()})
+        self.DeclareVectorOutputPort("task_activations", ACTIVATION_SIZE, self._calc_activations,
+                                     prerequisites_of_calc=ticket)
+
+    # ------------------------------------------------------------------------------------------
+    def _x(self, context) -> np.ndarray:
+        return context.get_discrete_state(self._state_index).get_value()
+
+    def _measured_q(self, context) -> np.ndarray:
+        ql = self._left.Eval(context)[:7]
+        qr = self._right.Eval(context)[:7]
+        q = np.concatenate([ql, qr])
+        if not np.all(np.isfinite(q)):
+            raise SensorError(f"CostpController: measured joint positions are not finite at "
+                              f"t={context.get_time():.3f}: {q}")
+        return q
+
+    def initialize_context(self, context, q0=None) -> None:
+        """Set the state of ``context`` to the start at joints q0 (default: the measured joints)."""
+        q0 = self._measured_q(context) if q0 is None else np.asarray(q0, float).reshape(14)
+        x = self.core.new_state()
+        self.core.initialize(x, q0)
+        context.SetDiscreteState(self._state_index, x)
+
+    def _initialize(self, context, discrete_state):
+        x = discrete_state.get_mutable_vector(self._state_index).get_mutable_value()
+        self.core.initialize(x, self._measured_q(context))
+
+    def _update(self, context, discrete_state):
+        t0 = time.perf_counter()
+        xn = discrete_state.get_mutable_vector(self._state_index).get_mutable_value()
+        xn[:] = self._x(context)
+        if xn[self._S.initialized] < 0.5:  # never initialised (no initialization event ran)
+            self.core.initialize(xn, self._measured_q(context))
+        ref = self._reference.Eval(context)
+        d_min = self._dmin.Eval(context)[0]
+        if not (np.isfinite(ref[0]) and np.isfinite(ref[1]) and np.isfinite(ref[2])):
+            raise SensorError(f"CostpController: reference input is not finite at t={context.get_time():.3f}: {ref}")
+        if d_min != d_min:
+            raise SensorError(f"CostpController: d_min input is NaN at t={context.get_time():.3f}")
+        self.core.step(xn, ref[:3], float(d_min))
+        if self.step_times is not None:
+            self.step_times.append(time.perf_counter() - t0)
+
+    # ------------------------------------------------------------------------------------------
+    def _calc_left(self, context, output):
+        x = self._x(context)
+        S = self._S
+        v = output.get_mutable_value()
+        v[:7] = x[S.q.start:S.q.start + 7]
+        v[7:] = x[S.qd.start:S.qd.start + 7]
+
+    def _calc_right(self, context, output):
+        x = self._x(context)
+        S = self._S
+        v = output.get_mutable_value()
+        v[:7] = x[S.q.start + 7:S.q.stop]
+        v[7:] = x[S.qd.start + 7:S.qd.stop]
+
+    def _calc_abs_pos(self, context, output):
+        self._kin_out.evaluate(self._x(context)[self._S.q])
+        p = self._kin_out.p
+        output.SetFromVector(0.5 * (p[0] + p[1]))
+
+    def _calc_abs_jac(self, context, output):
+        self._kin_out.evaluate(self._x(context)[self._S.q])
+        output.SetFromVector((0.5 * self._kin_out.Jv).reshape(-1))
+
+    def _calc_q(self, context, output):
+        output.SetFromVector(self._x(context)[self._S.q])
+
+    def _calc_stack(self, context, output):
+        output.set_value(self.core.task_stack(self._x(context)))
+
+    def _calc_tracking_error(self, context, output):
+        x = self._x(context)
+        self._kin_meas.evaluate(self._measured_q(context))
+        p = self._kin_meas.p
+        output.SetFromVector(self.core.filtered_goal(x) - 0.5 * (p[0] + p[1]))
+
+    def _calc_activations(self, context, output):
+        self.core.activations(self._x(context), output.get_mutable_value())
