@@ -228,10 +228,8 @@ def full_metrics(scenario, station, context, logs, wall_time) -> dict:
     m["failure_reason"] = "; ".join(reasons) or None
 
     # Timing.
-    planner = station.systems["planner"]
-    controller = station.systems["controller"]
-    m["timing"]["planner_cycle_us"] = M.stats_us(getattr(planner, "cycle_times", None))
-    m["timing"]["controller_step_us"] = M.stats_us(getattr(controller, "step_times", None))
+    m["timing"]["planner_cycle_us"] = M.stats_us(station.timing.get("planner"))
+    m["timing"]["controller_step_us"] = M.stats_us(station.timing.get("controller"))
     sim_time = float(context.get_time())
     m["timing"]["sim_time_s"] = sim_time
     m["timing"]["wall_time_s"] = float(wall_time)

@@ -35,6 +35,8 @@ class Station:
     scene_graph: object
     scene: object  # pmaf_drake.scene.SceneHandles
     systems: dict = field(default_factory=dict)
+    # Wall-clock durations (s) of every planner cycle / controller step: diagnostics, not state.
+    timing: dict = field(default_factory=dict)
     loggers: dict = field(default_factory=dict)
     meshcat: Optional[object] = None
     visualizer: Optional[object] = None
@@ -97,30 +99,18 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
     obstacles.exclude_contact_with(scene_graph, all_plant_geoms)
     systems["obstacles"] = obstacles
 
-    # Perception: what the planner believes about the obstacles.
-    obstacle_estimate_port = obstacles.GetOutputPort("obstacles")
-    if perception.source == "camera":
-        from pmaf_drake.perception.camera import add_camera
-        from pmaf_drake.systems.perception import ObstacleEstimator
+    # Perception: what the planner believes about the obstacles (ground truth, noisy, or camera).
+    from pmaf_drake.systems.perception import add_obstacle_estimation
 
-        sensor, camera_info, X_WC = add_camera(builder, scene_graph, perception)
-        estimator = builder.AddNamedSystem("obstacle_estimator",
-                                           ObstacleEstimator(scenario, perception, camera_info, X_WC))
-        builder.Connect(sensor.GetOutputPort("color_image"), estimator.GetInputPort("color_image"))
-        obstacle_estimate_port = estimator.GetOutputPort("obstacles")
-        systems["camera"] = sensor
-        systems["estimator"] = estimator
-        if meshcat is not None:
-            from pmaf_drake.perception.camera import draw_camera_frustum
-
-            draw_camera_frustum(meshcat, X_WC, camera_info)
-    elif perception.source != "ground_truth":
-        from pmaf_drake.systems.perception import GroundTruthNoise
-
-        noise = builder.AddNamedSystem("obstacle_noise", GroundTruthNoise(scenario, perception))
-        builder.Connect(obstacle_estimate_port, noise.GetInputPort("obstacles"))
-        obstacle_estimate_port = noise.GetOutputPort("obstacles")
-        systems["estimator"] = noise
+    obstacle_estimate_port, parts = add_obstacle_estimation(
+        builder, scenario, perception, obstacles.GetOutputPort("obstacles"), scene_graph=scene_graph,
+        meshcat=meshcat)
+    for key in ("estimator", "camera"):
+        if parts.get(key) is not None:
+            systems[key] = parts[key]
+    if parts.get("estimator") is not None and parts["estimator"].HasOutputPort("detected"):
+        _log(builder, parts["estimator"].GetOutputPort("detected"), "perception_detected", loggers,
+             period=1.0 / perception.rate_hz)
 
     # Gravity feed-forward for both arms.
     gravity = builder.AddNamedSystem("gravity_feedforward", GravityFeedforward(plant, scene))
@@ -129,7 +119,13 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
     builder.Connect(gravity.GetOutputPort("right_actuation"), plant.get_actuation_input_port(scene.right))
 
     # Planner and controller.
-    planner = builder.AddNamedSystem("planner", MultiAgentPlanner(scenario))
+    from pmaf_drake.scenario import start_absolute_position
+
+    timing = {"planner": [], "controller": []}
+    planner = builder.AddNamedSystem("planner", MultiAgentPlanner(
+        scenario.planner, scenario.goal.position, len(scenario.obstacles), seed=scenario.seed,
+        goal_tolerance=scenario.goal.tolerance, start_position=start_absolute_position(scenario),
+        timing_log=timing["planner"]))
     controller = builder.AddNamedSystem("controller", CostpController(scenario))
     builder.Connect(obstacle_estimate_port, planner.GetInputPort("obstacles"))
     builder.Connect(controller.GetOutputPort("absolute_position"),
@@ -178,12 +174,11 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
             builder, scene_graph, meshcat, MeshcatVisualizerParams(publish_period=scenario.simulation.publish_period))
         from pmaf_drake.systems.planner_viz import PlannerVisualizer
 
-        viz = builder.AddNamedSystem("planner_visualizer", PlannerVisualizer(meshcat, scenario))
+        viz = builder.AddNamedSystem("planner_visualizer", PlannerVisualizer(meshcat, planner.heuristics))
         builder.Connect(planner.GetOutputPort("predicted_paths"),
                         viz.GetInputPort("predicted_paths"))
         builder.Connect(planner.GetOutputPort("best_agent"), viz.GetInputPort("best_agent"))
-        builder.Connect(controller.GetOutputPort("absolute_position"),
-                        viz.GetInputPort("absolute_position"))
+        builder.Connect(planner.GetOutputPort("reference"), viz.GetInputPort("reference"))
         systems["planner_visualizer"] = viz
         from pmaf_drake.systems.task_viz import TaskStackVisualizer
 
@@ -193,4 +188,4 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
     diagram = builder.Build()
     diagram.set_name(f"pmaf_drake:{scenario.name}")
     return Station(diagram=diagram, plant=plant, scene_graph=scene_graph, scene=scene, systems=systems,
-                   loggers=loggers, meshcat=meshcat, visualizer=visualizer)
+                   loggers=loggers, meshcat=meshcat, visualizer=visualizer, timing=timing)

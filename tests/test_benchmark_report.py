@@ -54,7 +54,7 @@ def test_table_iii_has_ours_and_paper():
     pm = [dict(r, mode="point_mass") for r in ROWS]
     assert R.summarize(pm)[("point_mass", "cfp")]["collision_rate"] is None
     line = [l for l in R.table_iii(pm).splitlines() if l.startswith("| point_mass | CFP")][0]
-    assert "n/a (point mass) | 1 |" in line
+    assert "n/a (point mass) | 1 | 0 | 0 | 0 | 0 |" in line
 
 
 def test_table_iv_per_scene():
@@ -117,3 +117,16 @@ def test_plots_and_report(tmp_path):
         data = (tmp_path / png).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000
         assert f"({png})" in text
+
+
+def test_success_vs_time_limit():
+    rows = [dict(_row("a", "apf", True), time_to_goal_s=12.0), dict(_row("b", "apf", True), time_to_goal_s=25.0),
+            dict(_row("c", "apf", False), time_to_goal_s=None), dict(_row("d", "apf", True), time_to_goal_s=9.0)]
+    line = [l for l in R.success_vs_time_limit(rows, (10, 20, 30)).splitlines() if "APF" in l][0]
+    assert line == "| full | APF | 25.0 | 50.0 | 75.0 |"
+
+
+def test_workspace_failures_counted():
+    rows = [_row("a", "mfi", False, reason="workspace"), _row("b", "mfi", False, reason="timeout"),
+            dict(_row("c", "mfi", False), workspace_violation_m=0.02), _row("d", "mfi", True)]
+    assert R.summarize(rows)[("full", "mfi")]["workspace"] == 2

@@ -100,7 +100,7 @@ def test_relative_error_points_toward_start_pose(kin):
     q = Q_START + 1e-3 * rng.standard_normal(14)
     kin2 = core.kin
     kin2.evaluate(q)
-    e, J, u, P = core._relative_block(x, kin2.p, kin2.R, kin2.Jv, kin2.Jw)
+    e, J, u, P = (a.copy() for a in core._relative_block(x, kin2.p, kin2.R, kin2.Jv, kin2.Jw))
     # a small step along the damped least-squares solution reduces the error (first order)
     dq = np.linalg.lstsq(J, e, rcond=None)[0]
     kin2.evaluate(q + 0.5 * dq)
@@ -110,29 +110,38 @@ def test_relative_error_points_toward_start_pose(kin):
 
 @pytest.mark.parametrize("q", _qs(4, seed=11))
 def test_tilt_line_and_gradient(q):
-    """l = R_aᵀ e_z equals the CDTS tilt line (exact x_r^{1/2}); J_f is the gradient of
-    f = |l - l0|² along every motion that keeps the relative pose (where ω_a = ½(ω1 + ω2))."""
+    """The tray tilt angle (between l = R_aᵀ e_z now and at the start) equals the one from the
+    dual-quaternion CDTS (pmaf_drake.cdts picks the other square root of x_r, an absolute frame
+    turned by a constant rotation, which leaves the angle unchanged); J_f is the gradient of
+    f = |l - l0|² with the exact x_r^{1/2} along every motion that keeps the relative pose."""
     core = CostpCore()
     x = core.new_state()
     core.initialize(x, q)
-    c = cdts.evaluate_cdts(q)
-    np.testing.assert_allclose(x[core.layout.l0], c.tilt_l, atol=1e-9)
+    c0 = cdts.evaluate_cdts(q)
     rng = np.random.default_rng(1)
-    # move along the relative-pose nullspace (the relative pose stays at x_r0 to second order)
-    core.kin.evaluate(q)
-    L0 = core._lower_task_quantities(x.copy(), q, np.zeros(14), 1.0)
-    q1 = q + 0.05 * (L0["P_rel"] @ rng.standard_normal(14))
+    v = rng.standard_normal(14)
+    q1 = q.copy()
+    for _ in range(40):  # walk along the relative-pose nullspace (relative pose kept)
+        core.kin.evaluate(q1)
+        L0 = core._lower_task_quantities(x.copy(), q1, np.zeros(14), 1.0)
+        q1 = q1 + 0.002 * (L0["P_rel"] @ v) + L0["u_rel"] * core.T / core.cfg.relative_gain
     core.kin.evaluate(q1)
     L = core._lower_task_quantities(x.copy(), q1, np.zeros(14), 1.0)
-    l0 = x[core.layout.l0]
     c1 = cdts.evaluate_cdts(q1)
-    assert L["tilt"] == pytest.approx(math.acos(min(1.0, float(c1.tilt_l @ l0))), abs=2e-3)
+    angle_dq = math.acos(min(1.0, float(c1.tilt_l @ c0.tilt_l)))
+    assert np.linalg.norm(L["e_rel"]) < 1e-5
+    assert L["tilt"] == pytest.approx(angle_dq, abs=1e-5)
+    assert L["tilt"] > 1e-3  # the motion did tilt the tray
+    l0 = x[core.layout.l0]
+    kin = DualArmKinematics()
 
     def f_exact(qq):
-        cc = cdts.evaluate_cdts(qq)
-        d = cc.tilt_l - l0
+        kin.evaluate(qq)
+        _, R_rel = tk.relative_pose(kin.p, kin.R)
+        d = tk.tilt_line(kin.R[1] @ tk.rotation_sqrt(R_rel)) - l0
         return float(d @ d)
 
+    assert L["f_tilt"] == pytest.approx(f_exact(q1), rel=1e-3, abs=1e-9)
     P = L["P_rel"]
     for _ in range(3):
         v = P @ rng.standard_normal(14)

@@ -95,3 +95,28 @@ def test_point_mass_static_scene_succeeds():
     assert m["control_point_clearance_m"] > 0.0
     assert abs(m["path_length_m"] - 1.66) < 0.1 * 1.66        # paper Table IV: 1.66 m
     assert m["timing"]["planner_cycle_us"]["n"] > 100
+
+
+def test_visualizer_draws_every_agent_and_the_executed_path():
+    from pydrake.geometry import Meshcat
+    from pydrake.systems.framework import DiagramBuilder
+
+    from pmaf_drake.systems.planner_viz import PlannerVisualizer
+
+    meshcat = Meshcat()
+    builder = DiagramBuilder()
+    planner = builder.AddSystem(_planner())
+    viz = builder.AddSystem(PlannerVisualizer(meshcat, planner.heuristics, period=0.05))
+    for name in ("predicted_paths", "best_agent", "reference"):
+        builder.Connect(planner.GetOutputPort(name), viz.GetInputPort(name))
+    builder.ExportInput(planner.GetInputPort("obstacles"), "obstacles")
+    builder.ExportInput(planner.GetInputPort("absolute_position"), "absolute_position")
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    diagram.GetInputPort("obstacles").FixValue(context, pack_obstacles([[-0.3, 0, 0.7], [0, 2, 0.7]],
+                                                                        np.full((2, 3), 0.1), np.zeros((2, 3))))
+    diagram.GetInputPort("absolute_position").FixValue(context, [-0.6, 0.0, 0.7])
+    Simulator(diagram, context).AdvanceTo(0.2)
+    for i, h in enumerate(planner.heuristics):
+        assert meshcat.HasPath(f"planner/agent_{i:02d}_{h}")
+    assert meshcat.HasPath("planner/executed")

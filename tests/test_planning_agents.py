@@ -112,7 +112,7 @@ def test_potential_field_gets_stuck_where_circular_field_passes():
 
 
 def test_same_seed_same_path_and_seed_changes_random_agents():
-    cfg = PlannerConfig(n_agents=7, max_pred_steps=120, backend="numpy")
+    cfg = PlannerConfig(n_agents=7, max_pred_steps=120)
     obs = (np.array([[-0.2, 0.0, 0.65], [0.15, 0.0, 0.75]]), np.full((2, 3), 0.1), np.zeros((2, 3)),
            np.array([True, True]))
 

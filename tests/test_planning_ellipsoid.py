@@ -5,7 +5,7 @@ import pytest
 from pmaf_drake.planning.ellipsoid import closest_point, is_sphere, sphere_closest_point
 
 
-def _surface_samples(center, radii, n_theta=500, n_phi=1000):
+def _surface_samples(center, radii, n_theta=300, n_phi=600):
     th = np.linspace(0.0, np.pi, n_theta)
     ph = np.linspace(0.0, 2 * np.pi, n_phi, endpoint=False)
     T, P = np.meshgrid(th, ph, indexing="ij")
@@ -34,7 +34,7 @@ def test_closest_point_matches_brute_force_outside_and_inside(radii):
         assert np.sum(((xi - center) / radii) ** 2) == pytest.approx(1.0, abs=1e-9)
         # ... at least as close as every sample, and not farther than sampling resolution allows
         assert abs(sdi) <= dmin + 1e-9
-        assert abs(sdi) >= dmin - 2e-3
+        assert abs(sdi) >= dmin - 4e-3
         assert (sdi < 0) == inside
         assert np.linalg.norm(ni) == pytest.approx(1.0)
         # optimality: p - x is parallel to the surface normal

@@ -184,7 +184,7 @@ def test_no_surface_fails_without_release():
 
 
 def test_tare_averages_then_detection_needs_consecutive_samples():
-    cfg = LandingConfig(start_tolerance_m=-1.0, tare_time_s=0.1, detect_samples=3)
+    cfg = LandingConfig(start_tolerance_m=-1.0, tare_time_s=0.1, detect_samples=3, wrench_filter_hz=0.0)
     near = np.array([cfg.target_xy[0], cfg.target_xy[1], cfg.touchdown_height() + 0.01])
     x = L.initial_state()
     rng = np.random.default_rng(0)
@@ -195,7 +195,8 @@ def test_tare_averages_then_detection_needs_consecutive_samples():
         np.testing.assert_array_equal(v, 0.0)  # holds still while taring
         t += 1e-3
     assert x[L.PHASE] == 0.0
-    np.testing.assert_allclose(x[L.TARE], np.mean(ws, axis=0), atol=1e-12)
+    # the mean over the second half of the taring window
+    np.testing.assert_allclose(x[L.TARE], np.mean(ws[50:101], axis=0), atol=1e-12)
     hit = x[L.TARE] + [0, 0, 11.0, 0, 0, 0]
     for k in range(3):
         assert x[L.MODE] == L.Mode.APPROACH
@@ -209,16 +210,27 @@ def test_tare_averages_then_detection_needs_consecutive_samples():
 
 
 def test_contact_outside_window_is_not_a_landing():
-    cfg = LandingConfig(start_tolerance_m=-1.0, tare_time_s=0.0, detect_samples=1)
+    cfg = LandingConfig(start_tolerance_m=-1.0, tare_time_s=0.0, detect_samples=1, wrench_filter_hz=0.0)
     x = L.initial_state()
     x, _ = L.landing_update(x, 0.0, 1e-3, np.zeros(6), [0.3, 0.3, 0.9], np.zeros(3), cfg)
     assert x[L.MODE] == L.Mode.APPROACH
     hit = np.array([0, 0, 50.0, 0, 0, 0])
     x2, _ = L.landing_update(x, 1e-3, 1e-3, hit, [0.3, 0.3, 0.9], np.zeros(3), cfg)
-    assert x2[L.MODE] == L.Mode.APPROACH and L.landing_contact(x2, hit, cfg)
+    assert x2[L.MODE] == L.Mode.APPROACH and L.landing_contact(x2, cfg)
     near = [cfg.target_xy[0], cfg.target_xy[1], cfg.touchdown_height()]
     x3, _ = L.landing_update(x, 1e-3, 1e-3, hit, near, np.zeros(3), cfg)
     assert x3[L.MODE] == L.Mode.ALIGN and x3[L.T_CONTACT] == 1e-3
+
+
+def test_wrench_filter_is_first_order():
+    cfg = LandingConfig(start_tolerance_m=-1.0, tare=False, wrench_filter_hz=10.0)
+    far = [0.3, 0.3, 0.9]
+    x, _ = L.landing_update(L.initial_state(), 0.0, 1e-3, np.zeros(6), far, np.zeros(3), cfg)
+    step = np.r_[0, 0, 1.0, 0, 0, 0]
+    for k in range(1, 101):
+        x, _ = L.landing_update(x, k * 1e-3, 1e-3, step, far, np.zeros(3), cfg)
+    # discrete first order: 1 - (1 - a)^n, a = 1 - exp(-2 pi f dt)  -> 1 - exp(-2 pi f t)
+    np.testing.assert_allclose(x[L.W_FILT][2], 1 - np.exp(-2 * np.pi * 10 * 0.1), rtol=1e-12)
 
 
 # ---------------------------------------------------------------- config

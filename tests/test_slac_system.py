@@ -95,7 +95,8 @@ def test_contact_hands_over_to_admittance(plant_and_scene):
     """At the landing location a wrench above threshold switches to ALIGN; a constant moment then
     integrates as s_n = (g m*/k)(1 - (1 - k dt)^n) (commanded-ω damping), mapped through J_rot⁺."""
     plant, scene = plant_and_scene
-    slac, ctx, cfg = _slac(plant_and_scene, start_tolerance_m=-1.0, tare_time_s=0.0, detect_samples=1)
+    slac, ctx, cfg = _slac(plant_and_scene, start_tolerance_m=-1.0, tare_time_s=0.0, detect_samples=1,
+                           wrench_filter_hz=0.0)
     p0 = slac.absolute_kinematics(np.r_[Q_LEFT_START, np.zeros(7)], np.r_[Q_RIGHT_START, np.zeros(7)])[0]
     cfg.target_xy = [float(p0[0]), float(p0[1])]      # pretend the start is above the landing spot
     cfg.rough_height_m = float(p0[2]) - cfg.tray_offset_m

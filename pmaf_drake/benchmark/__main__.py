@@ -92,6 +92,8 @@ def build_parser() -> argparse.ArgumentParser:
     pf = sub.add_parser("perf", help="performance table from one full run plus the component benchmarks")
     pf.add_argument("--scenario_name", default=None, help="scene of the full run (default: the default scene)")
     pf.add_argument("--out", default="perf.md", help="markdown file to write (default perf.md)")
+    pf.add_argument("--duration", type=_positive_float, default=None,
+                    help="simulated seconds of the full run (default: the scene's, stopping 1 s after the goal)")
     pf.add_argument("--skip-full-run", dest="full_run", action="store_false",
                     help="only the component benchmarks (no full simulation)")
     return p
@@ -175,9 +177,18 @@ def cmd_report(args) -> int:
 
     out = Path(args.out)
     csv_path = out / "results.csv"
-    if not csv_path.exists():
-        raise ScenarioError("--out", f"'{csv_path}' does not exist (run the batch first)")
-    path = report.write_report(batch.read_csv(csv_path), out, command=f"{PROG} report --out {args.out}")
+    jsonl_path = out / "results.jsonl"
+    if csv_path.exists():
+        rows = batch.read_csv(csv_path)
+        note = ""
+    elif jsonl_path.exists():  # an interrupted batch: the rows finished so far
+        rows = batch.read_jsonl(jsonl_path)
+        batch.write_csv(rows, csv_path.with_name("results.partial.csv"))
+        note = (f"Partial batch: {len(rows)} finished runs read from results.jsonl (the batch did not finish); "
+                "rows also written to results.partial.csv.")
+    else:
+        raise ScenarioError("--out", f"neither '{csv_path}' nor '{jsonl_path}' exists (run the batch first)")
+    path = report.write_report(rows, out, command=f"{PROG} report --out {args.out}", notes=note)
     print(f"wrote {path}", file=sys.stderr)
     return 0
 
@@ -186,7 +197,8 @@ def cmd_perf(args, argv) -> int:
     from pmaf_drake.benchmark import perf
 
     command = f"{PROG} " + " ".join(shlex.quote(a) for a in argv)
-    path = perf.write_perf(args.out, scenario_name=args.scenario_name, full_run=args.full_run, command=command)
+    path = perf.write_perf(args.out, scenario_name=args.scenario_name, full_run=args.full_run, command=command,
+                          duration=args.duration)
     print(f"wrote {path}", file=sys.stderr)
     return 0
 

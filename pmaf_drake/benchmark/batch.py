@@ -155,8 +155,8 @@ def merge_yaml(text: str, overrides: str) -> str:
 
 def _failure_row(task: dict, status: str, reason: str, wall: Optional[float]) -> dict:
     row = {"task": task["index"], "scene": task["scene"], "scene_set": task.get("scene_set", "dynamic"),
-           "planner": task["planner"], "mode": task["mode"], "seed": task["seed"], "status": status, "error": reason, "task_wall_s": wall,
-           "success": False, "failure_reason": f"{status}: {reason}"}
+           "planner": task["planner"], "mode": task["mode"], "seed": task["seed"], "status": status,
+           "error": reason, "task_wall_s": wall, "success": False, "failure_reason": f"{status}: {reason}"}
     return row
 
 
@@ -227,8 +227,10 @@ def _save_cost_log(logs, task) -> None:
     t, costs, best = found
     out = Path(task["log_dir"])
     out.mkdir(parents=True, exist_ok=True)
+    names = logs.get("heuristics") if isinstance(logs, dict) else None
+    names = [str(n) for n in names] if names is not None and len(names) == costs.shape[1] else []
     np.savez_compressed(out / f"{task['scene']}__{task['planner']}__agent_costs.npz", t=t, costs=costs,
-                        best=best if best is not None else np.array([]))
+                        best=best if best is not None else np.array([]), names=np.array(names, dtype=str))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -676,6 +678,19 @@ def read_csv(path: str | Path) -> list[dict]:
 def comparable(row: dict) -> dict:
     """The row without its timing columns (what must be identical between serial, pool and Ray)."""
     return {k: v for k, v in row.items() if not k.startswith(TIMING_PREFIXES) and k != "traceback"}
+
+
+def read_jsonl(path: str | Path) -> list[dict]:
+    """Rows of a results.jsonl (possibly of an unfinished batch), in task order."""
+    rows = []
+    for line in Path(path).read_text().splitlines():
+        line = line.strip()
+        if line:
+            try:
+                rows.append(json.loads(line))
+            except json.JSONDecodeError:
+                continue  # a line cut off by a crash
+    return sorted(rows, key=lambda r: r.get("task", 0))
 
 
 class JsonlWriter:

@@ -38,20 +38,28 @@ def _stats(samples_us) -> Optional[dict]:
     return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)), "n": int(a.size)}
 
 
-def full_run_perf(scenario_name: Optional[str] = None, chunk_s: float = 0.5, settle_s: float = 1.0) -> dict:
-    """One full-mode run (no Meshcat): planner/controller timing and the real-time factor."""
+def full_run_perf(scenario_name: Optional[str] = None, chunk_s: float = 0.5, settle_s: float = 1.0,
+                  duration: Optional[float] = None) -> dict:
+    """One full-mode run (no Meshcat): planner/controller timing and the real-time factor.
+
+    Runs until the planner reports the goal reached (plus ``settle_s``) or the scenario's duration
+    (``duration`` overrides it, e.g. for a quick check)."""
     from pydrake.systems.analysis import Simulator
 
     from pmaf_drake.scenario import DEFAULT_SCENARIO, load_scenario
     from pmaf_drake.station import build_station
 
     scenario = load_scenario(name=scenario_name)
+    if duration is not None:
+        if not duration > 0:
+            raise ValueError(f"duration must be > 0 s, got {duration}")
+        scenario.duration = float(duration)
     station = build_station(scenario, meshcat=None)
     simulator = Simulator(station.diagram)
     context = simulator.get_mutable_context()
     planner = station.systems["planner"]
     controller = station.systems["controller"]
-    reached_port = planner.get_output_port_by_name("reached") if planner.HasOutputPort("reached") else None
+    reached_port = planner.GetOutputPort("reached") if planner.HasOutputPort("reached") else None
     planner_context = planner.GetMyContextFromRoot(context)
     t_build = time.perf_counter()
     simulator.Initialize()
@@ -165,17 +173,18 @@ def _todo(label, msg) -> str:
     return f"| {label} | TODO | TODO | | {msg} |"
 
 
-def gather(scenario_name: Optional[str] = None, full_run: bool = True) -> dict:
+def gather(scenario_name: Optional[str] = None, full_run: bool = True, duration: Optional[float] = None,
+           cdts_calls: int = 3000, perception_frames: int = 60) -> dict:
     res = {}
-    steps = [("cdts", lambda: cdts_perf()),
+    steps = [("cdts", lambda: cdts_perf(calls=cdts_calls)),
              ("costp", lambda: component_perf("controller_speed", ("bench", "bench_costp", "benchmark"),
                                               "CoSTP vs Drake differential-IK QP")),
              ("planner", lambda: component_perf("planner_speed", ("bench", "bench_planner", "benchmark"),
                                                 "planner cycle alone")),
              ("perception", lambda: component_perf("perception_speed", ("bench_speed",),
-                                                   "camera render + ArUco detection", frames=60))]
+                                                   "camera render + ArUco detection", frames=perception_frames))]
     if full_run:
-        steps.insert(0, ("full", lambda: full_run_perf(scenario_name)))
+        steps.insert(0, ("full", lambda: full_run_perf(scenario_name, duration=duration)))
     for key, fn in steps:
         t0 = time.perf_counter()
         try:
@@ -183,6 +192,7 @@ def gather(scenario_name: Optional[str] = None, full_run: bool = True) -> dict:
         except Exception as e:  # noqa: BLE001
             res[key] = {"todo": f"{type(e).__name__}: {e}", "traceback": traceback.format_exc(limit=-4)}
         res[key]["_seconds"] = time.perf_counter() - t0
+    res["perception"]["_frames"] = perception_frames
     return res
 
 
@@ -249,14 +259,14 @@ def render(res: dict, command: str = "") -> str:
         for name, st in pc.items():
             if isinstance(st, dict) and "median_ms" in st:
                 lines.append(_row(f"perception: {name}", {"median": st["median_ms"], "p99": st["p99_ms"]}, "ms",
-                                  "perception_speed.bench_speed(frames=60), 30 Hz camera"))
+                                  f"perception_speed.bench_speed(frames={pc.get('_frames', '?')}), 30 Hz camera"))
     lines += ["", "Paper (i9-9880H laptop, C++): planner step 695 µs mean; controller step 642 ± 396 µs.", ""]
     return "\n".join(lines)
 
 
 def write_perf(out: str | Path = "perf.md", scenario_name: Optional[str] = None, full_run: bool = True,
-               command: str = "") -> Path:
-    res = gather(scenario_name, full_run)
+               command: str = "", duration: Optional[float] = None, **kwargs) -> Path:
+    res = gather(scenario_name, full_run, duration, **kwargs)
     path = Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(render(res, command))

@@ -112,6 +112,8 @@ def summarize(rows: Sequence[dict]) -> dict:
                 "not_reached": sum(1 for r in rs if r.get("status") == "ok" and not _truthy(r.get("reached_goal"))),
                 "task_failures": sum(1 for r in rs if r.get("status") != "ok"),
                 "joint_limit": sum(1 for r in rs if _truthy(r.get("joint_limit_violation"))),
+                "workspace": sum(1 for r in rs if "workspace" in str(r.get("failure_reason") or "")
+                                 or (_num(r.get("workspace_violation_m")) or 0.0) > 1e-3),
             }
     return out
 
@@ -124,8 +126,8 @@ def table_iii(rows: Sequence[dict]) -> str:
     s = summarize(dyn)
     lines = ["| mode | planner | runs | success [%] (paper) | path length [m] (paper) | tracking error [mm] (paper) "
              "| best-agent switches (paper) | whole-body collision [%] | control-sphere hits | goal not reached "
-             "| joint limits | crashed/timeout |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| left workspace | joint limits | crashed/timeout |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for (mode, p), v in s.items():
         pp = PAPER_TABLE_III.get(p)
         paper = (lambda key, d=2: f" ({_fmt_ms(pp[key], d)})" if pp and pp[key] else " (–)")
@@ -138,7 +140,7 @@ def table_iii(rows: Sequence[dict]) -> str:
             f"{psucc} "
             f"| {_fmt_ms(v['path'])}{paper('path')} | {_fmt_ms(v['track'], 1)}{paper('track', 1)} "
             f"| {sw}{paper('switches')} | {coll} | {v['control_sphere_hits']} | {v['not_reached']} "
-            f"| {v['joint_limit']} | {v['task_failures']} |")
+            f"| {v['workspace']} | {v['joint_limit']} | {v['task_failures']} |")
     return "\n".join(lines) + "\n"
 
 
@@ -179,6 +181,31 @@ def table_iv(rows: Sequence[dict]) -> str:
             reason = "" if ok else str(r.get("failure_reason") or "")
             lines.append(f"| {label} | {r.get('mode')} | {PLANNER_LABEL.get(p, p)} | {'Yes' if ok else 'No'} ({p_succ}) "
                          f"| {ours_path} ({p_path}) | {ours_track} ({p_track}) | {ours_sw} ({p_sw}) | {reason} |")
+    return "\n".join(lines) + "\n"
+
+
+def success_vs_time_limit(rows: Sequence[dict], limits=(10.0, 15.0, 20.0, 30.0, 40.0)) -> str:
+    """Success rate [%] if the run had to reach the goal within T s (from the same runs' time_to_goal_s).
+
+    The paper does not give its time limit; a planner that waits for a moving barrier to leave
+    (APF) succeeds late, so its success rate depends strongly on it.
+    """
+    dyn = [r for r in rows if r.get("scene_set", "dynamic") == "dynamic"]
+    if not dyn:
+        return "_No dynamic scenes._\n"
+    lines = ["| mode | planner | " + " | ".join(f"≤ {T:g} s" for T in limits) + " |",
+             "|---|---|" + "---|" * len(limits)]
+    for mode in sorted({r.get("mode") for r in dyn}):
+        for p in planner_order(dyn):
+            rs = [r for r in dyn if r.get("mode") == mode and r.get("planner") == p]
+            if not rs:
+                continue
+            cells = []
+            for T in limits:
+                ok = sum(1 for r in rs if _truthy(r.get("success")) and _num(r.get("time_to_goal_s")) is not None
+                         and _num(r.get("time_to_goal_s")) <= T)
+                cells.append(f"{100.0 * ok / len(rs):.1f}")
+            lines.append(f"| {mode} | {PLANNER_LABEL.get(p, p)} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -347,7 +374,9 @@ def write_report(rows: Sequence[dict], out_dir: str | Path, command: str = "", w
         d = np.load(npz)
         scene, planner = npz.name.split("__")[:2]
         best = d["best"] if d["best"].size else None
+        names = [f"{j}: {n}" for j, n in enumerate(d["names"])] if "names" in d and d["names"].size else None
         plots.append(plot_agent_costs(d["t"], d["costs"], best, out / f"agent_costs_{scene}_{planner}.png",
+                                      names=names,
                                       title=f"{scene} ({PLANNER_LABEL.get(planner, planner)}): cost per agent "
                                             "(smoothed, window 10); shading = best agent"))
     n_scenes = len({r.get("scene") for r in rows})
@@ -371,6 +400,12 @@ def write_report(rows: Sequence[dict], out_dir: str | Path, command: str = "", w
         f" distance of the generated scenes: {STRAIGHT_LINE_M['dynamic']} m.",
         "",
         table_iii(rows),
+        "### Success rate vs time limit",
+        "",
+        "The same runs, counting a success only if the goal was reached within T seconds (the paper does not"
+        " state its limit; our scenes run for their `duration`).",
+        "",
+        success_vs_time_limit(rows),
         "## Table IV — static scenes",
         "",
         "Ours (paper in parentheses). Dual Arm Static 3 is the trap scene (`dual_arm_trap`). Straight-line"
@@ -388,6 +423,9 @@ def write_report(rows: Sequence[dict], out_dir: str | Path, command: str = "", w
         "- tracking error: time mean of ‖p_ref − p_a‖ (the controller's absolute error); point-mass mode has no"
         " controller, so it is empty there.",
         "- best-agent switches: changes of the best agent id (the first choice does not count); CFP only.",
+        "- the failure columns count runs (a run can fail for several reasons): control sphere inside an obstacle,"
+        " goal not reached within the duration, the control point outside the scene's workspace limits (the"
+        " paper counts that as a failure, Fig. 2), a joint outside its range, a crashed or timed-out task.",
         "",
     ]
     if notes:

@@ -48,7 +48,7 @@ class ControllerConfig:
 
     # --- damping λ of the robust pseudo-inverse M# = Mᵀ(MMᵀ + λI)⁻¹ per task (code §5.3) ---
     relative_damping: float = 0.001
-    absolute_damping: float = 0.01
+    absolute_damping: float = 0.001  # code: 0.01 (with a larger rescale; see max_rescale)
     tilt_damping: float = 0.1
     joint_limit_damping: float = 0.001
     singular_value_damping: float = 0.01
@@ -69,7 +69,7 @@ class ControllerConfig:
     max_correction_speed: float = 0.5  # m/s cap on the funnel correction
     # Largest factor by which a damped feed-forward / correction velocity is rescaled to its exact
     # Cartesian speed (near singular configurations the damped inverse shrinks it).
-    max_rescale: float = 50.0
+    max_rescale: float = 2.0
     max_joint_speed: float = 2.0  # rad/s: q̇ is scaled down uniformly above this (inf-norm)
 
     # --- joint limits (set-based per joint; centring primitive s = ½Σ(q - q_c)², ṡ* = -½ κ s) ---

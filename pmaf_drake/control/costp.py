@@ -176,6 +176,8 @@ class CostpCore:
         self._Jrp = np.empty((9, 14))
         self._rhs2 = np.zeros((9, 2))
         self._e6 = np.zeros(6)
+        self._sk = np.zeros((3, 3))
+        self._no_block = np.zeros(14, dtype=bool)
         self._vee_a = np.array([7, 2, 3])  # E[2,1], E[0,2], E[1,0]
         self._vee_b = np.array([5, 6, 1])  # E[1,2], E[2,0], E[0,1]
         self._I14 = np.eye(14)
@@ -232,8 +234,14 @@ class CostpCore:
         J = self._Jrel
         J[:3] = Jv
         J[3:] = Jw
-        d0, d1, d2 = float(d12[0]), float(d12[1]), float(d12[2])
-        sk = np.array([[0.0, -d2, d1], [d2, 0.0, -d0], [-d1, d0, 0.0]])
+        d0, d1, d2 = d12.tolist()
+        sk = self._sk
+        sk[0, 1] = -d2
+        sk[0, 2] = d1
+        sk[1, 0] = d2
+        sk[1, 2] = -d0
+        sk[2, 0] = -d1
+        sk[2, 1] = d0
         J[:3, 7:] = sk @ Jw[:, 7:] - Jv[:, 7:]
         J[3:, 7:] = -Jw[:, 7:]
         e = self._e6
@@ -243,8 +251,7 @@ class CostpCore:
         G = J @ J.T
         Gi = inv_small(G)
         Gd = inv_small(G + self._lam_rel)
-        if not (math.isfinite(Gi[0, 0]) and math.isfinite(Gd[0, 0])) or \
-                np.trace(G) * np.trace(Gi) > 1e12:
+        if not (math.isfinite(Gi[0, 0]) and math.isfinite(Gd[0, 0])) or G.trace() * Gi.trace() > 1e12:
             V, w = tk.row_space_basis(J)  # rank-deficient: rank-revealing path
             A = V.T @ J
             u_rel = (A.T / (w + cfg.relative_damping)) @ (V.T @ (self._k_rel * e))
@@ -335,7 +342,7 @@ class CostpCore:
                                              cfg.joint_limit_exponent, cfg.joint_limit_normalized)
         nJs = float(J_s @ J_s)
         u_jl = J_s * ((-0.5 * cfg.joint_limit_gain * s) / (nJs + cfg.joint_limit_damping))
-        m = float(np.max(np.abs(u_jl)))
+        m = max(u_jl.max(), -u_jl.min())
         if m > cfg.joint_limit_max_speed:
             u_jl *= cfg.joint_limit_max_speed / m
         L["s"], L["J_s"], L["n"], L["u_jl"] = s, J_s, n, u_jl
@@ -363,16 +370,19 @@ class CostpCore:
                                         (1.0 - cfg.funnel_hysteresis) * rho, db, since[ABS] >= dwell)
         # per joint, on the normalised offset n_i (set |n_i| < 1, activation at jl_on, release
         # below jl_off); the joint's own velocity is its ė
-        blocked_old = x[S.blocked] > 0.5
         an = np.abs(n)
-        outward = np.sign(n) * qd_prev  # > 0: moving toward the nearer limit
         sj = x[S.since_joint]
         sj += T
-        on = (an >= self.jl_on) & (outward > db)
-        release = (an < self.jl_off) | ((an >= 1.0) & (outward < -db) & (sj >= dwell))
-        blocked = np.where(blocked_old, ~release, on)
-        sj[blocked != blocked_old] = 0.0
-        act[JL] = float(blocked.any())
+        if an.max() < self.jl_on and not act[JL]:
+            blocked = self._no_block  # fast path: far from every limit, nothing blocked
+        else:
+            blocked_old = x[S.blocked] > 0.5
+            outward = np.sign(n) * qd_prev  # > 0: moving toward the nearer limit
+            on = (an >= self.jl_on) & (outward > db)
+            release = (an < self.jl_off) | ((an >= 1.0) & (outward < -db) & (sj >= dwell))
+            blocked = (blocked_old & ~release) | (~blocked_old & on)
+            sj[blocked != blocked_old] = 0.0
+            act[JL] = 1.0 if blocked.any() else 0.0
         if cfg.singular_value_task:
             dsig = (L["sigma"] - x[S.sv_prev]) / T
             smin = cfg.singular_value_min
@@ -511,7 +521,7 @@ class CostpCore:
         if not self.cfg.switching:
             order = [REL] + self.fixed
             return order, len(order)
-        act = x[S.active]
+        act = x[S.active].tolist()
         on = [t for t in self.priority if act[t] > 0.5]
         off = [t for t in self.inactive if act[t] <= 0.5]
         return [REL] + on + off, 1 + len(on)
@@ -536,17 +546,17 @@ class CostpCore:
         # --- mode switching with blending ---
         order_new, n_new = self.desired_mode(x)
         blocked_new = L["blocked"]
-        cur = [int(t) for t in x[S.order] if t >= 0]
+        cur = [int(t) for t in x[S.order].tolist() if t >= 0]
         blocked_cur = x[S.blocked] > 0.5
         lam = x[S.lam]
         # A mode is the order plus the stacked joint-limit rows; the activation count alone does
         # not change the velocity (e.g. the funnel leaving its set while already first inactive).
-        same_cur = order_new == cur and np.array_equal(blocked_new, blocked_cur)
+        same_cur = order_new == cur and not (blocked_new ^ blocked_cur).any()
         if same_cur:
             x[S.n_active] = n_new
         else:
             prev = [int(t) for t in x[S.order_prev] if t >= 0]
-            same_prev = order_new == prev and np.array_equal(blocked_new, x[S.blocked_prev] > 0.5)
+            same_prev = order_new == prev and not (blocked_new ^ (x[S.blocked_prev] > 0.5)).any()
             if lam >= 1.0 or same_prev:
                 # start a blend from the current mode (or reverse the running one)
                 x[S.order_prev] = x[S.order]
@@ -561,21 +571,21 @@ class CostpCore:
             # else: a blend is running; the new request waits until it has finished
         lam = min(1.0, lam + self.blend_step)
         x[S.lam] = lam
-        order = [int(t) for t in x[S.order] if t >= 0]
+        order = [int(t) for t in x[S.order].tolist() if t >= 0]
         qd = self.mode_velocity(L, order, x[S.blocked] > 0.5)
         if lam < 1.0:
             order_p = [int(t) for t in x[S.order_prev] if t >= 0]
             qd_p = self.mode_velocity(L, order_p, x[S.blocked_prev] > 0.5)
             qd = lam * qd + (1.0 - lam) * qd_p
         # --- speed cap (uniform scaling keeps every task's direction and the priorities) ---
-        vmax = float(np.max(np.abs(qd)))
+        vmax = max(qd.max(), -qd.min())
         if vmax > cfg.max_joint_speed:
             qd = qd * (cfg.max_joint_speed / vmax)
         # --- integrate (perfect low-level control), last-resort clamp at the limits ---
         q_new = q + qd * T
         if cfg.clamp_joints:
-            q_cl = np.minimum(np.maximum(q_new, self.q_min), self.q_max)
-            if not np.array_equal(q_cl, q_new):
+            if (q_new > self.q_max).any() or (q_new < self.q_min).any():
+                q_cl = np.minimum(np.maximum(q_new, self.q_min), self.q_max)
                 x[S.clamped] += 1
                 q_new = q_cl
                 qd = (q_new - q) / T

@@ -26,6 +26,8 @@ class PlannerConfig:
     n_agents: int = 10
     # Explicit agent heuristics (overrides n_agents' default composition when not empty).
     heuristics: list[str] = field(default_factory=list)
+    # Heuristic of the single agent of the 'cf' baseline.
+    cf_heuristic: str = "goal_vector"
     # Gains: attractor k_a (Eq. 3), circular field k_cf (Eq. 4), repulsion k_r (Eq. 10), damping k_d (Eq. 2).
     k_attr: float = 4.0
     k_circ: float = 0.015
@@ -107,6 +109,8 @@ class PlannerConfig:
             err("backend", f"must be auto, numpy or numba, got '{self.backend}'")
         if self.n_agents < 1:
             err("n_agents", f"must be >= 1, got {self.n_agents}")
+        if self.cf_heuristic not in HEURISTIC_NAMES:
+            err("cf_heuristic", f"must be one of {', '.join(HEURISTIC_NAMES)}, got '{self.cf_heuristic}'")
         for i, h in enumerate(self.heuristics):
             if h not in HEURISTIC_NAMES:
                 err(f"heuristics[{i}]", f"must be one of {', '.join(HEURISTIC_NAMES)}, got '{h}'")
@@ -170,7 +174,7 @@ class PlannerConfig:
             order = list(HEURISTIC_NAMES[:5])
             return (order + ["random"] * self.n_agents)[: self.n_agents]
         if self.kind == "cf":
-            return ["goal_vector"]
+            return [self.cf_heuristic]
         if self.kind == "mfi":
             return ["velocity"]
         return ["none"]

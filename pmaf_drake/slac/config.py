@@ -82,6 +82,8 @@ class LandingConfig:
     tare_time_s: float = 0.3
     # A contact needs the threshold exceeded in this many consecutive 1 ms samples.
     detect_samples: int = 3
+    # Cut-off of the first-order low-pass on the combined wrench every decision uses, Hz (0: off).
+    wrench_filter_hz: float = 10.0
 
     # --- rotational admittance (Eqs. 51-52) -----------------------------------------------------
     # Dead-zone half widths f_o (landing study: 6 N for forces, 1.5 N·m for moments).
@@ -147,7 +149,8 @@ class LandingConfig:
                      "settle_time_s", "max_align_time_s", "retreat_speed_mps", "approach_accel_mps2"):
             _finite(getattr(self, name), p + name, lo=0.0, lo_open=True)
         for name in ("force_dead_zone_n", "moment_dead_zone_nm", "slide_distance_m",
-                     "min_align_time_s", "release_hold_s", "retreat_distance_m", "tare_time_s"):
+                     "min_align_time_s", "release_hold_s", "retreat_distance_m", "tare_time_s",
+                     "wrench_filter_hz"):
             _finite(getattr(self, name), p + name, lo=0.0)
         _finite(self.start_tolerance_m, p + "start_tolerance_m")
         if self.omega_source not in ("commanded", "measured"):

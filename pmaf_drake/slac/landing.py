@@ -47,7 +47,8 @@ T_RELEASE = 26            # time of the release request (nan before)
 PHASE = 27                # APPROACH: -1 = taring (holding still), 0 = carrying, 1 = descending
 N_OVER = 28               # consecutive samples with the wrench above threshold
 V_REF = slice(29, 32)     # reference velocity (acceleration-limited)
-STATE_SIZE = 32
+W_FILT = slice(32, 38)    # low-pass filtered combined wrench (what every decision uses)
+STATE_SIZE = 38
 
 
 def initial_state() -> np.ndarray:
@@ -101,7 +102,15 @@ def landing_update(x, t: float, dt: float, wrench, p_abs, omega, cfg: LandingCon
     ``p_abs``: measured absolute position; ``omega``: measured absolute angular velocity.
     """
     x = np.array(x, dtype=float)
-    w = np.asarray(wrench, dtype=float)
+    w_raw = np.asarray(wrench, dtype=float)
+    # First-order low-pass (a Franka also hands out a filtered estimate): the joint-torque
+    # estimate carries step-to-step chatter of the implicit PD / contact solve.
+    if cfg.wrench_filter_hz > 0 and int(round(x[MODE])) != Mode.IDLE:
+        alpha = 1.0 - np.exp(-2.0 * np.pi * cfg.wrench_filter_hz * dt)
+        x[W_FILT] += alpha * (w_raw - x[W_FILT])
+    else:
+        x[W_FILT] = w_raw
+    w = x[W_FILT].copy()
     p = np.asarray(p_abs, dtype=float)
     om = np.asarray(omega, dtype=float)
     v_ref = np.zeros(3)
@@ -215,10 +224,9 @@ def landing_update(x, t: float, dt: float, wrench, p_abs, omega, cfg: LandingCon
     return x, x[V_REF].copy()  # DONE, FAILED: hold
 
 
-def landing_contact(x, wrench, cfg: LandingConfig) -> bool:
-    """The contact flag: the tared combined wrench outside the element-wise thresholds."""
-    return contact_detected(np.asarray(wrench, dtype=float) - x[TARE], cfg.force_threshold_n,
-                            cfg.moment_threshold_nm)
+def landing_contact(x, cfg: LandingConfig) -> bool:
+    """The contact flag: the filtered, tared combined wrench outside the element-wise thresholds."""
+    return contact_detected(x[W_FILT] - x[TARE], cfg.force_threshold_n, cfg.moment_threshold_nm)
 
 
 def release_requested(x) -> bool:

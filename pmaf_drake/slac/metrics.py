@@ -61,12 +61,17 @@ def landing_metrics(cfg: LandingConfig, plant, scene, logs: dict,
     released = (not any(welds_active)) if welds_active is not None else released_req
 
     # Peak force: tared combined force norm from the landing's start on.
+    # Peak force: tared combined force norm (the low-passed signal SLAC acts on, and the raw
+    # estimate) from the end of the taring on.
     tare = lstate[:, L.TARE]
-    active = mode >= L.Mode.APPROACH - 0.5
-    f = np.linalg.norm((w - tare)[:, :3], axis=1)
-    m = np.linalg.norm((w - tare)[:, 3:], axis=1)
+    active = (mode >= L.Mode.APPROACH - 0.5) & (lstate[:, L.PHASE] > -0.5)
+    wf = lstate[:, L.W_FILT] - tare
+    f = np.linalg.norm(wf[:, :3], axis=1)
+    m = np.linalg.norm(wf[:, 3:], axis=1)
+    f_raw = np.linalg.norm((w - tare)[:, :3], axis=1)
     peak_f = float(np.max(f[active])) if np.any(active) else None
     peak_m = float(np.max(m[active])) if np.any(active) else None
+    peak_f_raw = float(np.max(f_raw[active])) if np.any(active) else None
 
     def at(t):
         return int(np.clip(np.searchsorted(t_x, t), 0, len(t_x) - 1))
@@ -91,6 +96,7 @@ def landing_metrics(cfg: LandingConfig, plant, scene, logs: dict,
         "landing": {
             "peak_force_n": peak_f,
             "peak_moment_nm": peak_m,
+            "peak_force_raw_n": peak_f_raw,
             "final_tilt_error_deg": tilt_at_release,
             "tilt_error_at_end_deg": float(tilt[-1]),
             "settle_time_s": (t_release - t_contact) if (contact and released_req) else None,

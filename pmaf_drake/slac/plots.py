@@ -8,7 +8,7 @@ from pmaf_drake.slac.config import LandingConfig, surface_pose
 
 
 def plot_landing(cfg: LandingConfig, plant, scene, logs: dict, path) -> Path:
-    """Top: tared combined external forces and moments (Eq. 50). Bottom: absolute position and the
+    """Top: tared, low-passed combined external forces and moments (Eq. 50). Bottom: absolute position and the
     tray-normal angle φ to the surface normal. The contact instant is a vertical line, the landing
     (contact → release) is shaded. Sign: environment on the robot (the paper plots the opposite)."""
     import matplotlib
@@ -21,7 +21,7 @@ def plot_landing(cfg: LandingConfig, plant, scene, logs: dict, path) -> Path:
     _, ls = logs["slac_state"]
     t_x, x = logs["plant_state"]
     nq = plant.num_positions()
-    wt = w - ls[:, L.TARE]
+    wt = ls[:, L.W_FILT] - ls[:, L.TARE]  # what SLAC acts on: low-passed, tared
     X_T, _, _, _ = _tray_and_cup(plant, scene, x[:, :nq], x[:, nq:])
     n = surface_pose(cfg).rotation().matrix()[:, 2]
     phi = tilt_error_deg(X_T[:, :3, :3], n)

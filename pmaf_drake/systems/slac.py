@@ -157,7 +157,7 @@ class Slac(LeafSystem):
         out = np.empty(_N)
         out[:L.STATE_SIZE] = x
         out[_V_REF] = v_ref
-        out[_CONTACT] = 1.0 if L.landing_contact(x, w, self._cfg) else 0.0
+        out[_CONTACT] = 1.0 if L.landing_contact(x, self._cfg) else 0.0
         if L.admittance_active(x):
             out[_QDOT] = admittance_joint_velocity(J_rot, x[L.S], self._cfg.jacobian_damping)
         else:

@@ -1,0 +1,304 @@
+"""CoSTP prioritisation and switching (paper §VI, §VIII): nullspace projections, conditions
+(i)-(iii), hysteresis, linear blending, fixed order, and kinematic closed loops (numpy FK only)."""
+import math
+
+import numpy as np
+import pytest
+from pydrake.common.yaml import yaml_load_typed
+
+from pmaf_drake.control import tasks as tk
+from pmaf_drake.control.config import ControllerConfig
+from pmaf_drake.control.costp import ABS, JL, REL, TILT, CostpCore
+from pmaf_drake.control.kinematics import PANDA_Q_MAX, PANDA_Q_MIN, Q_START
+from pmaf_drake.errors import ScenarioError
+
+GOAL = np.array([0.5, 0.0, 0.7])
+
+
+# ----------------------------------------------------------------------------------------------
+# Prioritisation algebra on random matrices
+# ----------------------------------------------------------------------------------------------
+
+def test_projector_of_augmented_jacobian_is_exact():
+    rng = np.random.default_rng(0)
+    J1 = rng.standard_normal((6, 14))
+    J2 = rng.standard_normal((3, 14))
+    J3 = rng.standard_normal((1, 14))
+    P1 = tk.projector_from_rows(J1)
+    P12 = tk.project_out_rows(P1, J2)
+    P123 = tk.project_out_rows(P12, J3)
+    P_direct = tk.projector_from_rows(np.vstack([J1, J2, J3]))
+    np.testing.assert_allclose(P123, P_direct, atol=1e-12)
+    for P, rows in ((P1, J1), (P12, np.vstack([J1, J2])), (P123, np.vstack([J1, J2, J3]))):
+        np.testing.assert_allclose(rows @ P, 0.0, atol=1e-12)
+        np.testing.assert_allclose(P @ P, P, atol=1e-12)
+        np.testing.assert_allclose(P, P.T, atol=1e-12)
+    # dependent and rank-deficient rows are handled (8-row DQ-like Jacobian of rank 6)
+    J8 = np.vstack([J1, J1[:2] + J1[2:4]])
+    np.testing.assert_allclose(tk.projector_from_rows(J8), P1, atol=1e-10)
+    np.testing.assert_allclose(tk.project_out_rows(P12, J2[:1] * 3.0), P12, atol=1e-12)
+
+
+def test_prioritized_velocity_leaves_higher_tasks_unchanged():
+    rng = np.random.default_rng(1)
+    J1 = rng.standard_normal((6, 14))
+    J2 = rng.standard_normal((3, 14))
+    J3 = rng.standard_normal((1, 14))
+    u1 = tk.damped_pinv_apply(J1, rng.standard_normal(6), 1e-3)
+    u2, u3, u4 = (rng.standard_normal(14) for _ in range(3))
+    P1 = tk.projector_from_rows(J1)
+    qd_1 = tk.prioritized_velocity(u1, P1, [], [])
+    qd_12 = tk.prioritized_velocity(u1, P1, [u2], [J2])
+    qd_all = tk.prioritized_velocity(u1, P1, [u2, u3, u4], [J2, J3, None])
+    np.testing.assert_allclose(J1 @ qd_all, J1 @ qd_1, atol=1e-12)
+    np.testing.assert_allclose(J2 @ qd_all, J2 @ qd_12, atol=1e-12)
+    qd_123 = tk.prioritized_velocity(u1, P1, [u2, u3], [J2, J3])
+    np.testing.assert_allclose(J3 @ qd_all, J3 @ qd_123, atol=1e-12)
+
+
+def test_damped_pinv_matches_formula():
+    rng = np.random.default_rng(2)
+    J = rng.standard_normal((3, 14))
+    v = rng.standard_normal(3)
+    lam = 0.01
+    ref = J.T @ np.linalg.inv(J @ J.T + lam * np.eye(3)) @ v
+    np.testing.assert_allclose(tk.damped_pinv_apply(J, v, lam), ref, atol=1e-12)
+
+
+@pytest.mark.parametrize("resolution", ["recursive", "paper"])
+def test_every_mode_keeps_the_tasks_above_each_task_unchanged(resolution):
+    """On the robot: in every mode the lower tasks do not change what the tasks above them get."""
+    core = CostpCore(ControllerConfig(resolution=resolution))
+    x = core.new_state()
+    core.initialize(x, Q_START)
+    p0 = core.absolute_position(Q_START)
+    for i in range(200):
+        core.step(x, p0 + np.array([0.02, 0.0, 0.01]), 1.0)
+    L = core.last
+    blocked = np.zeros(14, bool)
+    blocked[[5, 12]] = True
+    rows = {ABS: L["J_pa"], TILT: L["J_f"][None, :]}
+    for order in ([REL, ABS, JL, TILT], [REL, TILT, ABS, JL], [REL, JL, ABS, TILT], [REL, TILT, JL, ABS]):
+        full = core.mode_velocity(L, order, blocked)
+        for k in range(1, len(order)):
+            upper = core.mode_velocity(L, order[:k], blocked)
+            np.testing.assert_allclose(L["J_rel"] @ full, L["J_rel"] @ upper, atol=1e-9)
+            for t in order[1:k]:
+                if t == JL:
+                    np.testing.assert_allclose(full[blocked], upper[blocked], atol=1e-9)
+                else:
+                    np.testing.assert_allclose(rows[t] @ full, rows[t] @ upper, atol=1e-9)
+
+
+# ----------------------------------------------------------------------------------------------
+# Set-based activation: conditions (i)-(iii) and hysteresis
+# ----------------------------------------------------------------------------------------------
+
+def test_deactivation_conditions_i_to_iii():
+    lo, hi = -1.0, 1.0
+    assert tk.satisfied(0.0, 5.0, lo, hi)  # (i) inside, whatever the rate
+    assert tk.satisfied(1.5, -0.1, lo, hi)  # (ii) above and moving back
+    assert tk.satisfied(1.0, 0.0, lo, hi)  # (ii) on the boundary at rest
+    assert not tk.satisfied(1.5, 0.1, lo, hi)  # above and moving away: active
+    assert tk.satisfied(-1.5, 0.1, lo, hi)  # (iii) below and moving back
+    assert not tk.satisfied(-1.0, -0.1, lo, hi)  # on the lower boundary moving out
+    assert tk.satisfied(1.5, 0.05, lo, hi, deadband=0.1)  # slower than the dead band counts as 0
+
+
+def test_activation_hysteresis():
+    # set (−inf, 5), activation at 3.5, release below 2.5 or by (ii) beyond 5 after the dwell
+    args = dict(lo=-math.inf, hi=5.0, lo_on=-math.inf, hi_on=3.5, lo_off=-math.inf, hi_off=2.5, deadband=0.0)
+    up = tk.update_activation
+    assert not up(False, 3.0, 1.0, **args)  # inside the activation set
+    assert not up(False, 3.6, -1.0, **args)  # beyond, but moving inward: (ii) keeps it off
+    assert up(False, 3.6, 1.0, **args)  # beyond and moving out: active
+    assert up(True, 3.0, -1.0, **args)  # hysteresis band: stays active while returning
+    assert not up(True, 2.4, -1.0, **args)  # (i) well inside: released
+    assert up(True, 5.5, -1.0, dwell_done=False, **args)  # (ii) but within the dwell time
+    assert not up(True, 5.5, -1.0, dwell_done=True, **args)  # (ii) after the dwell
+
+
+def _drive(core, x, steps, target_fn, d_min=1.0, record=None):
+    for i in range(steps):
+        qd = core.step(x, target_fn(i), d_min)
+        if record is not None:
+            record.append((qd.copy(), core.last["tilt"], x[core.layout.active].copy(),
+                           x[core.layout.lam], x[core.layout.order].copy()))
+
+
+def _line(p0, goal, speed=0.2):
+    n = int(np.linalg.norm(goal - p0) / (speed * 0.01)) + 1
+    pts = [p0 + (goal - p0) * min(1.0, (k + 1) / n) for k in range(n)]
+    return lambda i: pts[min(i // 10, n - 1)]
+
+
+def test_tilt_activates_and_moves_above_tracking_then_returns_below():
+    core = CostpCore()
+    x = core.new_state()
+    core.initialize(x, Q_START)
+    rec = []
+    _drive(core, x, 1500, _line(core.absolute_position(Q_START), GOAL), record=rec)
+    active_tilt = np.array([r[2][TILT] for r in rec])
+    assert active_tilt.any() and not active_tilt.all()  # it switched (both ways)
+    for qd, tilt, act, lam, order in rec:
+        order = [int(t) for t in order if t >= 0]
+        if act[TILT] and lam >= 1.0:
+            assert order.index(TILT) < order.index(ABS)  # active tilt above tracking
+        if not act[TILT] and lam >= 1.0 and not act[JL]:
+            assert order[-1] == TILT  # deactivated: dropped below every active task
+    assert max(r[1] for r in rec) < math.radians(core.cfg.tilt_bound_deg)
+
+
+def test_tilt_stays_inside_its_set_while_dragged_outward():
+    """The centring self-motion drags the tray tilt outward (without a tilt task it leaves the
+    5° set within a second); with the set-based tilt task it stays inside."""
+    cfg_off = ControllerConfig(switching=False, fixed_order=["rel", "abs", "jl"])
+    core = CostpCore(cfg_off)
+    x = core.new_state()
+    core.initialize(x, Q_START)
+    rec = []
+    target = _line(core.absolute_position(Q_START), GOAL)
+    _drive(core, x, 1000, target, record=rec)
+    assert max(r[1] for r in rec) > math.radians(8.0)
+    core = CostpCore(ControllerConfig())
+    x = core.new_state()
+    core.initialize(x, Q_START)
+    rec = []
+    _drive(core, x, 1000, target, record=rec)
+    assert max(r[1] for r in rec) < math.radians(5.0)
+
+
+def test_blended_velocity_is_continuous_across_switches():
+    def max_jump(blend_time):
+        core = CostpCore(ControllerConfig(blend_time=blend_time))
+        x = core.new_state()
+        core.initialize(x, Q_START)
+        rec = []
+        _drive(core, x, 1500, _line(core.absolute_position(Q_START), GOAL), record=rec)
+        qd = np.array([r[0] for r in rec])
+        jumps = np.abs(np.diff(qd, axis=0)).max(axis=1)
+        return jumps.max(), x[core.layout.switches]
+
+    blended, n_blend = max_jump(0.02)
+    instant, n_inst = max_jump(0.0)
+    assert n_blend > 2 and n_inst > 2
+    # with Λ ramping over 20 steps the largest per-step change is a fraction of a hard switch
+    # (the two modes' velocities differ by up to ~6 rad/s here: the strong centring self-motion is
+    # projected differently; 1/20 of that per step)
+    assert blended < 0.2 * instant
+    assert blended < 0.5  # rad/s per 1 ms step
+
+
+def test_fixed_order_never_switches():
+    cfg = ControllerConfig(switching=False, fixed_order=["rel", "jl", "abs", "tilt"])
+    core = CostpCore(cfg)
+    x = core.new_state()
+    core.initialize(x, Q_START)
+    _drive(core, x, 600, _line(core.absolute_position(Q_START), GOAL))
+    order = [int(t) for t in x[core.layout.order] if t >= 0]
+    assert order == [REL, JL, ABS, TILT]
+    assert x[core.layout.switches] == 0
+
+
+def test_joint_limits_are_set_based_and_respected():
+    """With joint 6 of both arms limited just above its start value, the motion that would push it
+    out activates the joint-limit task (blocking the joint for the tasks below) and the joint stays
+    inside its (reduced) limit."""
+    q_max = PANDA_Q_MAX.copy()
+    q_max[5] = Q_START[5] + 0.25
+    core = CostpCore(ControllerConfig(joint_limit_gain=1.0), q_min=PANDA_Q_MIN, q_max=q_max)
+    x = core.new_state()
+    core.initialize(x, Q_START)
+    jl_active = []
+    q_hist = []
+    target = _line(core.absolute_position(Q_START), GOAL)
+    for i in range(3000):
+        core.step(x, target(i), 1.0)
+        jl_active.append(x[core.layout.active][JL])
+        q_hist.append(x[core.layout.q].copy())
+    q_hist = np.array(q_hist)
+    assert np.any(jl_active)
+    assert q_hist[:, 5].max() <= q_max[5] + 1e-12
+    assert q_hist[:, 12].max() <= q_max[5] + 1e-12
+
+
+def test_reduced_joint_ranges():
+    core = CostpCore(ControllerConfig(joint_range_reduction=[0.12, 0.12, 0.12, 0.12, 0.12, 0.05, 0.12]))
+    mid = 0.5 * (PANDA_Q_MIN + PANDA_Q_MAX)
+    half = 0.5 * (PANDA_Q_MAX - PANDA_Q_MIN)
+    np.testing.assert_allclose(core.q_max[:7] - mid, half * [0.88, 0.88, 0.88, 0.88, 0.88, 0.95, 0.88])
+    np.testing.assert_allclose(core.q_min[7:], mid - half * [0.88, 0.88, 0.88, 0.88, 0.88, 0.95, 0.88])
+
+
+# ----------------------------------------------------------------------------------------------
+# The fast proof: a kinematic closed loop along the straight line start -> goal
+# ----------------------------------------------------------------------------------------------
+
+def test_kinematic_closed_loop_straight_line():
+    core = CostpCore()
+    x = core.new_state()
+    core.initialize(x, Q_START)
+    p0 = core.absolute_position(Q_START)
+    np.testing.assert_allclose(p0, [-0.7570, 0.0063, 0.6185], atol=1e-4)
+    target = _line(p0, GOAL)
+    S = core.layout
+    worst = dict(track=0.0, rel_p=0.0, rel_r=0.0, tilt=0.0, joint=-np.inf)
+    for i in range(9500):
+        core.step(x, target(i), 1.0)
+        L = core.last
+        worst["track"] = max(worst["track"], L["d_cf"])
+        worst["rel_p"] = max(worst["rel_p"], x[S.errors][REL])
+        worst["rel_r"] = max(worst["rel_r"], x[S.rel_rot_err])
+        worst["tilt"] = max(worst["tilt"], math.degrees(L["tilt"]))
+        q = x[S.q]
+        worst["joint"] = max(worst["joint"], float(np.max(np.r_[q - core.q_max, core.q_min - q])))
+    assert worst["rel_p"] < 1e-3 and worst["rel_r"] < 0.1
+    assert worst["tilt"] < core.cfg.tilt_bound_deg
+    assert worst["joint"] < 0.0
+    assert worst["track"] < 5e-3
+    assert x[S.clamped] == 0
+    np.testing.assert_allclose(core.absolute_position(x[S.q]), GOAL, atol=1e-3)
+
+
+# ----------------------------------------------------------------------------------------------
+# Configuration
+# ----------------------------------------------------------------------------------------------
+
+def test_config_yaml_round_trip_and_validation():
+    cfg = yaml_load_typed(schema=ControllerConfig, data="""
+joint_limit_gain: 3.0
+switching: false
+fixed_order: [rel, jl, abs, tilt]
+joint_range_reduction: [0.12, 0.12, 0.12, 0.12, 0.12, 0.05, 0.12]
+v_max: 0.3
+""")
+    cfg.validate("controller")
+    assert cfg.joint_limit_gain == 3.0 and cfg.fixed_order[1] == "jl" and cfg.v_max == 0.3
+    bad = [
+        (dict(tilt_bound_deg=-1.0), "controller.tilt_bound_deg"),
+        (dict(relative_damping=float("nan")), "controller.relative_damping"),
+        (dict(fixed_order=["abs", "rel"]), "controller.fixed_order[0]"),
+        (dict(priority_order=["rel", "wobble"]), "controller.priority_order[1]"),
+        (dict(joint_range_reduction=[0.1, 0.2]), "controller.joint_range_reduction"),
+        (dict(resolution="qp"), "controller.resolution"),
+        (dict(v_max=0.0), "controller.v_max"),
+        (dict(funnel_radius_min=0.01, funnel_radius_max=0.005), "controller.funnel_radius_min"),
+    ]
+    for kwargs, field in bad:
+        with pytest.raises(ScenarioError) as info:
+            ControllerConfig(**kwargs).validate("controller")
+        assert info.value.field == field
+
+
+def test_step_rejects_bad_inputs():
+    core = CostpCore()
+    x = core.new_state()
+    with pytest.raises(ValueError, match="not initialised"):
+        core.step(x, np.zeros(3), 1.0)
+    core.initialize(x, Q_START)
+    with pytest.raises(ValueError, match="reference"):
+        core.step(x, np.array([np.nan, 0.0, 0.0]), 1.0)
+    with pytest.raises(ValueError, match="d_min"):
+        core.step(x, np.zeros(3), float("nan"))
+    with pytest.raises(ValueError, match="non-finite"):
+        core.initialize(x, np.full(14, np.nan))

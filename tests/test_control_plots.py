@@ -1,0 +1,25 @@
+"""Controller plots from a short kinematic run: the three PNG figures are written."""
+import numpy as np
+
+from pmaf_drake.control.config import ControllerConfig
+from pmaf_drake.control.costp import CostpCore
+from pmaf_drake.control.kinematic_loop import run_kinematic_loop, straight_line_targets
+from pmaf_drake.control.kinematics import Q_START
+from pmaf_drake.control.plots import write_controller_plots
+
+
+def test_controller_plots_written(tmp_path):
+    core = CostpCore(ControllerConfig())
+    p0 = core.absolute_position(Q_START)
+    x, logs = run_kinematic_loop(core, Q_START, straight_line_targets(p0, [0.5, 0.0, 0.7]), 800)
+    t, a = logs["task_activations"]
+    assert t.shape[0] == 80 and np.all(np.isfinite(a))
+
+    class Sc:
+        controller = ControllerConfig()
+
+    paths = write_controller_plots(Sc(), logs, tmp_path)
+    assert sorted(p.name for p in paths) == ["commanded_joints.png", "pose_errors.png", "task_priorities.png"]
+    for p in paths:
+        assert p.stat().st_size > 10_000
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
