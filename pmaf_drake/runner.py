@@ -229,7 +229,7 @@ def full_metrics(scenario, station, context, logs, wall_time) -> dict:
 
     # Timing.
     m["timing"]["planner_cycle_us"] = M.stats_us(station.timing.get("planner"))
-    m["timing"]["controller_step_us"] = M.stats_us(station.timing.get("controller"))
+    m["timing"]["controller_step_us"] = M.stats_us(getattr(station.systems["controller"], "step_times", None))
     sim_time = float(context.get_time())
     m["timing"]["sim_time_s"] = sim_time
     m["timing"]["wall_time_s"] = float(wall_time)

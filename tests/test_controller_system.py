@@ -109,3 +109,27 @@ def test_built_from_a_scenario_uses_its_settings():
     c = CostpController(sc)
     assert c.core.cfg.tilt_bound_deg == 4.0
     assert c.core.v_max == pytest.approx(sc.planner.v_max)
+
+
+def test_drake_closed_loop_with_plant_follows_the_reference():
+    """Plant (SAP, PD-actuated arms holding the tray) + gravity feed-forward + controller + a
+    straight-line reference: after 1.5 s the measured absolute position tracks the filtered goal
+    within a few mm and the measured joints follow the commanded ones."""
+    from pydrake.systems.analysis import Simulator
+
+    from pmaf_drake.benchmark.controller_speed import build
+
+    diagram, controller, plant, scene = build(qp=False)
+    sim = Simulator(diagram)
+    sim.Initialize()
+    sim.AdvanceTo(1.5)
+    ctx = sim.get_context()
+    cctx = controller.GetMyContextFromRoot(ctx)
+    err = controller.GetOutputPort("tracking_error").Eval(cctx)
+    assert np.linalg.norm(err) < 5e-3
+    q_cmd = controller.GetOutputPort("joint_positions").Eval(cctx)
+    pc = plant.GetMyContextFromRoot(ctx)
+    q_meas = np.r_[plant.GetPositions(pc, scene.left), plant.GetPositions(pc, scene.right)]
+    assert np.abs(q_cmd - q_meas).max() < 0.02
+    p = controller.GetOutputPort("absolute_position").Eval(cctx)
+    assert p[0] > P0[0] + 0.02  # it moved along the line (speed ramp 0.05 m/s²: ~5.6 cm in 1.5 s)

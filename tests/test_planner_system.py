@@ -120,3 +120,23 @@ def test_visualizer_draws_every_agent_and_the_executed_path():
     for i, h in enumerate(planner.heuristics):
         assert meshcat.HasPath(f"planner/agent_{i:02d}_{h}")
     assert meshcat.HasPath("planner/executed")
+
+
+def test_joint_limit_guidance_through_the_input_ports():
+    cfg = PlannerConfig(kind="cf", k_jl=2.0, jl_range_fraction=0.5)
+    q_min, q_max = -np.ones(14), np.ones(14)
+    planner = MultiAgentPlanner(cfg, [0.5, 0.0, 0.7], n_obstacles=2, start_position=[-0.6, 0.0, 0.7],
+                                q_min=q_min, q_max=q_max)
+    context = planner.CreateDefaultContext()
+    _fix(planner, context, [[0.0, 2.0, 0.7], [0.0, -2.0, 0.7]])
+    J = np.zeros((3, 14))
+    J[2, 5] = 0.5                       # joint 6 moves the absolute position along z
+    q = np.zeros(14)
+    q[5] = -0.8                         # 80 % of its half range: dz(0.8, 0.5) = 0.3 -> k = 2 / 0.5 * 0.3 = 1.2
+    planner.GetInputPort("absolute_jacobian").FixValue(context, J.ravel())
+    planner.GetInputPort("joint_positions").FixValue(context, q)
+    _forced_update(planner, context)
+    p0, v0, goal = np.array([-0.6, 0.0, 0.7]), np.array([0.01, 0.0, 0.0]), np.array([0.5, 0.0, 0.7])
+    a = F.attractor_force(p0, v0, goal, 4.0, 4.0, 0.2) + np.array([0.0, 0.0, 1.2])   # F_j toward +z
+    pe, ve = F.bounded_step(p0, v0, a, 0.01, 0.2, 13.0)
+    np.testing.assert_allclose(planner.GetOutputPort("reference").Eval(context), np.r_[pe, ve], atol=1e-12)

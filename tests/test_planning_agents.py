@@ -1,5 +1,4 @@
 """The fused agent step against the separate force laws; numba kernel vs numpy; APF vs CF; determinism."""
-import dataclasses
 
 import numpy as np
 import pytest
@@ -76,7 +75,8 @@ def test_numba_kernel_matches_numpy_rollout(ellipsoids):
         for be in ("numpy", "numba"):
             fp = _fp(backend=be, force_law=law, start_gate=True,
                      sc_centers=np.array([[0.0, 0.5, 0.5]]), sc_radii=np.array([0.2]))
-            out[be] = rollout(*args, fp, goal, p0, 250, 0.1)
+            out[be] = rollout(*args, fp, goal, p0, 250, 0.1, extra_force=np.array([0.0, 0.02, 0.05]),
+                              manip=(0.3, np.array([0.0, 0.6, 0.8])))
         a, b = out["numpy"], out["numba"]
         np.testing.assert_array_equal(a.lengths, b.lengths)
         np.testing.assert_allclose(a.paths, b.paths, atol=1e-9)

@@ -115,3 +115,17 @@ def test_bad_obstacle_input_is_reported():
         planner_step(consts, s, (np.array([[np.nan, 0, 0]]), np.ones((1, 3)), np.zeros((1, 3)), np.array([True])))
     with pytest.raises(ValueError, match="expected 10 x 1"):
         planner_step(consts, s, np.zeros(7))
+
+
+def test_real_agent_executes_the_winning_rollouts_first_step():
+    # adopt: paper -> the real agent takes the best agent's whole parameter set, so its step is the
+    # first step of that agent's rollout (computed in the same cycle from the same state)
+    obs = (np.array([[-0.45, 0.0, 0.62], [0.15, 0.0, 0.75]]), np.full((2, 3), 0.1), np.zeros((2, 3)),
+           np.array([True, True]))
+    cfg = PlannerConfig(n_agents=10, max_pred_steps=300, start_gate=False)
+    consts = make_consts(cfg, [0.5, 0.0, 0.7], 2, seed=2)
+    s = initial_state(consts, [-0.757, 0.0063, 0.6185])
+    for _ in range(25):
+        s, out = planner_step(consts, s, obs)
+        np.testing.assert_allclose(out.reference[:3], out.predicted_paths[out.best_agent][1], atol=1e-12)
+    assert s.known[0]                                    # the first obstacle's shell was entered

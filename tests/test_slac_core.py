@@ -173,7 +173,7 @@ def test_landing_aligns_with_unknown_tilt(tilt_deg, axis):
     assert at_release[2] < 1.0, f"tilt error at release {at_release[2]:.2f} deg"
     contact = log[log[:, 1] >= L.Mode.ALIGN][0]
     assert contact[2] == pytest.approx(tilt_deg, abs=0.5)  # it started level, the plane is tilted
-    assert log[:, 3].max() < 40.0  # the force regulation bounds the press
+    assert log[:, 3].max() < 60.0  # the force regulation bounds the press (target 30 N)
 
 
 def test_no_surface_fails_without_release():

@@ -4,11 +4,18 @@
 6x6 matrix; the underlying gufunc takes ~3 µs. `inv_small` calls the gufunc directly when numpy
 provides it (numpy >= 1.x keeps it in `numpy.linalg._umath_linalg`) and falls back to the public
 function otherwise. A singular matrix gives non-finite entries instead of an exception; callers
-check `isfinite` and fall back to a rank-revealing path (numpy may warn "invalid value" once).
+check `isfinite` and fall back to a rank-revealing path .
 """
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
+
+# A singular matrix is an expected, handled case here (callers fall back); keep numpy quiet about
+# it for calls made from this module only.
+warnings.filterwarnings("ignore", message="invalid value encountered in inv", category=RuntimeWarning,
+                        module=__name__)
 
 try:  # pragma: no cover - depends on the numpy build
     from numpy.linalg import _umath_linalg as _ul

@@ -272,22 +272,29 @@ class CostpCore:
         L["e_rel"], L["J_rel"], L["u_rel"], L["P_rel"] = e_rel, Jrel, u_rel, P_rel
         # --- absolute position funnel + feed-forward (Eqs. 45, 56, 57) ---
         ref = S.ref
-        p_a = 0.5 * (p[0] + p[1])
         J_pa = 0.5 * Jv  # midpoint: ½[J_v,1  J_v,2]
-        igf_prev = x[ref.igf_prev]
-        e_old = igf_prev - p_a  # error before this step's reference advance
-        v_ff = (x[ref.igf] - igf_prev) * self._invT
-        d_cf = math.sqrt(float(e_old @ e_old))
+        # 3-vectors as Python floats (numpy's call overhead dominates on 3 elements)
+        (p1x, p1y, p1z), (p2x, p2y, p2z) = p.tolist()
+        pax, pay, paz = 0.5 * (p1x + p2x), 0.5 * (p1y + p2y), 0.5 * (p1z + p2z)
+        gx, gy, gz, gpx, gpy, gpz = x[ref.igf.start:ref.igf_prev.stop].tolist()  # igf, igf_prev
+        ex, ey, ez = gpx - pax, gpy - pay, gpz - paz  # error before this step's reference advance
+        iT = self._invT
+        vfx, vfy, vfz = (gx - gpx) * iT, (gy - gpy) * iT, (gz - gpz) * iT
+        d_cf = math.sqrt(ex * ex + ey * ey + ez * ez)
         rho = tk.funnel_radius(d_min, cfg.funnel_radius_min, cfg.funnel_radius_max,
                                cfg.funnel_dmin_near, cfg.funnel_dmin_far)
         r2 = d_cf / rho
         g = cfg.funnel_inner_gain + (1.0 - cfg.funnel_inner_gain) * min(1.0, r2 * r2)
-        gain = cfg.absolute_gain * g * self._invT
+        gain = cfg.absolute_gain * g * iT
         if gain * d_cf > cfg.max_correction_speed:
             gain = cfg.max_correction_speed / d_cf
-        v_c = gain * e_old
-        v_abs = v_ff + v_c
+        v_abs = np.array((vfx + gain * ex, vfy + gain * ey, vfz + gain * ez))
         L["v_abs"] = v_abs
+        e_old = np.array((ex, ey, ez))
+        p_a = (pax, pay, paz)
+        if cfg.resolution == "paper":
+            v_ff = np.array((vfx, vfy, vfz))
+            v_c = gain * e_old
         if cfg.resolution == "paper":
             # Feed-forward (56) and correction (57) through the damped inverse of [J_xr; J_pa] (the
             # relative pose is respected), each rescaled so that its absolute-position speed is
@@ -315,13 +322,14 @@ class CostpCore:
         # the relative rotation is held); f = |l - l0|², J_f = 2 (l - l0)ᵀ R_aᵀ [e_z]× J_ω,a,
         # which with w = R_a (l - l0) is w_y J_ω,x - w_x J_ω,y (the ½ of ω_a cancels the 2).
         R_a = R[1] @ x[S.H0].reshape(3, 3)
-        l = R_a[2]
-        l0 = x[S.l0]
-        dl = l - l0
-        f = float(dl @ dl)
-        w = R_a @ dl
-        J_f = float(w[1]) * Jw[0] - float(w[0]) * Jw[1]
-        c = float(l @ l0)
+        ra0, ra1, (lx, ly, lz) = R_a.tolist()
+        l0x, l0y, l0z = x[S.l0].tolist()
+        dx, dy, dz = lx - l0x, ly - l0y, lz - l0z
+        f = dx * dx + dy * dy + dz * dz
+        w0 = ra0[0] * dx + ra0[1] * dy + ra0[2] * dz
+        w1 = ra1[0] * dx + ra1[1] * dy + ra1[2] * dz
+        J_f = w1 * Jw[0] - w0 * Jw[1]
+        c = lx * l0x + ly * l0y + lz * l0z
         phi = math.acos(c if c < 1.0 else 1.0)
         nJ = float(J_f @ J_f)
         fdot = -cfg.tilt_gain * self._invT * f  # desired ḟ (drive the line back to its start)
@@ -329,12 +337,13 @@ class CostpCore:
         if nJ < 1e-16:
             # at zero tilt the gradient of f vanishes: stack the 2 tilt directions instead
             J_l = tk.tilt_line_jacobian(R_a, 0.5 * Jw)
+            l0 = x[S.l0]
             rows_tilt = (J_l - np.outer(l0, l0 @ J_l))[:2]
         else:
             rows_tilt = J_f[None, :]
         L["tilt"], L["f_tilt"], L["J_f"], L["rows_tilt"] = phi, f, J_f, rows_tilt
         L["nJ_f"] = nJ
-        L["l"], L["R_a"] = l, R_a
+        L["R_a"] = R_a
         if cfg.resolution == "paper":
             L["u_tilt"] = J_f * (fdot / (nJ + cfg.tilt_damping))
         # --- joint limits (set-based per joint; centring primitive s) ---
@@ -395,12 +404,13 @@ class CostpCore:
         L["blocked"] = blocked
         # errors for logging
         err = x[S.errors]
-        err[REL] = math.sqrt(float(e_rel[:3] @ e_rel[:3]))
+        e0, e1, e2, e3, e4, e5 = e_rel.tolist()
+        err[REL] = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
         err[ABS] = d_cf
         err[TILT] = math.degrees(phi)
         err[JL] = float(an.max())
         err[SV] = L.get("sigma", 0.0)
-        x[S.rel_rot_err] = math.degrees(math.sqrt(float(e_rel[3:] @ e_rel[3:])))
+        x[S.rel_rot_err] = math.degrees(math.sqrt(e3 * e3 + e4 * e4 + e5 * e5))
         x[S.radius] = rho
         return L
 

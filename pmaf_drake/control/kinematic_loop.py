@@ -51,3 +51,60 @@ def run_kinematic_loop(core: CostpCore, q0, targets: Callable[[int], np.ndarray]
     logs = {"task_activations": (t[:k], act[:k]), "tracking_error": (t[:k], err[:k]),
             "commanded_joints": (t[:k], qlog[:k]), "absolute_position": (t[:k], plog[:k])}
     return x, logs
+
+
+def straight_line_metrics(config=None, goal=(0.5, 0.0, 0.7), duration: float = 9.5) -> dict:
+    """Worst-case numbers of the kinematic loop on the straight line from the start pose."""
+    import math
+
+    from pmaf_drake.control.costp import REL
+    from pmaf_drake.control.kinematics import Q_START
+
+    core = CostpCore(config)
+    x = core.new_state()
+    core.initialize(x, Q_START)
+    S = core.layout
+    target = straight_line_targets(core.absolute_position(Q_START), goal)
+    w = {"max_tracking_error_mm": 0.0, "max_rel_position_error_mm": 0.0, "max_rel_rotation_error_deg": 0.0,
+         "max_tilt_deg": 0.0, "max_joint_offset_normalised": 0.0}
+    errs = []
+    for i in range(int(round(duration / core.T))):
+        core.step(x, target(i), 1.0)
+        L = core.last
+        errs.append(L["d_cf"])
+        w["max_tracking_error_mm"] = max(w["max_tracking_error_mm"], 1e3 * L["d_cf"])
+        w["max_rel_position_error_mm"] = max(w["max_rel_position_error_mm"], 1e3 * x[S.errors][REL])
+        w["max_rel_rotation_error_deg"] = max(w["max_rel_rotation_error_deg"], x[S.rel_rot_err])
+        w["max_tilt_deg"] = max(w["max_tilt_deg"], math.degrees(L["tilt"]))
+        w["max_joint_offset_normalised"] = max(w["max_joint_offset_normalised"], float(np.abs(L["n"]).max()))
+    p = core.absolute_position(x[S.q])
+    w["mean_tracking_error_mm"] = 1e3 * float(np.mean(errs))
+    w["final_goal_error_mm"] = 1e3 * float(np.linalg.norm(p - np.asarray(goal)))
+    w["mode_switches"] = int(x[S.switches])
+    w["clamped_steps"] = int(x[S.clamped])
+    return w
+
+
+def _main(argv=None):
+    import argparse
+    import json
+
+    from pydrake.common.yaml import yaml_load_typed
+
+    from pmaf_drake.control.config import ControllerConfig
+
+    ap = argparse.ArgumentParser(description="Kinematic closed loop of the CoSTP controller on the straight "
+                                             "line from the start pose to a goal (numpy only).")
+    ap.add_argument("--config", default="{}", help="ControllerConfig fields as YAML/JSON flow text, e.g. "
+                                                   "'{switching: false, joint_limit_gain: 2.0}'")
+    ap.add_argument("--goal", default="0.5,0,0.7")
+    ap.add_argument("--duration", type=float, default=9.5)
+    a = ap.parse_args(argv)
+    cfg = yaml_load_typed(schema=ControllerConfig, data=a.config)
+    cfg.validate("controller")
+    goal = tuple(float(v) for v in a.goal.split(","))
+    print(json.dumps(straight_line_metrics(cfg, goal, a.duration), indent=1))
+
+
+if __name__ == "__main__":
+    _main()

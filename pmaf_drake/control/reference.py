@@ -73,60 +73,72 @@ def _pop(x, L):
     return p
 
 
-def reference_step(x: np.ndarray, L: ReferenceLayout, p_target: np.ndarray, T: float, T_p: float,
+def reference_step(x: np.ndarray, L: ReferenceLayout, p_target, T: float, T_p: float,
                    v_max: float, ramp: float, filt: float) -> None:
-    """One control step of the interpolation. ``p_target`` is the planner's latest point."""
-    # Queue a new planner point (a change of the input).
-    li = x[L.last_input]
-    if (p_target[0] != li[0]) or (p_target[1] != li[1]) or (p_target[2] != li[2]):
-        x[L.last_input] = p_target
-        _push(x, L, p_target)
-    s = x[L.s]
-    seg_len = x[L.seg_len]
+    """One control step of the interpolation. ``p_target`` is the planner's latest point.
+
+    The 3-vectors are handled as Python floats (one read and one write of the contiguous block
+    lg ... started): numpy's per-call overhead would dominate on 3-element arrays.
+    """
+    lo, hi = L.lg.start, L.started + 1
+    v = x[lo:hi].tolist()
+    # offsets inside v (see ReferenceLayout: lg, cg, dir, ng, ig, igf, igf_prev, last_input, scalars)
+    tx, ty, tz = float(p_target[0]), float(p_target[1]), float(p_target[2])
+    if tx != v[21] or ty != v[22] or tz != v[23]:
+        v[21], v[22], v[23] = tx, ty, tz
+        x[lo:hi] = v  # the queue functions read and write x directly
+        _push(x, L, np.array((tx, ty, tz)))
+        v = x[lo:hi].tolist()
+    s, seg_len, v_goal, v_act = v[24], v[25], v[26], v[27]
+    popped = False
     # Start the next segment when the current one is done.  The distance the nominal goal ran past
     # the end carries into the new segment (the code's circle-line restart: no jump, no stall).
     while s >= seg_len and x[L.count] > 0:
         over = s - seg_len
-        x[L.lg] = x[L.cg]
-        cg = _pop(x, L)
-        d = cg - x[L.lg]
-        length = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
-        x[L.cg] = cg
+        cg = _pop(x, L).tolist()
+        popped = True
+        v[0], v[1], v[2] = v[3], v[4], v[5]  # lg <- cg
+        v[3], v[4], v[5] = cg
+        dx, dy, dz = cg[0] - v[0], cg[1] - v[1], cg[2] - v[2]
+        length = math.sqrt(dx * dx + dy * dy + dz * dz)
         if length < 1e-9:
-            x[L.dir] = 0.0
+            v[6] = v[7] = v[8] = 0.0
             s, seg_len = 0.0, 0.0
             continue
-        x[L.dir] = d / length
+        v[6], v[7], v[8] = dx / length, dy / length, dz / length
         seg_len = length
         s = min(over, length)
-        x[L.v_goal] = min(length / T_p, v_max)
-        x[L.started] = 1.0
-    v_goal = x[L.v_goal]
-    v_act = x[L.v_act]
+        v_goal = min(length / T_p, v_max)
+        v[30] = 1.0
     # Speed ramp (Eq. 55 text): up by ramp*T per step until v_goal, down to v_goal at once.
     if v_act < v_goal:
         v_act = min(v_act + ramp * T, v_goal)
     else:
         v_act = v_goal
-    x[L.v_act] = v_act
     step = v_act * T
-    ng = x[L.ng]
-    ig = x[L.ig]
-    d = ng - ig
-    dist = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    ngx, ngy, ngz = v[9], v[10], v[11]
+    igx, igy, igz = v[12], v[13], v[14]
+    dx, dy, dz = ngx - igx, ngy - igy, ngz - igz
+    dist = math.sqrt(dx * dx + dy * dy + dz * dz)
     # The nominal goal advances only while the instantaneous goal keeps up with it.
     if dist <= step + 1e-12 and s < seg_len:
-        s = min(s + v_goal * T, seg_len + v_goal * T)  # may run past the end (carried over)
-        ng = x[L.lg] + min(s, seg_len) * x[L.dir]
-        x[L.ng] = ng
-        d = ng - ig
-        dist = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
-    x[L.s] = s
-    x[L.seg_len] = seg_len
+        s = s + v_goal * T  # may run past the end (carried over to the next segment)
+        a = min(s, seg_len)
+        ngx, ngy, ngz = v[0] + a * v[6], v[1] + a * v[7], v[2] + a * v[8]
+        dx, dy, dz = ngx - igx, ngy - igy, ngz - igz
+        dist = math.sqrt(dx * dx + dy * dy + dz * dz)
     # Eq. (54): p_i <- p_i + v_act T (p_d - p_i)/|p_d - p_i|, snapping when closer than a step.
     if dist <= step:
-        x[L.ig] = ng
+        igx, igy, igz = ngx, ngy, ngz
     else:
-        x[L.ig] = ig + (step / dist) * d
-    x[L.igf_prev] = x[L.igf]
-    x[L.igf] = (1.0 - filt) * x[L.igf] + filt * x[L.ig]
+        k = step / dist
+        igx, igy, igz = igx + k * dx, igy + k * dy, igz + k * dz
+    b = 1.0 - filt
+    v[18], v[19], v[20] = v[15], v[16], v[17]  # igf_prev <- igf
+    v[15], v[16], v[17] = b * v[15] + filt * igx, b * v[16] + filt * igy, b * v[17] + filt * igz
+    v[9], v[10], v[11] = ngx, ngy, ngz
+    v[12], v[13], v[14] = igx, igy, igz
+    v[24], v[25], v[26], v[27] = s, seg_len, v_goal, v_act
+    if popped:  # the queue indices changed in x
+        v[28], v[29] = float(x[L.head]), float(x[L.count])
+    x[lo:hi] = v

@@ -118,7 +118,7 @@ def field_step(P, V, known, B, obs: Obstacles, group: AgentGroup, rnd_valid, fp:
         rel = obs.C[None, :, :] - P[:, None, :]   # d_oc (A, O, 3)
         if obs.spheres:
             dc = np.sqrt(_dot(rel, rel))
-            n = rel / dc[..., None]               # inward normal
+            n = rel / np.maximum(dc, 1e-12)[..., None]   # inward normal
             surf = dc - obs.R[None, :, 0]
         else:
             x, surf, n_out = closest_point(P[:, None, :], obs.C[None], obs.R[None])

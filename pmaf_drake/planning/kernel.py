@@ -54,55 +54,38 @@ def _unit_fb(tx, ty, tz, nx, ny, nz):
 
 @_njit
 def _ellipsoid(px, py, pz, cx, cy, cz, a0, a1, a2):
-    """Signed distance and unit outward normal at the closest point (see ellipsoid.py)."""
-    y = np.empty(3)
-    a = np.empty(3)
-    y[0], y[1], y[2] = px - cx, py - cy, pz - cz
-    a[0], a[1], a[2] = a0, a1, a2
-    km = 0
-    for k in range(1, 3):
-        if a[k] < a[km]:
-            km = k
-    tiny = 1e-9 * a[km]
-    if abs(y[km]) < tiny:
-        y[km] = tiny
-    s = 0.0
-    t = -1e300
-    for k in range(3):
-        s += (y[k] / a[k]) ** 2
-        v = abs(a[k] * y[k]) - a[k] * a[k]
-        if v > t:
-            t = v
-    outside = s >= 1.0
+    """Signed distance and unit outward normal at the closest point (see ellipsoid.py), scalars only."""
+    y0, y1, y2 = px - cx, py - cy, pz - cz
+    if a0 <= a1 and a0 <= a2:
+        if abs(y0) < 1e-9 * a0:
+            y0 = 1e-9 * a0
+    elif a1 <= a2:
+        if abs(y1) < 1e-9 * a1:
+            y1 = 1e-9 * a1
+    else:
+        if abs(y2) < 1e-9 * a2:
+            y2 = 1e-9 * a2
+    s0, s1, s2 = a0 * a0, a1 * a1, a2 * a2
+    w0, w1, w2 = (a0 * y0) ** 2, (a1 * y1) ** 2, (a2 * y2) ** 2
+    outside = (y0 / a0) ** 2 + (y1 / a1) ** 2 + (y2 / a2) ** 2 >= 1.0
+    t = max(abs(a0 * y0) - s0, max(abs(a1 * y1) - s1, abs(a2 * y2) - s2))
     if outside and t < 0.0:
         t = 0.0
     for _ in range(40):
-        f = 0.0
-        fp = 0.0
-        for k in range(3):
-            u = a[k] * a[k] + t
-            w = (a[k] * y[k]) ** 2
-            f += w / (u * u)
-            fp += w / (u * u * u)
-        g = f ** -0.5 - 1.0
-        gp = f ** -1.5 * fp
-        step = g / gp
+        i0, i1, i2 = 1.0 / (s0 + t), 1.0 / (s1 + t), 1.0 / (s2 + t)
+        f = w0 * i0 * i0 + w1 * i1 * i1 + w2 * i2 * i2
+        fp = w0 * i0 * i0 * i0 + w1 * i1 * i1 * i1 + w2 * i2 * i2 * i2
+        step = (f ** -0.5 - 1.0) / (f ** -1.5 * fp)
         t -= step
         if abs(step) <= 1e-13 * (1.0 + abs(t)):
             break
-    dd = 0.0
-    nn = 0.0
-    n = np.empty(3)
-    for k in range(3):
-        xk = a[k] * a[k] * y[k] / (a[k] * a[k] + t)
-        dd += (xk - y[k]) ** 2
-        n[k] = xk / (a[k] * a[k])
-        nn += n[k] * n[k]
-    nn = math.sqrt(nn)
-    d = math.sqrt(dd)
+    x0, x1, x2 = s0 * y0 / (s0 + t), s1 * y1 / (s1 + t), s2 * y2 / (s2 + t)
+    d = math.sqrt((x0 - y0) ** 2 + (x1 - y1) ** 2 + (x2 - y2) ** 2)
+    n0, n1, n2 = x0 / s0, x1 / s1, x2 / s2
+    nn = math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
     if not outside:
         d = -d
-    return d, n[0] / nn, n[1] / nn, n[2] / nn
+    return d, n0 / nn, n1 / nn, n2 / nn
 
 
 @_njit
@@ -110,7 +93,7 @@ def _entry_b(kind, gx, gy, gz, rx, ry, rz, nx, ny, nz, o, Cx, rb, O):
     """Unit field vector b at shell entry (heuristics.entry_field_vectors for one pair)."""
     bx, by, bz = 0.0, 0.0, 1.0
     if kind == _GV:
-        gn = math.sqrt(gx * gx + gy * gy + gz * gz)
+        gn = max(math.sqrt(gx * gx + gy * gy + gz * gz), 1e-12)
         hx, hy, hz = gx / gn, gy / gn, gz / gn
         pr = hx * rx + hy * ry + hz * rz
         c0x, c0y, c0z = hx * pr - rx, hy * pr - ry, hz * pr - rz
@@ -203,9 +186,19 @@ def rollout_kernel(P0, V0, known, B, C0, R, W, sphere, kinds, kcirc, vmax_a, rad
                 rx, ry, rz = Ct[o, 0] - px, Ct[o, 1] - py, Ct[o, 2] - pz
                 if sphere[o]:
                     dc = math.sqrt(rx * rx + ry * ry + rz * rz)
-                    nx, ny, nz = rx / dc, ry / dc, rz / dc
+                    if dc < 1e-12:
+                        nx, ny, nz = 0.0, 0.0, 1.0
+                    else:
+                        nx, ny, nz = rx / dc, ry / dc, rz / dc
                     surf = dc - R[o, 0]
                 else:
+                    # bounding-sphere early out: a lower bound of the clearance beyond the shell changes
+                    # nothing (inactive; the rollout minimum is capped at r_d)
+                    lb = math.sqrt(rx * rx + ry * ry + rz * rz) - max(R[o, 0], max(R[o, 1], R[o, 2])) - ra
+                    if lb >= r_d:
+                        if lb < clmin:
+                            clmin = lb
+                        continue
                     surf, nx, ny, nz = _ellipsoid(px, py, pz, Ct[o, 0], Ct[o, 1], Ct[o, 2], R[o, 0], R[o, 1], R[o, 2])
                     nx, ny, nz = -nx, -ny, -nz
                 cl = max(surf - ra, 1e-5)

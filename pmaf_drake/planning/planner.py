@@ -21,7 +21,7 @@ import numpy as np
 from pmaf_drake.interfaces import OBSTACLE_STRIDE
 from pmaf_drake.planning import fields
 from pmaf_drake.planning import heuristics as H
-from pmaf_drake.planning.agents import AgentGroup, FieldParams, Obstacles, apf_step, field_step, rollout
+from pmaf_drake.planning.agents import AgentGroup, FieldParams, Obstacles, apf_step, rollout
 from pmaf_drake.planning.config import PlannerConfig
 from pmaf_drake.planning.cost import CostWeights, agent_costs, workspace_limits
 from pmaf_drake.planning.ellipsoid import closest_point, is_sphere
@@ -190,6 +190,10 @@ def _guidance(consts: PlannerConsts, jacobian, joints):
     if jacobian is None or (cfg.k_manip == 0.0 and cfg.k_jl == 0.0):
         return extra, manip
     J = np.asarray(jacobian, dtype=float).reshape(3, -1)
+    if not np.all(np.isfinite(J)):
+        raise ValueError("planner guidance: absolute_jacobian contains NaN or inf")
+    if joints is not None and not np.all(np.isfinite(joints)):
+        raise ValueError("planner guidance: joint_positions contain NaN or inf")
     if cfg.k_manip > 0.0:
         sigma, w = fields.manipulability_direction(J)
         manip = (fields.manipulability_gain(sigma, cfg.k_manip, cfg.manip_sigma_eps), w)

@@ -146,7 +146,8 @@ def run_point_mass(scenario, meshcat=None, start_position=None) -> dict:
     timing_out = {"planner_cycle_us": {"median": float(np.median(cyc)) if cyc.size else None,
                                        "p99": float(np.percentile(cyc, 99)) if cyc.size else None,
                                        "max": float(cyc.max()) if cyc.size else None, "n": int(cyc.size)},
-                  "wall_time_s": wall, "simulated_s": float(context.get_time())}
+                  "wall_time_s": wall, "sim_time_s": float(context.get_time()),
+                  "real_time_factor": float(context.get_time()) / wall if wall > 0 else None}
     return {
         "scenario": scenario.name,
         "planner": scenario.planner.kind,
@@ -162,6 +163,8 @@ def run_point_mass(scenario, meshcat=None, start_position=None) -> dict:
         "path_length_m": float(seg.sum()),
         "agent_switches": switches,
         "status": STATUS_NAMES.get(int(state.status), str(state.status)),
+        "planner_status": STATUS_NAMES.get(int(state.status), str(state.status)),
+        "min_clearance_m": min_clear + CONTROL_POINT_RADIUS if np.isfinite(min_clear) else None,
         "heuristics": list(planner.heuristics),
         "best_agents_used": sorted({int(b) for b in best}),
         "timing": timing_out,

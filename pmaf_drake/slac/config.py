@@ -42,15 +42,15 @@ class LandingConfig:
 
     # --- truth (plant only; the controller never reads these two) -------------------------------
     # World position of the centre of the surface's upper face, m.
-    surface_position: list[float] = field(default_factory=lambda: [-0.35, 0.0, 0.25])
+    surface_position: list[float] = field(default_factory=lambda: [-0.70, 0.0, 0.45])
     # Roll, pitch, yaw of the surface frame (z = surface normal), degrees.
     surface_rpy_deg: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
 
     # --- what the controller knows ---------------------------------------------------------------
     # Landing location (x, y) of the absolute point, world, m.
-    target_xy: list[float] = field(default_factory=lambda: [-0.35, 0.0])
+    target_xy: list[float] = field(default_factory=lambda: [-0.70, 0.0])
     # Rough height of the surface's upper face at the landing location, m (may be wrong by a few cm).
-    rough_height_m: float = 0.25
+    rough_height_m: float = 0.45
     # Height of the absolute point above the tray's lowest face when the tray is level, m
     # (tray plate half-thickness, models/tray.sdf).
     tray_offset_m: float = 0.008
@@ -105,7 +105,7 @@ class LandingConfig:
 
     # --- pressing and sliding while aligning ----------------------------------------------------
     # Normal force the position reference regulates to after contact, N (surface pushing up).
-    press_force_n: float = 20.0
+    press_force_n: float = 30.0
     # Admittance of that force regulation: reference speed per N of force error, m/s/N.
     press_gain_mps_per_n: float = 0.002
     # Slide along this world direction after contact (paper: along world y), unit-normalised.

@@ -51,6 +51,11 @@ def wrench_from_joint_torque(J_ee, tau_ext, damping: float = 1e-3) -> np.ndarray
     return np.concatenate((mf[3:], mf[:3]))
 
 
+def _cross(a, b) -> np.ndarray:
+    """3-vector cross product (np.cross costs ~10 µs per call; this ~1 µs)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def combine_bimanual_wrench(w_left, w_right, p_left, p_right, p_abs=None) -> np.ndarray:
     """Eq. (50): the external wrench at the absolute (intermediate) frame.
 
@@ -73,7 +78,7 @@ def combine_bimanual_wrench(w_left, w_right, p_left, p_right, p_abs=None) -> np.
     out[:3] = fl + fr
     # Sum the moments about the world origin first, then shift: exact cancellation of an internal
     # pair does not depend on where p_abs is.
-    out[3:] = ml + mr + np.cross(pl - pa, fl) + np.cross(pr - pa, fr)
+    out[3:] = ml + mr + _cross(pl - pa, fl) + _cross(pr - pa, fr)
     return out
 
 

@@ -98,11 +98,14 @@ class ObstacleSource(LeafSystem):
                                            self._calc_poses, prerequisites_of_calc={self.time_ticket()})
 
     def exclude_contact_with(self, scene_graph, geometry_ids) -> None:
-        """Filters contact between the obstacles and the given (plant) geometries."""
+        """Filters contact between the obstacles and the given (plant) geometries, and among the
+        obstacles themselves (overlapping obstacles are common: walls of spheres)."""
         if not self.geometry_ids:
             return
+        obstacles = GeometrySet(self.geometry_ids)
         scene_graph.collision_filter_manager().Apply(
-            CollisionFilterDeclaration().ExcludeBetween(GeometrySet(self.geometry_ids), GeometrySet(list(geometry_ids))))
+            CollisionFilterDeclaration().ExcludeWithin(obstacles).ExcludeBetween(
+                obstacles, GeometrySet(list(geometry_ids))))
 
     def obstacles_at(self, t: float) -> np.ndarray:
         return true_obstacles_at(t, self._c, self._r, self._v, self._t0)

@@ -112,21 +112,22 @@ class WrenchEstimator(LeafSystem):
     def _calc(self, context, abstract_value) -> None:
         plant, ctx = self._plant, self._ctx
         out = abstract_value.get_mutable_value()
+        inputs = []
         for a in self._arms:
             x = a["state"].Eval(context)
-            tau_act = a["actuation"].Eval(context)
-            if not (np.all(np.isfinite(x)) and np.all(np.isfinite(tau_act))):
+            tau_in = a["actuation"].Eval(context)
+            if not (np.isfinite(x).all() and np.isfinite(tau_in).all()):
                 raise SensorError(f"WrenchEstimator: arm {a['name']!r} state or actuation contains NaN/inf")
             n = a["n"]
-            plant.SetPositions(ctx, a["instance"], x[:n])
-            plant.SetVelocities(ctx, a["instance"], x[n:])
+            plant.SetPositionsAndVelocities(ctx, a["instance"], x)
+            inputs.append((x, tau_in))
         tau_g_all = plant.CalcGravityGeneralizedForces(ctx)
         bias_all = plant.CalcBiasTerm(ctx) if self._bias else None
         for k, a in enumerate(self._arms):
             idx, n = a["v_idx"], a["n"]
-            x = a["state"].Eval(context)
+            x, tau_in = inputs[k]
             tau_act = np.empty(n)
-            tau_act[a["act_to_v"]] = a["actuation"].Eval(context)
+            tau_act[a["act_to_v"]] = tau_in
             # M v̇ + C v = τ_g + τ_act − d v + τ_ext  (v̇ ≈ 0)
             tau_ext = -tau_act - tau_g_all[idx] + a["damping"] * x[n:]
             if bias_all is not None:
