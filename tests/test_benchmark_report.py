@@ -47,9 +47,10 @@ def test_summary_matches_hand_computation():
 def test_table_iii_has_ours_and_paper():
     t = R.table_iii(ROWS)
     lines = [l for l in t.splitlines() if l.startswith("| full")]
-    assert lines[0].startswith("| full | CFP | 3 | 66.67 (96.67) | 1.40 ± 0.10 (1.39 ± 0.07) | 3.0 ± 1.0 (2.7 ± 1.2)")
+    assert lines[0].startswith("| full | CFP | 3 | 66.67 (96.67) | 66.67 | 1.40 ± 0.10 (1.39 ± 0.07) "
+                               "| 3.0 ± 1.0 (2.7 ± 1.2)")
     assert "1.00 ± 1.00 (0.57 ± 0.60)" in lines[0] and "| 33.3 | 1 |" in lines[0]
-    assert lines[1].startswith("| full | APF | 3 | 33.33 (3.33) | 2.00 ± 0.00 (1.99 ± 0.00)")
+    assert lines[1].startswith("| full | APF | 3 | 33.33 (3.33) | 33.33 | 2.00 ± 0.00 (1.99 ± 0.00)")
     # Point-mass mode: `collision` is the control sphere's, not a whole-body one.
     pm = [dict(r, mode="point_mass") for r in ROWS]
     assert R.summarize(pm)[("point_mass", "cfp")]["collision_rate"] is None
@@ -129,4 +130,7 @@ def test_success_vs_time_limit():
 def test_workspace_failures_counted():
     rows = [_row("a", "mfi", False, reason="workspace"), _row("b", "mfi", False, reason="timeout"),
             dict(_row("c", "mfi", False), workspace_violation_m=0.02), _row("d", "mfi", True)]
-    assert R.summarize(rows)[("full", "mfi")]["workspace"] == 2
+    s = R.summarize(rows)[("full", "mfi")]
+    assert s["workspace"] == 2
+    # Success if the workspace rule were dropped: the success and the workspace-only failure.
+    assert s["success_rate_no_workspace"] == pytest.approx(50.0)

@@ -140,3 +140,11 @@ def test_joint_limit_guidance_through_the_input_ports():
     a = F.attractor_force(p0, v0, goal, 4.0, 4.0, 0.2) + np.array([0.0, 0.0, 1.2])   # F_j toward +z
     pe, ve = F.bounded_step(p0, v0, a, 0.01, 0.2, 13.0)
     np.testing.assert_allclose(planner.GetOutputPort("reference").Eval(context), np.r_[pe, ve], atol=1e-12)
+
+
+def test_nan_in_an_absent_obstacle_is_ignored():
+    planner = _planner()
+    context = planner.CreateDefaultContext()
+    _fix(planner, context, [[np.nan, 0.0, 0.7], [0.0, 2.0, 0.7]], valid=(0, 1))
+    _forced_update(planner, context)
+    assert np.all(np.isfinite(planner.GetOutputPort("reference").Eval(context)))

@@ -129,3 +129,16 @@ def test_real_agent_executes_the_winning_rollouts_first_step():
         s, out = planner_step(consts, s, obs)
         np.testing.assert_allclose(out.reference[:3], out.predicted_paths[out.best_agent][1], atol=1e-12)
     assert s.known[0]                                    # the first obstacle's shell was entered
+
+
+def test_prediction_multiple_refreshes_predictions_every_n_p_cycles():
+    obs = (np.array([[-0.2, 0.0, 0.65]]), np.full((1, 3), 0.1), np.zeros((1, 3)), np.array([True]))
+    cfg = PlannerConfig(n_agents=3, max_pred_steps=100, prediction_multiple=3)
+    consts = make_consts(cfg, [0.5, 0.0, 0.7], 1)
+    s = initial_state(consts, [-0.6, 0.0, 0.62])
+    fresh = []
+    for _ in range(7):
+        old = s.paths
+        s, out = planner_step(consts, s, obs)
+        fresh.append(out.predicted_paths is not old)
+    assert fresh == [True, False, False, True, False, False, True]

@@ -12,6 +12,7 @@ Exit codes: 0 done (whatever the runs' success), 2 bad input, 1 internal error.
 from __future__ import annotations
 
 import argparse
+import json
 import shlex
 import sys
 import time
@@ -165,6 +166,9 @@ def cmd_run(args, argv) -> int:
         (out / "errors.log").write_text("\n\n".join(f"== {r['scene']} / {r['planner']}: {r['error']}\n{r['traceback']}"
                                                     for r in errors))
     command = f"{PROG} " + " ".join(shlex.quote(a) for a in argv)
+    (out / "batch.json").write_text(json.dumps({"command": command, "wall_s": wall, "tasks": len(tasks),
+                                                "finished_utc": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())},
+                                               indent=1) + "\n")
     path = report.write_report(rows, out, command=command, wall_s=wall)
     n_ok = sum(1 for r in rows if r.get("success") is True)
     print(f"{len(rows)} runs ({n_ok} successful) in {wall:.0f} s; wrote {out / 'results.csv'} and {path}",
@@ -188,7 +192,13 @@ def cmd_report(args) -> int:
                 "rows also written to results.partial.csv.")
     else:
         raise ScenarioError("--out", f"neither '{csv_path}' nor '{jsonl_path}' exists (run the batch first)")
-    path = report.write_report(rows, out, command=f"{PROG} report --out {args.out}", notes=note)
+    command, wall = f"{PROG} report --out {args.out}", None
+    meta = out / "batch.json"
+    if meta.exists():
+        info = json.loads(meta.read_text())
+        command = f"{info['command']}` (report remade with `{command}" if info.get("command") else command
+        wall = info.get("wall_s")
+    path = report.write_report(rows, out, command=command, wall_s=wall, notes=note)
     print(f"wrote {path}", file=sys.stderr)
     return 0
 

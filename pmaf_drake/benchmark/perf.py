@@ -5,7 +5,7 @@
 Rows (median and p99 each, on this machine, with the date, command and load):
 
 * planner cycle (100 Hz discrete update) and controller step (1 kHz), from the full run's own
-  timers (``cycle_times`` / ``step_times`` of the planner and controller systems);
+  timers (``station.timing``, else ``cycle_times`` / ``step_times`` of the systems);
 * real-time factor: the full run is advanced in ``chunk_s`` pieces of simulated time and each
   piece's wall time measured; the median RTF and the RTF of the p99 (slowest 1 %) piece;
 * CDTS evaluation (``pmaf_drake.cdts``) against DQ Robotics on the same joint vectors, as a ratio
@@ -36,6 +36,14 @@ def _stats(samples_us) -> Optional[dict]:
         return None
     a = np.asarray(samples_us, dtype=float)
     return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)), "n": int(a.size)}
+
+
+def _timer(station, key, system, attr):
+    """Wall times (s) of a system's updates: the station's timing lists, else the system's attribute."""
+    samples = (getattr(station, "timing", None) or {}).get(key)
+    if samples:
+        return samples
+    return getattr(system, attr, None) or None
 
 
 def full_run_perf(scenario_name: Optional[str] = None, chunk_s: float = 0.5, settle_s: float = 1.0,
@@ -88,8 +96,8 @@ def full_run_perf(scenario_name: Optional[str] = None, chunk_s: float = 0.5, set
         "sim_time_s": float(t),
         "wall_time_s": float(wall_total),
         "reached_goal_at_s": t_reached,
-        "planner_cycle_us": _stats(to_us(getattr(planner, "cycle_times", None))),
-        "controller_step_us": _stats(to_us(getattr(controller, "step_times", None))),
+        "planner_cycle_us": _stats(to_us(_timer(station, "planner", planner, "cycle_times"))),
+        "controller_step_us": _stats(to_us(_timer(station, "controller", controller, "step_times"))),
         "real_time_factor": {"median": float(np.median(rtf)), "p99": float(chunk_s / p99_wall),
                              "overall": float(t / wall.sum()), "n": int(rtf.size)},
     }

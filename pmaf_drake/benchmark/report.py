@@ -86,6 +86,16 @@ def planner_order(rows) -> list[str]:
     return [p for p in PLANNER_ORDER if p in present] + [p for p in present if p not in PLANNER_ORDER]
 
 
+def _success_without_workspace(r: dict) -> bool:
+    """Successful, or failed only for leaving the workspace limits (every listed reason is 'workspace')."""
+    if r.get("status", "ok") != "ok":
+        return False
+    if _truthy(r.get("success")):
+        return True
+    reasons = [x.strip() for x in str(r.get("failure_reason") or "").split(";") if x.strip()]
+    return bool(reasons) and all("workspace" in x for x in reasons)
+
+
 def summarize(rows: Sequence[dict]) -> dict:
     """Per (mode, planner) over the given rows: counts, rates and mean ± std over successes."""
     out = {}
@@ -100,10 +110,12 @@ def summarize(rows: Sequence[dict]) -> dict:
             known = [c for c in coll if c is not None and c != ""]
             cp_hit = [r for r in rs if (_num(r.get("control_point_clearance_m")) is not None
                                         and _num(r.get("control_point_clearance_m")) < 0)]
+            ok_no_ws = [r for r in rs if _success_without_workspace(r)]
             out[(mode, p)] = {
                 "runs": len(rs),
                 "successes": len(ok),
                 "success_rate": 100.0 * len(ok) / len(rs),
+                "success_rate_no_workspace": 100.0 * len(ok_no_ws) / len(rs),
                 "path": mean_std(r.get("path_length_m") for r in ok),
                 "track": mean_std(r.get("tracking_error_mm.mean") for r in ok),
                 "switches": mean_std(r.get("agent_switches") for r in ok),
@@ -124,10 +136,11 @@ def table_iii(rows: Sequence[dict]) -> str:
     if not dyn:
         return "_No dynamic scenes in this batch._\n"
     s = summarize(dyn)
-    lines = ["| mode | planner | runs | success [%] (paper) | path length [m] (paper) | tracking error [mm] (paper) "
+    lines = ["| mode | planner | runs | success [%] (paper) | success w/o workspace rule [%] "
+             "| path length [m] (paper) | tracking error [mm] (paper) "
              "| best-agent switches (paper) | whole-body collision [%] | control-sphere hits | goal not reached "
              "| left workspace | joint limits | crashed/timeout |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for (mode, p), v in s.items():
         pp = PAPER_TABLE_III.get(p)
         paper = (lambda key, d=2: f" ({_fmt_ms(pp[key], d)})" if pp and pp[key] else " (–)")
@@ -137,7 +150,7 @@ def table_iii(rows: Sequence[dict]) -> str:
             "–" if v["collision_rate"] is None else f"{v['collision_rate']:.1f}")
         lines.append(
             f"| {mode} | {PLANNER_LABEL.get(p, p)} | {v['runs']} | {v['success_rate']:.2f}"
-            f"{psucc} "
+            f"{psucc} | {v['success_rate_no_workspace']:.2f} "
             f"| {_fmt_ms(v['path'])}{paper('path')} | {_fmt_ms(v['track'], 1)}{paper('track', 1)} "
             f"| {sw}{paper('switches')} | {coll} | {v['control_sphere_hits']} | {v['not_reached']} "
             f"| {v['workspace']} | {v['joint_limit']} | {v['task_failures']} |")

@@ -42,7 +42,7 @@ class ControllerConfig:
     # --- gains (reference facts §2.2: rel 0.005, tilt 0.1, jl 3.0 (static1), abs 1.0) ---
     relative_gain: float = 0.005  # per step
     absolute_gain: float = 1.0  # per step (1 = dead-beat, as the code)
-    tilt_gain: float = 0.1  # per step
+    tilt_gain: float = 0.02  # per step (20 1/s; the code file value 0.1 is per second, see docs)
     joint_limit_gain: float = 10.0  # 1/s (dyn1-3; static1 file: 3.0, paper text: 5.0)
     singular_value_gain: float = 1.0  # 1/s
 
@@ -55,7 +55,7 @@ class ControllerConfig:
 
     # --- tilt (set-based, bound on the tray tilt against its start orientation) ---
     tilt_bound_deg: float = 5.0  # the set: tilt <= bound (code: 5°)
-    tilt_activation_margin_deg: float = 1.5  # activate this far inside the bound
+    tilt_activation_margin_deg: float = 2.0  # activate this far inside the bound
     tilt_hysteresis_deg: float = 1.0  # deactivate only this much below the activation threshold
 
     # --- funnel around the planner reference (Eq. 45), radius tied to d_min ---

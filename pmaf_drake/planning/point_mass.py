@@ -135,11 +135,12 @@ def run_point_mass(scenario, meshcat=None, start_position=None) -> dict:
     excess = np.maximum(upto - lim[0::2], 0.0) + np.maximum(lim[1::2] - upto, 0.0)
     ws_excess = float(excess.max()) if excess.size else 0.0
     left_ws = ws_excess > 1e-3
-    failure = None
+    reasons = []  # same wording as the full-mode runner
+    if not reached:
+        reasons.append("timeout: goal not reached within duration")
     if collision:
-        failure = "collision"
-    elif not reached:
-        failure = "timeout"
+        reasons.append("control sphere entered an obstacle")
+    failure = "; ".join(reasons) or None
     best = logs["best_agent"].data()[0]
     switches = int(np.count_nonzero(np.diff(best[: k_goal + 1]) != 0)) if best.size else 0
     cyc = np.asarray(timing) * 1e6
@@ -163,7 +164,7 @@ def run_point_mass(scenario, meshcat=None, start_position=None) -> dict:
         "path_length_m": float(seg.sum()),
         "agent_switches": switches,
         "status": STATUS_NAMES.get(int(state.status), str(state.status)),
-        "planner_status": STATUS_NAMES.get(int(state.status), str(state.status)),
+        "planner_status": int(np.max(logs["status"].data())) if logs["status"].data().size else None,
         "min_clearance_m": min_clear + CONTROL_POINT_RADIUS if np.isfinite(min_clear) else None,
         "heuristics": list(planner.heuristics),
         "best_agents_used": sorted({int(b) for b in best}),
@@ -221,7 +222,7 @@ def _row_text(r) -> str:
             f"{f(r['paper_switches'])} |")
 
 
-TABLE_HEADER = ("| scene | planner | success | path length [m] (vs paper) | min clearance [m] | beyond workspace [m] | "
+TABLE_HEADER = ("| scene | planner | success | path length [m] (vs paper) | control-sphere clearance [m] | beyond workspace [m] | "
                 "time to goal [s] | switches | paper success | paper path [m] | paper switches |\n"
                 "|---|---|---|---|---|---|---|---|---|---|---|")
 

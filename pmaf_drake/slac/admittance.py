@@ -6,6 +6,8 @@
 paper's implicit unit admittance "inertia" is kept as ``moment_gain``, rad/s² per N·m). The caller
 owns ``s`` (in a Drake Context); these functions only advance and map it.
 """
+import math
+
 import numpy as np
 
 __all__ = ["damped_pinv_apply", "admittance_step", "admittance_joint_velocity"]
@@ -27,9 +29,8 @@ def admittance_step(s, m_star, omega, k_omega: float, dt: float, moment_gain: fl
     ``omega``: the absolute frame's angular velocity, rad/s. Returns the new ``s`` with its norm
     limited to ``max_speed`` (an anti-windup bound; the paper has none).
     """
-    s_new = np.asarray(s, dtype=float) + dt * (moment_gain * np.asarray(m_star, dtype=float)
-                                               - k_omega * np.asarray(omega, dtype=float))
-    n = float(np.sqrt(s_new @ s_new))
+    s_new = s + dt * (moment_gain * np.asarray(m_star, dtype=float) - k_omega * np.asarray(omega, dtype=float))
+    n = math.sqrt(s_new @ s_new)
     if n > max_speed:
         s_new *= max_speed / n
     return s_new

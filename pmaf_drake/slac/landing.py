@@ -14,12 +14,13 @@ Modes (``Mode``):
   FAILED    no contact found down to ``max_overshoot_m`` below the rough height: holds, no release.
 """
 import enum
+import math
 
 import numpy as np
 
 from pmaf_drake.slac.admittance import admittance_step
 from pmaf_drake.slac.config import LandingConfig
-from pmaf_drake.slac.wrench import contact_detected, wrench_dead_zone
+from pmaf_drake.slac.wrench import contact_detected
 
 
 class Mode(enum.IntEnum):
@@ -72,19 +73,20 @@ def _move_towards(x, goal, speed: float, accel: float, dt: float) -> bool:
     p = x[P_REF]
     v = x[V_REF]
     d = goal - p
-    n = float(np.sqrt(d @ d))
-    if n < 1e-6 and float(np.sqrt(v @ v)) < accel * dt:
+    n = math.sqrt(d @ d)
+    if n < 1e-6 and math.sqrt(v @ v) < accel * dt:
         x[P_REF] = goal
         x[V_REF] = 0.0
         return True
     # desired velocity: towards the goal, slowing down to stop on it
-    v_des = d * (min(speed, np.sqrt(2.0 * accel * n), n / dt) / n) if n > 1e-12 else np.zeros(3)
+    v_des = d * (min(speed, math.sqrt(2.0 * accel * n), n / dt) / n) if n > 1e-12 else 0.0 * d
     dv = v_des - v
-    dvn = float(np.sqrt(dv @ dv))
+    dvn = math.sqrt(dv @ dv)
     if dvn > accel * dt:
         dv *= accel * dt / dvn
-    x[V_REF] = v + dv
-    x[P_REF] = p + x[V_REF] * dt
+    v_new = v + dv
+    x[V_REF] = v_new
+    x[P_REF] = p + v_new * dt
     return False
 
 
@@ -103,18 +105,17 @@ def landing_update(x, t: float, dt: float, wrench, p_abs, omega, cfg: LandingCon
     """
     x = np.array(x, dtype=float)
     w_raw = np.asarray(wrench, dtype=float)
+    mode = int(round(x[MODE]))
     # First-order low-pass (a Franka also hands out a filtered estimate): the joint-torque
     # estimate carries step-to-step chatter of the implicit PD / contact solve.
-    if cfg.wrench_filter_hz > 0 and int(round(x[MODE])) != Mode.IDLE:
-        alpha = 1.0 - np.exp(-2.0 * np.pi * cfg.wrench_filter_hz * dt)
+    if cfg.wrench_filter_hz > 0 and mode != Mode.IDLE:
+        alpha = 1.0 - math.exp(-2.0 * math.pi * cfg.wrench_filter_hz * dt)
         x[W_FILT] += alpha * (w_raw - x[W_FILT])
     else:
         x[W_FILT] = w_raw
     w = x[W_FILT].copy()
     p = np.asarray(p_abs, dtype=float)
     om = np.asarray(omega, dtype=float)
-    v_ref = np.zeros(3)
-    mode = Mode(int(round(x[MODE])))
     wt = w - x[TARE]
 
     if mode == Mode.IDLE:
@@ -142,7 +143,7 @@ def landing_update(x, t: float, dt: float, wrench, p_abs, omega, cfg: LandingCon
                 x[PHASE] = 0.0
             return x, x[V_REF].copy()
         touchdown = cfg.touchdown_height()
-        near = (np.hypot(p[0] - cfg.target_xy[0], p[1] - cfg.target_xy[1]) <= cfg.contact_window_xy_m
+        near = (math.hypot(p[0] - cfg.target_xy[0], p[1] - cfg.target_xy[1]) <= cfg.contact_window_xy_m
                 and abs(p[2] - touchdown) <= cfg.contact_window_z_m)
         over = contact_detected(wt, cfg.force_threshold_n, cfg.moment_threshold_nm)
         x[N_OVER] = x[N_OVER] + 1.0 if over else 0.0
@@ -164,13 +165,14 @@ def landing_update(x, t: float, dt: float, wrench, p_abs, omega, cfg: LandingCon
         return x, x[V_REF].copy()
 
     if mode == Mode.ALIGN:
-        ws = wrench_dead_zone(wt, cfg.force_dead_zone_n, cfg.moment_dead_zone_nm)
+        m = wt[3:]
+        m_star = np.sign(m) * np.maximum(np.abs(m) - cfg.moment_dead_zone_nm, 0.0)  # Eq. (51)
         om_damp = x[S] if cfg.omega_source == "commanded" else om
-        x[S] = admittance_step(x[S], ws[3:], om_damp, cfg.k_omega, dt, cfg.moment_gain,
+        x[S] = admittance_step(x[S], m_star, om_damp, cfg.k_omega, dt, cfg.moment_gain,
                                cfg.max_angular_speed)
         # Normal force regulation (environment pushes up: f_z > 0) and the slide.
-        vz = float(np.clip(cfg.press_gain_mps_per_n * (cfg.press_force_n - wt[2]),
-                           -cfg.approach_speed_mps, cfg.approach_speed_mps))
+        vz = min(max(cfg.press_gain_mps_per_n * (cfg.press_force_n - wt[2]), -cfg.approach_speed_mps),
+                 cfg.approach_speed_mps)
         t_in = t - x[T_CONTACT]
         # Horizontal: slide to P_MODE0 + slide_distance * d (acceleration-limited); vertical: the
         # force regulation.
@@ -186,10 +188,10 @@ def landing_update(x, t: float, dt: float, wrench, p_abs, omega, cfg: LandingCon
         dw = np.abs(w - x[W_WINDOW])
         # Settled: the tray is still, the wrench steady, and the admittance has nothing left to do
         # (every moment inside its dead zone).
-        quiet = (float(np.sqrt(om @ om)) < cfg.settle_omega
-                 and not np.any(ws[3:])
-                 and np.all(dw[:3] < cfg.settle_force_change_n)
-                 and np.all(dw[3:] < cfg.settle_moment_change_nm))
+        quiet = (math.sqrt(om @ om) < cfg.settle_omega
+                 and not m_star.any()
+                 and dw[:3].max() < cfg.settle_force_change_n
+                 and dw[3:].max() < cfg.settle_moment_change_nm)
         if sliding or t_in < cfg.min_align_time_s - cfg.settle_time_s or not quiet:
             x[T_WINDOW] = t
             x[W_WINDOW] = w

@@ -99,5 +99,5 @@ def wrench_dead_zone(wrench, force_half_width: float, moment_half_width: float) 
 
 def contact_detected(wrench, force_threshold: float, moment_threshold: float) -> bool:
     """Element-wise test of the combined wrench against ``±[f_th, f_th, f_th, m_th, m_th, m_th]``."""
-    w = np.asarray(wrench, dtype=float)
-    return bool(np.any(np.abs(w[:3]) > force_threshold) or np.any(np.abs(w[3:]) > moment_threshold))
+    a = np.abs(np.asarray(wrench, dtype=float))
+    return bool(a[:3].max() > force_threshold or a[3:].max() > moment_threshold)

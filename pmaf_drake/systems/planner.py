@@ -100,9 +100,13 @@ class MultiAgentPlanner(LeafSystem):
                 raise ValueError("MultiAgentPlanner: no start position; pass start_position= or connect "
                                  "absolute_position")
             s = initial_state(self._consts, measured)
-        obstacles = self._obstacles.Eval(context)
-        if not np.all(np.isfinite(obstacles)):
-            raise SensorError(f"MultiAgentPlanner: obstacle input contains NaN/inf at t={context.get_time():.3f}")
+        obstacles = np.asarray(self._obstacles.Eval(context), float)
+        m = obstacles.reshape(self.n_obstacles, OBSTACLE_STRIDE)
+        valid = m[:, 9] > 0.5
+        if not np.all(np.isfinite(m[valid])):  # entries of absent (valid = 0) obstacles are ignored
+            bad = [int(i) for i in np.flatnonzero(valid & ~np.all(np.isfinite(m), axis=1))]
+            raise SensorError(f"MultiAgentPlanner: obstacle input has NaN/inf for valid obstacle(s) {bad} "
+                              f"at t={context.get_time():.3f}")
         if measured is not None and not np.all(np.isfinite(measured)):
             raise SensorError(f"MultiAgentPlanner: absolute_position is not finite at t={context.get_time():.3f}")
         J = self._jacobian.Eval(context) if self._jacobian.HasValue(context) else None
