@@ -20,6 +20,7 @@ import numpy as np
 
 METRIC_KEYS = (
     "scenario", "planner", "mode", "success", "reached_goal", "time_to_goal_s", "final_goal_error_m",
+    "absolute_position_drift_m",
     "collision", "min_clearance_m", "control_point_clearance_m", "joint_limit_violation", "path_length_m",
     "tracking_error_mm", "agent_switches", "max_tilt_deg", "cup_on_tray", "tray_held", "landed", "landing",
     "initial_absolute_position", "planner_status", "perception", "failure_reason", "timing",

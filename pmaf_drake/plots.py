@@ -70,7 +70,10 @@ def plot_clearance(scenario, logs, out: Path):
 
 def write_full_plots(scenario, logs, out: Path) -> list:
     out.mkdir(parents=True, exist_ok=True)
-    written = [plot_path(scenario, logs, out), plot_clearance(scenario, logs, out)]
+    written = [plot_clearance(scenario, logs, out)]
+    if "reference" not in logs:  # planner 'none': nothing planned or controlled to plot
+        return [w for w in written if w is not None]
+    written.append(plot_path(scenario, logs, out))
     try:
         from pmaf_drake.control.plots import write_controller_plots
     except ImportError:

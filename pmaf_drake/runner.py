@@ -75,12 +75,15 @@ def _run_full(scenario, meshcat, output_dir, graphviz_file, plots) -> RunResult:
         Path(graphviz_file).write_text(diagram.GetGraphvizString(max_depth=1))
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
-    planner = station.systems["planner"]
-    planner_context = planner.GetMyContextFromRoot(context)
-    reached_port = planner.GetOutputPort("reached")
+    planner = station.systems.get("planner")
     state = {"t_reached": None}
+    if planner is not None:
+        planner_context = planner.GetMyContextFromRoot(context)
+        reached_port = planner.GetOutputPort("reached")
 
     def monitor(root_context):
+        if planner is None:
+            return EventStatus.Succeeded()
         t = root_context.get_time()
         if state["t_reached"] is None:
             if reached_port.Eval(planner_context)[0] > 0.5:
@@ -160,14 +163,18 @@ def full_metrics(scenario, station, context, logs, wall_time) -> dict:
     m["initial_absolute_position"] = p_a[0].tolist()
 
     # Goal and path.
-    t_reach, reached = logs["reached"]
-    t_goal = M.first_reached_time(t_reach, reached)
+    if "reached" in logs:
+        t_reach, reached = logs["reached"]
+        t_goal = M.first_reached_time(t_reach, reached)
+    else:  # planner 'none': the arms hold their start pose
+        t_goal = None
     m["reached_goal"] = t_goal is not None
     m["time_to_goal_s"] = t_goal
     goal = np.asarray(scenario.goal.position)
     m["final_goal_error_m"] = float(np.linalg.norm(p_a[-1] - goal))
     upto = t <= (t_goal if t_goal is not None else np.inf)
     m["path_length_m"] = M.path_length(p_a[upto])
+    m["absolute_position_drift_m"] = float(np.max(np.linalg.norm(p_a - p_a[0], axis=1)))
 
     # Obstacles: control point and whole body.
     t_obs, obs = logs["obstacles_true"]
@@ -203,13 +210,14 @@ def full_metrics(scenario, station, context, logs, wall_time) -> dict:
                             and np.max(np.abs(p_cup_T[:, 2] - p_cup_T[0, 2])) < 0.01)
 
     # Planner and controller.
-    _, best = logs["best_agent"]
-    m["agent_switches"] = M.count_switches(best)
-    _, status = logs["planner_status"]
-    m["planner_status"] = int(np.max(status)) if status.size else None
-    _, terr = logs["tracking_error"]
-    e = np.linalg.norm(terr, axis=1) * 1e3
-    m["tracking_error_mm"] = {"mean": float(np.mean(e)), "max": float(np.max(e))}
+    if "best_agent" in logs:
+        _, best = logs["best_agent"]
+        m["agent_switches"] = M.count_switches(best)
+        _, status = logs["planner_status"]
+        m["planner_status"] = int(np.max(status)) if status.size else None
+        _, terr = logs["tracking_error"]
+        e = np.linalg.norm(terr, axis=1) * 1e3
+        m["tracking_error_mm"] = {"mean": float(np.mean(e)), "max": float(np.max(e))}
 
     m["success"] = bool(m["reached_goal"] and (m["control_point_clearance_m"] is None
                                                or m["control_point_clearance_m"] >= 0.0)
@@ -229,7 +237,7 @@ def full_metrics(scenario, station, context, logs, wall_time) -> dict:
 
     # Timing.
     m["timing"]["planner_cycle_us"] = M.stats_us(station.timing.get("planner"))
-    m["timing"]["controller_step_us"] = M.stats_us(getattr(station.systems["controller"], "step_times", None))
+    m["timing"]["controller_step_us"] = M.stats_us(getattr(station.systems.get("controller"), "step_times", None))
     sim_time = float(context.get_time())
     m["timing"]["sim_time_s"] = sim_time
     m["timing"]["wall_time_s"] = float(wall_time)

@@ -118,32 +118,39 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
     builder.Connect(gravity.GetOutputPort("left_actuation"), plant.get_actuation_input_port(scene.left))
     builder.Connect(gravity.GetOutputPort("right_actuation"), plant.get_actuation_input_port(scene.right))
 
-    # Planner and controller.
-    from pmaf_drake.scenario import start_absolute_position
+    timing = {"planner": []}
+    planner = controller = None
+    if scenario.planner.kind == "none":
+        # Hold the start pose: constant desired joint states, no planner and no controller.
+        from pydrake.systems.primitives import ConstantVectorSource
 
-    timing = {"planner": [], "controller": []}
-    planner = builder.AddNamedSystem("planner", MultiAgentPlanner(
-        scenario.planner, scenario.goal.position, len(scenario.obstacles), seed=scenario.seed,
-        goal_tolerance=scenario.goal.tolerance, start_position=start_absolute_position(scenario),
-        timing_log=timing["planner"]))
-    controller = builder.AddNamedSystem("controller", CostpController(scenario))
-    builder.Connect(obstacle_estimate_port, planner.GetInputPort("obstacles"))
-    builder.Connect(controller.GetOutputPort("absolute_position"),
-                    planner.GetInputPort("absolute_position"))
-    builder.Connect(controller.GetOutputPort("absolute_jacobian"),
-                    planner.GetInputPort("absolute_jacobian"))
-    builder.Connect(controller.GetOutputPort("joint_positions"),
-                    planner.GetInputPort("joint_positions"))
-    builder.Connect(planner.GetOutputPort("reference"), controller.GetInputPort("reference"))
-    builder.Connect(planner.GetOutputPort("d_min"), controller.GetInputPort("d_min"))
-    builder.Connect(plant.get_state_output_port(scene.left), controller.GetInputPort("left_state"))
-    builder.Connect(plant.get_state_output_port(scene.right), controller.GetInputPort("right_state"))
-    builder.Connect(controller.GetOutputPort("left_desired_state"),
-                    plant.get_desired_state_input_port(scene.left))
-    builder.Connect(controller.GetOutputPort("right_desired_state"),
-                    plant.get_desired_state_input_port(scene.right))
-    systems["planner"] = planner
-    systems["controller"] = controller
+        from pmaf_drake.scene import start_desired_state
+
+        for arm, x_d in zip((scene.left, scene.right), start_desired_state(scene)):
+            hold = builder.AddSystem(ConstantVectorSource(x_d))
+            builder.Connect(hold.get_output_port(), plant.get_desired_state_input_port(arm))
+    else:
+        # Planner (100 Hz) and controller (1 kHz).
+        from pmaf_drake.scenario import start_absolute_position
+
+        planner = builder.AddNamedSystem("planner", MultiAgentPlanner(
+            scenario.planner, scenario.goal.position, len(scenario.obstacles), seed=scenario.seed,
+            goal_tolerance=scenario.goal.tolerance, start_position=start_absolute_position(scenario),
+            timing_log=timing["planner"]))
+        controller = builder.AddNamedSystem("controller", CostpController(scenario))
+        builder.Connect(obstacle_estimate_port, planner.GetInputPort("obstacles"))
+        for name in ("absolute_position", "absolute_jacobian", "joint_positions"):
+            builder.Connect(controller.GetOutputPort(name), planner.GetInputPort(name))
+        builder.Connect(planner.GetOutputPort("reference"), controller.GetInputPort("reference"))
+        builder.Connect(planner.GetOutputPort("d_min"), controller.GetInputPort("d_min"))
+        builder.Connect(plant.get_state_output_port(scene.left), controller.GetInputPort("left_state"))
+        builder.Connect(plant.get_state_output_port(scene.right), controller.GetInputPort("right_state"))
+        builder.Connect(controller.GetOutputPort("left_desired_state"),
+                        plant.get_desired_state_input_port(scene.left))
+        builder.Connect(controller.GetOutputPort("right_desired_state"),
+                        plant.get_desired_state_input_port(scene.right))
+        systems["planner"] = planner
+        systems["controller"] = controller
 
     # Monitors and logs.
     clearance = builder.AddNamedSystem("clearance_monitor",
@@ -153,17 +160,16 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
     _log(builder, plant.get_state_output_port(), "plant_state", loggers)
     _log(builder, obstacles.GetOutputPort("obstacles"), "obstacles_true", loggers)
     _log(builder, obstacle_estimate_port, "obstacles_estimated", loggers)
-    _log(builder, planner.GetOutputPort("reference"), "reference", loggers)
-    _log(builder, planner.GetOutputPort("best_agent"), "best_agent", loggers)
-    _log(builder, planner.GetOutputPort("agent_costs"), "agent_costs", loggers)
-    _log(builder, planner.GetOutputPort("reached"), "reached", loggers)
-    _log(builder, planner.GetOutputPort("status"), "planner_status", loggers)
-    _log(builder, controller.GetOutputPort("tracking_error"), "tracking_error", loggers)
-    _log(builder, controller.GetOutputPort("absolute_position"), "commanded_absolute_position", loggers)
-    _log(builder, controller.GetOutputPort("task_activations"), "task_activations", loggers)
-    _log(builder, controller.GetOutputPort("joint_positions"), "commanded_joints", loggers)
     if obstacles.n:
         _log(builder, clearance.GetOutputPort("clearance"), "clearance", loggers)
+    if planner is not None:
+        for name in ("reference", "best_agent", "agent_costs", "reached", "d_min"):
+            _log(builder, planner.GetOutputPort(name), name, loggers)
+        _log(builder, planner.GetOutputPort("status"), "planner_status", loggers)
+        _log(builder, controller.GetOutputPort("tracking_error"), "tracking_error", loggers)
+        _log(builder, controller.GetOutputPort("absolute_position"), "commanded_absolute_position", loggers)
+        _log(builder, controller.GetOutputPort("task_activations"), "task_activations", loggers)
+        _log(builder, controller.GetOutputPort("joint_positions"), "commanded_joints", loggers)
 
     visualizer = None
     if meshcat is not None:
@@ -172,6 +178,7 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
         meshcat.Delete()
         visualizer = MeshcatVisualizer.AddToBuilder(
             builder, scene_graph, meshcat, MeshcatVisualizerParams(publish_period=scenario.simulation.publish_period))
+    if meshcat is not None and planner is not None:
         from pmaf_drake.systems.planner_viz import PlannerVisualizer
 
         viz = builder.AddNamedSystem("planner_visualizer", PlannerVisualizer(meshcat, planner.heuristics))

@@ -13,8 +13,10 @@ def test_render_rows_and_todos():
                  "real_time_factor": {"median": 0.12, "p99": 0.05, "overall": 0.11, "n": 24}},
         "cdts": {"cdts_us": {"median": 40.0, "p99": 90.0}, "dqrobotics_us": {"median": 80.0, "p99": 270.0},
                  "ratio_median": 2.0, "ratio_p99": 3.0},
-        "costp": {"todo": "pmaf_drake/benchmark/controller_speed.py does not exist yet"},
-        "planner": {"cycle_us": {"median": 650.0, "p99": 900.0}},
+        "costp": {"CoSTP controller step (standalone loop)": {"median": 300.0, "p99": 600.0},
+                  "Drake DoDifferentialInverseKinematics QP (same task, same steps)": {"median": 900.0, "p99": 1200.0},
+                  "_ratio": {"median": 3.0, "p99": 2.0}, "_duration": 4.0},
+        "planner": {"cycle in a point-mass run": {"median": 650.0, "p99": 900.0}, "_info": "scene x"},
         "perception": {"render": {"median_ms": 80.0, "p99_ms": 120.0}, "_frames": 5},
     }
     md = perf.render(res, command="python -m pmaf_drake.benchmark perf")
@@ -22,14 +24,16 @@ def test_render_rows_and_todos():
     assert "| controller step (1 kHz update) | TODO | TODO |" in md and "step_times" in md
     assert "| real-time factor" in md and "| 0.120 | 0.050 | × |" in md
     assert "| ratio DQ Robotics / CDTS | 2.00 | 3.00 | × |" in md
-    assert "| CoSTP vs Drake differential-IK QP | TODO | TODO | | pmaf_drake/benchmark/controller_speed.py" in md
-    assert "| planner cycle alone: cycle_us | 650.0 | 900.0 |" in md
+    assert "| CoSTP controller step (standalone loop) | 300.0 | 600.0 | µs |" in md
+    assert "| ratio QP / CoSTP | 3.00 | 2.00 | × |" in md
+    assert "| planner: cycle in a point-mass run | 650.0 | 900.0 | µs | planner_speed (scene x) |" in md
     assert "| perception: render | 80.0 | 120.0 | ms |" in md and "frames=5" in md
     assert "`python -m pmaf_drake.benchmark perf`" in md
 
 
 def test_failed_full_run_is_todo_not_numbers():
-    md = perf.render({"full": {"todo": "RuntimeError: boom"}, "cdts": {"todo": "x"}, "perception": {"todo": "y"}})
+    md = perf.render({"full": {"todo": "RuntimeError: boom"}, "cdts": {"todo": "x"}, "perception": {"todo": "y"},
+                      "costp": {"todo": "z"}, "planner": {"todo": "w"}})
     assert md.count("| TODO | TODO |") >= 5 and "full run failed: RuntimeError: boom" in md
 
 

@@ -10,9 +10,11 @@ Rows (median and p99 each, on this machine, with the date, command and load):
   piece's wall time measured; the median RTF and the RTF of the p99 (slowest 1 %) piece;
 * CDTS evaluation (``pmaf_drake.cdts``) against DQ Robotics on the same joint vectors, as a ratio
   (``pmaf_drake.benchmark.cdts_speed``);
-* CoSTP solve against Drake's differential-IK QP (``pmaf_drake.benchmark.controller_speed``);
-* planner cycle alone (``pmaf_drake.benchmark.planner_speed``) and camera render + ArUco detection
-  (``pmaf_drake.benchmark.perception_speed``) where those modules exist.
+* CoSTP step against Drake's differential-IK QP on the same task and steps, as a ratio
+  (``pmaf_drake.benchmark.controller_speed.run``);
+* the planner alone (``pmaf_drake.benchmark.planner_speed``: cycles of a point-mass run,
+  worst-case cycles, one real-agent step) and camera render + ArUco detection
+  (``pmaf_drake.benchmark.perception_speed.bench_speed``).
 
 A component whose benchmark module or function is missing gets a TODO row naming what is missing,
 never a made-up number.
@@ -161,6 +163,55 @@ def component_perf(name: str, function_names, what: str, **kwargs) -> dict:
     return res
 
 
+def costp_perf(duration: float = 4.0) -> dict:
+    """CoSTP step vs Drake's DoDifferentialInverseKinematics QP on the same task (controller_speed.run)."""
+    mod = _module("controller_speed")
+    if mod is None or not hasattr(mod, "run"):
+        return {"todo": "pmaf_drake/benchmark/controller_speed.py (with run(duration, qp)) does not exist yet"}
+    res = mod.run(duration=duration, qp=True)
+
+    def conv(st):
+        return {"median": st["median_us"], "p99": st["p99_us"], "n": st.get("n")}
+
+    out = {"CoSTP controller step (standalone loop)": conv(res["controller_step"]),
+           "_duration": duration, "_rtf_with_qp": res.get("real_time_factor")}
+    if "drake_diff_ik_qp" in res:
+        q = conv(res["drake_diff_ik_qp"])
+        out["Drake DoDifferentialInverseKinematics QP (same task, same steps)"] = q
+        c = out["CoSTP controller step (standalone loop)"]
+        out["_ratio"] = {"median": q["median"] / c["median"], "p99": q["p99"] / c["p99"]}
+    return out
+
+
+def planner_perf(scenario_name: Optional[str] = None, worst_cycles: int = 10) -> dict:
+    """The planner benchmark (planner_speed: cycles in a point-mass run, worst-case cycles, real step)."""
+    import json
+    import tempfile
+
+    mod = _module("planner_speed")
+    if mod is None or not hasattr(mod, "main"):
+        return {"todo": "pmaf_drake/benchmark/planner_speed.py does not exist yet"}
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "planner.json"
+        argv = ["--worst-cycles", str(worst_cycles), "--numpy-cycles", "0", "--json", str(path)]
+        if scenario_name:
+            argv = ["--scenario", scenario_name] + argv
+        import contextlib
+        import io
+
+        with contextlib.redirect_stdout(io.StringIO()):
+            mod.main(argv)
+        res = json.loads(path.read_text())
+    out = {}
+    for key, label in (("in_simulation", "cycle in a point-mass run"),
+                       ("worst_case_cycle", "worst-case cycle (all rollouts 1500 steps)"),
+                       ("real_step", "one real-agent step")):
+        if key in res:
+            out[label] = {"median": res[key]["median"], "p99": res[key]["p99"], "n": res[key].get("n")}
+    out["_info"] = f"scene {res.get('scenario')}, {res.get('n_agents')} agents, backend {res.get('backend')}"
+    return out
+
+
 def _cpu_model() -> str:
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -185,10 +236,8 @@ def gather(scenario_name: Optional[str] = None, full_run: bool = True, duration:
            cdts_calls: int = 3000, perception_frames: int = 60) -> dict:
     res = {}
     steps = [("cdts", lambda: cdts_perf(calls=cdts_calls)),
-             ("costp", lambda: component_perf("controller_speed", ("bench", "bench_costp", "benchmark"),
-                                              "CoSTP vs Drake differential-IK QP")),
-             ("planner", lambda: component_perf("planner_speed", ("bench", "bench_planner", "benchmark"),
-                                                "planner cycle alone")),
+             ("costp", lambda: costp_perf()),
+             ("planner", lambda: planner_perf(scenario_name)),
              ("perception", lambda: component_perf("perception_speed", ("bench_speed",),
                                                    "camera render + ArUco detection", frames=perception_frames))]
     if full_run:
@@ -250,16 +299,26 @@ def render(res: dict, command: str = "") -> str:
             lines.append(_todo("ratio DQ Robotics / CDTS", cd.get("todo_ratio", "")))
     else:
         lines.append(_todo("CDTS evaluation vs DQ Robotics", cd.get("todo", "")))
-    for key, label in (("costp", "CoSTP vs Drake differential-IK QP"), ("planner", "planner cycle alone")):
-        c = res.get(key, {})
-        if "todo" in c:
-            lines.append(_todo(label, c["todo"]))
+    c = res.get("costp", {})
+    if "todo" in c:
+        lines.append(_todo("CoSTP vs Drake differential-IK QP", c["todo"]))
+    else:
+        src = f"controller_speed.run(duration={c.get('_duration')}), planner stand-in reference"
+        for name, st in c.items():
+            if not name.startswith("_") and isinstance(st, dict):
+                lines.append(_row(name, st, "µs", src))
+        if "_ratio" in c:
+            lines.append(f"| ratio QP / CoSTP | {c['_ratio']['median']:.2f} | {c['_ratio']['p99']:.2f} | × | "
+                         "> 1 = CoSTP faster |")
         else:
-            for name, st in c.items():
-                if isinstance(st, dict) and "median" in st and "p99" in st:
-                    lines.append(_row(f"{label}: {name}", st, st.get("unit", "µs"), key))
-                elif isinstance(st, (int, float)) and not name.startswith("_"):
-                    lines.append(f"| {label}: {name} | {st:.3g} | | | {key} |")
+            lines.append(_todo("ratio QP / CoSTP", "controller_speed gave no QP timing"))
+    c = res.get("planner", {})
+    if "todo" in c:
+        lines.append(_todo("planner cycle alone", c["todo"]))
+    else:
+        for name, st in c.items():
+            if not name.startswith("_") and isinstance(st, dict):
+                lines.append(_row(f"planner: {name}", st, "µs", f"planner_speed ({c.get('_info', '')})"))
     pc = res.get("perception", {})
     if "todo" in pc:
         lines.append(_todo("camera render + ArUco detection", pc["todo"]))

@@ -12,11 +12,9 @@ commanded joints (as the authors' kinematic controller integrates its own q):
                            tilt task off (SLAC in ALIGN): ω = SLAC's ``admittance_omega``.
 """
 from dataclasses import dataclass, field
-from typing import Optional
-
 import numpy as np
 from pydrake.geometry import AddCompliantHydroelasticProperties, AddContactMaterial, Box, ProximityProperties
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform
 from pydrake.multibody.plant import CoulombFriction
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.analysis import Simulator
@@ -162,11 +160,37 @@ class LandingHarness:
     loggers: dict = field(default_factory=dict)
 
 
+def add_slac(builder, plant, scene, cfg: LandingConfig, *, gravity=None, planner_reference=None,
+             name_prefix: str = "") -> dict:
+    """Adds ``WrenchEstimator`` and ``Slac`` to ``builder`` and wires them to the plant (arm states,
+    net actuation), to ``gravity`` (a ``GravityFeedforward``: its ``payload_scale``) and to
+    ``planner_reference`` (an output port, passed through while IDLE) when given.
+
+    Returns ``{"estimator", "slac", "log_ports"}``; still to connect by the caller: ``slac``'s
+    ``reference``, ``tilt_enabled``, ``admittance_omega`` / ``admittance_velocity`` to the
+    controller, and the ``WeldRelease`` / ``advance_with_release`` run loop.
+    """
+    from pmaf_drake.systems.slac import Slac
+    from pmaf_drake.systems.wrench_estimator import WrenchEstimator
+
+    est = builder.AddNamedSystem(name_prefix + "wrench_estimator",
+                                 WrenchEstimator(plant, {"left": scene.left, "right": scene.right}))
+    slac = builder.AddNamedSystem(name_prefix + "slac", Slac(plant, cfg, scene.left, scene.right))
+    for name, arm in (("left", scene.left), ("right", scene.right)):
+        builder.Connect(plant.get_state_output_port(arm), est.GetInputPort(f"{name}_state"))
+        builder.Connect(plant.get_net_actuation_output_port(arm), est.GetInputPort(f"{name}_actuation"))
+        builder.Connect(plant.get_state_output_port(arm), slac.GetInputPort(f"{name}_state"))
+    builder.Connect(est.GetOutputPort("combined_wrench"), slac.GetInputPort("combined_wrench"))
+    if gravity is not None:
+        builder.Connect(slac.GetOutputPort("payload_scale"), gravity.GetInputPort("payload_scale"))
+    if planner_reference is not None:
+        builder.Connect(planner_reference, slac.GetInputPort("planner_reference"))
+    return {"estimator": est, "slac": slac, "log_ports": landing_log_ports(plant, est, slac)}
+
+
 def build_landing_harness(cfg: LandingConfig, meshcat=None, q_left=None, q_right=None) -> LandingHarness:
     from pmaf_drake.scene import Q_LEFT_START, Q_RIGHT_START, add_dual_panda_scene, add_plant
     from pmaf_drake.systems.gravity import GravityFeedforward
-    from pmaf_drake.systems.slac import Slac
-    from pmaf_drake.systems.wrench_estimator import WrenchEstimator
 
     cfg.validate("landing")
     builder = DiagramBuilder()
@@ -179,22 +203,16 @@ def build_landing_harness(cfg: LandingConfig, meshcat=None, q_left=None, q_right
     builder.Connect(plant.get_state_output_port(), gravity.GetInputPort("plant_state"))
     builder.Connect(gravity.GetOutputPort("left_actuation"), plant.get_actuation_input_port(scene.left))
     builder.Connect(gravity.GetOutputPort("right_actuation"), plant.get_actuation_input_port(scene.right))
-    est = builder.AddNamedSystem("wrench_estimator",
-                                 WrenchEstimator(plant, {"left": scene.left, "right": scene.right}))
-    slac = builder.AddNamedSystem("slac", Slac(plant, cfg, scene.left, scene.right))
+    added = add_slac(builder, plant, scene, cfg, gravity=gravity)
+    est, slac = added["estimator"], added["slac"]
     ctrl = builder.AddNamedSystem("harness_controller", HarnessController(plant, scene.left, scene.right))
     for name, arm in (("left", scene.left), ("right", scene.right)):
-        builder.Connect(plant.get_state_output_port(arm), est.GetInputPort(f"{name}_state"))
-        builder.Connect(plant.get_net_actuation_output_port(arm), est.GetInputPort(f"{name}_actuation"))
-        builder.Connect(plant.get_state_output_port(arm), slac.GetInputPort(f"{name}_state"))
         builder.Connect(plant.get_state_output_port(arm), ctrl.GetInputPort(f"{name}_state"))
         builder.Connect(ctrl.GetOutputPort(f"{name}_desired_state"), plant.get_desired_state_input_port(arm))
-    builder.Connect(est.GetOutputPort("combined_wrench"), slac.GetInputPort("combined_wrench"))
-    builder.Connect(slac.GetOutputPort("payload_scale"), gravity.GetInputPort("payload_scale"))
     for port in ("reference", "admittance_omega", "tilt_enabled"):
         builder.Connect(slac.GetOutputPort(port), ctrl.GetInputPort(port))
     loggers = {}
-    for name, port in landing_log_ports(plant, est, slac).items():
+    for name, port in added["log_ports"].items():
         sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(port.size(), _LOG_PERIOD))
         builder.Connect(port, sink.get_input_port())
         loggers[name] = sink

@@ -31,7 +31,7 @@ from typing import Optional
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
 from pmaf_drake.control.config import ControllerConfig
 from pmaf_drake.control.costp import ACTIVATION_SIZE, CostpCore
