@@ -56,7 +56,7 @@ def test_no_direct_feedthrough_and_unconnected_guidance_inputs():
 
 
 def test_simulator_steps_at_100_hz_and_avoids_a_sphere():
-    planner = _planner()
+    planner = _planner(max_lead=0.0)  # the measured position is fixed here: no lock-step
     context = planner.CreateDefaultContext()
     _fix(planner, context, [[-0.3, 0.0, 0.7], [0.0, 2.0, 0.7]], valid=(1, 0))
     sim = Simulator(planner, context)
@@ -148,3 +148,22 @@ def test_nan_in_an_absent_obstacle_is_ignored():
     _fix(planner, context, [[np.nan, 0.0, 0.7], [0.0, 2.0, 0.7]], valid=(0, 1))
     _forced_update(planner, context)
     assert np.all(np.isfinite(planner.GetOutputPort("reference").Eval(context)))
+
+
+def test_lock_step_waits_for_the_robot():
+    """The executed agent stops advancing once it leads the measured position by max_lead."""
+    planner = _planner(max_lead=0.02)
+    context = planner.CreateDefaultContext()
+    _fix(planner, context, [[0.0, 2.0, 0.7], [0.0, -2.0, 0.7]])  # measured stays at the start
+    sim = Simulator(planner, context)
+    sim.AdvanceTo(3.0)
+    s = planner.get_planner_state(context)
+    lead = np.linalg.norm(s.p - [-0.6, 0.0, 0.7])
+    assert 0.02 < lead < 0.02 + 0.2 * 0.01 + 1e-9   # at most one step past the bound
+    ref0 = planner.GetOutputPort("reference").Eval(context)[:3].copy()
+    sim.AdvanceTo(4.0)
+    np.testing.assert_array_equal(planner.GetOutputPort("reference").Eval(context)[:3], ref0)
+    # The robot catches up: the agent moves on.
+    planner.GetInputPort("absolute_position").FixValue(context, ref0)
+    sim.AdvanceTo(4.5)
+    assert np.linalg.norm(planner.GetOutputPort("reference").Eval(context)[:3] - ref0) > 0.01

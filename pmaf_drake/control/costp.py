@@ -486,7 +486,7 @@ class CostpCore:
                 if not last:
                     if L["rows_abs"] is J:
                         Gi = inv_small(G)
-                        if math.isfinite(Gi[0, 0]) and np.trace(G) * np.trace(Gi) < 1e12:
+                        if math.isfinite(Gi[0, 0]) and G.trace() * Gi.trace() < 1e12:
                             P = P - A.T @ (Gi @ A)
                         else:
                             P = tk.project_out_rows(P, J)
@@ -499,7 +499,7 @@ class CostpCore:
                 qd += a * ((L["fdot"] - float(J @ qd)) / (n2 + cfg.tilt_damping))
                 if not last:
                     if n2 > 1e-9 * L["nJ_f"] and L["rows_tilt"].shape[0] == 1:
-                        P = P - np.outer(a, a * (1.0 / n2))
+                        P = P - a[:, None] * (a * (1.0 / n2))
                     else:
                         P = tk.project_out_rows(P, L["rows_tilt"])
             elif t == JL:

@@ -66,6 +66,10 @@ class PlannerConfig:
     # Planner rate 1/T_c (Hz) and prediction period T_p = prediction_multiple * T_c.
     rate_hz: float = 100.0
     prediction_multiple: int = 1
+    # Lock-step with the controller (the authors ran planner and controller in lock-step: one planner
+    # step per executed segment): the executed agent waits while it leads the measured absolute
+    # position by more than this distance (m). 0 = never wait (open loop at the planner rate).
+    max_lead: float = 0.03
     # Best-agent switching: off = always agent 0; hysteresis: switch only below factor * current cost.
     switching: bool = True
     switching_hysteresis: float = 0.9
@@ -134,6 +138,8 @@ class PlannerConfig:
             err("jl_range_fraction", f"must be in (0, 1], got {self.jl_range_fraction}")
         if self.max_pred_steps < 1:
             err("max_pred_steps", f"must be >= 1, got {self.max_pred_steps}")
+        if not (math.isfinite(self.max_lead) and self.max_lead >= 0.0):
+            err("max_lead", f"must be a finite distance >= 0, got {self.max_lead}")
         if self.prediction_multiple < 1:
             err("prediction_multiple", f"must be >= 1, got {self.prediction_multiple}")
         self._vec("initial_velocity", 3, err)

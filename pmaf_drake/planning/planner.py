@@ -219,6 +219,11 @@ def planner_step(consts: PlannerConsts, state: PlannerState, obstacles, jacobian
         new = state.replace(d_min=d_min, step=state.step + 1,
                             status=STATUS_HOLD if kind == "none" else STATUS_REACHED)
         return new, outputs(new, consts)
+    lead = consts.config.max_lead
+    if measured is not None and lead > 0.0 and float(np.linalg.norm(state.p - p_meas)) > lead:
+        # Lock-step: the executed agent waits for the robot (nothing else changes this cycle).
+        new = state.replace(d_min=d_min)
+        return new, outputs(new, consts)
 
     idx = np.flatnonzero(valid)
     obs = Obstacles(C[idx].copy(), R[idx].copy(), W[idx].copy(), bool(np.all(is_sphere(R[idx]))) if idx.size else True)
