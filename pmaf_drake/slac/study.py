@@ -1,5 +1,5 @@
 """Landing study (paper §X-C) on the SLAC test harness: surfaces tilted by an amount the
-controller does not know, and the internal-squeeze check.
+controller does not know (the squeeze check is tests/test_slac_landing.py).
 
     python -m pmaf_drake.slac.study --out results/landing [--tilts 0 5 10 15] [--axis pitch|roll]
 
