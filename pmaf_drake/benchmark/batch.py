@@ -512,14 +512,14 @@ def run_ray(tasks: Sequence[Task], address: str = "local", workers: Optional[int
     local = address in (None, "", "local")
     started = False
     if not ray.is_initialized():
-        kwargs = dict(runtime_env=_ray_runtime_env(local), include_dashboard=False, log_to_driver=False,
-                      configure_logging=True, logging_level="warning")
         if local:
+            kwargs = dict(runtime_env=_ray_runtime_env(True), include_dashboard=False, log_to_driver=False,
+                          logging_level="warning")
             if workers:
                 kwargs["num_cpus"] = int(workers)
             ray.init(**kwargs)
-        else:
-            ray.init(address=address, **kwargs)
+        else:  # a cluster (GCS "host:port", "auto", or a "ray://" client address): only what all accept
+            ray.init(address=address, runtime_env=_ray_runtime_env(False))
         started = True
     try:
         in_flight_max = int(workers) if workers else max(1, int(ray.cluster_resources().get("CPU", 1)))

@@ -125,6 +125,12 @@ class ControllerConfig:
     # one (the code runs planner and controller in lock-step, which has the same effect).
     target_buffer: int = 1024
 
+    # --- implementation ---
+    # 'auto': the compiled step (numba, pmaf_drake/control/kernel.py) when numba is installed and
+    # the configuration is covered (resolution 'recursive', no singular_value task), else numpy;
+    # 'numba': the compiled step or an error; 'numpy': the numpy reference step (slow, ~0.3 ms).
+    backend: str = "auto"
+
     def validate(self, prefix: str) -> None:
         def err(name, problem):
             raise ScenarioError(f"{prefix}.{name}", problem)
@@ -169,6 +175,11 @@ class ControllerConfig:
             err("funnel_hysteresis", "must be in [0, 1)")
         if self.resolution not in ("recursive", "paper"):
             err("resolution", f"must be 'recursive' or 'paper', got {self.resolution!r}")
+        if self.backend not in ("auto", "numpy", "numba"):
+            err("backend", f"must be 'auto', 'numpy' or 'numba', got {self.backend!r}")
+        if self.backend == "numba" and (self.resolution != "recursive" or self.singular_value_task):
+            err("backend", "'numba' covers resolution 'recursive' without the singular_value task only "
+                           "(use 'auto' or 'numpy')")
         if self.funnel_rows not in (1, 3):
             err("funnel_rows", f"must be 1 or 3, got {self.funnel_rows}")
         if not 0 < self.goal_filter <= 1:

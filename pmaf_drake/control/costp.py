@@ -27,6 +27,12 @@ from pmaf_drake.control import tasks as tk
 from pmaf_drake.control._fastlinalg import inv_small
 from pmaf_drake.control.config import TASK_NAMES, ControllerConfig, canonical_task
 from pmaf_drake.control.kinematics import PANDA_Q_MAX, PANDA_Q_MIN, DualArmKinematics
+
+
+def kin_bases(kin: DualArmKinematics):
+    """(left base 4x4, right base 4x4) of a DualArmKinematics."""
+    return kin._T[0, :4, :4].copy(), kin._T[0, 4:, 4:].copy()
+
 from pmaf_drake.control.reference import ReferenceLayout, reference_initialize, reference_step
 
 REL, ABS, TILT, JL, SV = range(5)
@@ -67,6 +73,8 @@ class StateLayout:
     since_joint (14)   the same per joint (set-based joint limits)
     switches (1)       number of mode switches so far
     clamped (1)        number of steps in which the last-resort joint clamp acted
+    p_abs (3), J_abs (42)   absolute position and its 3x14 Jacobian (row-major) of the commanded
+                       joints q (outputs of the Drake system: stored so the ports are plain copies)
     reference (...)    see reference.ReferenceLayout
     """
 
@@ -109,6 +117,8 @@ class StateLayout:
         self.since_joint = take(14)
         self.switches = one()
         self.clamped = one()
+        self.p_abs = take(3)
+        self.J_abs = take(42)
         self.ref = ReferenceLayout(o, buffer_size)
         self.size = self.ref.end
 
@@ -186,7 +196,24 @@ class CostpCore:
         self._invT = 1.0 / self.T
         self._k_rel = cfg.relative_gain / self.T
         self._sel = np.eye(14)
-        self.last = {}  # last step's task quantities, for outputs and tests (scratch, not state)
+        self._kin_out = DualArmKinematics(kin_bases(self.kin)[0], kin_bases(self.kin)[1])
+        self._last = {}  # last step's task quantities (scratch, not state; see `last`)
+        self._snap = None
+        # --- backend: the compiled step (control/kernel.py) or this module's numpy step ---
+        from pmaf_drake.control import kernel as _kn
+        why = _kn.kernel_supports(cfg)
+        if cfg.backend == "numba" and not _kn.HAVE_NUMBA:
+            raise ValueError("controller backend 'numba' requested but numba is not installed (pip install numba)")
+        if cfg.backend == "numba" and why:
+            raise ValueError(f"controller backend 'numba': {why}; use backend 'auto' or 'numpy'")
+        self.backend = "numba" if (cfg.backend == "numba" or (cfg.backend == "auto" and _kn.HAVE_NUMBA
+                                                               and not why)) else "numpy"
+        if self.backend == "numba":
+            self._kernel = _kn.costp_step
+            self._kargs = _kn.pack_params(self)
+            self._snap = np.zeros(self.layout.ref.buffer.start)
+            self._snap_dmin = math.nan
+            self._snap_valid = False
 
     # ------------------------------------------------------------------------------------------
     def new_state(self) -> np.ndarray:
@@ -222,6 +249,8 @@ class CostpCore:
         x[S.n_active_prev] = 1
         x[S.lam] = 0.0
         reference_initialize(x, S.ref, 0.5 * (p[0] + p[1]))
+        x[S.p_abs] = 0.5 * (p[0] + p[1])
+        x[S.J_abs] = (0.5 * self.kin.Jv).reshape(-1)
         x[S.initialized] = 1.0
 
     # ------------------------------------------------------------------------------------------
@@ -547,6 +576,13 @@ class CostpCore:
             raise ValueError(f"controller reference position is not finite: {p_target}")
         if math.isnan(d_min):
             raise ValueError("controller input d_min is NaN")
+        if self.backend == "numba":
+            self._kernel(x, float(p_target[0]), float(p_target[1]), float(p_target[2]), float(d_min),
+                         *self._kargs, self._snap)
+            self._snap_dmin = float(d_min)
+            self._snap_valid = True
+            self._last = None
+            return x[S.qd]
         reference_step(x, S.ref, p_target, T, cfg.planner_period, self.v_max, cfg.speed_ramp,
                        cfg.goal_filter)
         q = x[S.q]
@@ -601,8 +637,33 @@ class CostpCore:
                 qd = (q_new - q) / T
         x[S.q] = q_new
         x[S.qd] = qd
-        self.last = L
+        ko = self._kin_out
+        ko.evaluate(q_new)
+        x[S.p_abs] = 0.5 * (ko.p[0] + ko.p[1])
+        x[S.J_abs] = (0.5 * ko.Jv).reshape(-1)
+        self._last = L
         return x[S.qd]
+
+    @property
+    def last(self) -> dict:
+        """The task quantities of the last step (errors, Jacobians, task velocities, ...; the dict of
+        `_lower_task_quantities`). With the compiled backend they are recomputed on demand by the
+        numpy code from a snapshot of the state the kernel saw (so reading them costs nothing in the
+        1 kHz loop unless a caller asks)."""
+        if self._last is None:
+            self._last = {}
+            if self._snap is not None and self._snap_valid:
+                S = self.layout
+                xt = np.zeros(S.size)
+                xt[: self._snap.size] = self._snap
+                q = xt[S.q].copy()
+                self.kin.evaluate(q)
+                self._last = self._lower_task_quantities(xt, q, xt[S.qd].copy(), self._snap_dmin)
+        return self._last
+
+    @last.setter
+    def last(self, value: dict) -> None:
+        self._last = value
 
     # ------------------------------------------------------------------------------------------
     # Read-outs for the Drake system's outputs and for logging

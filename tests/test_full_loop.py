@@ -1,0 +1,60 @@
+"""End to end: planner + controller + plant on one static and one dynamic paper scene.
+
+These run the whole diagram (about 10-15 s simulated each) and check the paper's success criteria,
+plus the physical ones only a dynamic simulation can check (tray held, cup on the tray).
+"""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from pmaf_drake.runner import run
+from pmaf_drake.scenario import load_scenario
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _check_paper_success(m):
+    assert m["reached_goal"], m["failure_reason"]
+    assert m["control_point_clearance_m"] >= 0.0          # the 5 cm control sphere never touched
+    assert not m["joint_limit_violation"]
+    assert m["tray_held"] and m["cup_on_tray"]
+    assert m["success"]
+    assert m["final_goal_error_m"] < 0.02                 # the robot, not just the plan, got there
+    assert m["tracking_error_mm"]["mean"] < 5.0
+    assert m["max_tilt_deg"] < 6.0
+
+
+@pytest.mark.parametrize("name", ["dual_arm_dyn_1", "dual_arm_static_1"])
+def test_full_loop_succeeds(name, tmp_path):
+    m = run(load_scenario(name=name), mode="full", output_dir=tmp_path, plots=False).metrics
+    _check_paper_success(m)
+    assert m["planner"] == "cfp"
+    assert m["timing"]["controller_step_us"]["median"] > 0
+
+
+def test_hold_still_scene_is_stable(tmp_path):
+    """Planner 'none': the arms hold the start pose; nothing drifts, the tray and cup stay put."""
+    r = subprocess.run([sys.executable, str(REPO / "run_scenario.py"), "--no-meshcat", "--no-plots",
+                        "--scenario_text", "{duration: 3.0, planner: {kind: none}}", "--output", str(tmp_path)],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["tray_held"] and m["cup_on_tray"]
+    assert m["absolute_position_drift_m"] < 1e-3
+    assert m["max_tilt_deg"] < 0.5
+    assert m["success"] is False and m["reached_goal"] is False   # holding never reaches the goal
+    for key in ("planner_cycle_us", "controller_step_us"):
+        assert m["timing"][key] is None                           # nothing ran: null, not made up
+
+
+def test_point_mass_mode_through_the_cli(tmp_path):
+    r = subprocess.run([sys.executable, str(REPO / "run_scenario.py"), "--no-meshcat", "--mode", "point_mass",
+                        "--scenario_name", "dual_arm_trap", "--output", str(tmp_path)],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["success"] and m["mode"] == "point_mass"
+    assert abs(m["path_length_m"] - 1.51) / 1.51 < 0.10       # paper Table IV, static 3 (trap)
