@@ -152,7 +152,7 @@ def test_nan_in_an_absent_obstacle_is_ignored():
 
 def test_lock_step_waits_for_the_robot():
     """The executed agent stops advancing once it leads the measured position by max_lead."""
-    planner = _planner(max_lead=0.02)
+    planner = _planner(max_lead=0.02, max_wait_cycles=1000)
     context = planner.CreateDefaultContext()
     _fix(planner, context, [[0.0, 2.0, 0.7], [0.0, -2.0, 0.7]])  # measured stays at the start
     sim = Simulator(planner, context)
@@ -167,3 +167,16 @@ def test_lock_step_waits_for_the_robot():
     planner.GetInputPort("absolute_position").FixValue(context, ref0)
     sim.AdvanceTo(4.5)
     assert np.linalg.norm(planner.GetOutputPort("reference").Eval(context)[:3] - ref0) > 0.01
+
+
+def test_lock_step_never_deadlocks():
+    """A robot stuck short of the plan (e.g. at a joint limit) makes the agent wait max_wait_cycles only."""
+    planner = _planner(max_lead=0.02, max_wait_cycles=20)
+    context = planner.CreateDefaultContext()
+    _fix(planner, context, [[0.0, 2.0, 0.7], [0.0, -2.0, 0.7]])  # measured stays at the start
+    sim = Simulator(planner, context)
+    sim.AdvanceTo(1.0)
+    s = planner.get_planner_state(context)
+    # 100 cycles: about 10 to lead by 2 cm, 20 waiting, the rest moving on again.
+    assert np.linalg.norm(s.p - [-0.6, 0.0, 0.7]) > 0.02 + 0.05
+    assert s.waited == 20

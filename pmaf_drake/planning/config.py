@@ -70,6 +70,8 @@ class PlannerConfig:
     # step per executed segment): the executed agent waits while it leads the measured absolute
     # position by more than this distance (m). 0 = never wait (open loop at the planner rate).
     max_lead: float = 0.03
+    # ... but it waits at most this many cycles in a row (then moves on until the robot is close again).
+    max_wait_cycles: int = 50
     # Best-agent switching: off = always agent 0; hysteresis: switch only below factor * current cost.
     switching: bool = True
     switching_hysteresis: float = 0.9
@@ -140,6 +142,8 @@ class PlannerConfig:
             err("max_pred_steps", f"must be >= 1, got {self.max_pred_steps}")
         if not (math.isfinite(self.max_lead) and self.max_lead >= 0.0):
             err("max_lead", f"must be a finite distance >= 0, got {self.max_lead}")
+        if self.max_wait_cycles < 0:
+            err("max_wait_cycles", f"must be >= 0, got {self.max_wait_cycles}")
         if self.prediction_multiple < 1:
             err("prediction_multiple", f"must be >= 1, got {self.prediction_multiple}")
         self._vec("initial_velocity", 3, err)

@@ -76,6 +76,7 @@ class PlannerState:
     paths: tuple = ()            # predicted paths of the last prediction, one (k_i, 3) array per agent
     pred_steps: int = 0          # steps of the longest rollout of the last prediction
     all_fail: bool = False
+    waited: int = 0              # consecutive cycles the executed agent has waited for the robot
 
     def replace(self, **kw) -> "PlannerState":
         return dataclasses.replace(self, **kw)
@@ -220,10 +221,15 @@ def planner_step(consts: PlannerConsts, state: PlannerState, obstacles, jacobian
                             status=STATUS_HOLD if kind == "none" else STATUS_REACHED)
         return new, outputs(new, consts)
     lead = consts.config.max_lead
+    waited = 0
     if measured is not None and lead > 0.0 and float(np.linalg.norm(state.p - p_meas)) > lead:
-        # Lock-step: the executed agent waits for the robot (nothing else changes this cycle).
-        new = state.replace(d_min=d_min)
-        return new, outputs(new, consts)
+        # Lock-step: the executed agent waits for the robot (nothing else changes this cycle), but
+        # never longer than max_wait: a robot that cannot follow (a joint limit, say) must not
+        # deadlock the plan; the agent then moves on until the robot is close again.
+        waited = state.waited
+        if waited < consts.config.max_wait_cycles:
+            new = state.replace(d_min=d_min, waited=waited + 1)
+            return new, outputs(new, consts)
 
     idx = np.flatnonzero(valid)
     obs = Obstacles(C[idx].copy(), R[idx].copy(), W[idx].copy(), bool(np.all(is_sphere(R[idx]))) if idx.size else True)
@@ -283,5 +289,5 @@ def planner_step(consts: PlannerConsts, state: PlannerState, obstacles, jacobian
         status = STATUS_REACHED
     new = PlannerState(True, p_new, v_new, state.p_start, known, b, b_pred, committed, best, costs,
                        state.step + 1, state.path_length + float(np.linalg.norm(p_new - state.p)), switches,
-                       reached, status, d_min, paths, pred_steps, all_fail)
+                       reached, status, d_min, paths, pred_steps, all_fail, waited)
     return new, outputs(new, consts)

@@ -58,8 +58,15 @@ class CostpController(LeafSystem):
         self.core = CostpCore(cfg, q_min=q_min, q_max=q_max, v_max=v_max)
         self.config = cfg
         self.period = cfg.control_period
-        self._kin_out = DualArmKinematics()  # scratch for the output ports (not state)
         self._kin_meas = DualArmKinematics()
+        self._fk_abs = None
+        if self.core.backend == "numba":
+            from pmaf_drake.control.kernel import absolute_outputs
+
+            self._fk_abs = absolute_outputs
+            self._fk_args = self.core._kargs[3:6]  # M, D, bases
+            self._pa_meas = np.zeros(3)  # scratch
+            self._Ja_meas = np.zeros(42)
         self.step_times: Optional[list] = [] if record_step_times else None
         S = self.core.layout
         self._S = S
@@ -139,14 +146,13 @@ class CostpController(LeafSystem):
         v[:7] = x[S.q.start + 7:S.q.stop]
         v[7:] = x[S.qd.start + 7:S.qd.stop]
 
+    # absolute position / Jacobian of the commanded joints: the step stores them in the state
+    # (StateLayout.p_abs / J_abs), so these ports are copies (no kinematics per port and tick)
     def _calc_abs_pos(self, context, output):
-        self._kin_out.evaluate(self._x(context)[self._S.q])
-        p = self._kin_out.p
-        output.SetFromVector(0.5 * (p[0] + p[1]))
+        output.get_mutable_value()[:] = self._x(context)[self._S.p_abs]
 
     def _calc_abs_jac(self, context, output):
-        self._kin_out.evaluate(self._x(context)[self._S.q])
-        output.SetFromVector((0.5 * self._kin_out.Jv).reshape(-1))
+        output.get_mutable_value()[:] = self._x(context)[self._S.J_abs]
 
     def _calc_q(self, context, output):
         output.SetFromVector(self._x(context)[self._S.q])
@@ -156,9 +162,15 @@ class CostpController(LeafSystem):
 
     def _calc_tracking_error(self, context, output):
         x = self._x(context)
-        self._kin_meas.evaluate(self._measured_q(context))
-        p = self._kin_meas.p
-        output.SetFromVector(self.core.filtered_goal(x) - 0.5 * (p[0] + p[1]))
+        q = self._measured_q(context)
+        if self._fk_abs is not None:  # compiled kinematics (numba backend)
+            self._fk_abs(q, *self._fk_args, self._pa_meas, self._Ja_meas)
+            pa = self._pa_meas
+        else:
+            self._kin_meas.evaluate(q)
+            p = self._kin_meas.p
+            pa = 0.5 * (p[0] + p[1])
+        output.SetFromVector(self.core.filtered_goal(x) - pa)
 
     def _calc_activations(self, context, output):
         self.core.activations(self._x(context), output.get_mutable_value())
