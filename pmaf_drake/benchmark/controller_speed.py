@@ -11,6 +11,7 @@ pose held, absolute position tracked" (J = [J_xr; J_pa], V = [relative correctio
 velocity], joint position / velocity limits), and the ratio of the two.
 
 Run:  .venv/bin/python -m pmaf_drake.benchmark.controller_speed [--duration 8] [--no-qp] [--json]
+      [--backend auto|numpy|numba]   (ControllerConfig.backend: compiled step or numpy reference)
 """
 from __future__ import annotations
 
@@ -30,7 +31,11 @@ GOAL = (0.5, 0.0, 0.7)
 
 
 class StraightLineReference(LeafSystem):
-    """100 Hz reference [p, v] moving from p0 to the goal at `speed` (a planner stand-in)."""
+    """100 Hz reference [p, v] moving from p0 to the goal at `speed` (a planner stand-in).
+
+    Like the planner it is a periodic discrete system whose outputs are its state (state output
+    ports), so evaluating them inside the controller's update costs a copy, not a computation
+    (the controller's update time must not include the stand-in's work)."""
 
     def __init__(self, p0, goal, speed=0.2, period=0.01):
         super().__init__()
@@ -39,14 +44,20 @@ class StraightLineReference(LeafSystem):
         self._speed = speed
         self._period = period
         self._d = float(np.linalg.norm(self._goal - self._p0))
-        self.DeclareVectorOutputPort("reference", 6, self._calc)
-        self.DeclareVectorOutputPort("d_min", 1, lambda c, o: o.SetAtIndex(0, 1.0))
+        ref = self.DeclareDiscreteState(self._value(0.0))
+        dmin = self.DeclareDiscreteState(np.ones(1))
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        self.DeclareStateOutputPort("reference", ref)
+        self.DeclareStateOutputPort("d_min", dmin)
 
-    def _calc(self, context, output):
-        k = np.floor(context.get_time() / self._period + 1e-9) + 1.0
+    def _value(self, t):
+        k = np.floor(t / self._period + 1e-9) + 1.0
         s = min(1.0, k * self._period * self._speed / self._d) if self._d > 0 else 1.0
         v = np.zeros(3) if s >= 1.0 else (self._goal - self._p0) / self._d * self._speed
-        output.SetFromVector(np.r_[self._p0 + s * (self._goal - self._p0), v])
+        return np.r_[self._p0 + s * (self._goal - self._p0), v]
+
+    def _update(self, context, discrete_state):
+        discrete_state.get_mutable_vector(0).SetFromVector(self._value(context.get_time()))
 
 
 class QpShadowController(CostpController):
@@ -116,12 +127,17 @@ def _stats(samples):
     return {"median_us": float(np.median(a)), "p99_us": float(np.percentile(a, 99)), "n": int(a.size)}
 
 
-def run(duration: float = 8.0, qp: bool = True) -> dict:
+def run(duration: float = 8.0, qp: bool = True, backend: str = "auto") -> dict:
     from pydrake.systems.analysis import Simulator
 
-    diagram, controller, plant, scene = build(qp=qp)
+    t_build = time.perf_counter()
+    diagram, controller, plant, scene = build(qp=qp, config=ControllerConfig(backend=backend))
+    build_s = time.perf_counter() - t_build
     sim = Simulator(diagram)
     sim.Initialize()
+    t1 = time.perf_counter()
+    sim.AdvanceTo(0.0005)  # the first update (loads / compiles the numba kernel on first use)
+    first_update = time.perf_counter() - t1
     controller.step_times.clear()
     if qp:
         controller.qp_times.clear()
@@ -129,7 +145,8 @@ def run(duration: float = 8.0, qp: bool = True) -> dict:
     t0 = time.perf_counter()
     sim.AdvanceTo(duration)
     wall = time.perf_counter() - t0
-    out = {"duration_s": duration, "wall_s": wall, "real_time_factor": duration / wall,
+    out = {"backend": controller.core.backend, "build_s": build_s, "first_update_s": first_update,
+           "duration_s": duration, "wall_s": wall, "real_time_factor": duration / wall,
            "controller_step": _stats(controller.step_times)}
     if qp:
         # the QP runs inside the controller's update here: subtract it from the step time
@@ -153,12 +170,15 @@ def main(argv=None):
     ap.add_argument("--duration", type=float, default=8.0, help="simulated seconds (default 8)")
     ap.add_argument("--no-qp", action="store_true", help="do not time Drake's differential-IK QP")
     ap.add_argument("--json", action="store_true", help="print the result as JSON only")
+    ap.add_argument("--backend", default="auto", choices=("auto", "numpy", "numba"),
+                    help="controller step implementation (ControllerConfig.backend)")
     args = ap.parse_args(argv)
-    res = run(args.duration, qp=not args.no_qp)
+    res = run(args.duration, qp=not args.no_qp, backend=args.backend)
     if args.json:
         print(json.dumps(res, indent=1))
         return 0
     cs = res["controller_step"]
+    print(f"backend {res['backend']}; build {res['build_s']:.2f} s, first update {res['first_update_s']:.2f} s")
     print(f"controller step: median {cs['median_us']:.1f} us, p99 {cs['p99_us']:.1f} us (n={cs['n']})")
     print(f"real-time factor: {res['real_time_factor']:.2f} ({res['duration_s']:.1f} s simulated in "
           f"{res['wall_s']:.1f} s)")

@@ -208,6 +208,8 @@ class CostpCore:
             raise ValueError(f"controller backend 'numba': {why}; use backend 'auto' or 'numpy'")
         self.backend = "numba" if (cfg.backend == "numba" or (cfg.backend == "auto" and _kn.HAVE_NUMBA
                                                                and not why)) else "numpy"
+        self._i_init = self.layout.initialized
+        self._kernel = None
         if self.backend == "numba":
             self._kernel = _kn.costp_step
             self._kargs = _kn.pack_params(self)
@@ -583,6 +585,28 @@ class CostpCore:
             self._snap_valid = True
             self._last = None
             return x[S.qd]
+        return self._step_numpy(x, p_target, d_min)
+
+    def step_xyz(self, x: np.ndarray, px: float, py: float, pz: float, d_min: float) -> None:
+        """:meth:`step` with the reference position as three Python floats and no return value
+        (the Drake system's 1 kHz entry point: no array conversions, same checks)."""
+        if x[self._i_init] < 0.5:
+            raise ValueError("CostpCore.step: state not initialised (call initialize(x, q0) first)")
+        if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)):
+            raise ValueError(f"controller reference position is not finite: {(px, py, pz)}")
+        if d_min != d_min:
+            raise ValueError("controller input d_min is NaN")
+        if self._kernel is not None:
+            self._kernel(x, px, py, pz, d_min, *self._kargs, self._snap)
+            self._snap_dmin = d_min
+            self._snap_valid = True
+            self._last = None
+        else:
+            self._step_numpy(x, np.array((px, py, pz)), d_min)
+
+    def _step_numpy(self, x: np.ndarray, p_target: np.ndarray, d_min: float) -> np.ndarray:
+        """The numpy reference step (backend 'numpy')."""
+        S, cfg, T = self.layout, self.cfg, self.T
         reference_step(x, S.ref, p_target, T, cfg.planner_period, self.v_max, cfg.speed_ramp,
                        cfg.goal_filter)
         q = x[S.q]

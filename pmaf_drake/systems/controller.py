@@ -26,6 +26,7 @@ Output ports (all from the state only, except ``tracking_error``)
 """
 from __future__ import annotations
 
+import math
 import time
 from typing import Optional
 
@@ -70,6 +71,7 @@ class CostpController(LeafSystem):
         self.step_times: Optional[list] = [] if record_step_times else None
         S = self.core.layout
         self._S = S
+        self._i_init = S.initialized
         self._state_index = self.DeclareDiscreteState(self.core.new_state())
         self._left = self.DeclareVectorInputPort("left_state", 14)
         self._right = self.DeclareVectorInputPort("right_state", 14)
@@ -118,16 +120,17 @@ class CostpController(LeafSystem):
     def _update(self, context, discrete_state):
         t0 = time.perf_counter()
         xn = discrete_state.get_mutable_vector(self._state_index).get_mutable_value()
-        xn[:] = self._x(context)
-        if xn[self._S.initialized] < 0.5:  # never initialised (no initialization event ran)
+        xn[:] = context.get_discrete_state(self._state_index).get_value()
+        if xn[self._i_init] < 0.5:  # never initialised (no initialization event ran)
             self.core.initialize(xn, self._measured_q(context))
-        ref = self._reference.Eval(context)
-        d_min = self._dmin.Eval(context)[0]
-        if not (np.isfinite(ref[0]) and np.isfinite(ref[1]) and np.isfinite(ref[2])):
-            raise SensorError(f"CostpController: reference input is not finite at t={context.get_time():.3f}: {ref}")
+        rx, ry, rz = self._reference.Eval(context)[:3].tolist()
+        d_min = float(self._dmin.Eval(context)[0])
+        if not (math.isfinite(rx) and math.isfinite(ry) and math.isfinite(rz)):
+            raise SensorError(f"CostpController: reference input is not finite at t={context.get_time():.3f}: "
+                              f"{self._reference.Eval(context)}")
         if d_min != d_min:
             raise SensorError(f"CostpController: d_min input is NaN at t={context.get_time():.3f}")
-        self.core.step(xn, ref[:3], float(d_min))
+        self.core.step_xyz(xn, rx, ry, rz, d_min)
         if self.step_times is not None:
             self.step_times.append(time.perf_counter() - t0)
 
