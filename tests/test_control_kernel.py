@@ -175,3 +175,13 @@ def test_backend_selection_and_validation():
         with pytest.raises(ScenarioError) as info:
             ControllerConfig(**kwargs).validate("controller")
         assert info.value.field == "controller.backend"
+
+
+def test_compiled_step_rejects_a_state_of_the_wrong_size():
+    core = CostpCore(ControllerConfig(backend="numba"))
+    x = core.new_state()
+    core.initialize(x, Q_START)
+    with pytest.raises(ValueError, match="size"):
+        core.step(x[:-1], np.zeros(3), 1.0)
+    with pytest.raises(ValueError, match="size"):
+        core.step_xyz(np.r_[x, 0.0], 0.0, 0.0, 0.0, 1.0)

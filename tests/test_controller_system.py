@@ -133,3 +133,34 @@ def test_drake_closed_loop_with_plant_follows_the_reference():
     assert np.abs(q_cmd - q_meas).max() < 0.02
     p = controller.GetOutputPort("absolute_position").Eval(cctx)
     assert p[0] > P0[0] + 0.02  # it moved along the line (speed ramp 0.05 m/s²: ~5.6 cm in 1.5 s)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_outputs_after_updates_against_independent_kinematics(backend):
+    """After 300 updates (both step implementations) the stored absolute position / Jacobian outputs
+    equal the dual-quaternion CDTS of the commanded joints, and the two backends agree."""
+    from pmaf_drake.control.kernel import HAVE_NUMBA
+
+    if backend == "numba" and not HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    outs = {}
+    for be in ("numpy", backend):
+        c = CostpController(ControllerConfig(backend=be))
+        assert c.core.backend == be
+        ctx = _fixed(c)
+        sim = Simulator(c, ctx)
+        sim.Initialize()
+        sim.AdvanceTo(0.3)
+        q = c.GetOutputPort("joint_positions").Eval(ctx)
+        cd = cdts.evaluate_cdts(q)
+        p = c.GetOutputPort("absolute_position").Eval(ctx)
+        J = c.GetOutputPort("absolute_jacobian").Eval(ctx).reshape(3, 14)
+        np.testing.assert_allclose(p, cd.p_a, atol=1e-12)
+        np.testing.assert_allclose(J, cd.J_pa, atol=1e-12)
+        err = c.GetOutputPort("tracking_error").Eval(ctx)
+        goal = c.core.filtered_goal(ctx.get_discrete_state(0).get_value())
+        np.testing.assert_allclose(err, goal - P0, atol=1e-8)
+        outs[be] = np.r_[q, c.GetOutputPort("left_desired_state").Eval(ctx),
+                         c.GetOutputPort("right_desired_state").Eval(ctx), err,
+                         c.GetOutputPort("task_activations").Eval(ctx)]
+    np.testing.assert_allclose(outs[backend], outs["numpy"], atol=1e-9)

@@ -16,6 +16,10 @@ One step:
    exact projectors of the augmented Jacobians, linear blending Λ q̇_new + (1 − Λ) q̇_old over
    `blend_time` after each mode switch;
 6. q <- q + q̇ T (clamped at the joint limits as a last resort).
+
+This module is the numpy reference implementation. The same step compiled with numba is
+`pmaf_drake/control/kernel.py`; ``ControllerConfig.backend`` selects it ('auto': compiled when
+numba is installed and the configuration is covered), ``CostpCore.backend`` says which one runs.
 """
 from __future__ import annotations
 
@@ -27,12 +31,6 @@ from pmaf_drake.control import tasks as tk
 from pmaf_drake.control._fastlinalg import inv_small
 from pmaf_drake.control.config import TASK_NAMES, ControllerConfig, canonical_task
 from pmaf_drake.control.kinematics import PANDA_Q_MAX, PANDA_Q_MIN, DualArmKinematics
-
-
-def kin_bases(kin: DualArmKinematics):
-    """(left base 4x4, right base 4x4) of a DualArmKinematics."""
-    return kin._T[0, :4, :4].copy(), kin._T[0, 4:, 4:].copy()
-
 from pmaf_drake.control.reference import ReferenceLayout, reference_initialize, reference_step
 
 REL, ABS, TILT, JL, SV = range(5)
@@ -123,6 +121,11 @@ class StateLayout:
         self.size = self.ref.end
 
 
+def kin_bases(kin: DualArmKinematics):
+    """(left base 4x4, right base 4x4) of a DualArmKinematics."""
+    return kin._T[0, :4, :4].copy(), kin._T[0, 4:, 4:].copy()
+
+
 def _parse_order(names) -> list[int]:
     return [TASK_NAMES.index(canonical_task(n)) for n in names]
 
@@ -209,6 +212,7 @@ class CostpCore:
         self.backend = "numba" if (cfg.backend == "numba" or (cfg.backend == "auto" and _kn.HAVE_NUMBA
                                                                and not why)) else "numpy"
         self._i_init = self.layout.initialized
+        self._size = self.layout.size
         self._kernel = None
         if self.backend == "numba":
             self._kernel = _kn.costp_step
@@ -579,6 +583,9 @@ class CostpCore:
         if math.isnan(d_min):
             raise ValueError("controller input d_min is NaN")
         if self.backend == "numba":
+            if x.shape != (S.size,) or x.dtype != np.float64:
+                raise ValueError(f"CostpCore.step: state must be a float64 vector of size {S.size}, "
+                                 f"got shape {x.shape}, dtype {x.dtype}")
             self._kernel(x, float(p_target[0]), float(p_target[1]), float(p_target[2]), float(d_min),
                          *self._kargs, self._snap)
             self._snap_dmin = float(d_min)
@@ -597,6 +604,8 @@ class CostpCore:
         if d_min != d_min:
             raise ValueError("controller input d_min is NaN")
         if self._kernel is not None:
+            if x.shape[0] != self._size:  # the compiled step does not check bounds
+                raise ValueError(f"CostpCore.step_xyz: state must have size {self._size}, got {x.shape}")
             self._kernel(x, px, py, pz, d_min, *self._kargs, self._snap)
             self._snap_dmin = d_min
             self._snap_valid = True

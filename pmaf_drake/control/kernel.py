@@ -124,6 +124,31 @@ def _mtv(A, v):
     return out
 
 
+
+@_njit
+def _axpy(y, a, x):
+    """y += a * x (in place)."""
+    for i in range(y.shape[0]):
+        y[i] += a * x[i]
+
+
+@_njit
+def _add(y, x):
+    """y += x (in place)."""
+    for i in range(y.shape[0]):
+        y[i] += x[i]
+
+
+@_njit
+def _msub(P, X):
+    """P - X (new matrix)."""
+    out = np.empty_like(P)
+    for i in range(P.shape[0]):
+        for j in range(P.shape[1]):
+            out[i, j] = P[i, j] - X[i, j]
+    return out
+
+
 @_njit
 def _inv(A):
     """Inverse by Gauss-Jordan with partial pivoting; NaN-filled when a pivot is exactly 0."""
@@ -203,10 +228,18 @@ def _sym_eig(A):
                     V[k, p] = c * vkp - s * vkq
                     V[k, q] = s * vkp + c * vkq
     w = np.empty(n)
-    for i in range(n):
-        w[i] = a[i, i]
-    idx = np.argsort(w)
-    return w[idx].copy(), V[:, idx].copy()
+    Vs = np.empty((n, n))
+    used = np.zeros(n, dtype=np.bool_)
+    for k in range(n):  # ascending (selection; n <= 14)
+        best = -1
+        for i in range(n):
+            if not used[i] and (best < 0 or a[i, i] < a[best, best]):
+                best = i
+        used[best] = True
+        w[k] = a[best, best]
+        for r in range(n):
+            Vs[r, k] = V[r, best]
+    return w, Vs
 
 
 @_njit
@@ -459,22 +492,26 @@ def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_r
             for i in range(3):
                 Gl[i, i] += fp[F_LABS]
             Gd = _inv(Gl)
-            r = v_abs - _mv(J, qd)
+            r = _mv(J, qd)
+            for i in range(3):
+                r[i] = v_abs[i] - r[i]
             d = _mtv(A, _mv(Gd, r))
             Ad = _mv(A, d)
             nh = math.sqrt(Ad[0] * Ad[0] + Ad[1] * Ad[1] + Ad[2] * Ad[2])
             if nh > 1e-12:
                 nw = math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
-                d *= min(nw / nh, fp[F_MAXRESC])
+                sc = min(nw / nh, fp[F_MAXRESC])
+                for i in range(14):
+                    d[i] *= sc
             if math.isfinite(d[0]):
-                qd += d
+                _add(qd, d)
             if not last:
                 if abs_rows_is_J:
                     Gi = _inv(G)
                     trG = G[0, 0] + G[1, 1] + G[2, 2]
                     trGi = Gi[0, 0] + Gi[1, 1] + Gi[2, 2]
                     if math.isfinite(Gi[0, 0]) and trG * trGi < 1e12:
-                        P = P - _mtm(A, _mm(Gi, A))
+                        P = _msub(P, _mtm(A, _mm(Gi, A)))
                     else:
                         P = _project_out_rows(P, J, 1e-9)
                 else:
@@ -486,7 +523,7 @@ def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_r
             for j in range(14):
                 n2 += a[j] * a[j]
                 jq += J_f[j] * qd[j]
-            qd += a * ((fdot - jq) / (n2 + fp[F_LTILT]))
+            _axpy(qd, (fdot - jq) / (n2 + fp[F_LTILT]), a)
             if not last:
                 if n2 > 1e-9 * nJ_f and rows_tilt.shape[0] == 1:
                     inv_n2 = 1.0 / n2
@@ -498,7 +535,7 @@ def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_r
                 else:
                     P = _project_out_rows(P, rows_tilt, 1e-9)
         elif t == JL:
-            qd += _mv(P, u_jl)
+            _add(qd, _mv(P, u_jl))
             nb = 0
             for j in range(14):
                 if blocked[j]:
@@ -524,7 +561,7 @@ def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_r
                     G = _mmt(A, A)
                     for i in range(nb):
                         G[i, i] += fp[F_LJL]
-                    qd += _mtv(A, _mv(_inv(G), r))
+                    _add(qd, _mtv(A, _mv(_inv(G), r)))
                 if not last:
                     P = _project_out_rows(P, Sb, 1e-9)
     return qd
@@ -600,7 +637,9 @@ def costp_step(x, tx, ty, tz, d_min, fp, ip, off, M, D, bases, lims, snap):
     for i in range(6):
         trG += G[i, i]
         trGi += Gi[i, i]
-    ke = fp[F_KREL] * e
+    ke = np.empty(6)
+    for i in range(6):
+        ke[i] = fp[F_KREL] * e[i]
     if not (math.isfinite(Gi[0, 0]) and math.isfinite(Gd[0, 0])) or trG * trGi > 1e12:
         w, V = _sym_eig(G)
         wmax = max(w[5], 1e-300)
@@ -612,16 +651,19 @@ def costp_step(x, tx, ty, tz, d_min, fp, ip, off, M, D, bases, lims, snap):
                 vk = 0.0
                 for i in range(6):
                     vk += V[i, k] * ke[i]
-                u_rel += a * (vk / (w[k] + fp[F_LREL]))
+                _axpy(u_rel, vk / (w[k] + fp[F_LREL]), a)
                 for i in range(14):
                     ai = a[i] / w[k]
                     for j in range(14):
                         P_rel[i, j] -= ai * a[j]
     else:
         u_rel = _mtv(J, _mv(Gd, ke))
-        P_rel = np.eye(14) - _mtm(J, _mm(Gi, J))
+        P_rel = _msub(np.eye(14), _mtm(J, _mm(Gi, J)))
     # --- absolute funnel + feed-forward ---
-    J_pa = 0.5 * Jv
+    J_pa = np.empty((3, 14))
+    for r in range(3):
+        for c in range(14):
+            J_pa[r, c] = 0.5 * Jv[r, c]
     pax = 0.5 * (p[0, 0] + p[1, 0])
     pay = 0.5 * (p[0, 1] + p[1, 1])
     paz = 0.5 * (p[0, 2] + p[1, 2])
@@ -714,10 +756,16 @@ def costp_step(x, tx, ty, tz, d_min, fp, ip, off, M, D, bases, lims, snap):
     nJs = 0.0
     for j in range(14):
         nJs += J_s[j] * J_s[j]
-    u_jl = J_s * ((-0.5 * fp[F_GJL] * s) / (nJs + fp[F_LJL]))
-    m = max(u_jl.max(), -u_jl.min())
+    kjl = (-0.5 * fp[F_GJL] * s) / (nJs + fp[F_LJL])
+    u_jl = np.empty(14)
+    m = -math.inf
+    for j in range(14):
+        u_jl[j] = J_s[j] * kjl
+        m = max(m, abs(u_jl[j]))
     if m > fp[F_JLMAX]:
-        u_jl *= fp[F_JLMAX] / m
+        sc = fp[F_JLMAX] / m
+        for j in range(14):
+            u_jl[j] *= sc
     # --- activation flags ---
     oa = off[O_ACT]
     osn = off[O_SINCE]
@@ -853,11 +901,18 @@ def costp_step(x, tx, ty, tz, d_min, fp, ip, off, M, D, bases, lims, snap):
             bcur[j] = x[obp + j] > 0.5
         qd_p = _mode_velocity(order, n, bcur, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_rows_is_J, J_f,
                               fdot, nJ, rows_tilt, u_jl, nvec, fp)
-        qd = lam * qd + (1.0 - lam) * qd_p
-    vmax = max(qd.max(), -qd.min())
+        for j in range(14):
+            qd[j] = lam * qd[j] + (1.0 - lam) * qd_p[j]
+    vmax = -math.inf
+    for j in range(14):
+        vmax = max(vmax, abs(qd[j]))
     if vmax > fp[F_QDMAX]:
-        qd = qd * (fp[F_QDMAX] / vmax)
-    q_new = q + qd * T
+        sc = fp[F_QDMAX] / vmax
+        for j in range(14):
+            qd[j] = qd[j] * sc
+    q_new = np.empty(14)
+    for j in range(14):
+        q_new[j] = q[j] + qd[j] * T
     if ip[I_CLAMP] != 0:
         out = False
         for j in range(14):
@@ -867,7 +922,8 @@ def costp_step(x, tx, ty, tz, d_min, fp, ip, off, M, D, bases, lims, snap):
             for j in range(14):
                 q_new[j] = min(max(q_new[j], lims[0, j]), lims[1, j])
             x[off[O_CL]] += 1
-            qd = (q_new - q) / T
+            for j in range(14):
+                qd[j] = (q_new[j] - q[j]) / T
     oqd = off[O_QD]
     for j in range(14):
         x[oq + j] = q_new[j]
