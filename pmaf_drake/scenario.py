@@ -73,6 +73,8 @@ class SimulationConfig:
     contact_model: str = "hydroelastic_with_fallback"
     # Meshcat publish period of the visualiser, s.
     publish_period: float = 0.02
+    # Rate of the gravity feed-forward (a zero-order hold on the plant state); 0 = every plant step.
+    gravity_feedforward_rate_hz: float = 100.0
 
 
 @dataclass
@@ -259,6 +261,7 @@ def validate_scenario(s: Scenario) -> None:
     _finite(s.duration, "duration", positive=True)
     _finite(s.simulation.time_step, "simulation.time_step", positive=True)
     _finite(s.simulation.publish_period, "simulation.publish_period", positive=True)
+    _finite(s.simulation.gravity_feedforward_rate_hz, "simulation.gravity_feedforward_rate_hz", nonnegative=True)
     if s.simulation.contact_model not in ("hydroelastic_with_fallback", "point"):
         raise ScenarioError("simulation.contact_model",
                             f"must be hydroelastic_with_fallback or point, got '{s.simulation.contact_model}'")

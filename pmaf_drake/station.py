@@ -114,7 +114,17 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
 
     # Gravity feed-forward for both arms.
     gravity = builder.AddNamedSystem("gravity_feedforward", GravityFeedforward(plant, scene))
-    builder.Connect(plant.get_state_output_port(), gravity.GetInputPort("plant_state"))
+    if sim.gravity_feedforward_rate_hz > 0:
+        # Gravity changes slowly: a zero-order hold on the state makes Drake's cache recompute the
+        # feed-forward only at this rate instead of every 1 ms plant step (the joint PD absorbs the rest).
+        from pmaf_drake.systems.sample_hold import SampleAndHold
+
+        x0 = plant.GetPositionsAndVelocities(plant.CreateDefaultContext())
+        hold = builder.AddNamedSystem("gravity_state_hold", SampleAndHold(1.0 / sim.gravity_feedforward_rate_hz, x0))
+        builder.Connect(plant.get_state_output_port(), hold.get_input_port())
+        builder.Connect(hold.get_output_port(), gravity.GetInputPort("plant_state"))
+    else:
+        builder.Connect(plant.get_state_output_port(), gravity.GetInputPort("plant_state"))
     builder.Connect(gravity.GetOutputPort("left_actuation"), plant.get_actuation_input_port(scene.left))
     builder.Connect(gravity.GetOutputPort("right_actuation"), plant.get_actuation_input_port(scene.right))
 
