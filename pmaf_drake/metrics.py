@@ -22,7 +22,7 @@ METRIC_KEYS = (
     "scenario", "planner", "mode", "success", "reached_goal", "time_to_goal_s", "final_goal_error_m",
     "absolute_position_drift_m",
     "collision", "min_clearance_m", "control_point_clearance_m", "joint_limit_violation", "path_length_m",
-    "tracking_error_mm", "agent_switches", "max_tilt_deg", "cup_on_tray", "tray_held", "landed", "landing",
+    "workspace_violation_m", "left_workspace", "tracking_error_mm", "agent_switches", "max_tilt_deg", "cup_on_tray", "tray_held", "landed", "landing",
     "initial_absolute_position", "planner_status", "perception", "failure_reason", "timing",
 )
 
@@ -94,6 +94,16 @@ def tilt_deg(R_WT: np.ndarray) -> np.ndarray:
     """Angle between the tray's z axis and world z, degrees; R_WT is (T, 3, 3)."""
     z = np.asarray(R_WT)[:, :, 2]
     return np.degrees(np.arccos(np.clip(z[:, 2], -1.0, 1.0)))
+
+
+def workspace_violation(positions, limits) -> float:
+    """Largest excursion (m) of an (N, 3) path beyond [x_max, x_min, y_max, y_min, z_max, z_min]."""
+    lim = np.asarray(limits, dtype=float)
+    p = np.asarray(positions, dtype=float)
+    if p.size == 0:
+        return 0.0
+    excess = np.maximum(p - lim[0::2], 0.0) + np.maximum(lim[1::2] - p, 0.0)
+    return float(excess.max())
 
 
 def joint_limit_violation(q: np.ndarray, q_min: np.ndarray, q_max: np.ndarray, tol: float = 1e-3) -> bool:

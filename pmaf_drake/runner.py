@@ -175,6 +175,8 @@ def full_metrics(scenario, station, context, logs, wall_time) -> dict:
     upto = t <= (t_goal if t_goal is not None else np.inf)
     m["path_length_m"] = M.path_length(p_a[upto])
     m["absolute_position_drift_m"] = float(np.max(np.linalg.norm(p_a - p_a[0], axis=1)))
+    m["workspace_violation_m"] = M.workspace_violation(p_a[upto], scenario.planner.workspace_limits)
+    m["left_workspace"] = m["workspace_violation_m"] > 1e-3
 
     # Obstacles: control point and whole body.
     t_obs, obs = logs["obstacles_true"]

@@ -162,3 +162,35 @@ def test_state_vector_round_trip_and_errors():
         tr.predict(s, 0.0)
     with pytest.raises(ValueError, match="process_noise_accel"):
         ConstantVelocityTracker(process_noise_accel=-1)
+
+
+def test_stale_obstacle_is_kept_inflated_by_default():
+    """An occluded (stale) obstacle stays in the planner's list, grown by its uncertainty; 'drop' removes it."""
+    from pmaf_drake.interfaces import unpack_obstacles
+    from pmaf_drake.perception.config import PerceptionConfig
+    from pmaf_drake.perception.kalman import TrackState
+    from pmaf_drake.systems.perception import GroundTruthNoise
+    from pmaf_drake.scenario import load_scenario
+
+    scenario = load_scenario(name="dual_arm_dyn_1")
+    outs = {}
+    for policy in ("inflate", "drop"):
+        cfg = PerceptionConfig(source="noisy_ground_truth", noise_std=0.0, dropout=0.0, stale_after_s=0.5,
+                               stale_policy=policy, stale_inflation_sigma=2.0, stale_max_inflation_m=0.1)
+        system = GroundTruthNoise(scenario, cfg)
+        ctx = system.CreateDefaultContext()
+        # A filter that saw every obstacle once at t = 0 and never again.
+        tracker = system._tracker
+        s = TrackState.empty(3)
+        z = np.array([o.center for o in scenario.obstacles], float)
+        s, _ = tracker.step(s, 0.0, np.ones(3, bool), z, np.tile(np.eye(3) * 1e-6, (3, 1, 1)))
+        ctx.get_mutable_discrete_state(0).SetFromVector(s.to_vector())
+        ctx.SetTime(2.0)  # long past stale_after_s
+        outs[policy] = unpack_obstacles(system.GetOutputPort("obstacles").Eval(ctx))
+    _, r_inf, _, valid_inf = outs["inflate"]
+    _, r_drop, _, valid_drop = outs["drop"]
+    assert valid_inf.all() and not valid_drop.any()
+    radii = np.array([o.radii for o in scenario.obstacles])
+    grown = r_inf - radii
+    assert np.all(grown > 0.0) and np.all(grown <= 0.1 + 1e-12)
+    np.testing.assert_allclose(r_drop, radii)

@@ -73,6 +73,13 @@ class PerceptionConfig:
     initial_velocity_std: float = 0.3
     #: An obstacle not seen for this long is reported with valid = 0 [s].
     stale_after_s: float = 1.0
+    #: What the planner gets for a stale obstacle: 'inflate' (default) keeps it at its predicted
+    #: position with its radii grown by stale_inflation_sigma x its position std (capped at
+    #: stale_max_inflation_m); 'drop' reports it as unknown (valid = 0). Dropping an obstacle that is
+    #: only occluded lets the planner drive into it (measured on dual_arm_dyn_3).
+    stale_policy: str = "inflate"
+    stale_inflation_sigma: float = 2.0
+    stale_max_inflation_m: float = 0.1
     #: Innovation gate (Mahalanobis distance); measurements farther out are rejected. 0: no gate.
     gate_sigma: float = 6.0
 
@@ -135,6 +142,12 @@ class PerceptionConfig:
                 f"{', '.join(CORNER_REFINEMENTS)}")
         if not 0.0 < self.min_marker_distance_rate < 1.0:
             bad("min_marker_distance_rate", f"must be in (0, 1), got {self.min_marker_distance_rate}")
+        if self.stale_policy not in ("inflate", "drop"):
+            raise ScenarioError(f"{prefix}.stale_policy", f"must be inflate or drop, got '{self.stale_policy}'")
+        for name in ("stale_inflation_sigma", "stale_max_inflation_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ScenarioError(f"{prefix}.{name}", f"must be a finite number >= 0, got {v!r}")
         for name in ("corner_noise_px", "max_corner_residual_px", "process_noise_accel", "initial_velocity_std", "stale_after_s"):
             if not getattr(self, name) > 0:
                 bad(name, f"must be > 0, got {getattr(self, name)}")

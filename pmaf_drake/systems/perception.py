@@ -51,6 +51,7 @@ class _TrackingSystem(LeafSystem):
         super().__init__()
         config.validate("perception")
         self._config = config
+        self._stale_cfg = config
         self._radii = np.asarray(radii, dtype=float).reshape(-1, 3)
         if np.any(~np.isfinite(self._radii)) or np.any(self._radii <= 0):
             raise ValueError("obstacle radii must be positive and finite")
@@ -102,7 +103,17 @@ class _TrackingSystem(LeafSystem):
         dt = max(t - s.t_state, 0.0) if np.isfinite(s.t_state) else 0.0
         pos = s.x[:, :3] + dt * s.x[:, 3:]
         valid = self._tracker.valid(s, t)
-        output.SetFromVector(pack_obstacles(pos, self._radii, s.x[:, 3:], valid))
+        radii = self._radii
+        cfg = self._stale_cfg
+        if cfg is not None and cfg.stale_policy == "inflate":
+            stale = s.initialized & ~valid
+            if np.any(stale):
+                pos_std = self._tracker.outputs(s, t)[4]
+                grow = np.minimum(cfg.stale_inflation_sigma * np.nan_to_num(pos_std, posinf=np.inf),
+                                  cfg.stale_max_inflation_m)
+                radii = radii + np.where(stale, grow, 0.0)[:, None]
+                valid = valid | stale
+        output.SetFromVector(pack_obstacles(pos, radii, s.x[:, 3:], valid))
 
     def _outputs(self, context):
         return self._tracker.outputs(self.track_state(context), context.get_time())
