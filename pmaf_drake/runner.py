@@ -24,6 +24,8 @@ class RunResult:
 
 def run(scenario: Scenario, mode: str = "full", meshcat=None, output_dir: Optional[Path] = None,
         graphviz_file: Optional[str] = None, plots: bool = True) -> RunResult:
+    if output_dir is not None:
+        Path(output_dir).mkdir(parents=True, exist_ok=True)
     if mode == "point_mass":
         return _run_point_mass(scenario, meshcat, output_dir, plots)
     if mode != "full":

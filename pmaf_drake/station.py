@@ -109,8 +109,8 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
         if parts.get(key) is not None:
             systems[key] = parts[key]
     if parts.get("estimator") is not None and parts["estimator"].HasOutputPort("detected"):
-        _log(builder, parts["estimator"].GetOutputPort("detected"), "perception_detected", loggers,
-             period=1.0 / perception.rate_hz)
+        # Same period as the obstacle logs, so the metrics can pair the samples.
+        _log(builder, parts["estimator"].GetOutputPort("detected"), "perception_detected", loggers)
 
     # Gravity feed-forward for both arms.
     gravity = builder.AddNamedSystem("gravity_feedforward", GravityFeedforward(plant, scene))
