@@ -5,7 +5,8 @@ default scenario's diagram.
     python -m pmaf_drake.diagrams --check    # exit 1 when the committed file is out of date
 
 Drake names subgraphs by global system ids, which depend on how many systems a process has built
-before; the ids are renumbered in order of appearance so the file is reproducible.
+before, and lists the edges in the order of a pointer-keyed map; the ids are renumbered in order of
+appearance and each run of edges is sorted, so the file is reproducible.
 """
 from __future__ import annotations
 
@@ -27,7 +28,19 @@ def normalize_graphviz(text: str) -> str:
     def sub(m):
         return ids.setdefault(m.group(0), f"s{len(ids)}")
 
-    return re.sub(r"\bs\d+\b", sub, text)
+    text = re.sub(r"\b_\d+\b", "_diagram", text, count=1)  # the digraph's own id
+    text = re.sub(r"\bs\d+\b", sub, text)
+    # Drake emits the edges in the order of a pointer-keyed map: sort each run of edge lines.
+    out, run = [], []
+    for line in text.splitlines():
+        if "->" in line:
+            run.append(line)
+            continue
+        out.extend(sorted(run))
+        run = []
+        out.append(line)
+    out.extend(sorted(run))
+    return "\n".join(out) + ("\n" if text.endswith("\n") else "")
 
 
 def default_diagram_graphviz(max_depth: int = 1) -> str:
