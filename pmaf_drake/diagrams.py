@@ -29,6 +29,7 @@ def normalize_graphviz(text: str) -> str:
         return ids.setdefault(m.group(0), f"s{len(ids)}")
 
     text = re.sub(r"\b_\d+\b", "_diagram", text, count=1)  # the digraph's own id
+    text = re.sub(r"\bcluster\d+(diagram|subsystems)\b", r"cluster_\1", text)
     text = re.sub(r"\bs\d+\b", sub, text)
     # Drake emits the edges in the order of a pointer-keyed map: sort each run of edge lines.
     out, run = [], []
