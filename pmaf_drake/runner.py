@@ -83,10 +83,27 @@ def _run_full(scenario, meshcat, output_dir, graphviz_file, plots) -> RunResult:
         planner_context = planner.GetMyContextFromRoot(context)
         reached_port = planner.GetOutputPort("reached")
 
+    slac = station.systems.get("slac")
+    if slac is not None:
+        from pmaf_drake.slac import landing as L
+
+        slac_context = slac.GetMyContextFromRoot(context)
+        mode_port = slac.GetOutputPort("mode")
+        state["t_done"] = None
+
     def monitor(root_context):
         if planner is None:
             return EventStatus.Succeeded()
         t = root_context.get_time()
+        if slac is not None:
+            # landing scenes: the goal is only SLAC's approach point; stop once the landing is
+            # DONE or FAILED (+0.5 s)
+            if mode_port.Eval(slac_context)[0] >= L.Mode.DONE - 0.5:
+                if state["t_done"] is None:
+                    state["t_done"] = t
+                elif t - state["t_done"] >= 0.5:
+                    return EventStatus.ReachedTermination(diagram, "landing finished")
+            return EventStatus.Succeeded()
         if state["t_reached"] is None:
             if reached_port.Eval(planner_context)[0] > 0.5:
                 state["t_reached"] = t
@@ -94,12 +111,19 @@ def _run_full(scenario, meshcat, output_dir, graphviz_file, plots) -> RunResult:
             return EventStatus.ReachedTermination(diagram, "goal reached and settled")
         return EventStatus.Succeeded()
 
-    simulator.set_monitor(monitor)
+    if slac is None:
+        simulator.set_monitor(monitor)
     if station.visualizer is not None:
         station.visualizer.StartRecording()
     simulator.Initialize()
     t0 = time.perf_counter()
-    simulator.AdvanceTo(scenario.duration)
+    if slac is None:
+        simulator.AdvanceTo(scenario.duration)
+    else:
+        from pmaf_drake.systems.slac import WeldRelease, advance_with_release
+
+        advance_with_release(simulator, scenario.duration, WeldRelease(station.plant, slac, station.scene.welds),
+                             monitor=monitor)
     wall = time.perf_counter() - t0
     if station.visualizer is not None:
         station.visualizer.StopRecording()

@@ -151,7 +151,33 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
         builder.Connect(obstacle_estimate_port, planner.GetInputPort("obstacles"))
         for name in ("absolute_position", "absolute_jacobian", "joint_positions"):
             builder.Connect(controller.GetOutputPort(name), planner.GetInputPort(name))
-        builder.Connect(planner.GetOutputPort("reference"), controller.GetInputPort("reference"))
+        if scenario.landing is not None:
+            # SLAC (paper §VII): passes the planner's reference through until the landing starts,
+            # then takes over the reference and hands the tilt task over to its admittance.
+            from pmaf_drake.slac.harness import add_slac
+
+            added = add_slac(builder, plant, scene, scenario.landing, gravity=gravity,
+                             planner_reference=planner.GetOutputPort("reference"))
+            slac = added["slac"]
+            # The controller queues every new reference point and moves along each segment at
+            # |Δp| / planner_period (Eq. 55), so it must see SLAC's 1 kHz reference at the planner's
+            # rate: a zero-order hold at planner_period.
+            from pydrake.systems.primitives import ZeroOrderHold
+
+            hold = builder.AddNamedSystem("slac_reference_hold",
+                                          ZeroOrderHold(scenario.controller.planner_period, 6))
+            builder.Connect(slac.GetOutputPort("reference"), hold.get_input_port())
+            builder.Connect(hold.get_output_port(), controller.GetInputPort("reference"))
+            builder.Connect(slac.GetOutputPort("tilt_enabled"), controller.GetInputPort("tilt_enabled"))
+            builder.Connect(slac.GetOutputPort("admittance_omega"),
+                            controller.GetInputPort("admittance_omega"))
+            systems["slac"] = slac
+            systems["wrench_estimator"] = added["estimator"]
+            for name, port in added["log_ports"].items():
+                if name not in ("plant_state",):
+                    _log(builder, port, name, loggers)
+        else:
+            builder.Connect(planner.GetOutputPort("reference"), controller.GetInputPort("reference"))
         builder.Connect(planner.GetOutputPort("d_min"), controller.GetInputPort("d_min"))
         builder.Connect(plant.get_state_output_port(scene.left), controller.GetInputPort("left_state"))
         builder.Connect(plant.get_state_output_port(scene.right), controller.GetInputPort("right_state"))

@@ -15,6 +15,19 @@ Input ports
   left_state (14), right_state (14)  measured [q, v] of each arm (initialisation, tracking error)
   reference (6)                      the planner's [p_ref, v_ref]; only p_ref is used (Eqs. 54-55)
   d_min (1)                          clearance to the closest obstacle: the funnel radius (§V-C)
+  tilt_enabled (1), optional         SLAC (landing): 1 = as without it; 0 = the tilt task is handed
+                                     over to the admittance (see below). Unconnected = 1.
+  admittance_omega (3), optional     SLAC's s (Eq. 52), the absolute angular velocity the
+                                     admittance commands (world axes); used only while
+                                     tilt_enabled = 0. Unconnected = 0.
+
+Landing (tilt_enabled = 0): the step runs in a second core built from the same configuration
+with the tilt task (and the joint-limit centring, which would act on the same self-motion) taken
+out of every order, so the stack is [relative pose, absolute position]; both cores share the state
+layout, so they switch on the same discrete state (with the usual blending). The admittance is then
+added at the tilt task's place: q̇ += (J_ω N)# s, N = I − J⁺J, J = [J_rel; J_abs] of the commanded
+joints, J_ω = ½[J_ω,left, J_ω,right] (damped inverse, λ = 0.01; numpy, only while landing), so
+the relative pose stays first, the absolute position second, and the hands turn at s.
 Output ports (all from the state only, except ``tracking_error``)
   left_desired_state (14), right_desired_state (14)  [q_cmd, q̇_cmd] per arm for the PD actuators
   absolute_position (3)       absolute (midpoint) position of the commanded joints
@@ -26,6 +39,7 @@ Output ports (all from the state only, except ``tracking_error``)
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from typing import Optional
@@ -57,6 +71,12 @@ class CostpController(LeafSystem):
             planner = getattr(scenario_or_config, "planner", None)
             v_max = getattr(planner, "v_max", None)
         self.core = CostpCore(cfg, q_min=q_min, q_max=q_max, v_max=v_max)
+        # the landing variant: same state layout, no tilt task and no joint-limit centring
+        landing_cfg = dataclasses.replace(
+            cfg, priority_order=["relative_pose", "absolute_funnel"], inactive_order=["absolute_funnel"],
+            fixed_order=["relative_pose", "absolute_funnel"])
+        self.landing_core = CostpCore(landing_cfg, q_min=q_min, q_max=q_max, v_max=v_max)
+        assert self.landing_core.layout.size == self.core.layout.size
         self.config = cfg
         self.period = cfg.control_period
         self._kin_meas = DualArmKinematics()
@@ -77,6 +97,8 @@ class CostpController(LeafSystem):
         self._right = self.DeclareVectorInputPort("right_state", 14)
         self._reference = self.DeclareVectorInputPort("reference", 6)
         self._dmin = self.DeclareVectorInputPort("d_min", 1)
+        self._tilt = self.DeclareVectorInputPort("tilt_enabled", 1)
+        self._adm = self.DeclareVectorInputPort("admittance_omega", 3)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         ticket = {self.xd_ticket()}
@@ -130,9 +152,40 @@ class CostpController(LeafSystem):
                               f"{self._reference.Eval(context)}")
         if d_min != d_min:
             raise SensorError(f"CostpController: d_min input is NaN at t={context.get_time():.3f}")
-        self.core.step_xyz(xn, rx, ry, rz, d_min)
+        if self._tilt.HasValue(context) and self._tilt.Eval(context)[0] < 0.5:
+            self.landing_core.step_xyz(xn, rx, ry, rz, d_min)
+            if self._adm.HasValue(context):
+                self._add_admittance(xn, self._adm.Eval(context))
+        else:
+            self.core.step_xyz(xn, rx, ry, rz, d_min)
         if self.step_times is not None:
             self.step_times.append(time.perf_counter() - t0)
+
+    def admittance_joint_velocity(self, x, omega) -> np.ndarray:
+        """q̇ = (J_ω N)# ω: the absolute angular velocity ω (3, world) in the nullspace N of
+        [J_rel (6); J_abs (3)] at the commanded joints of state ``x`` (damped, λ = 0.01)."""
+        core = self.landing_core
+        core.kin.evaluate(x[self._S.q])
+        kin = core.kin
+        _, J_rel, _, _ = core._relative_block(x, kin.p, kin.R, kin.Jv, kin.Jw)
+        J = np.vstack([J_rel, 0.5 * kin.Jv])
+        N = np.eye(14) - np.linalg.pinv(J, rcond=1e-6) @ J
+        A = 0.5 * kin.Jw @ N
+        return A.T @ np.linalg.solve(A @ A.T + 1e-4 * np.eye(3), np.asarray(omega, float))
+
+    def _add_admittance(self, x, omega) -> None:
+        omega = np.asarray(omega, float)
+        if not np.all(np.isfinite(omega)):
+            raise SensorError(f"CostpController: admittance_omega input is not finite: {omega}")
+        if not omega.any():
+            return
+        S = self._S
+        dq = self.admittance_joint_velocity(x, omega)
+        q = x[S.q] + dq * self.period
+        if self.config.clamp_joints:
+            q = np.clip(q, self.landing_core.q_min, self.landing_core.q_max)
+        x[S.q] = q
+        x[S.qd] = x[S.qd] + dq
 
     # ------------------------------------------------------------------------------------------
     def _calc_left(self, context, output):

@@ -1,0 +1,128 @@
+"""SLAC wired into the full station: the controller's landing inputs, the station with a landing
+section, and (slow) a full landing run through the runner."""
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from pmaf_drake.control.costp import CostpCore
+from pmaf_drake.control.kinematics import Q_START, DualArmKinematics
+from pmaf_drake.systems.controller import CostpController
+
+P0 = np.array([-0.75697312, 0.00630046, 0.61847404])
+REF = np.r_[P0 + [0.02, 0.0, -0.01], np.zeros(3)]
+
+
+def _fixed(c, tilt=None, adm=None):
+    ctx = c.CreateDefaultContext()
+    c.GetInputPort("left_state").FixValue(ctx, np.r_[Q_START[:7], np.zeros(7)])
+    c.GetInputPort("right_state").FixValue(ctx, np.r_[Q_START[7:], np.zeros(7)])
+    c.GetInputPort("reference").FixValue(ctx, REF)
+    c.GetInputPort("d_min").FixValue(ctx, [1.0])
+    if tilt is not None:
+        c.GetInputPort("tilt_enabled").FixValue(ctx, [tilt])
+    if adm is not None:
+        c.GetInputPort("admittance_omega").FixValue(ctx, adm)
+    return ctx
+
+
+def _run(c, ctx, t):
+    sim = Simulator(c, ctx)
+    sim.Initialize()
+    sim.AdvanceTo(t)
+    return ctx.get_discrete_state(0).get_value().copy()
+
+
+def test_unconnected_landing_inputs_behave_as_the_bare_core():
+    """Unconnected tilt_enabled / admittance_omega = tilt on, no admittance: the system's state
+    is bit-identical to stepping a CostpCore directly; tilt_enabled = 1 with an admittance
+    velocity changes nothing either (the admittance acts only while the tilt task is off)."""
+    c1 = CostpController()
+    x_unconnected = _run(c1, _fixed(c1), 0.3)
+    c2 = CostpController()
+    x_tilt_on = _run(c2, _fixed(c2, tilt=1.0, adm=np.array([0.1, 0.2, 0.3])), 0.3)
+    core = CostpCore()
+    x = core.new_state()
+    core.initialize(x, Q_START)
+    for _ in range(300):  # updates at t = 0, 1 ms, ..., 0.299 s
+        core.step(x, REF[:3], 1.0)
+    np.testing.assert_array_equal(x_unconnected, x)
+    np.testing.assert_array_equal(x_tilt_on, x)
+
+
+def _abs_and_rel(q):
+    kin = DualArmKinematics()
+    kin.evaluate(q)
+    p, R = kin.p.copy(), kin.R.copy()
+    return 0.5 * (p[0] + p[1]), R[1].T @ (p[0] - p[1]), R[1].T @ R[0], R[0]
+
+
+def _rot_vec(R):
+    ang = np.arccos(np.clip(0.5 * (np.trace(R) - 1), -1, 1))
+    w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    return w * (ang / np.sin(ang)) if ang > 1e-12 else w
+
+
+def test_admittance_rotates_in_the_nullspace_of_relative_pose_and_absolute_position():
+    """tilt_enabled = 0: after the 20 ms handover from the normal stack (its joint-limit centring
+    still moves during the blend) the stack is [relative pose, absolute position] and nothing else
+    moves the joints; then admittance_omega ω about world y turns both hands about y at |ω|
+    (independent forward kinematics) while the relative pose and the absolute position stay."""
+    omega = np.array([0.0, 0.1, 0.0])
+    pa_start = _abs_and_rel(Q_START)[0]
+    for with_admittance in (False, True):
+        c = CostpController()
+        ctx = _fixed(c, tilt=0.0, adm=np.zeros(3))
+        c.GetInputPort("reference").FixValue(ctx, np.r_[pa_start, np.zeros(3)])
+        sim = Simulator(c, ctx)
+        sim.Initialize()
+        sim.AdvanceTo(0.1)
+        q1 = c.GetOutputPort("joint_positions").Eval(ctx).copy()
+        pa0, prel0, Rrel0, Rl0 = _abs_and_rel(q1)
+        if with_admittance:
+            c.GetInputPort("admittance_omega").FixValue(ctx, omega)
+        sim.AdvanceTo(0.6)
+        pa, prel, Rrel, Rl = _abs_and_rel(c.GetOutputPort("joint_positions").Eval(ctx))
+        np.testing.assert_allclose(pa, pa0, atol=5e-4)
+        np.testing.assert_allclose(prel, prel0, atol=5e-4)
+        np.testing.assert_allclose(Rrel, Rrel0, atol=2e-3)
+        w = _rot_vec(Rl @ Rl0.T)
+        if not with_admittance:
+            assert np.linalg.norm(w) < 1e-4  # no tilt task, no centring: (almost) no self-motion
+        else:
+            np.testing.assert_allclose(w, omega * 0.5, atol=1e-3)  # |ω| t = 0.05 rad about y
+
+
+def test_station_wires_slac_only_for_landing_scenes():
+    from pmaf_drake.scenario import load_scenario
+    from pmaf_drake.station import build_station
+
+    st = build_station(load_scenario(name="dual_arm_landing"))
+    assert "slac" in st.systems and "wrench_estimator" in st.systems
+    for name in ("slac_mode", "combined_wrench", "slac_state", "plant_state"):
+        assert name in st.loggers
+    ctx = st.diagram.CreateDefaultContext()
+    ctrl, slac = st.systems["controller"], st.systems["slac"]
+    # the controller's reference is SLAC's, held at the planner period (IDLE: the planner's passed through)
+    hold = st.diagram.GetSubsystemByName("slac_reference_hold")
+    slac.GetOutputPort("reference")  # exists
+    assert hold.period() == pytest.approx(0.01)
+    np.testing.assert_array_equal(
+        ctrl.GetInputPort("reference").Eval(ctrl.GetMyContextFromRoot(ctx)),
+        hold.get_output_port().Eval(hold.GetMyContextFromRoot(ctx)))
+    assert ctrl.GetInputPort("tilt_enabled").HasValue(ctrl.GetMyContextFromRoot(ctx))
+    assert ctrl.GetInputPort("tilt_enabled").Eval(ctrl.GetMyContextFromRoot(ctx))[0] == 1.0
+    st0 = build_station(load_scenario(name="dual_arm_static_1"))
+    assert "slac" not in st0.systems
+    c0 = st0.systems["controller"]
+    assert not c0.GetInputPort("tilt_enabled").HasValue(c0.GetMyContextFromRoot(st0.diagram.CreateDefaultContext()))
+
+
+@pytest.mark.slow
+def test_flat_landing_through_the_runner():
+    from pmaf_drake.runner import run
+    from pmaf_drake.scenario import load_scenario
+
+    r = run(load_scenario(name="dual_arm_landing"), mode="full")
+    m = r.metrics
+    assert m["landed"], m["landing"]
+    assert m["cup_on_tray"]
