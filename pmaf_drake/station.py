@@ -162,13 +162,14 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
             # The controller queues every new reference point and moves along each segment at
             # |Δp| / planner_period (Eq. 55), so it must see SLAC's 1 kHz reference at the planner's
             # rate: a zero-order hold at planner_period.
-            from pydrake.systems.primitives import ZeroOrderHold
+            from pmaf_drake.systems.sample_hold import SampleAndHold
 
-            hold = builder.AddNamedSystem("slac_reference_hold",
-                                          ZeroOrderHold(scenario.controller.planner_period, 6))
+            hold = builder.AddNamedSystem("slac_reference_hold", SampleAndHold(
+                scenario.controller.planner_period, np.r_[start_absolute_position(scenario), np.zeros(3)]))
             builder.Connect(slac.GetOutputPort("reference"), hold.get_input_port())
             builder.Connect(hold.get_output_port(), controller.GetInputPort("reference"))
             builder.Connect(slac.GetOutputPort("tilt_enabled"), controller.GetInputPort("tilt_enabled"))
+            builder.Connect(slac.GetOutputPort("mode"), controller.GetInputPort("direct_reference"))
             builder.Connect(slac.GetOutputPort("admittance_omega"),
                             controller.GetInputPort("admittance_omega"))
             systems["slac"] = slac

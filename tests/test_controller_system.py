@@ -29,7 +29,7 @@ def test_ports_and_initialization():
     names_in = [c.get_input_port(i).get_name() for i in range(c.num_input_ports())]
     names_out = [c.get_output_port(i).get_name() for i in range(c.num_output_ports())]
     assert names_in == ["left_state", "right_state", "reference", "d_min", "tilt_enabled",
-                        "admittance_omega"]  # the last two optional (SLAC)
+                        "admittance_omega", "direct_reference"]  # the last three optional (SLAC)
     for n in ["left_desired_state", "right_desired_state", "absolute_position", "absolute_jacobian",
               "joint_positions", "task_stack", "tracking_error", "task_activations"]:
         assert n in names_out

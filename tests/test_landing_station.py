@@ -105,7 +105,17 @@ def test_station_wires_slac_only_for_landing_scenes():
     # the controller's reference is SLAC's, held at the planner period (IDLE: the planner's passed through)
     hold = st.diagram.GetSubsystemByName("slac_reference_hold")
     slac.GetOutputPort("reference")  # exists
-    assert hold.period() == pytest.approx(0.01)
+    # before and at the first sample the hold gives the start point, never zeros
+    from pydrake.systems.analysis import Simulator as _Sim
+
+    sim = _Sim(st.diagram)
+    sim.Initialize()
+    ctx = sim.get_mutable_context()
+    from pmaf_drake.scenario import start_absolute_position
+
+    p_hold = hold.get_output_port().Eval(hold.GetMyContextFromRoot(ctx))
+    np.testing.assert_allclose(p_hold[:3], start_absolute_position(load_scenario(name="dual_arm_landing")),
+                               atol=1e-6)
     np.testing.assert_array_equal(
         ctrl.GetInputPort("reference").Eval(ctrl.GetMyContextFromRoot(ctx)),
         hold.get_output_port().Eval(hold.GetMyContextFromRoot(ctx)))

@@ -20,6 +20,13 @@ Input ports
   admittance_omega (3), optional     SLAC's s (Eq. 52), the absolute angular velocity the
                                      admittance commands (world axes); used only while
                                      tilt_enabled = 0. Unconnected = 0.
+  direct_reference (1), optional     nonzero: track ``reference`` directly, without the
+                                     interpolation of Eqs. 54-55 (rate-limited to 5 cm/s); the
+                                     station connects SLAC's ``mode`` (nonzero once the landing
+                                     started). Unconnected = 0. While direct the stack is
+                                     the landing one below ([relative pose, absolute position]:
+                                     no self-motion, so the arms hold still for SLAC's tare and
+                                     its wrench estimate; the orientation stays as carried).
 
 Landing (tilt_enabled = 0): the step runs in a second core built from the same configuration
 with the tilt task (and the joint-limit centring, which would act on the same self-motion) taken
@@ -27,7 +34,10 @@ out of every order, so the stack is [relative pose, absolute position]; both cor
 layout, so they switch on the same discrete state (with the usual blending). The admittance is then
 added at the tilt task's place: q̇ += (J_ω N)# s, N = I − J⁺J, J = [J_rel; J_abs] of the commanded
 joints, J_ω = ½[J_ω,left, J_ω,right] (damped inverse, λ = 0.01; numpy, only while landing), so
-the relative pose stays first, the absolute position second, and the hands turn at s.
+the relative pose stays first, the absolute position second, and the hands turn at s. While
+landing the reference interpolation (Eqs. 54-55) is bypassed: it restarts at the reference every
+step (input ``direct_reference``, from SLAC's approach on), so the funnel tracks SLAC's slow,
+acceleration-limited reference without the queue's lag.
 Output ports (all from the state only, except ``tracking_error``)
   left_desired_state (14), right_desired_state (14)  [q_cmd, q̇_cmd] per arm for the PD actuators
   absolute_position (3)       absolute (midpoint) position of the commanded joints
@@ -51,6 +61,7 @@ from pydrake.systems.framework import LeafSystem
 from pmaf_drake.control.config import ControllerConfig
 from pmaf_drake.control.costp import ACTIVATION_SIZE, CostpCore
 from pmaf_drake.control.kinematics import DualArmKinematics
+from pmaf_drake.control.reference import reference_initialize
 from pmaf_drake.errors import SensorError
 
 
@@ -99,6 +110,8 @@ class CostpController(LeafSystem):
         self._dmin = self.DeclareVectorInputPort("d_min", 1)
         self._tilt = self.DeclareVectorInputPort("tilt_enabled", 1)
         self._adm = self.DeclareVectorInputPort("admittance_omega", 3)
+        self._direct = self.DeclareVectorInputPort("direct_reference", 1)
+        self.direct_reference_speed = 0.05  # m/s, rate limit of the reference while direct
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         ticket = {self.xd_ticket()}
@@ -152,7 +165,22 @@ class CostpController(LeafSystem):
                               f"{self._reference.Eval(context)}")
         if d_min != d_min:
             raise SensorError(f"CostpController: d_min input is NaN at t={context.get_time():.3f}")
-        if self._tilt.HasValue(context) and self._tilt.Eval(context)[0] < 0.5:
+        direct = self._direct.HasValue(context) and self._direct.Eval(context)[0] > 0.5
+        if direct:
+            # landing: SLAC's reference is tracked as it is (its motions are slow and
+            # acceleration-limited; the queue and speed ramp of Eqs. 54-55 would add lag to its
+            # force regulation): the interpolation restarts every step at the reference, moved
+            # towards it at most direct_reference_speed (only acts at the handover)
+            rs = self._S.ref
+            p = xn[rs.igf]
+            d = np.array((rx, ry, rz)) - p
+            n = float(np.sqrt(d @ d))
+            step = self.direct_reference_speed * self.period
+            if n > step:
+                d *= step / n
+            reference_initialize(xn, rs, p + d)
+            rx, ry, rz = xn[rs.igf].tolist()
+        if direct or (self._tilt.HasValue(context) and self._tilt.Eval(context)[0] < 0.5):
             self.landing_core.step_xyz(xn, rx, ry, rz, d_min)
             if self._adm.HasValue(context):
                 self._add_admittance(xn, self._adm.Eval(context))
