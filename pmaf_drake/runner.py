@@ -281,4 +281,17 @@ def full_metrics(scenario, station, context, logs, wall_time) -> dict:
         lm = landing_metrics_from_logs(scenario, station, logs)
         m["landed"] = lm["landed"]
         m["landing"] = lm["landing"]
+        # the hands let go of the tray at the release: "held" counts until then
+        t_rel = lm["landing"].get("release_time_s")
+        if t_rel is not None and released:
+            pre = t < t_rel
+            drift = np.max(np.linalg.norm(tray_hands[pre] - tray_hands[0], axis=2)) if pre.any() else 0.0
+            m["tray_held"] = bool(drift < 0.005)
+        reasons = [r for r in reasons if r != "tray not held"]
+        if not m["tray_held"]:
+            reasons.append("tray not held")
+        if not m["landed"]:
+            reasons.append("not landed")
+        m["success"] = bool(m["success"] or not reasons) and not reasons
+        m["failure_reason"] = "; ".join(reasons) or None
     return m

@@ -134,5 +134,10 @@ def test_flat_landing_through_the_runner():
 
     r = run(load_scenario(name="dual_arm_landing"), mode="full")
     m = r.metrics
-    assert m["landed"], m["landing"]
-    assert m["cup_on_tray"]
+    lm = m["landing"]
+    assert m["landed"], lm
+    assert lm["final_mode"] == "DONE" and lm["released"] and lm["settled"]
+    assert lm["final_tilt_error_deg"] < 1.0  # tray vs surface at the release
+    assert lm["cup_upright"] and lm["cup_on_tray"] and m["cup_on_tray"]
+    assert lm["peak_force_n"] < 60.0
+    assert m["success"], m["failure_reason"]

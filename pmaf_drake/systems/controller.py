@@ -26,7 +26,10 @@ Input ports
                                      started). Unconnected = 0. While direct the stack is
                                      the landing one below ([relative pose, absolute position]:
                                      no self-motion, so the arms hold still for SLAC's tare and
-                                     its wrench estimate; the orientation stays as carried).
+                                     its wrench estimate) plus, while the tilt task is on, a hold
+                                     of the hands' orientation at the start of the direct mode
+                                     (ω = 5 log(R_hold R_leftᵀ) in the same nullspace as the
+                                     admittance; second discrete state group).
 
 Landing (tilt_enabled = 0): the step runs in a second core built from the same configuration
 with the tilt task (and the joint-limit centring, which would act on the same self-motion) taken
@@ -63,6 +66,15 @@ from pmaf_drake.control.costp import ACTIVATION_SIZE, CostpCore
 from pmaf_drake.control.kinematics import DualArmKinematics
 from pmaf_drake.control.reference import reference_initialize
 from pmaf_drake.errors import SensorError
+
+
+def _rotation_vector(R: np.ndarray) -> np.ndarray:
+    """Rotation vector (axis * angle) of a rotation matrix (angle < π)."""
+    w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    sn = math.sqrt(float(w @ w))
+    if sn < 1e-12:
+        return w
+    return w * (math.atan2(sn, 0.5 * (np.trace(R) - 1.0)) / sn)
 
 
 class CostpController(LeafSystem):
@@ -112,6 +124,9 @@ class CostpController(LeafSystem):
         self._adm = self.DeclareVectorInputPort("admittance_omega", 3)
         self._direct = self.DeclareVectorInputPort("direct_reference", 1)
         self.direct_reference_speed = 0.05  # m/s, rate limit of the reference while direct
+        self.hold_orientation_gain = 5.0  # 1/s, orientation hold while direct with the tilt task on
+        # second state group: [left-hand rotation held while direct (9), 1 once set]
+        self._hold_index = self.DeclareDiscreteState(np.zeros(10))
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         ticket = {self.xd_ticket()}
@@ -180,11 +195,27 @@ class CostpController(LeafSystem):
                 d *= step / n
             reference_initialize(xn, rs, p + d)
             rx, ry, rz = xn[rs.igf].tolist()
-        if direct or (self._tilt.HasValue(context) and self._tilt.Eval(context)[0] < 0.5):
+        tilt_off = self._tilt.HasValue(context) and self._tilt.Eval(context)[0] < 0.5
+        hold = discrete_state.get_mutable_vector(self._hold_index).get_mutable_value()
+        hold[:] = context.get_discrete_state(self._hold_index).get_value()
+        if direct or tilt_off:
             self.landing_core.step_xyz(xn, rx, ry, rz, d_min)
-            if self._adm.HasValue(context):
-                self._add_admittance(xn, self._adm.Eval(context))
+            if tilt_off:
+                if self._adm.HasValue(context):
+                    self._add_admittance(xn, self._adm.Eval(context))
+            else:
+                # direct, tilt task on (SLAC's approach): hold the hands' orientation of the moment
+                # the direct mode began (the minimum-norm motion of [J_rel; J_abs] alone would turn
+                # the tray while the absolute point moves)
+                kin = self.landing_core.kin
+                kin.evaluate(xn[self._S.q])
+                if hold[9] < 0.5:
+                    hold[:9] = kin.R[0].reshape(-1)
+                    hold[9] = 1.0
+                self._add_admittance(xn, self.hold_orientation_gain
+                                     * _rotation_vector(hold[:9].reshape(3, 3) @ kin.R[0].T))
         else:
+            hold[9] = 0.0
             self.core.step_xyz(xn, rx, ry, rz, d_min)
         if self.step_times is not None:
             self.step_times.append(time.perf_counter() - t0)
