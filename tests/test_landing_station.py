@@ -141,3 +141,37 @@ def test_flat_landing_through_the_runner():
     assert lm["cup_upright"] and lm["cup_on_tray"] and m["cup_on_tray"]
     assert lm["peak_force_n"] < 60.0
     assert m["success"], m["failure_reason"]
+
+
+def test_direct_reference_tracks_without_interpolation_and_holds_the_orientation():
+    """direct_reference = 1, tilt task on (SLAC's approach): a reference step of 1 cm is reached at
+    the 5 cm/s rate limit (0.2 s), far sooner than through the queue and speed ramp of Eqs. 54-55
+    (0.05 m/s² ramp); the hands' orientation is held (independent forward kinematics): the
+    handover's 20 ms blend from the normal stack (whose joint-limit centring still moves) turns the
+    hands a little, the hold (5 1/s) brings them back."""
+    pa0, prel0, _, Rl0 = _abs_and_rel(Q_START)
+    target = pa0 + np.array([0.01, 0.0, -0.005])
+    results = {}
+    for direct in (False, True):
+        c = CostpController()
+        ctx = _fixed(c, tilt=1.0)
+        c.GetInputPort("reference").FixValue(ctx, np.r_[target, np.zeros(3)])
+        if direct:
+            c.GetInputPort("direct_reference").FixValue(ctx, [1.0])
+        sim = Simulator(c, ctx)
+        sim.Initialize()
+        sim.AdvanceTo(0.3)
+        results[direct] = _abs_and_rel(c.GetOutputPort("joint_positions").Eval(ctx))
+        if direct:
+            sim.AdvanceTo(1.5)
+            results["late"] = _abs_and_rel(c.GetOutputPort("joint_positions").Eval(ctx))
+    pa, prel, _, Rl = results[True]
+    np.testing.assert_allclose(pa, target, atol=3e-4)
+    np.testing.assert_allclose(prel, prel0, atol=5e-4)
+    assert np.degrees(np.linalg.norm(_rot_vec(Rl @ Rl0.T))) < 1.0
+    pa, prel, _, Rl = results["late"]
+    np.testing.assert_allclose(pa, target, atol=3e-4)
+    np.testing.assert_allclose(prel, prel0, atol=5e-4)
+    assert np.degrees(np.linalg.norm(_rot_vec(Rl @ Rl0.T))) < 0.05
+    # through the interpolation the absolute point is still far from the target after 0.3 s
+    assert np.linalg.norm(results[False][0] - target) > 3e-3
