@@ -128,11 +128,12 @@ def test_station_wires_slac_only_for_landing_scenes():
 
 
 @pytest.mark.slow
-def test_flat_landing_through_the_runner():
+@pytest.mark.parametrize("name", ["dual_arm_landing", "dual_arm_landing_tilted"])
+def test_landing_through_the_runner(name):
     from pmaf_drake.runner import run
     from pmaf_drake.scenario import load_scenario
 
-    r = run(load_scenario(name="dual_arm_landing"), mode="full")
+    r = run(load_scenario(name=name), mode="full")
     m = r.metrics
     lm = m["landing"]
     assert m["landed"], lm
