@@ -136,6 +136,11 @@ def _run_full(scenario, meshcat, output_dir, graphviz_file, plots) -> RunResult:
         from pmaf_drake.plots import write_full_plots
 
         write_full_plots(scenario, logs, Path(output_dir))
+        if scenario.landing is not None and "slac" in station.systems:
+            from pmaf_drake.slac.plots import plot_landing
+
+            # Like Fig. 14: wrench, position and surface-normal angle, contact instant marked.
+            plot_landing(scenario.landing, station.plant, station.scene, logs, Path(output_dir) / "landing.png")
     return RunResult(metrics=m, logs=logs, station=station)
 
 

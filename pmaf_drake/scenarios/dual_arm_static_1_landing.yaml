@@ -1,0 +1,47 @@
+# The full task: carry through the obstacles of dual_arm_static_1, then land by touch on a surface at the goal and release.
+# The planner's goal is SLAC's approach point (rough height + tray offset + approach distance).
+name: dual_arm_static_1_landing
+description: 'The full task: carry through the obstacles of dual_arm_static_1, then land by touch on a surface at
+  the goal and release.'
+duration: 60.0
+goal:
+  position: [0.5, 0.0, 0.7]
+obstacles:
+- center: [0.125, 0.0, 1.0]
+  radii: [0.1, 0.1, 0.1]
+- center: [0.125, 0.125, 1.0]
+  radii: [0.1, 0.1, 0.1]
+- center: [0.125, -0.125, 1.0]
+  radii: [0.1, 0.1, 0.1]
+- center: [0.125, 0.0, 0.7]
+  radii: [0.1, 0.1, 0.1]
+- center: [0.125, 0.125, 0.7]
+  radii: [0.1, 0.1, 0.1]
+- center: [0.125, -0.125, 0.7]
+  radii: [0.1, 0.1, 0.1]
+- center: [-0.35, 0.0, 0.6]
+  radii: [0.1, 0.1, 0.1]
+- center: [-0.35, 0.125, 0.6]
+  radii: [0.1, 0.1, 0.1]
+- center: [-0.35, -0.125, 0.6]
+  radii: [0.1, 0.1, 0.1]
+planner:
+  kind: cfp
+  k_attr: 4.0
+  k_circ: 0.025
+  k_repel: 0.08
+  k_damp: 3.0
+  detect_shell_radius: 0.35
+  v_max: 0.2
+  approach_dist: 0.25
+  max_pred_steps: 1500
+  w_goal_dist: 100.0
+  w_path_len: 10.0
+  w_safe_dist: 0.001
+  w_workspace: 1.0
+  workspace_limits: [1.0, -1.0, 0.3, -0.3, 1.1, 0.2]
+landing:
+  surface_position: [0.5, 0.0, 0.622]
+  surface_rpy_deg: [0.0, 0.0, 0.0]
+  target_xy: [0.5, 0.0]
+  rough_height_m: 0.612
