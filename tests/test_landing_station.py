@@ -127,6 +127,42 @@ def test_station_wires_slac_only_for_landing_scenes():
     assert not c0.GetInputPort("tilt_enabled").HasValue(c0.GetMyContextFromRoot(st0.diagram.CreateDefaultContext()))
 
 
+def _landing_metrics(name, text=None):
+    from pmaf_drake.runner import run
+    from pmaf_drake.scenario import load_scenario
+
+    return run(load_scenario(name=name, text=text), mode="full").metrics
+
+
+def _check_landed(m):
+    lm = m["landing"]
+    assert m["landed"], lm
+    assert lm["final_mode"] == "DONE" and lm["released"] and lm["settled"]
+    assert lm["final_tilt_error_deg"] < 1.0  # tray vs surface at the release
+    assert lm["cup_upright"] and lm["cup_on_tray"] and m["cup_on_tray"]
+    assert lm["peak_force_n"] < 60.0
+    assert m["success"], m["failure_reason"]
+
+
+def test_flat_landing_through_the_runner():
+    """The whole chain in the default suite: carry, contact, align, settle, release, retreat."""
+    _check_landed(_landing_metrics("dual_arm_landing"))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("tilt_deg", [5.0, 10.0, 15.0])
+def test_landing_on_a_surface_of_unknown_tilt(tilt_deg):
+    _check_landed(_landing_metrics("dual_arm_landing_tilted",
+                                   f"{{landing: {{surface_rpy_deg: [0.0, {tilt_deg}, 0.0]}}}}"))
+
+
+@pytest.mark.slow
+def test_carry_through_static_1_then_land():
+    m = _landing_metrics("dual_arm_static_1_landing")
+    _check_landed(m)
+    assert m["reached_goal"] and m["control_point_clearance_m"] >= 0.0
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["dual_arm_landing", "dual_arm_landing_tilted"])
 def test_landing_through_the_runner(name):
