@@ -43,7 +43,7 @@ def test_missing_component_module():
 
 
 def test_cdts_ratio_is_measured():
-    pytest.importorskip("dqrobotics", reason="the DQ Robotics comparison needs dqrobotics (test extra)")
+    import dqrobotics  # noqa: F401  (a declared test dependency: fail, do not skip, when missing)
     r = perf.cdts_perf(calls=300)
     assert r["cdts_us"]["median"] > 0 and r["dqrobotics_us"]["median"] > 0
     assert r["ratio_median"] == pytest.approx(r["dqrobotics_us"]["median"] / r["cdts_us"]["median"])

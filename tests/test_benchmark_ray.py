@@ -4,7 +4,7 @@ import time
 
 import pytest
 
-ray = pytest.importorskip("ray", reason="Ray is an optional extra: pip install 'pmaf-drake[ray]'")
+import ray  # in the test extra, so the Ray path is tested (issue 7)
 
 from pmaf_drake.benchmark import batch  # noqa: E402
 from pmaf_drake.benchmark.generator import generate_scenes  # noqa: E402

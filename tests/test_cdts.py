@@ -217,7 +217,7 @@ def test_absolute_pose_undefined_at_w_minus_one():
 # ------------------------------------------------------------------ DQ Robotics as an oracle
 @pytest.fixture(scope="module")
 def dqr_cdts():
-    dqr = pytest.importorskip("dqrobotics")
+    import dqrobotics as dqr  # declared test dependency
     from dqrobotics.robot_modeling import DQ_CooperativeDualTaskSpace, DQ_SerialManipulatorMDH
 
     def arm(y, yaw):

@@ -14,7 +14,7 @@ from pmaf_drake.control.kinematic_loop import straight_line_targets
 from pmaf_drake.control.kinematics import PANDA_Q_MAX, PANDA_Q_MIN, Q_START, DualArmKinematics
 from pmaf_drake.errors import ScenarioError
 
-pytestmark = pytest.mark.skipif(not kn.HAVE_NUMBA, reason="numba not installed")
+assert kn.HAVE_NUMBA, "numba is a dependency of pmaf-drake (pyproject.toml)"
 
 GOAL = (0.5, 0.0, 0.7)
 REDUCED = [0.12, 0.12, 0.12, 0.12, 0.12, 0.05, 0.12]

@@ -140,10 +140,6 @@ def test_drake_closed_loop_with_plant_follows_the_reference():
 def test_outputs_after_updates_against_independent_kinematics(backend):
     """After 300 updates (both step implementations) the stored absolute position / Jacobian outputs
     equal the dual-quaternion CDTS of the commanded joints, and the two backends agree."""
-    from pmaf_drake.control.kernel import HAVE_NUMBA
-
-    if backend == "numba" and not HAVE_NUMBA:
-        pytest.skip("numba not installed")
     outs = {}
     for be in ("numpy", backend):
         c = CostpController(ControllerConfig(backend=be))

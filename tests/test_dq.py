@@ -130,7 +130,7 @@ def test_sqrt_squared_is_original_for_screw_along_axis(rng):
 
 
 def test_sqrt_matches_dqrobotics(rng):
-    dqr = pytest.importorskip("dqrobotics")
+    import dqrobotics as dqr  # declared test dependency
     for x in _rand(rng, 20):
         s = np.asarray(dqr.vec8(dqr.pow(dqr.DQ(x), 0.5)))
         assert np.allclose(dq.dq_sqrt(x), s, atol=1e-12)

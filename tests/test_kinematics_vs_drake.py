@@ -7,7 +7,7 @@ from pmaf_drake import cdts
 from pmaf_drake import dq
 from pmaf_drake import panda_kinematics as pk
 
-pydrake = pytest.importorskip("pydrake")
+import pydrake  # noqa: E402,F401
 from pydrake.multibody.parsing import (LoadModelDirectives, Parser,  # noqa: E402
                                        ProcessModelDirectives)
 from pydrake.multibody.plant import MultibodyPlant  # noqa: E402

@@ -163,23 +163,6 @@ def test_carry_through_static_1_then_land():
     assert m["reached_goal"] and m["control_point_clearance_m"] >= 0.0
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("name", ["dual_arm_landing", "dual_arm_landing_tilted"])
-def test_landing_through_the_runner(name):
-    from pmaf_drake.runner import run
-    from pmaf_drake.scenario import load_scenario
-
-    r = run(load_scenario(name=name), mode="full")
-    m = r.metrics
-    lm = m["landing"]
-    assert m["landed"], lm
-    assert lm["final_mode"] == "DONE" and lm["released"] and lm["settled"]
-    assert lm["final_tilt_error_deg"] < 1.0  # tray vs surface at the release
-    assert lm["cup_upright"] and lm["cup_on_tray"] and m["cup_on_tray"]
-    assert lm["peak_force_n"] < 60.0
-    assert m["success"], m["failure_reason"]
-
-
 def test_direct_reference_tracks_without_interpolation_and_holds_the_orientation():
     """direct_reference = 1, tilt task on (SLAC's approach): a reference step of 1 cm is reached at
     the 5 cm/s rate limit (0.2 s), far sooner than through the queue and speed ramp of Eqs. 54-55

@@ -148,7 +148,7 @@ def test_bad_input_is_reported():
 
 
 def _dqr_arm(arm):
-    dqr = pytest.importorskip("dqrobotics")
+    import dqrobotics as dqr  # declared test dependency
     from dqrobotics.robot_modeling import DQ_SerialManipulatorMDH
     M = np.array([np.zeros(7), pk.DH_D, pk.DH_A, pk.DH_ALPHA, np.zeros(7)])
     robot = DQ_SerialManipulatorMDH(M)

@@ -65,7 +65,6 @@ def test_placement_on_sphere_and_ellipsoid():
 
 
 def test_geometry_instance_roles():
-    pytest.importorskip("pydrake")
     from pydrake.geometry import Box
 
     [(X_OG, inst)] = M.marker_geometry_instances(2, 5, [0.1, 0.1, 0.1], 0.16, facing=[1, 0, 0])

@@ -6,7 +6,6 @@ from pydrake.systems.analysis import Simulator
 from pmaf_drake.interfaces import pack_obstacles
 from pmaf_drake.planning import fields as F
 from pmaf_drake.planning.config import PlannerConfig
-from pmaf_drake.planning.kernel import HAVE_NUMBA
 from pmaf_drake.planning.planner import STATUS_HOLD, STATUS_OK
 from pmaf_drake.systems.planner import MultiAgentPlanner
 
@@ -85,7 +84,6 @@ def test_none_kind_holds():
     assert planner.GetOutputPort("status").Eval(context)[0] == STATUS_HOLD
 
 
-@pytest.mark.skipif(not HAVE_NUMBA, reason="the 10-agent point-mass run needs the numba backend to be fast")
 def test_point_mass_static_scene_succeeds():
     from pmaf_drake.planning.point_mass import run_point_mass
     from pmaf_drake.scenario import load_scenario

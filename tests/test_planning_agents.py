@@ -7,7 +7,6 @@ from pmaf_drake.planning import fields as F
 from pmaf_drake.planning import heuristics as H
 from pmaf_drake.planning.agents import AgentGroup, FieldParams, Obstacles, apf_step, field_step, rollout
 from pmaf_drake.planning.config import PlannerConfig
-from pmaf_drake.planning.kernel import HAVE_NUMBA
 from pmaf_drake.planning.planner import initial_state, make_consts, planner_step
 
 
@@ -54,7 +53,6 @@ def test_fused_step_equals_the_separate_equations(law, closeness):
     assert clear[0] == pytest.approx(gap)
 
 
-@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed (optional backend)")
 @pytest.mark.parametrize("ellipsoids", [False, True])
 def test_numba_kernel_matches_numpy_rollout(ellipsoids):
     rng = np.random.default_rng(3)
