@@ -52,3 +52,73 @@ def test_geometry_is_posed_and_queryable():
     r = q.ComputeSignedDistancePairClosestPoints(src.geometry_ids[0], g)
     assert abs(r.distance - (0.95 - 0.64)) < 1e-6
     np.testing.assert_allclose(q.GetPoseInWorld(src.geometry_ids[0]).translation(), [0.1, 0.2, 0.34])
+
+
+def test_static_obstacles_are_computed_once():
+    """Static obstacles (no velocity, present from t = 0): the outputs carry no time dependency, so
+    SceneGraph does not call back into Python on every plant step."""
+    static = [ObstacleConfig(center=[0.1, 0.2, 0.3], radii=[0.1, 0.1, 0.1])]
+    calls = []
+
+    class Counting(ObstacleSource):
+        def _calc_poses(self, context, output):
+            calls.append(context.get_time())
+            super()._calc_poses(context, output)
+
+    b = DiagramBuilder()
+    sg = b.AddSystem(SceneGraph())
+    src = b.AddSystem(Counting(static, sg))
+    b.Connect(src.GetOutputPort("geometry_pose"), sg.get_source_pose_port(src.source_id))
+    d = b.Build()
+    assert src.static and not ObstacleSource(OBS).static
+    ctx = d.CreateDefaultContext()
+    sctx = src.GetMyContextFromRoot(ctx)
+    port = src.GetOutputPort("geometry_pose")
+    port.Eval(sctx)
+    for t in (0.0, 0.5, 3.0):
+        ctx.SetTime(t)
+        c, _, _, valid = unpack_obstacles(src.GetOutputPort("obstacles").Eval(sctx))
+        np.testing.assert_allclose(c[0], [0.1, 0.2, 0.3])
+        assert valid.tolist() == [True]
+        port.Eval(sctx)
+        sg.get_query_output_port().Eval(sg.GetMyContextFromRoot(ctx)).GetPoseInWorld(src.geometry_ids[0])
+    assert len(calls) == 1  # computed once, not per time
+
+
+def test_clearance_monitor_matches_every_pair_query():
+    """The bounding-sphere pre-reject gives exactly the minimum over all pair queries."""
+    from pydrake.math import RigidTransform
+    from pydrake.geometry import Box, Capsule, Cylinder, Sphere
+    from pydrake.multibody.plant import CoulombFriction
+    from pydrake.multibody.tree import SpatialInertia
+
+    from pmaf_drake.systems.monitors import ClearanceMonitor
+
+    b = DiagramBuilder()
+    plant, sg = AddMultibodyPlantSceneGraph(b, time_step=1e-3)
+    geoms = []
+    rng = np.random.default_rng(3)
+    for k, shape in enumerate([Sphere(0.05), Box(0.1, 0.2, 0.05), Capsule(0.03, 0.3), Cylinder(0.04, 0.2)] * 3):
+        body = plant.AddRigidBody(f"b{k}", SpatialInertia.SolidSphereWithMass(1.0, 0.05))
+        plant.WeldFrames(plant.world_frame(), body.body_frame(),
+                         RigidTransform(rng.uniform(-0.6, 0.6, 3)))
+        geoms.append(plant.RegisterCollisionGeometry(body, RigidTransform(rng.uniform(-0.05, 0.05, 3)), shape,
+                                                     f"g{k}", CoulombFriction(0.5, 0.5)))
+    plant.Finalize()
+    src = b.AddSystem(ObstacleSource(OBS, sg))
+    b.Connect(src.GetOutputPort("geometry_pose"), sg.get_source_pose_port(src.source_id))
+    src.exclude_contact_with(sg, geoms)
+    mon = b.AddSystem(ClearanceMonitor(src.geometry_ids, geoms))
+    b.Connect(sg.get_query_output_port(), mon.get_input_port(0))
+    d = b.Build()
+    ctx = d.CreateDefaultContext()
+    for t in (0.0, 1.0, 2.5, 6.0):
+        ctx.SetTime(t)
+        got = mon.GetOutputPort("clearance").Eval(mon.GetMyContextFromRoot(ctx))
+        q = sg.get_query_output_port().Eval(sg.GetMyContextFromRoot(ctx))
+        for i, go in enumerate(src.geometry_ids):
+            if q.GetPoseInWorld(go).translation()[2] < -50.0:
+                assert got[i] == 10.0
+                continue
+            ref = min(q.ComputeSignedDistancePairClosestPoints(go, g).distance for g in geoms)
+            assert got[i] == ref

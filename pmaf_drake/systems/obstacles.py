@@ -7,6 +7,10 @@ obstacle pushes through anything, as in the paper's simulations.
 
 Motion: ``center + velocity * t`` for ``t >= start_time``; before ``start_time`` the obstacle is
 absent (parked far below the floor, ``valid = 0`` in the list).
+
+Cost: when every obstacle is static (zero velocity, present from ``t = 0`` on) both outputs are
+constant, so they are declared without any prerequisite and Drake computes them once; otherwise they
+depend on time only. SceneGraph pulls ``geometry_pose`` on every plant step, so this matters.
 """
 from __future__ import annotations
 
@@ -71,8 +75,11 @@ class ObstacleSource(LeafSystem):
         self._c, self._r, self._v, self._t0 = obstacle_arrays(list(obstacles))
         n = self._c.shape[0]
         self.n = n
+        # Static (no velocity, present from t = 0): the outputs never change, no prerequisite.
+        self.static = bool(np.all(self._v == 0.0) and np.all(self._t0 <= 0.0))
+        prereq = {self.nothing_ticket()} if self.static else {self.time_ticket()}
         self.DeclareVectorOutputPort("obstacles", OBSTACLE_STRIDE * n, self._calc_obstacles,
-                                     prerequisites_of_calc={self.time_ticket()})
+                                     prerequisites_of_calc=prereq)
         self.source_id = None
         self.frame_ids = []
         self.geometry_ids = []
@@ -95,7 +102,7 @@ class ObstacleSource(LeafSystem):
                     for extra in marker_geometry(i):
                         scene_graph.RegisterGeometry(self.source_id, frame_id, extra)
             self.DeclareAbstractOutputPort("geometry_pose", lambda: AbstractValue.Make(FramePoseVector()),
-                                           self._calc_poses, prerequisites_of_calc={self.time_ticket()})
+                                           self._calc_poses, prerequisites_of_calc=prereq)
 
     def exclude_contact_with(self, scene_graph, geometry_ids) -> None:
         """Filters contact between the obstacles and the given (plant) geometries, and among the
@@ -110,13 +117,16 @@ class ObstacleSource(LeafSystem):
     def obstacles_at(self, t: float) -> np.ndarray:
         return true_obstacles_at(t, self._c, self._r, self._v, self._t0)
 
+    def _time(self, context) -> float:
+        # static: the value at any t >= 0 (the outputs are computed once, whatever the context's time)
+        return max(context.get_time(), 0.0) if self.static else context.get_time()
+
     def _calc_obstacles(self, context, output):
-        output.SetFromVector(self.obstacles_at(context.get_time()))
+        output.SetFromVector(self.obstacles_at(self._time(context)))
 
     def _calc_poses(self, context, output):
-        t = context.get_time()
+        t = self._time(context)
         poses = output.get_mutable_value()
-        active = self._t0 <= t
+        p = np.where((self._t0 <= t)[:, None], self._c + self._v * t, PARKED)
         for i, frame_id in enumerate(self.frame_ids):
-            p = self._c[i] + self._v[i] * t if active[i] else PARKED
-            poses.set_value(frame_id, RigidTransform(p))
+            poses.set_value(frame_id, RigidTransform(p[i]))
