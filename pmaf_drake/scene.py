@@ -13,6 +13,7 @@ All model files are loaded through Drake's PackageMap as ``package://pmaf_drake_
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional, Sequence, Union
@@ -290,3 +291,78 @@ def start_desired_state(handles: SceneHandles) -> tuple[np.ndarray, np.ndarray]:
     """Desired states ``[q(7), v(7)]`` holding each arm at its start joints."""
     return (np.concatenate([handles.q_left0, np.zeros(7)]),
             np.concatenate([handles.q_right0, np.zeros(7)]))
+
+
+# Bodies of each arm that move rigidly (or nearly: link 6 turns with joint 7) with the grasped tray.
+CARRIED_ARM_BODIES = ("panda_link6", "panda_link7", "panda_link8", "panda_hand", "panda_leftfinger",
+                      "panda_rightfinger")
+
+
+def _shape_half_extents(shape, R: np.ndarray) -> np.ndarray:
+    """Half extents, in world axes, of the axis-aligned box around ``shape`` rotated by R."""
+    from pydrake.geometry import Box, Capsule, Cylinder, Ellipsoid, Sphere
+
+    A = np.abs(R)
+    if isinstance(shape, Box):
+        return A @ (0.5 * np.array([shape.width(), shape.depth(), shape.height()]))
+    if isinstance(shape, Sphere):
+        return np.full(3, shape.radius())
+    if isinstance(shape, Ellipsoid):
+        return A @ np.array([shape.a(), shape.b(), shape.c()])
+    if isinstance(shape, (Cylinder, Capsule)):
+        z = R[:, 2]
+        half = 0.5 * shape.length()
+        r = shape.radius()
+        if isinstance(shape, Capsule):
+            return half * np.abs(z) + r
+        return half * np.abs(z) + r * np.sqrt(np.clip(1.0 - z * z, 0.0, 1.0))
+    raise ValueError(f"carried body: unsupported collision shape {type(shape).__name__}")
+
+
+@functools.lru_cache(maxsize=16)
+def _carried_body_boxes(q_left: tuple, q_right: tuple) -> np.ndarray:
+    from pydrake.geometry import SceneGraph
+    from pydrake.systems.framework import DiagramBuilder
+
+    from pmaf_drake.panda_kinematics import LEFT_BASE, RIGHT_BASE, panda_kinematics
+
+    builder = DiagramBuilder()
+    plant, scene_graph = add_plant(builder)
+    handles = add_dual_panda_scene(plant, q_left, q_right)
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant_context = plant.GetMyContextFromRoot(context)
+    inspector = scene_graph.model_inspector()
+    p_a = 0.5 * (panda_kinematics(np.asarray(q_left), LEFT_BASE).p + panda_kinematics(np.asarray(q_right), RIGHT_BASE).p)
+    bodies = [plant.get_body(b) for inst in (handles.tray, handles.cup) for b in plant.GetBodyIndices(inst)]
+    for inst in (handles.left, handles.right):
+        bodies += [plant.GetBodyByName(name, inst) for name in CARRIED_ARM_BODIES if plant.HasBodyNamed(name, inst)]
+    boxes = []
+    for body in bodies:
+        X_WB = plant.EvalBodyPoseInWorld(plant_context, body)
+        for g in plant.GetCollisionGeometriesForBody(body):
+            X_WG = X_WB @ inspector.GetPoseInFrame(g)
+            h = _shape_half_extents(inspector.GetShape(g), X_WG.rotation().matrix())
+            c = X_WG.translation() - p_a
+            boxes.append(np.concatenate([c - h, c + h]))
+    del diagram, context, scene_graph
+    return np.array(boxes)
+
+
+def carried_body_boxes(q_left, q_right) -> np.ndarray:
+    """Axis-aligned boxes (K, 6) = [lo(3), hi(3)] around every collision geometry that is carried with the
+    tray: the tray, the cup, and each arm's hand, fingers, link 7 and link 6, at the start joints, as
+    offsets from the absolute position (the planner's control point) in world axes.
+
+    The planner's ``body: carried`` keeps these boxes (grown by ``body_margin``) clear of obstacles,
+    assuming the carried assembly translates with the control point (the relative pose is held and
+    the tray's tilt stays within its few-degree set).
+    """
+    return _carried_body_boxes(tuple(float(v) for v in q_left), tuple(float(v) for v in q_right)).copy()
+
+
+def planner_body_boxes(scenario) -> Optional[np.ndarray]:
+    """The carried body's boxes for a scenario whose planner guards the carried body, else None."""
+    if scenario.planner.body != "carried":
+        return None
+    return carried_body_boxes(scenario.robot.q_left, scenario.robot.q_right)

@@ -142,11 +142,12 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
     else:
         # Planner (100 Hz) and controller (1 kHz).
         from pmaf_drake.scenario import start_absolute_position
+        from pmaf_drake.scene import planner_body_boxes
 
         planner = builder.AddNamedSystem("planner", MultiAgentPlanner(
             scenario.planner, scenario.goal.position, len(scenario.obstacles), seed=scenario.seed,
             goal_tolerance=scenario.goal.tolerance, start_position=start_absolute_position(scenario),
-            timing_log=timing["planner"]))
+            timing_log=timing["planner"], body_boxes=planner_body_boxes(scenario)))
         controller = builder.AddNamedSystem("controller", CostpController(scenario))
         builder.Connect(obstacle_estimate_port, planner.GetInputPort("obstacles"))
         for name in ("absolute_position", "absolute_jacobian", "joint_positions"):

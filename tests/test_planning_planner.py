@@ -142,3 +142,22 @@ def test_prediction_multiple_refreshes_predictions_every_n_p_cycles():
         s, out = planner_step(consts, s, obs)
         fresh.append(out.predicted_paths is not old)
     assert fresh == [True, False, False, True, False, False, True]
+
+
+def test_workspace_penalty_is_added_once_to_a_rollout_that_leaves_the_workspace():
+    from pmaf_drake.planning.cost import CostWeights, agent_costs, workspace_limits
+
+    upper, lower = workspace_limits([1.0, -1.0, 0.3, -0.3, 1.1, 0.2])
+    t = np.linspace(0.0, 1.0, 11)
+    inside = np.stack([t * 0.5, 0 * t, 0.7 + 0 * t], -1)
+    outside = np.stack([t * 0.5, 0 * t, 0.7 + 0.5 * t], -1)          # ends at z = 1.2 > 1.1
+    paths = np.stack([inside, outside], axis=1)
+    lengths = np.array([10, 10])
+    args = (paths, lengths, np.full(2, 0.3), np.zeros(2, bool), np.array([0.5, 0.0, 0.7]))
+    base = CostWeights(10.0, 100.0, 0.001, 1.0, upper, lower, 1e4, 0.25, "paper")
+    pen = CostWeights(10.0, 100.0, 0.001, 1.0, upper, lower, 1e4, 0.25, "paper", workspace_penalty=500.0)
+    c0, t0 = agent_costs(*args, base)
+    c1, t1 = agent_costs(*args, pen)
+    assert list(t0["left_workspace"]) == [False, True]
+    assert c1[0] == pytest.approx(c0[0])
+    assert c1[1] == pytest.approx(c0[1] + 500.0)

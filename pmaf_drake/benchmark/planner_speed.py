@@ -48,10 +48,13 @@ def main(argv=None) -> int:
     from pmaf_drake.scenario import load_scenario, start_absolute_position
     from pmaf_drake.systems.obstacles import ObstacleSource
 
+    from pmaf_drake.scene import planner_body_boxes
+
     sc = load_scenario(args.scenario)
     sc.planner.backend = args.backend
+    body = planner_body_boxes(sc)
     # warm up (numba loads its compiled kernel on the first call)
-    consts = make_consts(sc.planner, sc.goal.position, len(sc.obstacles), sc.seed)
+    consts = make_consts(sc.planner, sc.goal.position, len(sc.obstacles), sc.seed, body_boxes=body)
     src = ObstacleSource(sc.obstacles)
     s0 = initial_state(consts, start_absolute_position(sc))
     planner_step(consts, s0, src.obstacles_at(0.0))
@@ -69,9 +72,9 @@ def main(argv=None) -> int:
     traj = m["trajectories"]
     ks = np.linspace(0, len(traj["t"]) - 1, args.worst_cycles).astype(int)
     worst_cfg = dataclasses.replace(sc.planner, prediction_goal_dist=1e-9)
-    wc = make_consts(worst_cfg, sc.goal.position, len(sc.obstacles), sc.seed)
+    wc = make_consts(worst_cfg, sc.goal.position, len(sc.obstacles), sc.seed, body_boxes=body)
     real_cfg = dataclasses.replace(sc.planner, kind="cf")
-    rc = make_consts(real_cfg, sc.goal.position, len(sc.obstacles), sc.seed)
+    rc = make_consts(real_cfg, sc.goal.position, len(sc.obstacles), sc.seed, body_boxes=body)
     worst, real, steps = [], [], []
     for k in ks:
         t = float(traj["t"][k])
@@ -93,7 +96,7 @@ def main(argv=None) -> int:
     print(_fmt("real_step (one agent, one step)", out["real_step"]))
     if args.numpy_cycles > 0:
         npc = make_consts(dataclasses.replace(worst_cfg, backend="numpy"), sc.goal.position, len(sc.obstacles),
-                          sc.seed)
+                          sc.seed, body_boxes=body)
         nt = []
         for k in ks[: args.numpy_cycles]:
             st = initial_state(npc, traj["position"][k]).replace(v=np.asarray(traj["velocity"][k], float))

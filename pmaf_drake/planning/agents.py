@@ -7,7 +7,7 @@ only fuses them to keep the number of numpy calls per step small.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -78,6 +78,9 @@ class FieldParams:
     sc_centers: np.ndarray  # (S, 3) self-collision spheres
     sc_radii: np.ndarray    # (S,)
     backend: str = "auto"   # 'auto' | 'numpy' | 'numba' (rollouts)
+    # The agent's body: boxes (K, 6) = [lo(3), hi(3)] offset from its point, world axes; K = 0 is the
+    # paper's point agent. With a body every obstacle acts on the body point closest to it.
+    body_boxes: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
 
 
 @dataclass
@@ -92,6 +95,41 @@ class Obstacles:
     @property
     def n(self):
         return self.C.shape[0]
+
+
+def body_points(P, T, boxes):
+    """Closest points of each agent's body to targets: P (A, 3), T (A, O, 3) -> (A, O, 3).
+
+    The body is the union of the boxes [lo, hi] offset from the agent's point (first box wins ties).
+    """
+    d = T - P[:, None, :]
+    c = np.clip(d[..., None, :], boxes[:, :3], boxes[:, 3:])      # (A, O, K, 3)
+    e = d[..., None, :] - c
+    k = np.argmin(_dot(e, e), axis=-1)
+    ck = np.take_along_axis(c, k[..., None, None], axis=2)[..., 0, :]
+    return P[:, None, :] + ck
+
+
+def obstacle_geometry(P, obs: Obstacles, boxes):
+    """(rel, surf, n): obstacle centre minus the agent's closest (body) point, the signed distance of
+    that point to the surface, and the unit normal pointing into the obstacle; each (A, O, ...)."""
+    A = P.shape[0]
+    if boxes.shape[0]:
+        Q = body_points(P, np.broadcast_to(obs.C[None], (A, obs.n, 3)), boxes)
+    else:
+        Q = P[:, None, :]
+    rel = obs.C[None, :, :] - Q
+    if obs.spheres:
+        dc = np.sqrt(_dot(rel, rel))
+        n = rel / np.maximum(dc, 1e-12)[..., None]
+        return rel, dc - obs.R[None, :, 0], n
+    _, surf, n_out = closest_point(Q, obs.C[None], obs.R[None])
+    if boxes.shape[0]:
+        for _ in range(3):  # alternating projections between the body and the ellipsoid
+            Q = body_points(P, Q - n_out * surf[..., None], boxes)
+            _, surf, n_out = closest_point(Q, obs.C[None], obs.R[None])
+        rel = obs.C[None, :, :] - Q
+    return rel, surf, -n_out
 
 
 def field_step(P, V, known, B, obs: Obstacles, group: AgentGroup, rnd_valid, fp: FieldParams,
@@ -115,14 +153,7 @@ def field_step(P, V, known, B, obs: Obstacles, group: AgentGroup, rnd_valid, fp:
     F = np.zeros((A, 3))
     clear_min = np.full(A, np.inf)
     if O:
-        rel = obs.C[None, :, :] - P[:, None, :]   # d_oc (A, O, 3)
-        if obs.spheres:
-            dc = np.sqrt(_dot(rel, rel))
-            n = rel / np.maximum(dc, 1e-12)[..., None]   # inward normal
-            surf = dc - obs.R[None, :, 0]
-        else:
-            x, surf, n_out = closest_point(P[:, None, :], obs.C[None], obs.R[None])
-            n = -n_out
+        rel, surf, n = obstacle_geometry(P, obs, fp.body_boxes)   # d_oc (A, O, 3), inward normal
         clear = surf - group.r_c                  # (A, O) gap to the control sphere
         np.maximum(clear, CLEARANCE_FLOOR, out=clear)
         clear_min = clear.min(axis=1)
@@ -232,13 +263,8 @@ def apf_step(P, V, obs: Obstacles, group: AgentGroup, fp: FieldParams, goal):
     F = fp.k_damp * (nu[:, None] * vg - V)
     clear_min = np.full(P.shape[0], np.inf)
     if obs.n:
-        if obs.spheres:
-            rel = P[:, None, :] - obs.C[None]
-            dc = np.sqrt(_dot(rel, rel))
-            u = rel / dc[..., None]
-            surf = dc - obs.R[None, :, 0]
-        else:
-            _, surf, u = closest_point(P[:, None, :], obs.C[None], obs.R[None])
+        _, surf, n = obstacle_geometry(P, obs, fp.body_boxes)
+        u = -n
         clear = np.maximum(surf - group.r_c, CLEARANCE_FLOOR)
         clear_min = clear.min(axis=1)
         mag = np.where(clear < fp.r_d, fp.k_repel * (1.0 / clear - 1.0 / fp.r_d) / (clear * clear), 0.0)
@@ -340,7 +366,7 @@ def _rollout_kernel(P0, V0, known0, B0, obs, group, rnd_valid, fp, goal, p_start
                        bool(fp.start_gate), fp.v_min_factor, fp.goal_vicinity, fp.force_law == "code",
                        fp.closeness == "code", fp.goal_switch == "code", sc, np.asarray(goal, float),
                        np.asarray(p_start, float), extra, lam, w, int(max_steps), float(goal_dist),
-                       paths, lengths, cmin, collided)
+                       paths, lengths, cmin, collided, np.ascontiguousarray(fp.body_boxes, float).reshape(-1, 6))
     gd = np.linalg.norm(goal - P, axis=1)
     reached = gd < goal_dist * (1.0 + 1e-9)
     return Rollout(P, V, paths[: k + 1], lengths, cmin, known, B, reached, collided, k)

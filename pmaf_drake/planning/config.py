@@ -42,6 +42,13 @@ class PlannerConfig:
     mass: float = 1.0
     # Control-point radius r_r (m).
     agent_radius: float = 0.05
+    # What the planner keeps clear of obstacles. 'point': the control-point sphere of radius
+    # agent_radius (the paper). 'carried': everything carried with the tray (tray, cup, each arm's hand,
+    # fingers and links 6-7) as boxes measured from the models at the start joints, grown by
+    # body_margin, together with the control-point sphere; every obstacle then acts on the body
+    # point closest to it (docs/paper-map-planner.md, "Carried body").
+    body: str = "point"
+    body_margin: float = 0.02
     # Circular fields and goal scaling are off within this distance of the goal (authors' code).
     approach_dist: float = 0.25
     # Code gate: no circular field while slow (< 0.5 v_max) and within 0.2 m of the plan start.
@@ -63,6 +70,9 @@ class PlannerConfig:
     workspace_limits: list[float] = field(default_factory=lambda: [1.0, -1.0, 0.3, -0.3, 1.1, 0.2])
     # Added to an agent's cost when its rollout touches an obstacle (code; 0 = paper's cost only).
     collision_penalty: float = 10000.0
+    # Added to an agent's cost when its rollout leaves the workspace limits (0 = the paper's soft
+    # workspace term only; the paper counts leaving the workspace as a failure, Fig. 2).
+    workspace_penalty: float = 0.0
     # Planner rate 1/T_c (Hz) and prediction period T_p = prediction_multiple * T_c.
     rate_hz: float = 100.0
     prediction_multiple: int = 1
@@ -111,6 +121,12 @@ class PlannerConfig:
         for name in ("force_law", "closeness", "goal_switch", "cost", "adopt"):
             if getattr(self, name) not in ("paper", "code"):
                 err(name, f"must be 'paper' or 'code', got '{getattr(self, name)}'")
+        if self.body not in ("point", "carried"):
+            err("body", f"must be 'point' or 'carried', got '{self.body}'")
+        if not (isinstance(self.body_margin, (int, float)) and math.isfinite(self.body_margin)
+                and 0.0 <= self.body_margin <= self.agent_radius):
+            err("body_margin", f"must be a finite distance in [0, agent_radius = {self.agent_radius}], "
+                f"got {self.body_margin!r}")
         if self.backend not in ("auto", "numpy", "numba"):
             err("backend", f"must be auto, numpy or numba, got '{self.backend}'")
         if self.n_agents < 1:
@@ -124,7 +140,7 @@ class PlannerConfig:
                       v_max=">0", a_max=">0", mass=">0", agent_radius=">=0", approach_dist=">=0",
                       v_min_factor=">=0", goal_vicinity=">=0", prediction_goal_dist=">0",
                       w_goal_dist=">=0", w_path_len=">=0", w_safe_dist=">=0", w_workspace=">=0",
-                      collision_penalty=">=0", rate_hz=">0", switching_hysteresis=">0",
+                      collision_penalty=">=0", workspace_penalty=">=0", rate_hz=">0", switching_hysteresis=">0",
                       k_manip=">=0", manip_sigma_eps=">0", k_jl=">=0", jl_range_fraction=">0")
         for name, rule in floats.items():
             value = getattr(self, name)

@@ -17,6 +17,7 @@ class CostWeights:
     collision_penalty: float
     approach_dist: float
     variant: str            # 'paper' | 'code'
+    workspace_penalty: float = 0.0
 
 
 def workspace_limits(limits):
@@ -32,7 +33,8 @@ def agent_costs(paths, lengths, clear_min, collided, goal, w: CostWeights):
     lengths (A,), clear_min (A,) smallest clearance along the rollout (capped at r_d), collided (A,).
     c_pl = w_pl sum |p(i) - p(i-1)|; c_gd = w_gd |p_g - p_last|; c_od = w_od / d_min;
     c_ws = w_ws sum_i sum_k (excess over the limits)^2 ('code': (w_ws excess)^2, goal term only beyond
-    approach_dist); plus collision_penalty for a rollout that touched an obstacle.
+    approach_dist); plus collision_penalty for a rollout that touched an obstacle and workspace_penalty
+    for one that left the workspace.
     """
     seg = np.diff(paths, axis=0)
     c_pl = w.w_path_len * np.sqrt(np.einsum("kai,kai->ka", seg, seg)).sum(axis=0)
@@ -54,6 +56,7 @@ def agent_costs(paths, lengths, clear_min, collided, goal, w: CostWeights):
         c_ws = w.w_workspace * sq.sum(axis=0)
     outside = (sq > 0.0).any(axis=0)
     c_col = np.where(collided, w.collision_penalty, 0.0)
+    c_ws = c_ws + np.where(outside, w.workspace_penalty, 0.0)
     total = c_pl + c_gd + c_od + c_ws + c_col
     return total, dict(path_length=c_pl, goal_dist=c_gd, safe_dist=c_od, workspace=c_ws, collision=c_col,
                        left_workspace=outside)

@@ -89,6 +89,24 @@ def _ellipsoid(px, py, pz, cx, cy, cz, a0, a1, a2):
 
 
 @_njit
+def _body_point(px, py, pz, tx, ty, tz, boxes):
+    """The point of the body (union of boxes offset from p) closest to the target point t."""
+    best = 1e300
+    qx, qy, qz = px, py, pz
+    dx, dy, dz = tx - px, ty - py, tz - pz
+    for k in range(boxes.shape[0]):
+        cx = min(max(dx, boxes[k, 0]), boxes[k, 3])
+        cy = min(max(dy, boxes[k, 1]), boxes[k, 4])
+        cz = min(max(dz, boxes[k, 2]), boxes[k, 5])
+        ex, ey, ez = dx - cx, dy - cy, dz - cz
+        d2 = ex * ex + ey * ey + ez * ez
+        if d2 < best:
+            best = d2
+            qx, qy, qz = px + cx, py + cy, pz + cz
+    return qx, qy, qz
+
+
+@_njit
 def _entry_b(kind, gx, gy, gz, rx, ry, rz, nx, ny, nz, o, Cx, rb, O):
     """Unit field vector b at shell entry (heuristics.entry_field_vectors for one pair)."""
     bx, by, bz = 0.0, 0.0, 1.0
@@ -138,11 +156,16 @@ def _entry_b(kind, gx, gy, gz, rx, ry, rz, nx, ny, nz, o, Cx, rb, O):
 def rollout_kernel(P0, V0, known, B, C0, R, W, sphere, kinds, kcirc, vmax_a, rad, rnd,
                    k_attr, k_damp, k_repel, r_d, a_max, mass, dt, approach, start_gate, vmin_f, xi,
                    law_code, clos_code, gs_code, sc, goal, pstart, extra, m_lam, m_w,
-                   max_steps, goal_dist, paths, lengths, cmin, collided):
-    """Rolls out every agent (in place: known, B, paths, lengths, cmin, collided). Returns max steps."""
+                   max_steps, goal_dist, paths, lengths, cmin, collided, boxes):
+    """Rolls out every agent (in place: known, B, paths, lengths, cmin, collided). Returns max steps.
+
+    boxes (K, 6): the agent's body as boxes [lo, hi] offset from its point (K = 0: a point, the paper).
+    With a body, every obstacle acts on the body point closest to it (:func:`_body_point`).
+    """
     A = P0.shape[0]
     O = C0.shape[0]
     S = sc.shape[0]
+    K = boxes.shape[0]
     Ct = np.empty((O, 3))
     kmax = 0
     s_att = k_attr / k_damp
@@ -183,7 +206,10 @@ def rollout_kernel(P0, V0, known, B, C0, R, W, sphere, kinds, kcirc, vmax_a, rad
             best = 1e300
             bnx, bny, bnz = 0.0, 0.0, 0.0
             for o in range(O):
-                rx, ry, rz = Ct[o, 0] - px, Ct[o, 1] - py, Ct[o, 2] - pz
+                qx, qy, qz = px, py, pz
+                if K > 0:
+                    qx, qy, qz = _body_point(px, py, pz, Ct[o, 0], Ct[o, 1], Ct[o, 2], boxes)
+                rx, ry, rz = Ct[o, 0] - qx, Ct[o, 1] - qy, Ct[o, 2] - qz
                 if sphere[o]:
                     dc = math.sqrt(rx * rx + ry * ry + rz * rz)
                     if dc < 1e-12:
@@ -199,7 +225,15 @@ def rollout_kernel(P0, V0, known, B, C0, R, W, sphere, kinds, kcirc, vmax_a, rad
                         if lb < clmin:
                             clmin = lb
                         continue
-                    surf, nx, ny, nz = _ellipsoid(px, py, pz, Ct[o, 0], Ct[o, 1], Ct[o, 2], R[o, 0], R[o, 1], R[o, 2])
+                    surf, nx, ny, nz = _ellipsoid(qx, qy, qz, Ct[o, 0], Ct[o, 1], Ct[o, 2], R[o, 0], R[o, 1], R[o, 2])
+                    if K > 0:
+                        # alternating projections between the body and the ellipsoid (convex sets)
+                        for _ in range(3):
+                            ex, ey, ez = qx - nx * surf, qy - ny * surf, qz - nz * surf
+                            qx, qy, qz = _body_point(px, py, pz, ex, ey, ez, boxes)
+                            surf, nx, ny, nz = _ellipsoid(qx, qy, qz, Ct[o, 0], Ct[o, 1], Ct[o, 2],
+                                                          R[o, 0], R[o, 1], R[o, 2])
+                        rx, ry, rz = Ct[o, 0] - qx, Ct[o, 1] - qy, Ct[o, 2] - qz
                     nx, ny, nz = -nx, -ny, -nz
                 cl = max(surf - ra, 1e-5)
                 if cl < clmin:

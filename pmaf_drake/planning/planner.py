@@ -21,7 +21,7 @@ import numpy as np
 from pmaf_drake.interfaces import OBSTACLE_STRIDE
 from pmaf_drake.planning import fields
 from pmaf_drake.planning import heuristics as H
-from pmaf_drake.planning.agents import AgentGroup, FieldParams, Obstacles, apf_step, rollout
+from pmaf_drake.planning.agents import AgentGroup, FieldParams, Obstacles, apf_step, obstacle_geometry, rollout
 from pmaf_drake.planning.config import PlannerConfig
 from pmaf_drake.planning.cost import CostWeights, agent_costs, workspace_limits
 from pmaf_drake.planning.ellipsoid import closest_point, is_sphere
@@ -93,10 +93,30 @@ class PlannerOutput:
     reached: bool
 
 
+def agent_body(config: PlannerConfig, body_boxes=None) -> np.ndarray:
+    """The boxes (K, 6) the planner keeps clear: none for the paper's point agent; for 'carried' the
+    given boxes of the carried assembly plus the cube of half-size agent_radius around the control
+    point, so the control-point sphere (the paper's success test) keeps body_margin of clearance too."""
+    if config.body == "point":
+        return np.zeros((0, 6))
+    if body_boxes is None:
+        raise ValueError("planner.body 'carried' needs the carried body's boxes "
+                         "(pmaf_drake.scene.carried_body_boxes(q_left, q_right))")
+    boxes = np.asarray(body_boxes, dtype=float).reshape(-1, 6)
+    if not np.all(np.isfinite(boxes)) or np.any(boxes[:, 3:] < boxes[:, :3]):
+        raise ValueError(f"carried body boxes must be finite with hi >= lo, got {boxes.tolist()}")
+    a = config.agent_radius
+    return np.vstack([np.r_[-a, -a, -a, a, a, a][None], boxes])
+
+
 def make_consts(config: PlannerConfig, goal, n_obstacles: int, seed: int = 0, goal_tolerance: float = 0.01,
-                q_min=None, q_max=None) -> PlannerConsts:
-    """Precomputes everything constant over a plan (agent parameter sets, random vectors from the seed)."""
+                q_min=None, q_max=None, body_boxes=None) -> PlannerConsts:
+    """Precomputes everything constant over a plan (agent parameter sets, random vectors from the seed).
+
+    body_boxes: the carried assembly's boxes for ``config.body == 'carried'`` (see :func:`agent_body`).
+    """
     config.validate("planner")
+    boxes = agent_body(config, body_boxes)
     names = config.agent_heuristics()
     A = len(names)
     kinds = np.array([H.KIND_BY_NAME.get(nm, H.GOAL_VECTOR) for nm in names], dtype=int)
@@ -108,7 +128,7 @@ def make_consts(config: PlannerConfig, goal, n_obstacles: int, seed: int = 0, go
 
     k_circ = config.k_circ * per_agent(config.agent_k_circ_scale, 1.0)
     v_max = config.v_max * per_agent(config.agent_v_max_scale, 1.0)
-    radius = config.agent_radius + per_agent(config.agent_margin, 0.0)
+    radius = (config.agent_radius if config.body == "point" else config.body_margin) + per_agent(config.agent_margin, 0.0)
     group = AgentGroup(kinds, k_circ, v_max, radius, rnd)
     sc = np.asarray(config.self_collision_spheres, dtype=float).reshape(-1, 4)
     fp = FieldParams(k_attr=config.k_attr, k_damp=config.k_damp, k_repel=config.k_repel,
@@ -117,10 +137,11 @@ def make_consts(config: PlannerConfig, goal, n_obstacles: int, seed: int = 0, go
                      v_min_factor=config.v_min_factor, goal_vicinity=config.goal_vicinity,
                      force_law=config.force_law, closeness=config.closeness,
                      goal_switch=config.goal_switch, backend=config.backend,
-                     sc_centers=sc[:, :3].copy(), sc_radii=sc[:, 3].copy())
+                     sc_centers=sc[:, :3].copy(), sc_radii=sc[:, 3].copy(), body_boxes=boxes)
     upper, lower = workspace_limits(config.workspace_limits)
     weights = CostWeights(config.w_path_len, config.w_goal_dist, config.w_safe_dist, config.w_workspace,
-                          upper, lower, config.collision_penalty, config.approach_dist, config.cost)
+                          upper, lower, config.collision_penalty, config.approach_dist, config.cost,
+                          config.workspace_penalty)
     goal = np.asarray(goal, dtype=float).reshape(3)
     if not np.all(np.isfinite(goal)):
         raise ValueError(f"planner goal must be finite, got {goal}")
@@ -161,12 +182,18 @@ def split_obstacles(obstacles, n_obstacles: int):
     return m[:, 0:3], m[:, 3:6], m[:, 6:9], m[:, 9] > 0.5
 
 
-def distance_to_obstacles(p, C, R, valid) -> float:
-    """Distance from p to the nearest valid obstacle surface (negative inside), inf with none."""
+def distance_to_obstacles(p, C, R, valid, boxes=None) -> float:
+    """Distance from p (or from the body ``boxes`` offset from p) to the nearest valid obstacle
+    surface (negative inside), inf with none."""
     idx = np.flatnonzero(valid)
     if idx.size == 0:
         return float("inf")
     p = np.asarray(p, float)
+    if boxes is not None and len(boxes):
+        Rv = R[idx]
+        obs = Obstacles(C[idx], Rv, np.zeros_like(Rv), bool(np.all(is_sphere(Rv))))
+        _, surf, _ = obstacle_geometry(p[None], obs, np.asarray(boxes, float))
+        return float(surf.min())
     Rv = R[idx]
     sph = is_sphere(Rv)
     best = np.inf
@@ -214,7 +241,8 @@ def planner_step(consts: PlannerConsts, state: PlannerState, obstacles, jacobian
     if np.any(R[valid] <= 0.0):
         raise ValueError(f"obstacle semi-axes must be > 0, got {R[valid].tolist()}")
     p_meas = state.p if measured is None else np.asarray(measured, dtype=float).reshape(3)
-    d_min = distance_to_obstacles(p_meas, C, R, valid)
+    boxes = consts.fp.body_boxes
+    d_min = distance_to_obstacles(p_meas, C, R, valid, boxes)
     kind = consts.kind
     if kind == "none" or state.reached:
         new = state.replace(d_min=d_min, step=state.step + 1,
@@ -283,7 +311,7 @@ def planner_step(consts: PlannerConsts, state: PlannerState, obstacles, jacobian
     status = STATUS_OK
     if all_fail and kind == "cfp":
         status = STATUS_ALL_AGENTS_FAIL
-    if idx.size and distance_to_obstacles(p_new, C, R, valid) <= cfg.agent_radius:
+    if idx.size and distance_to_obstacles(p_new, C, R, valid, boxes) <= float(group.radius.min()):
         status = STATUS_IN_COLLISION
     if reached:
         status = STATUS_REACHED

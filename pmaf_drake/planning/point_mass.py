@@ -23,6 +23,7 @@ def build_point_mass_diagram(scenario, meshcat=None, timing_log=None, start_posi
     from pydrake.systems.primitives import Demultiplexer, LogVectorOutput
 
     from pmaf_drake.scenario import start_absolute_position
+    from pmaf_drake.scene import planner_body_boxes
     from pmaf_drake.systems.obstacles import ObstacleSource
     from pmaf_drake.systems.planner import MultiAgentPlanner
 
@@ -31,7 +32,8 @@ def build_point_mass_diagram(scenario, meshcat=None, timing_log=None, start_posi
     source = builder.AddNamedSystem("obstacles", ObstacleSource(scenario.obstacles))
     planner = builder.AddNamedSystem("planner", MultiAgentPlanner(
         scenario.planner, scenario.goal.position, len(scenario.obstacles), seed=scenario.seed,
-        goal_tolerance=scenario.goal.tolerance, start_position=p0, timing_log=timing_log))
+        goal_tolerance=scenario.goal.tolerance, start_position=p0, timing_log=timing_log,
+        body_boxes=planner_body_boxes(scenario)))
     demux = builder.AddNamedSystem("reference_split", Demultiplexer([3, 3]))
     builder.Connect(source.GetOutputPort("obstacles"), planner.GetInputPort("obstacles"))
     builder.Connect(planner.GetOutputPort("reference"), demux.get_input_port(0))

@@ -34,14 +34,17 @@ from pmaf_drake.planning.planner import (PlannerState, initial_state, make_const
 
 class MultiAgentPlanner(LeafSystem):
     def __init__(self, config: PlannerConfig, goal, n_obstacles: int, seed: int = 0, goal_tolerance: float = 0.01,
-                 start_position=None, q_min=None, q_max=None, timing_log: Optional[list] = None):
-        """``timing_log``: optional list that receives the wall time (s) of every update (diagnostics only)."""
+                 start_position=None, q_min=None, q_max=None, timing_log: Optional[list] = None,
+                 body_boxes=None):
+        """``timing_log``: optional list that receives the wall time (s) of every update (diagnostics only).
+        ``body_boxes``: the carried assembly's boxes for ``config.body == 'carried'``
+        (:func:`pmaf_drake.scene.planner_body_boxes`)."""
         super().__init__()
         if q_min is None or q_max is None:
             from pmaf_drake.panda_kinematics import Q_MAX, Q_MIN
 
             q_min, q_max = np.r_[Q_MIN, Q_MIN], np.r_[Q_MAX, Q_MAX]
-        self._consts = make_consts(config, goal, n_obstacles, seed, goal_tolerance, q_min, q_max)
+        self._consts = make_consts(config, goal, n_obstacles, seed, goal_tolerance, q_min, q_max, body_boxes)
         self.n_obstacles = int(n_obstacles)
         self.n_agents = self._consts.n_agents
         self.heuristics = list(self._consts.heuristics)

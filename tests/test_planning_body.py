@@ -1,0 +1,153 @@
+"""The planner's carried body (planner.body: carried): closest body points, kernel vs numpy, the
+planner keeping every box clear, and the boxes measured from the models."""
+
+import numpy as np
+import pytest
+
+from pmaf_drake.planning import heuristics as H
+from pmaf_drake.planning.agents import AgentGroup, FieldParams, Obstacles, body_points, obstacle_geometry, rollout
+from pmaf_drake.planning.config import PlannerConfig
+from pmaf_drake.planning.planner import agent_body, initial_state, make_consts, planner_step
+
+BOXES = np.array([[-0.13, -0.18, -0.01, 0.13, 0.18, 0.01],     # a tray
+                  [-0.035, -0.035, 0.01, 0.035, 0.035, 0.1]])   # a cup on it
+
+
+def _fp(boxes, backend="numpy", **kw):
+    base = dict(k_attr=4.0, k_damp=4.0, k_repel=0.08, r_d=0.35, a_max=13.0, mass=1.0, dt=0.01, approach_dist=0.25,
+                start_gate=True, v_min_factor=0.9, goal_vicinity=0.15, force_law="code", closeness="code",
+                goal_switch="paper", sc_centers=np.zeros((0, 3)), sc_radii=np.zeros(0), backend=backend,
+                body_boxes=boxes)
+    base.update(kw)
+    return FieldParams(**base)
+
+
+def _box_sphere_distance_brute(p, box, c, r, n=41):
+    """Distance between a box (sampled densely on its surface and inside) and a sphere."""
+    g = [np.linspace(p[i] + box[i], p[i] + box[i + 3], n) for i in range(3)]
+    X = np.stack(np.meshgrid(*g, indexing="ij"), -1).reshape(-1, 3)
+    return float(np.min(np.linalg.norm(X - c, axis=1)) - r)
+
+
+def test_body_point_is_the_closest_point_of_the_union_of_boxes():
+    rng = np.random.default_rng(0)
+    p = np.array([0.1, -0.2, 0.7])
+    for _ in range(20):
+        c = p + rng.uniform(-0.5, 0.5, 3)
+        q = body_points(p[None], c[None, None], BOXES)[0, 0]
+        d = np.linalg.norm(c - q)
+        brute = min(_box_sphere_distance_brute(p, b, c, 0.0, n=21) for b in BOXES)
+        assert d == pytest.approx(max(brute, 0.0), abs=0.02)       # grid spacing 13 mm / 2
+        assert d <= brute + 1e-12                                   # exact closest point is never farther
+        assert any(np.all(q >= p + b[:3] - 1e-12) and np.all(q <= p + b[3:] + 1e-12) for b in BOXES)
+
+
+def test_sphere_over_the_cup_is_seen_by_the_body_not_by_the_point():
+    p = np.array([0.0, 0.0, 0.7])
+    obs = Obstacles(np.array([[0.0, 0.0, 0.95]]), np.full((1, 3), 0.1), np.zeros((1, 3)), True)
+    _, surf_point, _ = obstacle_geometry(p[None], obs, np.zeros((0, 6)))
+    rel, surf_body, n = obstacle_geometry(p[None], obs, BOXES)
+    assert surf_point[0, 0] == pytest.approx(0.15)
+    assert surf_body[0, 0] == pytest.approx(0.95 - 0.1 - (0.7 + 0.1))      # cup top at 0.8
+    np.testing.assert_allclose(n[0, 0], [0, 0, 1], atol=1e-12)
+
+
+def test_ellipsoid_distance_of_the_body_by_alternating_projections():
+    p = np.array([0.0, 0.0, 0.7])
+    C = np.array([[0.3, 0.1, 0.75]])
+    R = np.array([[0.08, 0.12, 0.05]])
+    obs = Obstacles(C, R, np.zeros((1, 3)), False)
+    _, surf, _ = obstacle_geometry(p[None], obs, BOXES)
+    # brute force: points on the ellipsoid surface against the tray box
+    u, v = np.meshgrid(np.linspace(0, np.pi, 200), np.linspace(0, 2 * np.pi, 400), indexing="ij")
+    E = C[0] + R[0] * np.stack([np.sin(u) * np.cos(v), np.sin(u) * np.sin(v), np.cos(u)], -1).reshape(-1, 3)
+    lo, hi = p + BOXES[:, :3], p + BOXES[:, 3:]
+    d = min(np.min(np.linalg.norm(E - np.clip(E, lo[k], hi[k]), axis=1)) for k in range(2))
+    assert surf[0, 0] == pytest.approx(d, abs=1e-3)
+
+
+@pytest.mark.parametrize("ellipsoids", [False, True])
+def test_numba_kernel_matches_numpy_with_a_body(ellipsoids):
+    rng = np.random.default_rng(5)
+    C = np.array([[-0.3, 0.0, 0.95], [0.1, 0.05, 0.6], [0.2, -0.3, 0.85]])
+    R = np.array([[0.1, 0.1, 0.1], [0.12, 0.08, 0.1], [0.1, 0.1, 0.15]]) if ellipsoids else np.full((3, 3), 0.1)
+    W = np.array([[0.0, 0.0, -0.02], [0.0, 0.0, 0.0], [-0.03, 0.0, 0.0]])
+    obs = Obstacles(C, R, W, not ellipsoids)
+    kinds = [H.GOAL_VECTOR, H.PATH_LENGTH, H.OBSTACLE_DISTANCE, H.PATH_LENGTH_OBSTACLE, H.VELOCITY, H.RANDOM]
+    A = len(kinds)
+    group = AgentGroup(np.array(kinds), np.full(A, 0.015), np.full(A, 0.2), np.full(A, 0.02),
+                       H.random_vectors(np.random.default_rng(1), A, 3))
+    goal = np.array([0.5, 0.0, 0.7])
+    p0 = np.array([-0.75, 0.006, 0.62])
+    P = np.tile(p0, (A, 1)) + rng.normal(scale=1e-3, size=(A, 3))
+    V = np.tile([0.05, 0, 0.0], (A, 1))
+    out = {}
+    for be in ("numpy", "numba"):
+        out[be] = rollout(P, V, np.zeros((A, 3), bool), np.tile([0, 0, 1.0], (A, 3, 1)), obs, group, group.rnd,
+                          _fp(BOXES, be), goal, p0, 300, 0.1)
+    a, b = out["numpy"], out["numba"]
+    np.testing.assert_array_equal(a.lengths, b.lengths)
+    np.testing.assert_allclose(a.paths, b.paths, atol=1e-9)
+    np.testing.assert_allclose(a.clear_min, b.clear_min, atol=1e-9)
+    np.testing.assert_array_equal(a.known, b.known)
+    # the body changes the motion: the point agent's rollout differs
+    c = rollout(P, V, np.zeros((A, 3), bool), np.tile([0, 0, 1.0], (A, 3, 1)), obs, group, group.rnd,
+                _fp(np.zeros((0, 6)), "numpy"), goal, p0, 300, 0.1)
+    assert np.max(np.abs(c.paths[:50] - a.paths[:50])) > 1e-3
+
+
+def test_carried_planner_keeps_the_cup_clear_where_the_point_planner_passes_under():
+    """Two spheres leave a 14 cm gap on the straight line: the point agent (10 cm sphere) goes through
+    and the tray with the cup (11 cm tall) would be hit; the carried body goes around, every box clear."""
+    goal = np.array([0.5, 0.0, 0.7])
+    C = np.array([[0.0, 0.0, 0.53], [0.0, 0.0, 0.87]])
+    obs = (C, np.full((2, 3), 0.1), np.zeros((2, 3)), np.array([True, True]))
+    ws = [2, -2, 2, -2, 2, -2]
+    results = {}
+    for body in ("point", "carried"):
+        cfg = PlannerConfig(kind="cfp", body=body, workspace_limits=ws)
+        consts = make_consts(cfg, goal, 2, seed=0, body_boxes=BOXES if body == "carried" else None)
+        st = initial_state(consts, [-0.6, 0.0, 0.7])
+        worst = np.inf
+        boxes = agent_body(cfg, BOXES)
+        for _ in range(2500):
+            st, out = planner_step(consts, st, obs)
+            o = Obstacles(C, np.full((2, 3), 0.1), np.zeros((2, 3)), True)
+            worst = min(worst, float(obstacle_geometry(st.p[None], o, boxes)[1].min()) if body == "carried" else
+                        float(obstacle_geometry(st.p[None], o, BOXES)[1].min()))
+            if out.reached:
+                break
+        results[body] = (bool(out.reached), worst)
+    assert results["point"][0] and results["point"][1] < 0.0           # the cup would be hit
+    assert results["carried"][0] and results["carried"][1] > 0.0         # every box stays clear
+
+
+def test_carried_body_needs_its_boxes_and_a_valid_margin():
+    from pmaf_drake.errors import ScenarioError
+
+    with pytest.raises(ValueError, match="carried body's boxes"):
+        make_consts(PlannerConfig(body="carried"), [0.5, 0, 0.7], 1)
+    with pytest.raises(ScenarioError, match="planner.body_margin"):
+        PlannerConfig(body="carried", body_margin=0.2).validate()
+    with pytest.raises(ScenarioError, match="planner.body"):
+        PlannerConfig(body="whole").validate()
+    # the control-point sphere lies inside the control cube
+    boxes = agent_body(PlannerConfig(body="carried", agent_radius=0.05, body_margin=0.02), BOXES)
+    np.testing.assert_allclose(boxes[0], [-0.05, -0.05, -0.05, 0.05, 0.05, 0.05])
+
+
+def test_carried_boxes_measured_from_the_models_contain_the_tray_and_cup():
+    from pydrake.systems.analysis import Simulator  # noqa: F401  (pydrake present)
+
+    from pmaf_drake.scenario import load_scenario, start_absolute_position
+    from pmaf_drake.scene import carried_body_boxes
+
+    sc = load_scenario(name="dual_arm_static_1")
+    boxes = carried_body_boxes(sc.robot.q_left, sc.robot.q_right)
+    lo, hi = boxes[:, :3].min(0), boxes[:, 3:].max(0)
+    # tray 0.36 x 0.25 x 0.016 centred on the absolute position, long side between the hands (y)
+    assert hi[1] - lo[1] > 0.36 and hi[0] - lo[0] > 0.25
+    assert hi[2] >= 0.008 + 0.09 - 1e-3        # the cup (9 cm) stands on the tray
+    # each hand box lies on its own arm's side
+    assert np.sum(boxes[:, 4] < -0.15) >= 3 and np.sum(boxes[:, 1] > 0.15) >= 3
+    assert start_absolute_position(sc).shape == (3,)
