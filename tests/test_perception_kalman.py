@@ -194,3 +194,116 @@ def test_stale_obstacle_is_kept_inflated_by_default():
     grown = r_inf - radii
     assert np.all(grown > 0.0) and np.all(grown <= 0.1 + 1e-12)
     np.testing.assert_allclose(r_drop, radii)
+
+
+def test_output_is_extrapolated_to_the_query_time_not_the_capture_time():
+    """Latency: between frames (and with a camera that delivers the previous frame) the output is
+    the estimate at the query time, predicted with the estimated velocity."""
+    v = np.array([[0.2, -0.1, 0.15]])
+    c0 = np.array([[0.3, 0.1, 0.6]])
+    tr = ConstantVelocityTracker()
+    s = TrackState.empty(1)
+    R = (1e-4**2 * np.eye(3))[None]
+    for t in np.arange(0.0, 2.0, DT):
+        s, _ = tr.step(s, t, [True], c0 + v * t, R)
+    t_capture = s.t_state
+    for delay in (0.01, 0.02, DT):  # within a frame, and a whole frame late
+        t = t_capture + delay
+        pos, vel = tr.outputs(s, t)[:2]
+        np.testing.assert_allclose(vel, v, atol=1e-3)
+        assert np.linalg.norm(pos - (c0 + v * t)) < 2e-4
+        assert np.linalg.norm(pos - (c0 + v * t_capture)) > 0.5 * np.linalg.norm(v) * delay
+
+
+def _camera_like_R():
+    """Measurement covariance of a marker 2 m in front of the default camera (looking along -x):
+    depth (x) 3 mm, lateral 0.5 mm."""
+    return np.diag([0.003, 0.0005, 0.0005]) ** 2
+
+
+def test_default_occlusion_inflation_matches_the_prediction_error():
+    """With the default process noise, the 2-sigma inflation of an obstacle occluded for 4 s covers
+    its actual prediction error yet stays a few cm: with 0.02 (the old default) it reached 19 cm
+    after 4 s while the obstacle was 6 mm off (measured on dual_arm_dyn_3), closing a 7.5 cm gap."""
+    from pmaf_drake.perception.config import PerceptionConfig
+
+    v = np.array([[-0.05, 0.0, 0.0]])
+    c0 = np.array([[0.2, 0.0, 0.6]])
+    cfg = PerceptionConfig()
+    tr = ConstantVelocityTracker.from_config(cfg)
+    R = _camera_like_R()
+    L = np.linalg.cholesky(R)
+    covered, two_sigma_end = [], []
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        s = TrackState.empty(1)
+        for t in np.arange(0.0, 3.0, DT):
+            s, _ = tr.step(s, t, [True], c0 + v * t + (L @ rng.standard_normal(3))[None], R[None])
+        t_lost = s.t_state
+        for t in np.arange(t_lost + DT, t_lost + 4.0 + 1e-9, DT):
+            s, _ = tr.step(s, t, [False], np.zeros((1, 3)), R[None])
+            pos, _, _, _, pstd, _ = tr.outputs(s, t)
+            covered.append(np.linalg.norm(pos[0] - (c0[0] + v[0] * t)) <= cfg.stale_inflation_sigma * pstd[0])
+        two_sigma_end.append(cfg.stale_inflation_sigma * pstd[0])
+    assert np.mean(covered) > 0.95
+    assert max(two_sigma_end) < 0.03, max(two_sigma_end)
+    old = ConstantVelocityTracker(process_noise_accel=0.02)
+    s_old = TrackState.empty(1)
+    for t in np.arange(0.0, 3.0, DT):
+        s_old, _ = old.step(s_old, t, [True], c0 + v * t, R[None])
+    assert 2 * old.outputs(s_old, s_old.t_state + 4.0)[4][0] > 0.15
+
+
+def test_change_of_velocity_reinitialises_after_consecutive_rejections():
+    """The small process noise cannot follow an abrupt change of velocity: the gate rejects the
+    measurements, and the third rejection in a row re-initialises the track (velocity covariance
+    reset), so the estimate recovers within a few frames instead of going stale."""
+    v1, v2 = np.array([0.05, 0.0, 0.0]), np.array([-0.25, 0.0, 0.1])
+    c0 = np.array([0.0, 0.0, 0.6])
+    t_turn = 2.0
+
+    def truth(t):
+        return c0 + v1 * t if t < t_turn else c0 + v1 * t_turn + v2 * (t - t_turn)
+
+    R = _camera_like_R()
+    L = np.linalg.cholesky(R)
+    results = {}
+    for reinit in (3, 0):
+        tr = ConstantVelocityTracker(reinit_after_rejections=reinit)
+        rng = np.random.default_rng(1)
+        s = TrackState.empty(1)
+        n_man, n_rej, errs = 0, 0, []
+        for t in np.arange(0.0, 3.5, DT):
+            s, rep = tr.step(s, t, [True], (truth(t) + L @ rng.standard_normal(3))[None], R[None])
+            n_man += int(rep.manoeuvre[0])
+            n_rej += int(rep.rejected[0])
+            if t > t_turn + 0.5:
+                pos, vel, valid = tr.outputs(s, t)[:3]
+                errs.append((np.linalg.norm(pos[0] - truth(t)), np.linalg.norm(vel[0] - v2), valid[0]))
+        results[reinit] = (n_man, n_rej, np.array(errs))
+    n_man, n_rej, errs = results[3]
+    assert n_man >= 1 and n_rej <= 2 * n_man + 2
+    assert errs[:, 2].all()
+    assert errs[:, 0].max() < 0.01 and np.median(errs[:, 1]) < 0.02
+    # Without the rule the filter keeps rejecting the obstacle until it goes stale.
+    assert results[0][1] > 20
+
+
+def test_single_outliers_are_still_rejected_with_reinit():
+    tr = ConstantVelocityTracker()
+    s = TrackState.empty(1)
+    R = (0.002**2 * np.eye(3))[None]
+    for k, t in enumerate(np.arange(0, 2.0, DT)):
+        z = np.array([[0.0, 0.3, 0.5]]) if k in (40, 41) else np.array([[0.0, 0.0, 0.5]])
+        s, rep = tr.step(s, t, [True], z, R)
+        assert not rep.manoeuvre[0]
+        if k in (40, 41):
+            assert rep.rejected[0] and s.rejections[0] == k - 39
+    assert s.rejections[0] == 0
+    np.testing.assert_allclose(s.x[0, :3], [0.0, 0.0, 0.5], atol=1e-3)
+    v = s.to_vector()
+    s.rejections[0] = 2
+    assert TrackState.from_vector(s.to_vector(), 1).rejections.tolist() == [2]
+    assert v.size == TrackState.vector_size(1)
+    with pytest.raises(ValueError, match="reinit_after_rejections"):
+        ConstantVelocityTracker(reinit_after_rejections=-1)

@@ -158,6 +158,8 @@ def test_add_obstacle_estimation_wiring():
     ("image_width", 10, "integer in"),
     ("marker_facing", [0.0, 0.0, 0.0], "zero vector"),
     ("stale_after_s", -1.0, "> 0"),
+    ("reinit_after_rejections", -1, "integer >= 0"),
+    ("reinit_after_rejections", 2.5, "integer >= 0"),
 ])
 def test_config_validation(field, value, match):
     PerceptionConfig().validate("perception")
@@ -232,7 +234,7 @@ def test_meshcat_frustum_and_estimate_drawing():
 
 
 @pytest.mark.parametrize("discrete_camera", [True])
-def test_estimator_in_the_loop_tracks_moving_obstacle(discrete_camera):
+def test_estimator_in_the_loop_tracks_moving_obstacle(discrete_camera):  # with the ZOH
     """SceneGraph + moving marked obstacle + camera + estimator, simulated for 1 s."""
     from pmaf_drake.perception.scene import build_camera_scene
 
@@ -280,3 +282,27 @@ def test_with_project_obstacle_source():
     assert valid.tolist() == [True, True, False] and tvalid.tolist() == [True, True, False]
     assert np.all(np.linalg.norm(c[:2] - tc[:2], axis=1) < 0.006)
     assert np.all(np.linalg.norm(v[:2] - tv[:2], axis=1) < 0.03)
+
+
+@pytest.mark.parametrize("discrete_camera, delay_frames", [(False, 0), (True, 0), (True, 1), (True, 2)])
+def test_estimate_between_frames_is_of_the_current_time(discrete_camera, delay_frames):
+    """Latency compensation in the loop: queried between two camera frames, with a plain or a
+    discrete camera and with images that arrive one or two frames late, the estimate of a
+    constant-velocity obstacle is its true position at the query time, not at the capture time."""
+    from pmaf_drake.perception.scene import build_camera_scene
+
+    cfg = PerceptionConfig(source="camera")
+    v = np.array([[-0.2, 0.0, 0.15]])
+    diagram, parts = build_camera_scene(cfg, [[0.5, 0.1, 0.35]], [[0.12] * 3], v,
+                                        discrete_camera=discrete_camera, image_delay_frames=delay_frames)
+    ctx = diagram.CreateDefaultContext()
+    t_query = 1.0 + 0.6 / cfg.rate_hz  # 20 ms after the frame at t = 1.0
+    Simulator(diagram, ctx).AdvanceTo(t_query)
+    est = parts["estimator"]
+    c, _, _, valid = unpack_obstacles(est.GetOutputPort("obstacles").Eval(est.GetMyContextFromRoot(ctx)))
+    t_capture = 1.0 - delay_frames / cfg.rate_hz
+    now = parts["source"].true_state(t_query)[0][0]
+    then = parts["source"].true_state(t_capture)[0][0]
+    assert valid[0]
+    assert np.linalg.norm(c[0] - now) < 0.004, np.linalg.norm(c[0] - now)
+    assert np.linalg.norm(c[0] - now) < 0.6 * np.linalg.norm(now - then)

@@ -89,10 +89,12 @@ def add_camera(builder, scene_graph, config: PerceptionConfig, name: str = "came
     Adds the VTK renderer to ``scene_graph`` if needed. ``discrete=False`` (default): a plain
     ``RgbdSensor``, which renders when its ``color_image`` output is evaluated; the estimator
     evaluates it once per update, so images are taken at ``config.rate_hz`` with no latency.
-    ``discrete=True``: an ``RgbdSensorDiscrete`` (zero-order hold at ``1 / rate_hz``); an estimator
-    updating at the same instants then sees the previous image, i.e. give it
-    ``image_delay_s = 1 / rate_hz``. (Its ``image_time`` port is not usable in drake 1.58: it
-    returns the camera pose.)
+    ``discrete=True``: an ``RgbdSensorDiscrete`` (zero-order hold at ``1 / rate_hz``). Its hold is an
+    unrestricted update, which Drake applies before the discrete updates of the same instant, so an
+    estimator updating at the same instants sees the image of that instant: ``image_delay_s = 0``
+    (measured: the measurement matches the true position at the update, not one frame earlier).
+    Each further zero-order hold at the same period adds one frame of delay. (The sensor's
+    ``image_time`` port is not usable in drake 1.58: it returns the camera pose.)
 
     Returns ``(camera_system, CameraInfo, X_WC)``; the system's ``color_image`` output port is an
     ImageRgba8U.

@@ -67,8 +67,13 @@ class PerceptionConfig:
     corner_noise_px: float = 0.2
 
     # --- tracking filter (constant velocity, one per obstacle) ---
-    #: Std of the white-noise acceleration driving the constant-velocity model [m/s²·√s].
-    process_noise_accel: float = 0.02
+    #: Std of the white-noise acceleration driving the constant-velocity model [m/s²·√s]. It sets
+    #: how fast an unseen obstacle's uncertainty (and so its stale inflation) grows: after T s the
+    #: position std is about process_noise_accel·√(T³/3). 0.002 matches the constant-velocity
+    #: obstacles (and the planner's constant-velocity rollouts); 0.02 grew a 4 s occlusion in
+    #: dual_arm_dyn_3 to 2σ ≈ 10 cm against an actual prediction error of 6 mm, which closed the
+    #: gap the arm passes through. A real change of motion is caught by reinit_after_rejections.
+    process_noise_accel: float = 0.002
     #: Velocity std at initialisation [m/s].
     initial_velocity_std: float = 0.3
     #: An obstacle not seen for this long is reported with valid = 0 [s].
@@ -82,6 +87,10 @@ class PerceptionConfig:
     stale_max_inflation_m: float = 0.1
     #: Innovation gate (Mahalanobis distance); measurements farther out are rejected. 0: no gate.
     gate_sigma: float = 6.0
+    #: This many gate rejections in a row re-initialise the track at the measurement with the
+    #: velocity uncertainty reset to initial_velocity_std (the obstacle changed its motion; single
+    #: outliers are still rejected). 0: never.
+    reinit_after_rejections: int = 3
 
     # --- noisy ground truth (source = noisy_ground_truth) ---
     #: Std of the Gaussian noise added to each true centre coordinate [m].
@@ -151,6 +160,9 @@ class PerceptionConfig:
         for name in ("corner_noise_px", "max_corner_residual_px", "process_noise_accel", "initial_velocity_std", "stale_after_s"):
             if not getattr(self, name) > 0:
                 bad(name, f"must be > 0, got {getattr(self, name)}")
+        if not isinstance(self.reinit_after_rejections, int) or isinstance(self.reinit_after_rejections, bool) \
+                or self.reinit_after_rejections < 0:
+            bad("reinit_after_rejections", f"must be an integer >= 0 (0: never), got {self.reinit_after_rejections!r}")
         if self.gate_sigma < 0:
             bad("gate_sigma", f"must be >= 0 (0 disables the gate), got {self.gate_sigma}")
         if self.noise_std < 0:

@@ -6,6 +6,12 @@ its Context (``TrackState.to_vector`` / ``from_vector``).
 
 Model per obstacle: x = [p(3), v(3)], ṗ = v, v̇ = white noise with spectral density σ_a² I
 (``process_noise_accel`` = σ_a); measurement z = p + noise with covariance R (3x3, per detection).
+
+σ_a sets how fast the uncertainty of an unseen obstacle grows (position std ≈ σ_a √(T³/3) after T
+seconds, plus the velocity uncertainty times T), and with it how much a stale obstacle is inflated
+for the planner. It is kept small (the obstacles, like the planner's own rollouts, move at constant
+velocity); a real change of velocity shows as a run of gated-out measurements, which re-initialises
+the track (``reinit_after_rejections``).
 """
 from __future__ import annotations
 
@@ -24,11 +30,17 @@ class TrackState:
     t_seen: np.ndarray       # (n,) time of the last accepted measurement (-inf: never)
     initialized: np.ndarray  # (n,) bool
     t_state: float           # -inf before the first step
+    #: (n,) consecutive measurements rejected by the gate since the last accepted one.
+    rejections: np.ndarray = None
+
+    def __post_init__(self):
+        if self.rejections is None:
+            self.rejections = np.zeros(self.x.shape[0], dtype=int)
 
     @staticmethod
     def empty(n: int) -> "TrackState":
         return TrackState(np.zeros((n, 6)), np.tile(np.eye(6), (n, 1, 1)), np.full(n, -np.inf),
-                          np.zeros(n, dtype=bool), -np.inf)
+                          np.zeros(n, dtype=bool), -np.inf, np.zeros(n, dtype=int))
 
     @property
     def n(self) -> int:
@@ -36,12 +48,12 @@ class TrackState:
 
     @staticmethod
     def vector_size(n: int) -> int:
-        return 44 * n + 1
+        return 45 * n + 1
 
     def to_vector(self) -> np.ndarray:
         """Flat float vector (for a Drake discrete state); infinities are stored as ±1e300."""
         v = np.concatenate([self.x.ravel(), self.P.ravel(), self.t_seen, self.initialized.astype(float),
-                            [self.t_state]])
+                            self.rejections.astype(float), [self.t_state]])
         return np.clip(v, -1e300, 1e300)
 
     @staticmethod
@@ -54,10 +66,11 @@ class TrackState:
         t_seen = v[42 * n:43 * n].copy()
         t_seen[t_seen <= -1e299] = -np.inf
         init = v[43 * n:44 * n] > 0.5
+        rejections = np.rint(v[44 * n:45 * n]).astype(int)
         t_state = float(v[-1])
         if t_state <= -1e299:
             t_state = -np.inf
-        return TrackState(x, P, t_seen, init, t_state)
+        return TrackState(x, P, t_seen, init, t_state, rejections)
 
 
 @dataclasses.dataclass
@@ -67,6 +80,9 @@ class StepReport:
     initialized: np.ndarray  # (n,) bool: (re)initialised from this measurement
     updated: np.ndarray      # (n,) bool: ordinary Kalman update
     rejected: np.ndarray     # (n,) bool: measurement outside the gate
+    #: (n,) bool: re-initialised because the gate had rejected ``reinit_after_rejections``
+    #: measurements in a row (a change of velocity, not an outlier); also set in ``initialized``.
+    manoeuvre: np.ndarray = None
 
 
 def _transition(dt: float) -> np.ndarray:
@@ -83,8 +99,8 @@ def _process_noise(dt: float, q: float) -> np.ndarray:
 class ConstantVelocityTracker:
     """Parameters and update rules of the per-obstacle constant-velocity filters."""
 
-    def __init__(self, process_noise_accel: float = 0.02, initial_velocity_std: float = 0.3,
-                 stale_after_s: float = 1.0, gate_sigma: float = 6.0):
+    def __init__(self, process_noise_accel: float = 0.002, initial_velocity_std: float = 0.3,
+                 stale_after_s: float = 1.0, gate_sigma: float = 6.0, reinit_after_rejections: int = 3):
         for name, val in (("process_noise_accel", process_noise_accel),
                           ("initial_velocity_std", initial_velocity_std),
                           ("stale_after_s", stale_after_s)):
@@ -95,12 +111,15 @@ class ConstantVelocityTracker:
         self.q = float(process_noise_accel) ** 2
         self.v0_var = float(initial_velocity_std) ** 2
         self.stale_after_s = float(stale_after_s)
+        if int(reinit_after_rejections) != reinit_after_rejections or reinit_after_rejections < 0:
+            raise ValueError(f"reinit_after_rejections must be an integer >= 0, got {reinit_after_rejections}")
         self.gate2 = float(gate_sigma) ** 2
+        self.reinit_after_rejections = int(reinit_after_rejections)
 
     @classmethod
     def from_config(cls, config) -> "ConstantVelocityTracker":
         return cls(config.process_noise_accel, config.initial_velocity_std, config.stale_after_s,
-                   config.gate_sigma)
+                   config.gate_sigma, config.reinit_after_rejections)
 
     # ---------------------------------------------------------------- prediction
     def predict(self, state: TrackState, t: float) -> TrackState:
@@ -118,7 +137,8 @@ class ConstantVelocityTracker:
             m = state.initialized
             x[m] = x[m] @ F.T
             P[m] = F @ P[m] @ F.T + Q
-        return TrackState(x, P, state.t_seen.copy(), state.initialized.copy(), float(t))
+        return TrackState(x, P, state.t_seen.copy(), state.initialized.copy(), float(t),
+                          state.rejections.copy())
 
     def stale(self, state: TrackState, t: float) -> np.ndarray:
         """(n,) True where the obstacle was seen but not for more than ``stale_after_s``."""
@@ -135,7 +155,10 @@ class ConstantVelocityTracker:
         Never seen before → initialised at z with zero velocity. Stale (not seen for more than
         ``stale_after_s``) → position re-initialised at z, velocity kept. Otherwise a Kalman update,
         unless the innovation's Mahalanobis distance exceeds ``gate_sigma`` (rejected, counted as
-        missed).
+        missed). The ``reinit_after_rejections``-th rejection in a row (0: never) is taken as a change
+        of motion the small process noise cannot follow, not as an outlier: the position is
+        re-initialised at z, the velocity kept with its covariance reset to
+        ``initial_velocity_std``², so the next measurements re-estimate it.
         """
         n = state.n
         seen = np.asarray(seen, dtype=bool).reshape(n)
@@ -149,6 +172,7 @@ class ConstantVelocityTracker:
         stale = seen & self.stale(s, t)
         upd = seen & s.initialized & ~stale
         rejected = np.zeros(n, dtype=bool)
+        manoeuvre = np.zeros(n, dtype=bool)
 
         if new.any():
             s.x[new, :3] = z[new]
@@ -169,7 +193,18 @@ class ConstantVelocityTracker:
             Sinv = np.linalg.inv(S)
             d2 = np.einsum("ni,nij,nj->n", y, Sinv, y)
             ok = np.ones(idx.size, dtype=bool) if self.gate2 == 0 else d2 <= self.gate2
-            rejected[idx[~ok]] = True
+            bad = idx[~ok]
+            s.rejections[bad] += 1
+            if self.reinit_after_rejections > 0:
+                man = bad[s.rejections[bad] >= self.reinit_after_rejections]
+                if man.size:
+                    manoeuvre[man] = True
+                    bad = bad[~manoeuvre[bad]]
+                    s.x[man, :3] = z[man]
+                    s.P[man] = 0.0
+                    s.P[man, :3, :3] = R[man]
+                    s.P[man, 3:, 3:] = self.v0_var * np.eye(3)
+            rejected[bad] = True
             idx, P, y, Sinv = idx[ok], P[ok], y[ok], Sinv[ok]
             upd = np.zeros(n, dtype=bool)
             upd[idx] = True
@@ -181,10 +216,11 @@ class ConstantVelocityTracker:
                 # Joseph form keeps P symmetric positive definite.
                 P = IKH @ P @ IKH.transpose(0, 2, 1) + Kg @ R[idx] @ Kg.transpose(0, 2, 1)
                 s.P[idx] = 0.5 * (P + P.transpose(0, 2, 1))
-        accepted = new | stale | upd
+        accepted = new | stale | upd | manoeuvre
         s.t_seen[accepted] = t
+        s.rejections[accepted] = 0
         s.initialized |= new
-        return s, StepReport(new | stale, upd, rejected)
+        return s, StepReport(new | stale | manoeuvre, upd, rejected, manoeuvre)
 
     # ---------------------------------------------------------------- outputs
     def outputs(self, state: TrackState, t: float):

@@ -103,9 +103,15 @@ def MovingMarkedObstacles(*args, **kwargs):  # noqa: N802 (factory keeps pydrake
 
 def build_camera_scene(config: PerceptionConfig, centers, radii, velocities=None, start_times=None,
                        marker_ids=None, with_estimator=True, discrete_camera=False,
-                       estimator_ids=None, table=True):
+                       estimator_ids=None, table=True, image_delay_frames: int = 0):
     """Diagram: SceneGraph + MovingMarkedObstacles (+ the project's table slab) + camera
     (+ ObstacleEstimator expecting ids ``estimator_ids``, default 0..n-1).
+
+    ``discrete_camera``: an ``RgbdSensorDiscrete`` instead of a plain ``RgbdSensor``; either way
+    the estimator sees the image of its update instant. ``image_delay_frames``: that many
+    zero-order holds at the camera period between a discrete camera and the estimator, each
+    delaying the image by one frame (a real transport latency); the estimator is told
+    ``image_delay_s = image_delay_frames / rate_hz``.
 
     Returns ``(diagram, parts)`` where ``parts`` is a dict with ``source``, ``camera``,
     ``estimator`` (or None), ``scene_graph``, ``X_WC``, ``info``, ``placements``.
@@ -122,6 +128,18 @@ def build_camera_scene(config: PerceptionConfig, centers, radii, velocities=None
                                                      start_times, marker_ids))
     builder.Connect(source.get_output_port(0), scene_graph.get_source_pose_port(source.source_id()))
     camera, info, X_WC = add_camera(builder, scene_graph, config, discrete=discrete_camera)
+    image_port = camera.GetOutputPort("color_image")
+    if image_delay_frames:
+        if not discrete_camera:
+            raise ValueError("image_delay_frames needs discrete_camera=True")
+        from pydrake.common.value import AbstractValue
+        from pydrake.systems.primitives import ZeroOrderHold
+        from pydrake.systems.sensors import ImageRgba8U
+
+        for _ in range(int(image_delay_frames)):
+            hold = builder.AddSystem(ZeroOrderHold(1.0 / config.rate_hz, AbstractValue.Make(ImageRgba8U())))
+            builder.Connect(image_port, hold.get_input_port())
+            image_port = hold.get_output_port()
     if table:
         _add_table(scene_graph)
     placements = marker_placements(config, centers, radii, estimator_ids)
@@ -129,10 +147,10 @@ def build_camera_scene(config: PerceptionConfig, centers, radii, velocities=None
     if with_estimator:
         from pmaf_drake.systems.perception import ObstacleEstimator
 
-        delay = 1.0 / config.rate_hz if discrete_camera else 0.0
+        delay = int(image_delay_frames) / config.rate_hz
         estimator = builder.AddSystem(ObstacleEstimator.from_placements(config, radii, placements,
                                                                         X_WC, info, delay))
-        builder.Connect(camera.GetOutputPort("color_image"), estimator.GetInputPort("color_image"))
+        builder.Connect(image_port, estimator.GetInputPort("color_image"))
     diagram = builder.Build()
     return diagram, dict(source=source, camera=camera, estimator=estimator, scene_graph=scene_graph,
                          X_WC=X_WC, info=info, placements=placements)

@@ -144,8 +144,10 @@ class ObstacleEstimator(_TrackingSystem):
     from it (:func:`~pmaf_drake.perception.markers.scenario_marker_placements`, the same rule the
     obstacle source's plates follow). ``X_WC`` is the calibrated camera pose, ``camera_info`` its
     CameraInfo. ``image_delay_s``: age of the image the input delivers at an update (0 for a plain
-    RgbdSensor, which renders when evaluated; one period for an RgbdSensorDiscrete whose hold
-    updates at the same instants as this system).
+    RgbdSensor, which renders when evaluated, and for an RgbdSensorDiscrete at the same period,
+    whose hold, an unrestricted update, runs before this discrete update; one period per further
+    zero-order hold in between). The measurement is time-stamped ``t - image_delay_s`` and the
+    ``obstacles`` output is extrapolated from there to the current time.
 
     Input ``color_image`` (ImageRgba8U). Outputs: see the module docstring.
     """
