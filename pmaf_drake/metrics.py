@@ -3,9 +3,7 @@
 Definitions follow the paper and reference facts §8:
 - ``success``: the goal is reached (the planner's executed point within ``goal.tolerance``) within
   ``duration``; the 5 cm control sphere at the executed absolute position never enters an obstacle;
-  no joint leaves its range; the absolute position stays inside the scene's workspace limits
-  (``planner.workspace_limits``, 1 mm tolerance; the paper counts leaving them as failure, Fig. 2);
-  in full mode the tray stays held and the cup stays on it.
+  no joint leaves its range; in full mode the tray stays held and the cup stays on it.
 - ``collision``: anything of the robots, the tray or the cup touched an obstacle (whole body; the
   paper's planner guards only the control point).
 - ``path_length_m``: Σ‖Δp_a‖ of the executed absolute position until the goal is reached (or the end).

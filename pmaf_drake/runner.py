@@ -254,8 +254,7 @@ def full_metrics(scenario, station, context, logs, wall_time) -> dict:
 
     m["success"] = bool(m["reached_goal"] and (m["control_point_clearance_m"] is None
                                                or m["control_point_clearance_m"] >= 0.0)
-                        and not m["joint_limit_violation"] and m["tray_held"] and m["cup_on_tray"]
-                        and not m["left_workspace"])
+                        and not m["joint_limit_violation"] and m["tray_held"] and m["cup_on_tray"])
     reasons = []
     if not m["reached_goal"]:
         reasons.append("timeout: goal not reached within duration")
@@ -267,8 +266,6 @@ def full_metrics(scenario, station, context, logs, wall_time) -> dict:
         reasons.append("tray not held")
     if not m["cup_on_tray"]:
         reasons.append("cup left the tray")
-    if m["left_workspace"]:
-        reasons.append(f"left the workspace limits by {m['workspace_violation_m']:.3f} m")
     m["failure_reason"] = "; ".join(reasons) or None
 
     # Timing.

@@ -132,5 +132,8 @@ def test_workspace_failures_counted():
             dict(_row("c", "mfi", False), workspace_violation_m=0.02), _row("d", "mfi", True)]
     s = R.summarize(rows)[("full", "mfi")]
     assert s["workspace"] == 2
-    # Success if the workspace rule were dropped: the success and the workspace-only failure.
-    assert s["success_rate_no_workspace"] == pytest.approx(50.0)
+    # Successes that also stayed inside the workspace limits: only d.
+    assert s["success_rate_within_workspace"] == pytest.approx(25.0)
+    rows.append(dict(_row("e", "mfi", True), left_workspace=True))
+    s = R.summarize(rows)[("full", "mfi")]
+    assert s["successes"] == 2 and s["success_rate_within_workspace"] == pytest.approx(20.0)

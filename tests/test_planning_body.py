@@ -151,3 +151,65 @@ def test_carried_boxes_measured_from_the_models_contain_the_tray_and_cup():
     # each hand box lies on its own arm's side
     assert np.sum(boxes[:, 4] < -0.15) >= 3 and np.sum(boxes[:, 1] > 0.15) >= 3
     assert start_absolute_position(sc).shape == (3,)
+
+
+def test_parallel_kernel_gives_the_serial_kernel_results():
+    C = np.array([[-0.3, 0.0, 0.65], [0.1, 0.05, 0.8], [0.1, -0.2, 0.95]])
+    obs = Obstacles(C, np.full((3, 3), 0.1), np.array([[0.0, 0.0, 0.02], [0, 0, 0], [-0.03, 0, 0]]), True)
+    kinds = [H.GOAL_VECTOR, H.PATH_LENGTH, H.OBSTACLE_DISTANCE, H.PATH_LENGTH_OBSTACLE, H.VELOCITY] + [H.RANDOM] * 5
+    A = len(kinds)
+    group = AgentGroup(np.array(kinds), np.full(A, 0.015), np.full(A, 0.2), np.full(A, 0.05),
+                       H.random_vectors(np.random.default_rng(2), A, 3))
+    p0 = np.array([-0.75, 0.006, 0.62])
+    args = (np.tile(p0, (A, 1)), np.tile([0.01, 0, 0.0], (A, 1)), np.zeros((A, 3), bool),
+            np.tile([0, 0, 1.0], (A, 3, 1)), obs, group, group.rnd)
+    out = [rollout(*args, _fp(np.zeros((0, 6)), "numba", parallel=par), np.array([0.5, 0, 0.7]), p0, 1500, 0.1)
+           for par in (False, True)]
+    np.testing.assert_array_equal(out[0].lengths, out[1].lengths)
+    np.testing.assert_array_equal(out[0].paths, out[1].paths)
+    np.testing.assert_array_equal(out[0].clear_min, out[1].clear_min)
+    np.testing.assert_array_equal(out[0].B, out[1].B)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_static_gate_keeps_the_fields_of_moving_obstacles(backend):
+    """Inside the approach gate only static obstacles lose their circular field ('static'); with the
+    authors' gate ('all') a moving one loses it too."""
+    goal = np.array([0.5, 0.0, 0.7])
+    p0 = np.array([[0.4, 0.0, 0.7]])                       # 0.1 m from the goal: gated
+    C = np.array([[0.4, 0.0, 0.87], [0.4, 0.0, 0.53]])
+    W = np.array([[0.0, 0.0, -0.05], [0.0, 0.0, 0.0]])     # the upper sphere comes down
+    obs = Obstacles(C, np.full((2, 3), 0.1), W, True)
+    group = AgentGroup(np.array([H.GOAL_VECTOR]), np.full(1, 0.015), np.full(1, 0.2), np.full(1, 0.05),
+                       H.random_vectors(np.random.default_rng(0), 1, 2))
+    out = {}
+    for gate_moving in (True, False):
+        fp = _fp(np.zeros((0, 6)), backend, start_gate=False, gate_moving=gate_moving)
+        out[gate_moving] = rollout(p0, np.array([[0.05, 0.0, 0.0]]), np.zeros((1, 2), bool),
+                                   np.tile([0, 1.0, 0], (1, 2, 1)), obs, group, group.rnd, fp, goal, p0[0] - 5, 1, 0.0)
+    assert not out[True].known.any()                      # gated: no field at all
+    np.testing.assert_array_equal(out[False].known, [[True, False]])   # only the moving sphere's field
+
+
+def test_static_gate_avoids_a_sphere_crossing_the_goal_on_arrival():
+    """Generated scene 49 (seed 0): a sphere crosses the goal as the agent arrives. The authors' gate
+    (circular fields off within approach_dist of the goal) lets it hit the agent there."""
+    from pmaf_drake.planning.point_mass import run_point_mass
+    from pmaf_drake.scenario import load_scenario
+
+    text = """
+name: crossing_goal
+duration: 30.0
+goal: {position: [0.5, 0.0, 0.8], tolerance: 0.01}
+obstacles:
+- {center: [-0.1291, 0.0392, 0.8627], radii: [0.1972, 0.1972, 0.1972], velocity: [0.0047, 0.0, 0.0198]}
+- {center: [-0.1291, 0.0392, 0.2576], radii: [0.2116, 0.2116, 0.2116], velocity: [0.0047, 0.0, 0.0198]}
+- {center: [0.0761, 0.0246, 1.506], radii: [0.1476, 0.1476, 0.1476], velocity: [0.0338, -0.0028, -0.0864]}
+planner: {workspace_limits: [1.0, -1.0, 0.3, -0.3, 1.1, 0.2]}
+"""
+    res = {}
+    for gate in ("all", "static"):
+        sc = load_scenario(name="dual_arm_dyn_1", text=text.replace("planner: {", f"planner: {{gate: {gate}, "))
+        res[gate] = run_point_mass(sc)
+    assert res["all"]["reached_goal"] and res["all"]["control_point_clearance_m"] < 0.0
+    assert res["static"]["success"] and res["static"]["control_point_clearance_m"] > 0.0

@@ -161,3 +161,18 @@ def test_workspace_penalty_is_added_once_to_a_rollout_that_leaves_the_workspace(
     assert list(t0["left_workspace"]) == [False, True]
     assert c1[0] == pytest.approx(c0[0])
     assert c1[1] == pytest.approx(c0[1] + 500.0)
+
+
+def test_compiled_path_terms_equal_the_numpy_terms():
+    from pmaf_drake.planning.cost import path_terms, path_terms_numpy, workspace_limits
+
+    rng = np.random.default_rng(4)
+    upper, lower = workspace_limits([0.5, -0.5, 0.2, -0.2, 1.0, 0.4])
+    paths = np.cumsum(rng.normal(scale=0.02, size=(301, 7, 3)), axis=0) + np.array([0.0, 0.0, 0.7])
+    lengths = rng.integers(0, 300, size=7)
+    for a, n in enumerate(lengths):            # rows past an agent's length repeat its last point
+        paths[n + 1:, a] = paths[n, a]
+    got, want = path_terms(paths, lengths, upper, lower), path_terms_numpy(paths, lengths, upper, lower)
+    for g, w in zip(got, want):
+        np.testing.assert_allclose(g, w, rtol=1e-12, atol=1e-15)
+    assert want[2].any() and not want[2].all()

@@ -86,14 +86,12 @@ def planner_order(rows) -> list[str]:
     return [p for p in PLANNER_ORDER if p in present] + [p for p in present if p not in PLANNER_ORDER]
 
 
-def _success_without_workspace(r: dict) -> bool:
-    """Successful, or failed only for leaving the workspace limits (every listed reason is 'workspace')."""
-    if r.get("status", "ok") != "ok":
+def _success_within_workspace(r: dict) -> bool:
+    """Successful and never outside the scene's workspace limits (the paper's Fig. 2 counts leaving
+    them as failure; ``success`` itself follows the authors' criterion and reports them beside)."""
+    if r.get("status", "ok") != "ok" or not _truthy(r.get("success")):
         return False
-    if _truthy(r.get("success")):
-        return True
-    reasons = [x.strip() for x in str(r.get("failure_reason") or "").split(";") if x.strip()]
-    return bool(reasons) and all("workspace" in x for x in reasons)
+    return not _truthy(r.get("left_workspace")) and not (_num(r.get("workspace_violation_m")) or 0.0) > 1e-3
 
 
 def summarize(rows: Sequence[dict]) -> dict:
@@ -110,12 +108,12 @@ def summarize(rows: Sequence[dict]) -> dict:
             known = [c for c in coll if c is not None and c != ""]
             cp_hit = [r for r in rs if (_num(r.get("control_point_clearance_m")) is not None
                                         and _num(r.get("control_point_clearance_m")) < 0)]
-            ok_no_ws = [r for r in rs if _success_without_workspace(r)]
+            ok_ws = [r for r in rs if _success_within_workspace(r)]
             out[(mode, p)] = {
                 "runs": len(rs),
                 "successes": len(ok),
                 "success_rate": 100.0 * len(ok) / len(rs),
-                "success_rate_no_workspace": 100.0 * len(ok_no_ws) / len(rs),
+                "success_rate_within_workspace": 100.0 * len(ok_ws) / len(rs),
                 "path": mean_std(r.get("path_length_m") for r in ok),
                 "track": mean_std(r.get("tracking_error_mm.mean") for r in ok),
                 "switches": mean_std(r.get("agent_switches") for r in ok),
@@ -136,7 +134,7 @@ def table_iii(rows: Sequence[dict]) -> str:
     if not dyn:
         return "_No dynamic scenes in this batch._\n"
     s = summarize(dyn)
-    lines = ["| mode | planner | runs | success [%] (paper) | success w/o workspace rule [%] "
+    lines = ["| mode | planner | runs | success [%] (paper) | success within workspace limits [%] "
              "| path length [m] (paper) | tracking error [mm] (paper) "
              "| best-agent switches (paper) | whole-body collision [%] | control-sphere hits | goal not reached "
              "| left workspace | joint limits | crashed/timeout |",
@@ -150,7 +148,7 @@ def table_iii(rows: Sequence[dict]) -> str:
             "–" if v["collision_rate"] is None else f"{v['collision_rate']:.1f}")
         lines.append(
             f"| {mode} | {PLANNER_LABEL.get(p, p)} | {v['runs']} | {v['success_rate']:.2f}"
-            f"{psucc} | {v['success_rate_no_workspace']:.2f} "
+            f"{psucc} | {v['success_rate_within_workspace']:.2f} "
             f"| {_fmt_ms(v['path'])}{paper('path')} | {_fmt_ms(v['track'], 1)}{paper('track', 1)} "
             f"| {sw}{paper('switches')} | {coll} | {v['control_sphere_hits']} | {v['not_reached']} "
             f"| {v['workspace']} | {v['joint_limit']} | {v['task_failures']} |")
@@ -432,7 +430,9 @@ def write_report(rows: Sequence[dict], out_dir: str | Path, command: str = "", w
         "",
         "- success: goal reached within the scene's duration, the control sphere never inside an obstacle, no joint"
         " outside its range (full mode also: tray held, cup on the tray) — `pmaf_drake/metrics.py`;"
-        " a crashed or timed-out task is a failure.",
+        " a crashed or timed-out task is a failure (the authors' criterion, reference facts §8). \"success within"
+        " workspace limits\" also requires the control point never to leave the scene's workspace limits by more"
+        " than 1 mm, as the paper's Fig. 2 counts it.",
         "- tracking error: time mean of ‖p_ref − p_a‖ (the controller's absolute error); point-mass mode has no"
         " controller, so it is empty there.",
         "- best-agent switches: changes of the best agent id (the first choice does not count); CFP only.",

@@ -81,6 +81,11 @@ class FieldParams:
     # The agent's body: boxes (K, 6) = [lo(3), hi(3)] offset from its point, world axes; K = 0 is the
     # paper's point agent. With a body every obstacle acts on the body point closest to it.
     body_boxes: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+    # The approach and start gates switch the circular fields of every obstacle off (True, the
+    # authors' code) or only of static ones (False).
+    gate_moving: bool = True
+    # Roll the agents out on several threads (numba parallel build; identical results).
+    parallel: bool = False
 
 
 @dataclass
@@ -162,11 +167,15 @@ def field_step(P, V, known, B, obs: Obstacles, group: AgentGroup, rnd_valid, fp:
         skip = (_dot(n, g[:, None, :]) < -0.01 * gn[:, None]) & (_dot(rel, vrel) < -0.01)
         active = (clear < fp.r_d) & ~skip
         gated = gn < fp.approach_dist
+        start_gated = np.zeros(A, dtype=bool)
         if fp.start_gate:
             ps = P - p_start
-            gated = gated | ((_dot(V, V) < (0.5 * vmax) ** 2) & (_dot(ps, ps) < 0.04))
-        if gated.any():
-            active &= ~gated[:, None]
+            start_gated = (_dot(V, V) < (0.5 * vmax) ** 2) & (_dot(ps, ps) < 0.04)
+        if gated.any() or start_gated.any():
+            if fp.gate_moving:
+                active &= ~(gated | start_gated)[:, None]
+            else:  # moving obstacles keep their fields near the goal
+                active &= ~((gated[:, None] & np.all(obs.W == 0.0, axis=1)[None, :]) | start_gated[:, None])
         if active.any():
             new = active & ~known
             if run is not None:
@@ -344,9 +353,10 @@ _ZERO3 = np.zeros(3)
 
 def _rollout_kernel(P0, V0, known0, B0, obs, group, rnd_valid, fp, goal, p_start, max_steps, goal_dist,
                     extra_force, manip):
-    from pmaf_drake.planning.kernel import rollout_kernel
+    from pmaf_drake.planning.kernel import rollout_kernel, rollout_kernel_parallel
 
     A = P0.shape[0]
+    kernel = rollout_kernel_parallel if (A > 1 and fp.parallel) else rollout_kernel
     P = np.array(P0, dtype=float)
     V = np.array(V0, dtype=float)
     known = np.array(known0, dtype=np.bool_)
@@ -359,14 +369,15 @@ def _rollout_kernel(P0, V0, known0, B0, obs, group, rnd_valid, fp, goal, p_start
     sc = np.concatenate([fp.sc_centers, fp.sc_radii[:, None]], axis=1) if fp.sc_radii.size else np.zeros((0, 4))
     lam, w = (0.0, _ZERO3) if manip is None else (float(manip[0]), np.asarray(manip[1], float))
     extra = _ZERO3 if extra_force is None else np.asarray(extra_force, float)
-    k = rollout_kernel(P, V, known, B, np.ascontiguousarray(obs.C, float), np.ascontiguousarray(obs.R, float),
+    k = kernel(P, V, known, B, np.ascontiguousarray(obs.C, float), np.ascontiguousarray(obs.R, float),
                        np.ascontiguousarray(obs.W, float), sphere, group.kinds.astype(np.int64), group.k_circ,
                        group.v_max, group.radius, np.ascontiguousarray(rnd_valid, float),
                        fp.k_attr, fp.k_damp, fp.k_repel, fp.r_d, fp.a_max, fp.mass, fp.dt, fp.approach_dist,
                        bool(fp.start_gate), fp.v_min_factor, fp.goal_vicinity, fp.force_law == "code",
                        fp.closeness == "code", fp.goal_switch == "code", sc, np.asarray(goal, float),
                        np.asarray(p_start, float), extra, lam, w, int(max_steps), float(goal_dist),
-                       paths, lengths, cmin, collided, np.ascontiguousarray(fp.body_boxes, float).reshape(-1, 6))
+                       paths, lengths, cmin, collided, np.ascontiguousarray(fp.body_boxes, float).reshape(-1, 6),
+                       bool(fp.gate_moving))
     gd = np.linalg.norm(goal - P, axis=1)
     reached = gd < goal_dist * (1.0 + 1e-9)
     return Rollout(P, V, paths[: k + 1], lengths, cmin, known, B, reached, collided, k)

@@ -53,6 +53,10 @@ class PlannerConfig:
     approach_dist: float = 0.25
     # Code gate: no circular field while slow (< 0.5 v_max) and within 0.2 m of the plan start.
     start_gate: bool = True
+    # Which obstacles the approach and start gates switch off: 'all' (authors' code) or 'static'
+    # (moving obstacles keep their fields: a sphere crossing the goal as the agent arrives is avoided
+    # instead of hitting it; docs/paper-map-planner.md).
+    gate: str = "static"
     # Eq. (8): v_min = v_min_factor * v_max and vicinity xi (the paper gives no values; code: 0.9, 0.15 m).
     v_min_factor: float = 0.9
     goal_vicinity: float = 0.15
@@ -109,6 +113,10 @@ class PlannerConfig:
     jl_range_fraction: float = 0.5
     # Rollout implementation: 'auto' (numba when installed, else numpy), 'numpy' or 'numba'.
     backend: str = "auto"
+    # numba backend: roll the n_a predictive agents out on all cores (identical results). Off by
+    # default: on this 2-core machine the worker threads slow the rest of the loop more than they
+    # save (static 1: real-time factor 0.64 with, 0.74 without; README Speed).
+    parallel: bool = False
     # Self-collision spheres for the repulsive field (Eq. 10), 4 numbers each: cx, cy, cz, r.
     self_collision_spheres: list[float] = field(default_factory=list)
 
@@ -121,6 +129,8 @@ class PlannerConfig:
         for name in ("force_law", "closeness", "goal_switch", "cost", "adopt"):
             if getattr(self, name) not in ("paper", "code"):
                 err(name, f"must be 'paper' or 'code', got '{getattr(self, name)}'")
+        if self.gate not in ("all", "static"):
+            err("gate", f"must be 'all' or 'static', got '{self.gate}'")
         if self.body not in ("point", "carried"):
             err("body", f"must be 'point' or 'carried', got '{self.body}'")
         if not (isinstance(self.body_margin, (int, float)) and math.isfinite(self.body_margin)

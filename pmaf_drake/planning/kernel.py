@@ -8,6 +8,7 @@ at its own end condition.
 from __future__ import annotations
 
 import math
+import types
 
 import numpy as np
 
@@ -26,6 +27,9 @@ def _njit(f):
     if HAVE_NUMBA:
         return numba.njit(cache=True, fastmath=False)(f)
     return f
+
+
+_prange = numba.prange if HAVE_NUMBA else range
 
 
 @_njit
@@ -152,11 +156,10 @@ def _entry_b(kind, gx, gy, gz, rx, ry, rz, nx, ny, nz, o, Cx, rb, O):
     return _unit_fb(bx, by, bz, nx, ny, nz)
 
 
-@_njit
-def rollout_kernel(P0, V0, known, B, C0, R, W, sphere, kinds, kcirc, vmax_a, rad, rnd,
+def _rollout_impl(P0, V0, known, B, C0, R, W, sphere, kinds, kcirc, vmax_a, rad, rnd,
                    k_attr, k_damp, k_repel, r_d, a_max, mass, dt, approach, start_gate, vmin_f, xi,
                    law_code, clos_code, gs_code, sc, goal, pstart, extra, m_lam, m_w,
-                   max_steps, goal_dist, paths, lengths, cmin, collided, boxes):
+                   max_steps, goal_dist, paths, lengths, cmin, collided, boxes, gate_moving):
     """Rolls out every agent (in place: known, B, paths, lengths, cmin, collided). Returns max steps.
 
     boxes (K, 6): the agent's body as boxes [lo, hi] offset from its point (K = 0: a point, the paper).
@@ -166,11 +169,10 @@ def rollout_kernel(P0, V0, known, B, C0, R, W, sphere, kinds, kcirc, vmax_a, rad
     O = C0.shape[0]
     S = sc.shape[0]
     K = boxes.shape[0]
-    Ct = np.empty((O, 3))
-    kmax = 0
     s_att = k_attr / k_damp
     gd2 = goal_dist * goal_dist
-    for a in range(A):
+    for a in _prange(A):  # agents are independent: parallel over agents in the parallel build
+        Ct = np.empty((O, 3))
         px, py, pz = P0[a, 0], P0[a, 1], P0[a, 2]
         vx, vy, vz = V0[a, 0], V0[a, 1], V0[a, 2]
         paths[0, a, 0], paths[0, a, 1], paths[0, a, 2] = px, py, pz
@@ -197,10 +199,11 @@ def rollout_kernel(P0, V0, known, B, C0, R, W, sphere, kinds, kcirc, vmax_a, rad
             fgz = k_damp * (nu * s_att * gz - vz)
             vv = vx * vx + vy * vy + vz * vz
             gated = gn < approach
+            start_gated = False
             if start_gate:
                 dx, dy, dz = px - pstart[0], py - pstart[1], pz - pstart[2]
                 if vv < (0.5 * vmax) ** 2 and dx * dx + dy * dy + dz * dz < 0.04:
-                    gated = True
+                    start_gated = True
             Fx, Fy, Fz = 0.0, 0.0, 0.0
             clmin = 1e300
             best = 1e300
@@ -241,7 +244,10 @@ def rollout_kernel(P0, V0, known, B, C0, R, W, sphere, kinds, kcirc, vmax_a, rad
                 wx, wy, wz = vx - W[o, 0], vy - W[o, 1], vz - W[o, 2]
                 if (nx * gx + ny * gy + nz * gz < -0.01 * gn) and (rx * wx + ry * wy + rz * wz < -0.01):
                     continue
-                if gated or cl >= r_d:
+                if cl >= r_d:
+                    continue
+                if start_gated or (gated and (gate_moving or (W[o, 0] == 0.0 and W[o, 1] == 0.0
+                                                              and W[o, 2] == 0.0))):
                     continue
                 if not known[a, o]:
                     B[a, o, 0], B[a, o, 1], B[a, o, 2] = _entry_b(kind, gx, gy, gz, rx, ry, rz, nx, ny, nz, o, Ct,
@@ -335,11 +341,28 @@ def rollout_kernel(P0, V0, known, B, C0, R, W, sphere, kinds, kcirc, vmax_a, rad
         collided[a] = hit
         P0[a, 0], P0[a, 1], P0[a, 2] = px, py, pz
         V0[a, 0], V0[a, 1], V0[a, 2] = vx, vy, vz
-        if k > kmax:
-            kmax = k
+    kmax = 0
+    for a in range(A):
+        if lengths[a] > kmax:
+            kmax = lengths[a]
     for a in range(A):
         for k in range(lengths[a] + 1, kmax + 1):
             paths[k, a, 0] = paths[lengths[a], a, 0]
             paths[k, a, 1] = paths[lengths[a], a, 1]
             paths[k, a, 2] = paths[lengths[a], a, 2]
     return kmax
+
+
+# Serial build (one agent: the real agent's step every cycle, where threads cost more than they save)
+# and parallel build (the n_a predictive rollouts, spread over the machine's cores). Each agent's
+# arithmetic is the same in both, so the results are identical.
+rollout_kernel = _njit(_rollout_impl)
+if HAVE_NUMBA:  # pragma: no branch
+    # A copy under its own name: numba's on-disk cache is keyed by the function's name and
+    # signature, not by the parallel flag, so the same function object would load the serial build.
+    _rollout_impl_parallel = types.FunctionType(_rollout_impl.__code__, _rollout_impl.__globals__,
+                                                "_rollout_impl_parallel")
+    _rollout_impl_parallel.__qualname__ = "_rollout_impl_parallel"
+    rollout_kernel_parallel = numba.njit(cache=True, fastmath=False, parallel=True)(_rollout_impl_parallel)
+else:  # pragma: no cover
+    rollout_kernel_parallel = _rollout_impl

@@ -137,7 +137,8 @@ def make_consts(config: PlannerConfig, goal, n_obstacles: int, seed: int = 0, go
                      v_min_factor=config.v_min_factor, goal_vicinity=config.goal_vicinity,
                      force_law=config.force_law, closeness=config.closeness,
                      goal_switch=config.goal_switch, backend=config.backend,
-                     sc_centers=sc[:, :3].copy(), sc_radii=sc[:, 3].copy(), body_boxes=boxes)
+                     sc_centers=sc[:, :3].copy(), sc_radii=sc[:, 3].copy(), body_boxes=boxes,
+                     parallel=bool(config.parallel), gate_moving=config.gate == "all")
     upper, lower = workspace_limits(config.workspace_limits)
     weights = CostWeights(config.w_path_len, config.w_goal_dist, config.w_safe_dist, config.w_workspace,
                           upper, lower, config.collision_penalty, config.approach_dist, config.cost,

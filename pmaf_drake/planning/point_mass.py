@@ -78,9 +78,9 @@ def clearance_along(times, positions, source) -> np.ndarray:
 def run_point_mass(scenario, meshcat=None, start_position=None) -> dict:
     """Simulates the planner alone until it reaches the goal or ``scenario.duration``; returns metrics.
 
-    Success = reached, no collision of the 5 cm control sphere, and inside the scenario's workspace
-    limits (the largest excursion is ``workspace_violation_m``; ``left_workspace`` beyond 1 mm, as
-    in the full-mode metrics). Keys: scenario, planner, mode, success, failure_reason,
+    Success = reached and no collision of the 5 cm control sphere. The largest excursion beyond the
+    scenario's (soft) workspace limits is reported separately (``workspace_violation_m``,
+    ``left_workspace`` beyond 1 mm). Keys: scenario, planner, mode, success, failure_reason,
     workspace_violation_m, left_workspace, reached_goal, time_to_goal_s, collision,
     control_point_clearance_m, path_length_m, agent_switches, status, timing {planner_cycle_us {median,
     p99, max, n}}, and ``trajectories`` (t, position, velocity, best_agent, agent_costs, clearance_m).
@@ -142,8 +142,6 @@ def run_point_mass(scenario, meshcat=None, start_position=None) -> dict:
         reasons.append("timeout: goal not reached within duration")
     if collision:
         reasons.append("control sphere entered an obstacle")
-    if left_ws:
-        reasons.append(f"left the workspace limits by {ws_excess:.3f} m")
     failure = "; ".join(reasons) or None
     best = logs["best_agent"].data()[0]
     switches = int(np.count_nonzero(np.diff(best[: k_goal + 1]) != 0)) if best.size else 0
@@ -157,7 +155,7 @@ def run_point_mass(scenario, meshcat=None, start_position=None) -> dict:
         "scenario": scenario.name,
         "planner": scenario.planner.kind,
         "mode": "point_mass",
-        "success": bool(reached and not collision and not left_ws),
+        "success": bool(reached and not collision),
         "failure_reason": failure,
         "workspace_violation_m": ws_excess,
         "left_workspace": bool(left_ws),
