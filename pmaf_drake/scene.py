@@ -321,7 +321,6 @@ def _shape_half_extents(shape, R: np.ndarray) -> np.ndarray:
 
 @functools.lru_cache(maxsize=16)
 def _carried_body_boxes(q_left: tuple, q_right: tuple) -> np.ndarray:
-    from pydrake.geometry import SceneGraph
     from pydrake.systems.framework import DiagramBuilder
 
     from pmaf_drake.panda_kinematics import LEFT_BASE, RIGHT_BASE, panda_kinematics
@@ -345,7 +344,6 @@ def _carried_body_boxes(q_left: tuple, q_right: tuple) -> np.ndarray:
             h = _shape_half_extents(inspector.GetShape(g), X_WG.rotation().matrix())
             c = X_WG.translation() - p_a
             boxes.append(np.concatenate([c - h, c + h]))
-    del diagram, context, scene_graph
     return np.array(boxes)
 
 

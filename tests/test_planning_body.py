@@ -103,18 +103,16 @@ def test_carried_planner_keeps_the_cup_clear_where_the_point_planner_passes_unde
     C = np.array([[0.0, 0.0, 0.53], [0.0, 0.0, 0.87]])
     obs = (C, np.full((2, 3), 0.1), np.zeros((2, 3)), np.array([True, True]))
     ws = [2, -2, 2, -2, 2, -2]
+    physical = Obstacles(C, np.full((2, 3), 0.1), np.zeros((2, 3)), True)
     results = {}
     for body in ("point", "carried"):
         cfg = PlannerConfig(kind="cfp", body=body, workspace_limits=ws)
         consts = make_consts(cfg, goal, 2, seed=0, body_boxes=BOXES if body == "carried" else None)
         st = initial_state(consts, [-0.6, 0.0, 0.7])
-        worst = np.inf
-        boxes = agent_body(cfg, BOXES)
+        worst = np.inf   # clearance of the physical tray and cup (BOXES) along the executed path
         for _ in range(2500):
             st, out = planner_step(consts, st, obs)
-            o = Obstacles(C, np.full((2, 3), 0.1), np.zeros((2, 3)), True)
-            worst = min(worst, float(obstacle_geometry(st.p[None], o, boxes)[1].min()) if body == "carried" else
-                        float(obstacle_geometry(st.p[None], o, BOXES)[1].min()))
+            worst = min(worst, float(obstacle_geometry(st.p[None], physical, BOXES)[1].min()))
             if out.reached:
                 break
         results[body] = (bool(out.reached), worst)
@@ -137,9 +135,7 @@ def test_carried_body_needs_its_boxes_and_a_valid_margin():
 
 
 def test_carried_boxes_measured_from_the_models_contain_the_tray_and_cup():
-    from pydrake.systems.analysis import Simulator  # noqa: F401  (pydrake present)
-
-    from pmaf_drake.scenario import load_scenario, start_absolute_position
+    from pmaf_drake.scenario import load_scenario
     from pmaf_drake.scene import carried_body_boxes
 
     sc = load_scenario(name="dual_arm_static_1")
@@ -150,7 +146,8 @@ def test_carried_boxes_measured_from_the_models_contain_the_tray_and_cup():
     assert hi[2] >= 0.008 + 0.09 - 1e-3        # the cup (9 cm) stands on the tray
     # each hand box lies on its own arm's side
     assert np.sum(boxes[:, 4] < -0.15) >= 3 and np.sum(boxes[:, 1] > 0.15) >= 3
-    assert start_absolute_position(sc).shape == (3,)
+    # the first box is the tray plate (the tray's only geometry), centred on the absolute position
+    np.testing.assert_allclose(0.5 * (boxes[0, :3] + boxes[0, 3:]), 0.0, atol=0.01)
 
 
 def test_parallel_kernel_gives_the_serial_kernel_results():
