@@ -9,7 +9,7 @@ from pydrake.common.yaml import yaml_load_typed
 from pmaf_drake.control import tasks as tk
 from pmaf_drake.control.config import ControllerConfig
 from pmaf_drake.control.costp import ABS, JL, REL, TILT, CostpCore
-from pmaf_drake.control.kinematics import PANDA_Q_MAX, PANDA_Q_MIN, Q_START
+from pmaf_drake.control.kinematics import PANDA_Q_MAX, PANDA_Q_MIN, Q_START, DualArmKinematics
 from pmaf_drake.errors import ScenarioError
 
 GOAL = np.array([0.5, 0.0, 0.7])
@@ -169,8 +169,10 @@ def test_tilt_stays_inside_its_set_while_dragged_outward():
 
 
 def test_blended_velocity_is_continuous_across_switches():
-    def max_jump(blend_time):
-        core = CostpCore(ControllerConfig(blend_time=blend_time))
+    def max_jump(blend_time, defaults=False):
+        # the tray acceleration limit and cap off: the blending alone (with the defaults below)
+        kw = {} if defaults else dict(max_tray_acceleration=0.0, tray_acceleration_cap=0.0)
+        core = CostpCore(ControllerConfig(blend_time=blend_time, **kw))
         x = core.new_state()
         core.initialize(x, Q_START)
         rec = []
@@ -187,6 +189,56 @@ def test_blended_velocity_is_continuous_across_switches():
     # projected differently; 1/20 of that per step)
     assert blended < 0.2 * instant
     assert blended < 0.5  # rad/s per 1 ms step
+    # the defaults (tray acceleration limit on the absolute task's reference) keep that bound
+    limited, n_lim = max_jump(0.02, defaults=True)
+    assert n_lim > 2 and limited < 0.2 * instant and limited < 0.5
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_tray_acceleration_limit(backend):
+    """The absolute task's desired tray velocity changes by at most a_max·T per step; the commanded
+    tray acceleration ‖J_a,p Δq̇‖/T (J_a,p recomputed here from the integrated joints) stays near the
+    limit outside mode switches (tasks above the absolute one are not slowed) and under the cap at
+    every step, while without either the same drive asks for more than μg; relative pose and tilt
+    stay as without them."""
+    kin = DualArmKinematics()
+
+    def drive(a_max, cap):
+        core = CostpCore(ControllerConfig(backend=backend, max_tray_acceleration=a_max,
+                                          tray_acceleration_cap=cap))
+        S = core.layout
+        x = core.new_state()
+        core.initialize(x, Q_START)
+        target = _line(core.absolute_position(Q_START), GOAL)
+        qd_prev, v_prev, mode_prev = np.zeros(14), np.zeros(3), None
+        a_tray, dv, steady, tilt, rel = [], [], [], [], []
+        for i in range(3000):
+            kin.evaluate(x[S.q])
+            J_p = 0.5 * kin.Jv
+            core.step(x, target(i), 1.0)
+            qd = x[S.qd].copy()
+            a_tray.append(np.linalg.norm(J_p @ (qd - qd_prev)) / core.T)
+            dv.append(np.linalg.norm(x[S.v_abs_prev] - v_prev))
+            mode = (tuple(x[S.order]), tuple(x[S.blocked]))
+            steady.append(x[S.lam] >= 1.0 and mode == mode_prev)
+            tilt.append(core.last["tilt"])
+            rel.append(x[S.errors][REL])
+            qd_prev, v_prev, mode_prev = qd, x[S.v_abs_prev].copy(), mode
+        return np.array(a_tray), np.array(dv), np.array(steady), max(tilt), max(rel)
+
+    a_free, _, _, tilt_free, rel_free = drive(0.0, 0.0)
+    assert a_free.max() > 5.0
+    # the reference limit alone
+    a_lim, dv, steady, tilt_lim, rel_lim = drive(2.0, 0.0)
+    assert dv.max() <= 2.0 * 1e-3 * (1 + 1e-9)
+    assert steady.sum() > 2000 and a_lim[steady].max() < 2.0 * 1.1
+    assert a_lim.max() > 3.0  # a switch of a task above the absolute one still jerks the tray
+    assert tilt_lim <= tilt_free + 1e-3 and rel_lim <= rel_free + 1e-5
+    # with the optional cap every step stays under it but for the relative task's own change (never
+    # slowed), tilt inside its set, relative pose as without
+    a_cap, dv, steady, tilt_cap, rel_cap = drive(2.0, 2.0)
+    assert a_cap.max() < 2.0 * 1.25 and np.mean(a_cap <= 2.0 * (1 + 1e-9)) > 0.95  # 98.6 % here
+    assert tilt_cap < math.radians(5.0) and rel_cap <= rel_free + 1e-5
 
 
 def test_fixed_order_never_switches():
@@ -222,6 +274,42 @@ def test_joint_limits_are_set_based_and_respected():
     assert q_hist[:, 12].max() <= q_max[5] + 1e-12
 
 
+@pytest.mark.parametrize("hold", [True, False])
+def test_joint_limit_hold_drops_the_centring_only_while_above_the_funnel(hold):
+    """joint_limit_hold: while the joint-limit task is active (above the absolute task) the mode's
+    velocity is exactly the one without the centring term (only the blocked joints are held); below
+    the absolute task the centring acts as before; without hold (the authors' code) it acts in both."""
+    q_max = PANDA_Q_MAX.copy()
+    q_max[5] = Q_START[5] + 0.25
+    core = CostpCore(ControllerConfig(joint_limit_gain=1.0, joint_limit_hold=hold), q_min=PANDA_Q_MIN,
+                     q_max=q_max)
+    x = core.new_state()
+    core.initialize(x, Q_START)
+    target = _line(core.absolute_position(Q_START), GOAL)
+    S = core.layout
+    for i in range(3000):
+        core.step(x, target(i), 1.0)
+        if x[S.active][JL] and x[S.lam] >= 1.0:
+            break
+    assert x[S.active][JL], "the joint-limit task never activated"
+    L = dict(core.last)
+    blocked = x[S.blocked] > 0.5
+    assert blocked.any() and np.abs(L["u_jl"]).max() > 1e-6
+    no_centring = dict(L, u_jl=np.zeros(14))
+    above = [REL, TILT, JL, ABS]  # active: above the funnel
+    below = [REL, ABS, JL, TILT]  # inactive: below it
+    qd_above = core.mode_velocity(L, above, blocked)
+    if hold:
+        np.testing.assert_allclose(qd_above, core.mode_velocity(no_centring, above, blocked), atol=1e-12)
+    else:
+        assert np.abs(qd_above - core.mode_velocity(no_centring, above, blocked)).max() > 1e-6
+    assert np.abs(core.mode_velocity(L, below, blocked)
+                  - core.mode_velocity(no_centring, below, blocked)).max() > 1e-6
+    # the blocked joints are not driven outward either way
+    out = np.sign(L["n"][blocked]) * qd_above[blocked]
+    assert np.all(out <= 1e-9)
+
+
 def test_reduced_joint_ranges():
     core = CostpCore(ControllerConfig(joint_range_reduction=[0.12, 0.12, 0.12, 0.12, 0.12, 0.05, 0.12]))
     mid = 0.5 * (PANDA_Q_MIN + PANDA_Q_MAX)
@@ -234,19 +322,25 @@ def test_reduced_joint_ranges():
 # The fast proof: a kinematic closed loop along the straight line start -> goal
 # ----------------------------------------------------------------------------------------------
 
-def test_kinematic_closed_loop_straight_line():
-    core = CostpCore()
+@pytest.mark.parametrize("a_max", [2.0, 0.0])
+def test_kinematic_closed_loop_straight_line(a_max):
+    """Defaults (tray acceleration limit 2 m/s²) and the limit off (the paper's controller)."""
+    core = CostpCore(ControllerConfig(max_tray_acceleration=a_max))
     x = core.new_state()
     core.initialize(x, Q_START)
     p0 = core.absolute_position(Q_START)
     np.testing.assert_allclose(p0, [-0.7570, 0.0063, 0.6185], atol=1e-4)
     target = _line(p0, GOAL)
     S = core.layout
-    worst = dict(track=0.0, rel_p=0.0, rel_r=0.0, tilt=0.0, joint=-np.inf)
+    worst = dict(track=0.0, rel_p=0.0, rel_r=0.0, tilt=0.0, joint=-np.inf, stop=0.0)
     for i in range(9500):
         core.step(x, target(i), 1.0)
         L = core.last
-        worst["track"] = max(worst["track"], L["d_cf"])
+        # the line's reference stops dead at the goal (0.2 m/s to 0 in one planner step): with the
+        # tray acceleration limit the tray needs v²/2a to stop, so that overshoot is checked apart
+        moving = np.linalg.norm(target(i) - GOAL) > 1e-9
+        key = "track" if moving or a_max == 0.0 else "stop"
+        worst[key] = max(worst[key], L["d_cf"])
         worst["rel_p"] = max(worst["rel_p"], x[S.errors][REL])
         worst["rel_r"] = max(worst["rel_r"], x[S.rel_rot_err])
         worst["tilt"] = max(worst["tilt"], math.degrees(L["tilt"]))
@@ -255,7 +349,12 @@ def test_kinematic_closed_loop_straight_line():
     assert worst["rel_p"] < 1e-3 and worst["rel_r"] < 0.1
     assert worst["tilt"] < core.cfg.tilt_bound_deg
     assert worst["joint"] < 0.0
-    assert worst["track"] < 5e-3
+    # the funnel (radius ≤ 5 mm) holds without the limits; with them the tray returns more slowly
+    # after a task switch above the absolute task displaced it (7.5 mm at the worst step here)
+    assert worst["track"] < (1e-2 if a_max > 0 else 5e-3)
+    if a_max > 0:
+        v = 0.2  # the line's speed
+        assert worst["stop"] < v * v / (2 * a_max) + 1e-3
     assert x[S.clamped] == 0
     np.testing.assert_allclose(core.absolute_position(x[S.q]), GOAL, atol=1e-3)
 
@@ -283,6 +382,9 @@ v_max: 0.3
         (dict(resolution="qp"), "controller.resolution"),
         (dict(v_max=0.0), "controller.v_max"),
         (dict(funnel_radius_min=0.01, funnel_radius_max=0.005), "controller.funnel_radius_min"),
+        (dict(max_tray_acceleration=-1.0), "controller.max_tray_acceleration"),
+        (dict(max_tray_acceleration=float("inf")), "controller.max_tray_acceleration"),
+        (dict(tray_acceleration_cap=-0.5), "controller.tray_acceleration_cap"),
     ]
     for kwargs, field in bad:
         with pytest.raises(ScenarioError) as info:

@@ -71,6 +71,22 @@ class ControllerConfig:
     # Cartesian speed (near singular configurations the damped inverse shrinks it).
     max_rescale: float = 2.0
     max_joint_speed: float = 2.0  # rad/s: q̇ is scaled down uniformly above this (inf-norm)
+    # Tray acceleration limit (choice of this re-implementation; the paper's kinematic simulation has
+    # no cup to lose): the absolute task's desired velocity (feed-forward + funnel correction) moves
+    # from the tray's commanded velocity of the last step, J_a,p q̇_prev, by at most this times T.
+    # The cup rests on the tray by friction (μ 0.5: it slides above ≈ 4 m/s² at 5° tilt), and a
+    # dead-beat funnel correction after a higher task let go would otherwise ask for tens of m/s².
+    # The tasks above the absolute one are not slowed. 0 switches the limit off. (Tried and
+    # dropped: scaling the joint-velocity change, which slows the tilt task past its bound and
+    # lets the relative pose drift by millimetres.)
+    max_tray_acceleration: float = 2.0  # m/s²
+    # Optional hard cap on the commanded tray acceleration ‖J_a,p Δq̇‖/T whatever its source (a task
+    # above the absolute one switching): the change of q̇ below the relative pose is scaled down
+    # (b = u_rel + P_rel q̇_prev, q̇ <- b + s (q̇ - b)), the relative task is never slowed. Off by
+    # default: binding for long (a task chattering near a joint limit) it slows the tilt task past
+    # its bound (static 1: 9.7°) and the tray falls centimetres behind; `joint_limit_hold` removes
+    # that chatter instead. 0 = off.
+    tray_acceleration_cap: float = 0.0  # m/s² (off by default)
 
     # --- joint limits (set-based per joint; centring primitive s = ½Σ(q - q_c)², ṡ* = -½ κ s) ---
     joint_limit_margin: float = 0.05  # activation band: fraction of the half range inside each limit
@@ -83,6 +99,14 @@ class ControllerConfig:
     joint_limit_normalized: bool = False
     joint_limit_exponent: int = 1
     joint_limit_max_speed: float = 5.0  # rad/s cap on the centring velocity (inf-norm)
+    # While the joint-limit task is active (with switching: placed above the absolute task), hold the
+    # blocked joints at their activation boundary instead of also centring every joint (the
+    # authors' code centres, u = κ J_q#(-½ s)). Centring above the funnel pulls the tray off the
+    # reference until the joints are back inside the release band, the funnel then drives them out
+    # again: a limit cycle at ≈ 10 Hz near a joint limit that shakes the cup off (README). Holding
+    # is the set-based view (the task kept at its boundary while active); the centring still acts
+    # whenever the task is below the absolute one. Off with switching false (the fixed order).
+    joint_limit_hold: bool = True
     # Last-resort clamp of the commanded joints at the (reduced) limits.
     clamp_joints: bool = True
 
@@ -141,6 +165,10 @@ class ControllerConfig:
         positive = ["control_period", "planner_period", "absolute_gain", "speed_ramp",
                     "funnel_radius_min", "funnel_radius_max", "max_correction_speed",
                     "max_rescale", "max_joint_speed", "joint_limit_max_speed"]
+        for name in ("max_tray_acceleration", "tray_acceleration_cap"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                err(name, f"must be a finite number >= 0 (0 = no limit), got {v!r}")
         nonneg = ["relative_gain", "tilt_gain", "joint_limit_gain", "singular_value_gain",
                   "relative_damping", "absolute_damping", "tilt_damping", "joint_limit_damping",
                   "singular_value_damping", "tilt_activation_margin_deg", "tilt_hysteresis_deg",

@@ -117,6 +117,7 @@ class StateLayout:
         self.clamped = one()
         self.p_abs = take(3)
         self.J_abs = take(42)
+        self.v_abs_prev = take(3)  # the absolute task's desired velocity of the last step
         self.ref = ReferenceLayout(o, buffer_size)
         self.size = self.ref.end
 
@@ -323,7 +324,22 @@ class CostpCore:
         gain = cfg.absolute_gain * g * iT
         if gain * d_cf > cfg.max_correction_speed:
             gain = cfg.max_correction_speed / d_cf
+        if cfg.max_tray_acceleration > 0 and gain * d_cf * gain > cfg.max_tray_acceleration:
+            # with a bounded acceleration a dead-beat correction overshoots (and cycles): correct
+            # no faster than the tray can brake over the error at half the limit, v = sqrt(a d)
+            gain = math.sqrt(cfg.max_tray_acceleration / d_cf)
         v_abs = np.array((vfx + gain * ex, vfy + gain * ey, vfz + gain * ez))
+        if cfg.max_tray_acceleration > 0:
+            # Tray acceleration limit: the desired tray velocity moves from its value of the last
+            # step by at most a_max T (a rate limit on the absolute task's reference; the tasks above
+            # it are not slowed).
+            v_prev = x[S.v_abs_prev]
+            dv = v_abs - v_prev
+            n_dv = math.sqrt(float(dv @ dv))
+            dv_max = cfg.max_tray_acceleration * T
+            if n_dv > dv_max:
+                v_abs = v_prev + dv * (dv_max / n_dv)
+        x[S.v_abs_prev] = v_abs
         L["v_abs"] = v_abs
         e_old = np.array((ex, ey, ez))
         p_a = (pax, pay, paz)
@@ -501,10 +517,13 @@ class CostpCore:
         qd = L["u_rel"].copy()
         P = L["P_rel"]
         n = len(order)
+        hold = cfg.joint_limit_hold and cfg.switching
+        abs_done = False
         for k in range(1, n):
             t = order[k]
             last = k == n - 1
             if t == ABS:
+                abs_done = True
                 J = L["J_pa"]
                 A = J @ P
                 G = A @ A.T
@@ -538,7 +557,8 @@ class CostpCore:
                     else:
                         P = tk.project_out_rows(P, L["rows_tilt"])
             elif t == JL:
-                qd += P @ L["u_jl"]  # centring in the remaining self-motion
+                if not (hold and not abs_done):
+                    qd += P @ L["u_jl"]  # centring in the remaining self-motion
                 if blocked.any():
                     Sb = self._sel[blocked]
                     A = Sb @ P
@@ -660,6 +680,16 @@ class CostpCore:
         vmax = max(qd.max(), -qd.min())
         if vmax > cfg.max_joint_speed:
             qd = qd * (cfg.max_joint_speed / vmax)
+        # --- tray acceleration cap: scales the change of q̇ below the relative pose ---
+        if cfg.tray_acceleration_cap > 0:
+            dqd = qd - qd_prev
+            a_tray = float(np.linalg.norm(0.5 * (self.kin.Jv @ dqd))) * self._invT
+            if a_tray > cfg.tray_acceleration_cap:
+                # q̇ = u_rel + w, w in range(P_rel): keep the relative part new, move the nullspace
+                # part from its previous value, b = u_rel + P_rel q̇_prev (speed cap factor included)
+                k = 1.0 if vmax <= cfg.max_joint_speed else cfg.max_joint_speed / vmax
+                b = k * L["u_rel"] + L["P_rel"] @ qd_prev
+                qd = b + (cfg.tray_acceleration_cap / a_tray) * (qd - b)
         # --- integrate (perfect low-level control), last-resort clamp at the limits ---
         q_new = q + qd * T
         if cfg.clamp_joints:

@@ -33,8 +33,8 @@ REL, ABS, TILT, JL, SV = 0, 1, 2, 3, 4
 F_T, F_INVT, F_TP, F_VMAX, F_RAMP, F_FILT, F_KREL, F_LREL, F_LABS, F_LTILT, F_LJL = range(11)
 (F_RMIN, F_RMAX, F_DNEAR, F_DFAR, F_INNER, F_GABS, F_MAXCORR, F_MAXRESC, F_GTILT, F_GJL,
  F_JLMAX, F_DWELL, F_DB, F_TBOUND, F_TON, F_TOFF, F_FHYST, F_JLON, F_JLOFF, F_BLEND, F_QDMAX,
- F_JLSCALE) = range(11, 33)
-N_FP = 33
+ F_JLSCALE, F_AMAXT, F_ACAP, F_JLHOLD) = range(11, 36)
+N_FP = 36
 # integer parameters (ip[...])
 I_FROWS, I_SWITCH, I_CLAMP, I_JLEXP, I_JLNORM, I_NPRIO, I_NINACT, I_NFIXED = range(8)
 I_PRIO, I_INACT, I_FIXED = 8, 13, 18
@@ -42,8 +42,8 @@ N_IP = 23
 # state offsets (off[...])
 (O_Q, O_QD, O_PREL0, O_RREL0, O_H0, O_L0, O_ACT, O_BLK, O_BLKP, O_ORD, O_ORDP, O_NACT, O_NACTP, O_LAM,
  O_TPREV, O_DPREV, O_ERR, O_RELROT, O_RAD, O_SINCE, O_SINCEJ, O_SW, O_CL, O_PABS, O_JABS, O_REF,
- O_BUFSIZE) = range(27)
-N_OFF = 27
+ O_BUFSIZE, O_VABS) = range(28)
+N_OFF = 28
 
 
 def _njit(f):
@@ -481,10 +481,12 @@ def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_r
                    nJ_f, rows_tilt, u_jl, nvec, fp):
     qd = u_rel.copy()
     P = P_rel
+    abs_done = False
     for k in range(1, n):
         t = order[k]
         last = k == n - 1
         if t == ABS:
+            abs_done = True
             J = J_pa
             A = _mm(J, P)
             G = _mmt(A, A)
@@ -535,7 +537,8 @@ def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_r
                 else:
                     P = _project_out_rows(P, rows_tilt, 1e-9)
         elif t == JL:
-            _add(qd, _mv(P, u_jl))
+            if abs_done or fp[F_JLHOLD] == 0.0:
+                _add(qd, _mv(P, u_jl))
             nb = 0
             for j in range(14):
                 if blocked[j]:
@@ -683,10 +686,27 @@ def costp_step(x, tx, ty, tz, d_min, fp, ip, off, M, D, bases, lims, snap):
     gain = fp[F_GABS] * g * iT
     if gain * d_cf > fp[F_MAXCORR]:
         gain = fp[F_MAXCORR] / d_cf
+    if fp[F_AMAXT] > 0.0 and gain * d_cf * gain > fp[F_AMAXT]:  # brakeable correction speed
+        gain = math.sqrt(fp[F_AMAXT] / d_cf)
     v_abs = np.empty(3)
     v_abs[0] = vfx + gain * ex
     v_abs[1] = vfy + gain * ey
     v_abs[2] = vfz + gain * ez
+    ova = off[O_VABS]
+    if fp[F_AMAXT] > 0.0:  # tray acceleration limit (CostpCore._lower_task_quantities)
+        d0 = v_abs[0] - x[ova]
+        d1 = v_abs[1] - x[ova + 1]
+        d2 = v_abs[2] - x[ova + 2]
+        n_dv = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        dv_max = fp[F_AMAXT] * T
+        if n_dv > dv_max:
+            f = dv_max / n_dv
+            v_abs[0] = x[ova] + d0 * f
+            v_abs[1] = x[ova + 1] + d1 * f
+            v_abs[2] = x[ova + 2] + d2 * f
+    x[ova] = v_abs[0]
+    x[ova + 1] = v_abs[1]
+    x[ova + 2] = v_abs[2]
     abs_rows_is_J = ip[I_FROWS] == 3 or d_cf < 1e-9
     if abs_rows_is_J:
         rows_abs = J_pa
@@ -906,10 +926,31 @@ def costp_step(x, tx, ty, tz, d_min, fp, ip, off, M, D, bases, lims, snap):
     vmax = -math.inf
     for j in range(14):
         vmax = max(vmax, abs(qd[j]))
+    k_cap = 1.0
     if vmax > fp[F_QDMAX]:
-        sc = fp[F_QDMAX] / vmax
+        k_cap = fp[F_QDMAX] / vmax
         for j in range(14):
-            qd[j] = qd[j] * sc
+            qd[j] = qd[j] * k_cap
+    if fp[F_ACAP] > 0.0:  # tray acceleration cap (CostpCore._step_numpy)
+        at0 = 0.0
+        at1 = 0.0
+        at2 = 0.0
+        for j in range(14):
+            dj = qd[j] - qd_prev[j]
+            at0 += Jv[0, j] * dj
+            at1 += Jv[1, j] * dj
+            at2 += Jv[2, j] * dj
+        a_t = 0.5 * math.sqrt(at0 * at0 + at1 * at1 + at2 * at2) * iT
+        if a_t > fp[F_ACAP]:
+            sc = fp[F_ACAP] / a_t
+            bq = np.empty(14)
+            for i in range(14):
+                acc = k_cap * u_rel[i]
+                for j in range(14):
+                    acc += P_rel[i, j] * qd_prev[j]
+                bq[i] = acc
+            for j in range(14):
+                qd[j] = bq[j] + sc * (qd[j] - bq[j])
     q_new = np.empty(14)
     for j in range(14):
         q_new[j] = q[j] + qd[j] * T
@@ -986,6 +1027,9 @@ def pack_params(core):
     fp[F_BLEND] = core.blend_step
     fp[F_QDMAX] = cfg.max_joint_speed
     fp[F_JLSCALE] = float(np.mean(core.half_range)) ** 2
+    fp[F_AMAXT] = cfg.max_tray_acceleration  # 0: off
+    fp[F_ACAP] = cfg.tray_acceleration_cap  # 0: off
+    fp[F_JLHOLD] = 1.0 if (cfg.joint_limit_hold and cfg.switching) else 0.0
     ip = np.full(N_IP, -1, dtype=np.int64)
     ip[I_FROWS] = cfg.funnel_rows
     ip[I_SWITCH] = 1 if cfg.switching else 0
@@ -1008,6 +1052,7 @@ def pack_params(core):
         off[k] = i
     off[O_REF] = S.ref.lg.start
     off[O_BUFSIZE] = S.ref.buffer_size
+    off[O_VABS] = S.v_abs_prev.start
     assert S.ref.buffer.start == S.ref.lg.start + 31 and S.ref.started == S.ref.lg.start + 30
     kin = core.kin
     M = np.stack([np.array([[1.0, 0.0, 0.0, a], [0.0, math.cos(al), -math.sin(al), 0.0],
