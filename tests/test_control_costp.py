@@ -275,10 +275,11 @@ def test_joint_limits_are_set_based_and_respected():
 
 
 @pytest.mark.parametrize("hold", [True, False])
-def test_joint_limit_hold_drops_the_centring_only_while_above_the_funnel(hold):
+def test_joint_limit_hold_slows_the_centring_only_while_above_the_funnel(hold):
     """joint_limit_hold: while the joint-limit task is active (above the absolute task) the mode's
-    velocity is exactly the one without the centring term (only the blocked joints are held); below
-    the absolute task the centring acts as before; without hold (the authors' code) it acts in both."""
+    velocity is exactly the one with the centring scaled by joint_limit_hold_centring (the blocked
+    joints held, a slow centring); below the absolute task the full centring acts as before; without
+    hold (the authors' code) it acts fully in both."""
     q_max = PANDA_Q_MAX.copy()
     q_max[5] = Q_START[5] + 0.25
     core = CostpCore(ControllerConfig(joint_limit_gain=1.0, joint_limit_hold=hold), q_min=PANDA_Q_MIN,
@@ -296,11 +297,17 @@ def test_joint_limit_hold_drops_the_centring_only_while_above_the_funnel(hold):
     blocked = x[S.blocked] > 0.5
     assert blocked.any() and np.abs(L["u_jl"]).max() > 1e-6
     no_centring = dict(L, u_jl=np.zeros(14))
+    f = core.cfg.joint_limit_hold_centring
+    assert 0.0 < f < 0.5
+    slow = dict(L, u_jl=f * L["u_jl"])
     above = [REL, TILT, JL, ABS]  # active: above the funnel
     below = [REL, ABS, JL, TILT]  # inactive: below it
     qd_above = core.mode_velocity(L, above, blocked)
     if hold:
-        np.testing.assert_allclose(qd_above, core.mode_velocity(no_centring, above, blocked), atol=1e-12)
+        centring = CostpCore(ControllerConfig(joint_limit_gain=1.0, joint_limit_hold=False),
+                             q_min=PANDA_Q_MIN, q_max=q_max)  # the authors' full centring
+        np.testing.assert_allclose(qd_above, centring.mode_velocity(slow, above, blocked), atol=1e-12)
+        assert np.abs(qd_above - core.mode_velocity(no_centring, above, blocked)).max() > 1e-9
     else:
         assert np.abs(qd_above - core.mode_velocity(no_centring, above, blocked)).max() > 1e-6
     assert np.abs(core.mode_velocity(L, below, blocked)
@@ -385,6 +392,7 @@ v_max: 0.3
         (dict(max_tray_acceleration=-1.0), "controller.max_tray_acceleration"),
         (dict(max_tray_acceleration=float("inf")), "controller.max_tray_acceleration"),
         (dict(tray_acceleration_cap=-0.5), "controller.tray_acceleration_cap"),
+        (dict(joint_limit_hold_centring=1.5), "controller.joint_limit_hold_centring"),
     ]
     for kwargs, field in bad:
         with pytest.raises(ScenarioError) as info:

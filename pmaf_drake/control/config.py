@@ -107,6 +107,11 @@ class ControllerConfig:
     # is the set-based view (the task kept at its boundary while active); the centring still acts
     # whenever the task is below the absolute one. Off with switching false (the fixed order).
     joint_limit_hold: bool = True
+    # Fraction of the centring kept while holding: with none, a joint held at its boundary is frozen
+    # for the tasks below (its row is stacked) and never released (measured: dyn 2 tracking 126 mm
+    # mean, 12 mm with 0.03); a slow centring lets it back inside the release band without the jerk
+    # of the full one (0.1 already loses the cup of gen_s0_001: 3 cm slide).
+    joint_limit_hold_centring: float = 0.03
     # Last-resort clamp of the commanded joints at the (reduced) limits.
     clamp_joints: bool = True
 
@@ -165,6 +170,10 @@ class ControllerConfig:
         positive = ["control_period", "planner_period", "absolute_gain", "speed_ramp",
                     "funnel_radius_min", "funnel_radius_max", "max_correction_speed",
                     "max_rescale", "max_joint_speed", "joint_limit_max_speed"]
+        if not (isinstance(self.joint_limit_hold_centring, (int, float))
+                and not isinstance(self.joint_limit_hold_centring, bool)
+                and 0.0 <= self.joint_limit_hold_centring <= 1.0):
+            err("joint_limit_hold_centring", f"must be a fraction in [0, 1], got {self.joint_limit_hold_centring!r}")
         for name in ("max_tray_acceleration", "tray_acceleration_cap"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:

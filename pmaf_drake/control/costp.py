@@ -557,8 +557,10 @@ class CostpCore:
                     else:
                         P = tk.project_out_rows(P, L["rows_tilt"])
             elif t == JL:
-                if not (hold and not abs_done):
+                if abs_done or not hold:
                     qd += P @ L["u_jl"]  # centring in the remaining self-motion
+                elif cfg.joint_limit_hold_centring > 0:
+                    qd += cfg.joint_limit_hold_centring * (P @ L["u_jl"])  # holding: slow centring
                 if blocked.any():
                     Sb = self._sel[blocked]
                     A = Sb @ P

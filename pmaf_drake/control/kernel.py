@@ -537,8 +537,10 @@ def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_r
                 else:
                     P = _project_out_rows(P, rows_tilt, 1e-9)
         elif t == JL:
-            if abs_done or fp[F_JLHOLD] == 0.0:
+            if abs_done:
                 _add(qd, _mv(P, u_jl))
+            elif fp[F_JLHOLD] > 0.0:  # 1 = full centring (no hold), else the holding fraction
+                _axpy(qd, fp[F_JLHOLD], _mv(P, u_jl))
             nb = 0
             for j in range(14):
                 if blocked[j]:
@@ -1029,7 +1031,7 @@ def pack_params(core):
     fp[F_JLSCALE] = float(np.mean(core.half_range)) ** 2
     fp[F_AMAXT] = cfg.max_tray_acceleration  # 0: off
     fp[F_ACAP] = cfg.tray_acceleration_cap  # 0: off
-    fp[F_JLHOLD] = 1.0 if (cfg.joint_limit_hold and cfg.switching) else 0.0
+    fp[F_JLHOLD] = cfg.joint_limit_hold_centring if (cfg.joint_limit_hold and cfg.switching) else 1.0
     ip = np.full(N_IP, -1, dtype=np.int64)
     ip[I_FROWS] = cfg.funnel_rows
     ip[I_SWITCH] = 1 if cfg.switching else 0
