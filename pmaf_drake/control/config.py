@@ -72,19 +72,18 @@ class ControllerConfig:
     max_rescale: float = 2.0
     max_joint_speed: float = 2.0  # rad/s: q̇ is scaled down uniformly above this (inf-norm)
     # Tray acceleration limit (choice of this re-implementation; the paper's kinematic simulation has
-    # no cup to lose): the absolute task's desired velocity (feed-forward + funnel correction) moves
-    # from the tray's commanded velocity of the last step, J_a,p q̇_prev, by at most this times T.
-    # The cup rests on the tray by friction (μ 0.5: it slides above ≈ 4 m/s² at 5° tilt), and a
-    # dead-beat funnel correction after a higher task let go would otherwise ask for tens of m/s².
-    # The tasks above the absolute one are not slowed. 0 switches the limit off. (Tried and
-    # dropped: scaling the joint-velocity change, which slows the tilt task past its bound and
-    # lets the relative pose drift by millimetres.)
+    # no cup to lose): the absolute task's desired velocity (feed-forward + funnel correction, Eq. 57)
+    # moves from its own value of the last step (state `v_abs_prev`) by at most this times T, and the
+    # funnel correction speed is kept brakeable, <= sqrt(a d) at error d (a dead-beat correction
+    # under an acceleration limit overshoots and cycles). The cup rests on the tray by friction
+    # (μ 0.5: it slides above ≈ 4 m/s² at 5° tilt). The tasks above the absolute one are not slowed.
+    # 0 switches the limit off.
     max_tray_acceleration: float = 2.0  # m/s²
     # Optional hard cap on the commanded tray acceleration ‖J_a,p Δq̇‖/T whatever its source (a task
     # above the absolute one switching): the change of q̇ below the relative pose is scaled down
     # (b = u_rel + P_rel q̇_prev, q̇ <- b + s (q̇ - b)), the relative task is never slowed. Off by
     # default: binding for long (a task chattering near a joint limit) it slows the tilt task past
-    # its bound (static 1: 9.7°) and the tray falls centimetres behind; `joint_limit_hold` removes
+    # its bound (static 1 without hold: 9.7°) and the tray falls centimetres behind; `joint_limit_hold` removes
     # that chatter instead. 0 = off.
     tray_acceleration_cap: float = 0.0  # m/s² (off by default)
 
