@@ -21,7 +21,7 @@ import numpy as np
 METRIC_KEYS = (
     "scenario", "planner", "mode", "success", "reached_goal", "time_to_goal_s", "final_goal_error_m",
     "absolute_position_drift_m",
-    "collision", "min_clearance_m", "control_point_clearance_m", "joint_limit_violation", "path_length_m",
+    "collision", "min_clearance_m", "min_clearance_body", "contacts", "control_point_clearance_m", "joint_limit_violation", "path_length_m",
     "workspace_violation_m", "left_workspace", "tracking_error_mm", "agent_switches", "max_tilt_deg", "cup_on_tray", "tray_held", "landed", "landing",
     "initial_absolute_position", "planner_status", "perception", "failure_reason", "timing",
 )
@@ -88,6 +88,24 @@ def control_point_clearance(absolute_positions, obstacle_centers, obstacle_radii
     d = np.where(obstacle_valid, d, np.inf)
     v = float(np.min(d))
     return v if np.isfinite(v) else None
+
+
+def contact_summary(clearance: np.ndarray, closest_body: np.ndarray, body_names) -> tuple:
+    """From the logged (samples, n_obstacles) clearance and closest-body index: the name of the body
+    at the smallest clearance, and {body name: its deepest penetration (m, negative)} for every body
+    that was ever the closest one to an obstacle while penetrating it (empty when nothing touched)."""
+    clearance = np.asarray(clearance, float)
+    closest = np.asarray(closest_body).astype(int)
+    if clearance.size == 0:
+        return None, {}
+    k = np.unravel_index(int(np.argmin(clearance)), clearance.shape)
+    at_min = body_names[closest[k]] if closest[k] >= 0 else None
+    contacts = {}
+    for d, b in zip(clearance[clearance < 0.0], closest[clearance < 0.0]):
+        if b >= 0:
+            name = body_names[b]
+            contacts[name] = min(contacts.get(name, 0.0), float(d))
+    return at_min, dict(sorted(contacts.items(), key=lambda kv: kv[1]))
 
 
 def tilt_deg(R_WT: np.ndarray) -> np.ndarray:

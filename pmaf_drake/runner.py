@@ -220,6 +220,9 @@ def full_metrics(scenario, station, context, logs, wall_time) -> dict:
         _, clear = logs["clearance"]
         m["min_clearance_m"] = float(np.min(clear))
         m["collision"] = bool(np.min(clear) < 0.0)
+        if "closest_body" in logs:
+            names = station.systems["clearance"].body_names
+            m["min_clearance_body"], m["contacts"] = M.contact_summary(clear, logs["closest_body"][1], names)
     else:
         m["collision"] = False
 

@@ -54,7 +54,7 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
     from pmaf_drake.scene import add_dual_panda_scene
     from pmaf_drake.systems.controller import CostpController
     from pmaf_drake.systems.gravity import GravityFeedforward
-    from pmaf_drake.systems.monitors import ClearanceMonitor, plant_proximity_geometries
+    from pmaf_drake.systems.monitors import ClearanceMonitor, geometry_body_names, plant_proximity_geometries
     from pmaf_drake.systems.obstacles import ObstacleSource
     from pmaf_drake.systems.planner import MultiAgentPlanner
 
@@ -192,7 +192,9 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
 
     # Monitors and logs.
     clearance = builder.AddNamedSystem("clearance_monitor",
-                                       ClearanceMonitor(obstacles.geometry_ids, body_geoms))
+                                       ClearanceMonitor(obstacles.geometry_ids, body_geoms,
+                                                        body_names=geometry_body_names(plant, inspector,
+                                                                                       body_geoms)))
     builder.Connect(scene_graph.get_query_output_port(), clearance.GetInputPort("query_object"))
     systems["clearance"] = clearance
     _log(builder, plant.get_state_output_port(), "plant_state", loggers)
@@ -200,6 +202,7 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
     _log(builder, obstacle_estimate_port, "obstacles_estimated", loggers)
     if obstacles.n:
         _log(builder, clearance.GetOutputPort("clearance"), "clearance", loggers)
+        _log(builder, clearance.GetOutputPort("closest_body"), "closest_body", loggers)
     if planner is not None:
         for name in ("reference", "best_agent", "agent_costs", "reached", "d_min"):
             _log(builder, planner.GetOutputPort(name), name, loggers)

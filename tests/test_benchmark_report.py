@@ -137,3 +137,23 @@ def test_workspace_failures_counted():
     rows.append(dict(_row("e", "mfi", True), left_workspace=True))
     s = R.summarize(rows)[("full", "mfi")]
     assert s["successes"] == 2 and s["success_rate_within_workspace"] == pytest.approx(20.0)
+
+
+def test_contact_parts_split_carried_body_from_arms():
+    rows = [
+        dict(_row("s0", "cfp", True, 1.3, 2.0, 0, True), **{"min_clearance_body": "cup/cup",
+                                                           "contacts.cup/cup": -0.02, "contacts.tray/tray": -0.01}),
+        dict(_row("s1", "cfp", True, 1.3, 2.0, 0, True), **{"min_clearance_body": "left_panda/panda_link5",
+                                                           "contacts.left_panda/panda_link5": -0.1,
+                                                           "contacts.tray/tray": -0.001}),
+        dict(_row("s2", "cfp", True, 1.3, 2.0, 0, False), **{"min_clearance_body": "tray/tray"}),
+        dict(_row("s3", "cfp", True, 1.3, 2.0, 0, False), **{"min_clearance_body": "tray/tray",
+                                                            "contacts.tray/tray": ""}),  # csv blank
+    ]
+    v = R.summarize(rows)[("full", "cfp")]
+    assert v["carried_contact_rate"] == pytest.approx(50.0)  # s0, s1 of four
+    assert v["arm_contact_rate"] == pytest.approx(25.0)  # s1
+    line = [l for l in R.table_iii(rows).splitlines() if l.startswith("| full | CFP")][0]
+    assert "| 50.0 (tray/cup 50, arms 25) |" in line
+    # rows from before the metric: no split, table as before
+    assert R.summarize(ROWS)[("full", "cfp")]["carried_contact_rate"] is None

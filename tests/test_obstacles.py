@@ -1,5 +1,6 @@
 """The kinematic obstacle source: motion, appearance, geometry and distance queries."""
 import numpy as np
+import pytest
 from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.framework import DiagramBuilder
@@ -108,17 +109,39 @@ def test_clearance_monitor_matches_every_pair_query():
     src = b.AddSystem(ObstacleSource(OBS, sg))
     b.Connect(src.GetOutputPort("geometry_pose"), sg.get_source_pose_port(src.source_id))
     src.exclude_contact_with(sg, geoms)
-    mon = b.AddSystem(ClearanceMonitor(src.geometry_ids, geoms))
+    mon = b.AddSystem(ClearanceMonitor(src.geometry_ids, geoms, body_names=[f"g{k}" for k in range(len(geoms))]))
     b.Connect(sg.get_query_output_port(), mon.get_input_port(0))
     d = b.Build()
     ctx = d.CreateDefaultContext()
     for t in (0.0, 1.0, 2.5, 6.0):
         ctx.SetTime(t)
         got = mon.GetOutputPort("clearance").Eval(mon.GetMyContextFromRoot(ctx))
+        closest = mon.GetOutputPort("closest_body").Eval(mon.GetMyContextFromRoot(ctx))
         q = sg.get_query_output_port().Eval(sg.GetMyContextFromRoot(ctx))
         for i, go in enumerate(src.geometry_ids):
             if q.GetPoseInWorld(go).translation()[2] < -50.0:
-                assert got[i] == 10.0
+                assert got[i] == 10.0 and closest[i] == -1
                 continue
-            ref = min(q.ComputeSignedDistancePairClosestPoints(go, g).distance for g in geoms)
-            assert got[i] == ref
+            dists = [q.ComputeSignedDistancePairClosestPoints(go, g).distance for g in geoms]
+            assert got[i] == min(dists)
+            assert dists[int(closest[i])] == min(dists)  # the index names the closest geometry
+
+
+def test_clearance_monitor_rejects_a_wrong_number_of_names():
+    with pytest.raises(ValueError, match="body_names"):
+        from pmaf_drake.systems.monitors import ClearanceMonitor
+        ClearanceMonitor([], [1, 2], body_names=["only one"])
+
+
+def test_contact_summary_names_the_deepest_body_and_every_penetrating_one():
+    from pmaf_drake.metrics import contact_summary
+
+    names = ["left/link5", "tray/tray", "cup/cup"]
+    # 3 samples x 2 obstacles; closest-body indices alongside
+    clear = np.array([[0.10, 0.02], [-0.01, 0.03], [-0.04, -0.002]])
+    closest = np.array([[0, 1], [1, 1], [2, 0]])
+    at_min, contacts = contact_summary(clear, closest, names)
+    assert at_min == "cup/cup"
+    assert contacts == {"cup/cup": -0.04, "tray/tray": -0.01, "left/link5": -0.002}
+    assert list(contacts) == ["cup/cup", "tray/tray", "left/link5"]  # deepest first
+    assert contact_summary(np.array([[0.1]]), np.array([[0]]), names) == ("left/link5", {})

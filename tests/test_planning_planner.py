@@ -176,3 +176,32 @@ def test_compiled_path_terms_equal_the_numpy_terms():
     for g, w in zip(got, want):
         np.testing.assert_allclose(g, w, rtol=1e-12, atol=1e-15)
     assert want[2].any() and not want[2].all()
+
+
+def test_planner_state_deepcopy_is_complete_and_independent():
+    """Drake clones the abstract planner state with copy.deepcopy; the fast __deepcopy__ must copy
+    every array (including each predicted path) and keep every scalar."""
+    import copy
+    import dataclasses
+
+    cfg = PlannerConfig(n_agents=3, max_pred_steps=200, backend="numpy")
+    consts = make_consts(cfg, [0.5, 0.0, 0.7], 1)
+    s = initial_state(consts, [-0.5, 0.0, 0.7])
+    s, _ = planner_step(consts, s, _obs_wall())
+    assert len(s.paths) == 3
+    c = copy.deepcopy(s)
+    for f in dataclasses.fields(s):
+        a, b = getattr(s, f.name), getattr(c, f.name)
+        if isinstance(a, np.ndarray):
+            assert b is not a and np.array_equal(a, b), f.name
+        elif isinstance(a, tuple):
+            assert len(a) == len(b) and all(x is not y and np.array_equal(x, y) for x, y in zip(a, b)), f.name
+        else:
+            assert a == b or (a != a and b != b), f.name
+    c.p[0] += 1.0
+    c.paths[0][0, 0] += 1.0
+    assert c.p[0] != s.p[0] and c.paths[0][0, 0] != s.paths[0][0, 0]
+    # the copy steps exactly like the original
+    s2, o2 = planner_step(consts, s, _obs_wall())
+    c2, oc = planner_step(consts, copy.deepcopy(s), _obs_wall())
+    np.testing.assert_array_equal(o2.reference, oc.reference)

@@ -94,6 +94,20 @@ def _success_within_workspace(r: dict) -> bool:
     return not _truthy(r.get("left_workspace")) and not (_num(r.get("workspace_violation_m")) or 0.0) > 1e-3
 
 
+def _contact_parts(r: dict):
+    """{'carried', 'arm'} subset touched in a run, from the flattened ``contacts.<model>/<body>``
+    columns (tray and cup models = carried, anything else = arm/hand); None when the run predates
+    the ``contacts`` metric (no ``min_clearance_body`` column)."""
+    if r.get("min_clearance_body") in (None, ""):
+        return None
+    out = set()
+    for k, v in r.items():
+        if k.startswith("contacts.") and _num(v) is not None and _num(v) < 0:
+            model = k[len("contacts."):].split("/", 1)[0]
+            out.add("carried" if model in ("tray", "cup") else "arm")
+    return out
+
+
 def summarize(rows: Sequence[dict]) -> dict:
     """Per (mode, planner) over the given rows: counts, rates and mean ± std over successes."""
     out = {}
@@ -109,6 +123,8 @@ def summarize(rows: Sequence[dict]) -> dict:
             cp_hit = [r for r in rs if (_num(r.get("control_point_clearance_m")) is not None
                                         and _num(r.get("control_point_clearance_m")) < 0)]
             ok_ws = [r for r in rs if _success_within_workspace(r)]
+            parts = [_contact_parts(r) for r in rs if r.get("mode") != "point_mass"]
+            parts = [c for c in parts if c is not None]
             out[(mode, p)] = {
                 "runs": len(rs),
                 "successes": len(ok),
@@ -119,6 +135,10 @@ def summarize(rows: Sequence[dict]) -> dict:
                 "switches": mean_std(r.get("agent_switches") for r in ok),
                 "collision_rate": (100.0 * sum(_truthy(c) for c in known) / len(known)) if known else None,
                 "control_sphere_hits": len(cp_hit),
+                # of the runs whose `contacts` were recorded: share with the carried tray or cup /
+                # an arm or hand in an obstacle
+                "carried_contact_rate": (100.0 * sum("carried" in c for c in parts) / len(parts)) if parts else None,
+                "arm_contact_rate": (100.0 * sum("arm" in c for c in parts) / len(parts)) if parts else None,
                 "not_reached": sum(1 for r in rs if r.get("status") == "ok" and not _truthy(r.get("reached_goal"))),
                 "task_failures": sum(1 for r in rs if r.get("status") != "ok"),
                 "joint_limit": sum(1 for r in rs if _truthy(r.get("joint_limit_violation"))),
@@ -146,6 +166,8 @@ def table_iii(rows: Sequence[dict]) -> str:
         psucc = f" ({pp['success']:.2f})" if pp else ""
         coll = "n/a (point mass)" if v["collision_rate"] is None and mode == "point_mass" else (
             "–" if v["collision_rate"] is None else f"{v['collision_rate']:.1f}")
+        if v["carried_contact_rate"] is not None:
+            coll += f" (tray/cup {v['carried_contact_rate']:.0f}, arms {v['arm_contact_rate']:.0f})"
         lines.append(
             f"| {mode} | {PLANNER_LABEL.get(p, p)} | {v['runs']} | {v['success_rate']:.2f}"
             f"{psucc} | {v['success_rate_within_workspace']:.2f} "

@@ -81,6 +81,19 @@ class PlannerState:
     def replace(self, **kw) -> "PlannerState":
         return dataclasses.replace(self, **kw)
 
+    def __deepcopy__(self, memo) -> "PlannerState":
+        # Drake clones the abstract state (twice per planner cycle); the generic deepcopy recursion
+        # over ten predicted paths cost ~0.45 ms per clone. Every field is a scalar, an array or the
+        # tuple of path arrays, so copying the arrays is a complete deep copy.
+        new = dataclasses.replace(self)
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, np.ndarray):
+                setattr(new, f.name, v.copy())
+            elif isinstance(v, tuple):
+                setattr(new, f.name, tuple(a.copy() if isinstance(a, np.ndarray) else a for a in v))
+        return new
+
 
 @dataclass
 class PlannerOutput:
