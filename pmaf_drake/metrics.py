@@ -19,12 +19,17 @@ from typing import Optional
 import numpy as np
 
 METRIC_KEYS = (
-    "scenario", "planner", "mode", "success", "reached_goal", "time_to_goal_s", "final_goal_error_m",
+    "scenario", "planner", "mode", "success", "reached_goal", "time_to_goal_s", "final_goal_error_m", "tray_at_goal",
     "absolute_position_drift_m",
     "collision", "min_clearance_m", "min_clearance_body", "contacts", "control_point_clearance_m", "joint_limit_violation", "path_length_m",
     "workspace_violation_m", "left_workspace", "tracking_error_mm", "agent_switches", "max_tilt_deg", "cup_on_tray", "tray_held", "landed", "landing",
     "initial_absolute_position", "planner_status", "perception", "failure_reason", "timing",
 )
+
+
+# Full mode: the tray counts as at the goal when its final distance to it is within the goal
+# tolerance plus this (the funnel's radius and the 1 s settle after the plan reached the goal).
+TRAY_AT_GOAL_MARGIN = 0.01
 
 
 def empty_metrics(scenario, mode: str) -> dict:

@@ -203,6 +203,9 @@ def full_metrics(scenario, station, context, logs, wall_time) -> dict:
     m["time_to_goal_s"] = t_goal
     goal = np.asarray(scenario.goal.position)
     m["final_goal_error_m"] = float(np.linalg.norm(p_a[-1] - goal))
+    # The authors' success counts the *planned* point reaching the goal; whether the tray followed
+    # it there is reported beside (a joint held at its limit can stop the tray centimetres short).
+    m["tray_at_goal"] = bool(m["final_goal_error_m"] <= scenario.goal.tolerance + M.TRAY_AT_GOAL_MARGIN)
     upto = t <= (t_goal if t_goal is not None else np.inf)
     m["path_length_m"] = M.path_length(p_a[upto])
     m["absolute_position_drift_m"] = float(np.max(np.linalg.norm(p_a - p_a[0], axis=1)))

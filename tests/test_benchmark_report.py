@@ -47,10 +47,10 @@ def test_summary_matches_hand_computation():
 def test_table_iii_has_ours_and_paper():
     t = R.table_iii(ROWS)
     lines = [l for l in t.splitlines() if l.startswith("| full")]
-    assert lines[0].startswith("| full | CFP | 3 | 66.67 (96.67) | 66.67 | 1.40 ± 0.10 (1.39 ± 0.07) "
+    assert lines[0].startswith("| full | CFP | 3 | 66.67 (96.67) | 66.67 | – | 1.40 ± 0.10 (1.39 ± 0.07) "
                                "| 3.0 ± 1.0 (2.7 ± 1.2)")
     assert "1.00 ± 1.00 (0.57 ± 0.60)" in lines[0] and "| 33.3 | 1 |" in lines[0]
-    assert lines[1].startswith("| full | APF | 3 | 33.33 (3.33) | 33.33 | 2.00 ± 0.00 (1.99 ± 0.00)")
+    assert lines[1].startswith("| full | APF | 3 | 33.33 (3.33) | 33.33 | – | 2.00 ± 0.00 (1.99 ± 0.00)")
     # Point-mass mode: `collision` is the control sphere's, not a whole-body one.
     pm = [dict(r, mode="point_mass") for r in ROWS]
     assert R.summarize(pm)[("point_mass", "cfp")]["collision_rate"] is None
@@ -157,3 +157,11 @@ def test_contact_parts_split_carried_body_from_arms():
     assert "| 50.0 (tray/cup 50, arms 25) |" in line
     # rows from before the metric: no split, table as before
     assert R.summarize(ROWS)[("full", "cfp")]["carried_contact_rate"] is None
+
+
+def test_success_with_the_tray_at_the_goal_counts_only_successes_whose_tray_arrived():
+    rows = [dict(r, tray_at_goal=at) for r, at in zip(ROWS[:3], (True, False, True))]  # s2 is a failure
+    v = R.summarize(rows)[("full", "cfp")]
+    assert v["success_rate_tray_at_goal"] == pytest.approx(100 / 3)  # only s0
+    line = [l for l in R.table_iii(rows).splitlines() if l.startswith("| full | CFP")][0]
+    assert "| 66.67 (96.67) | 66.67 | 33.33 | 1.40" in line

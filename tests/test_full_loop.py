@@ -23,6 +23,7 @@ def _check_paper_success(m):
     assert m["tray_held"] and m["cup_on_tray"]
     assert m["success"]
     assert m["final_goal_error_m"] < 0.02                 # the robot, not just the plan, got there
+    assert m["tray_at_goal"] is True
     assert m["tracking_error_mm"]["mean"] < 5.0
     assert m["max_tilt_deg"] < 6.0
 

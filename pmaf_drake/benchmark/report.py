@@ -123,6 +123,9 @@ def summarize(rows: Sequence[dict]) -> dict:
             cp_hit = [r for r in rs if (_num(r.get("control_point_clearance_m")) is not None
                                         and _num(r.get("control_point_clearance_m")) < 0)]
             ok_ws = [r for r in rs if _success_within_workspace(r)]
+            # full mode: successes whose tray also ended at the goal (None: column absent)
+            at_goal = [r for r in ok if _truthy(r.get("tray_at_goal"))]
+            has_at_goal = any(r.get("tray_at_goal") not in (None, "") for r in rs)
             parts = [_contact_parts(r) for r in rs if r.get("mode") != "point_mass"]
             parts = [c for c in parts if c is not None]
             out[(mode, p)] = {
@@ -130,6 +133,7 @@ def summarize(rows: Sequence[dict]) -> dict:
                 "successes": len(ok),
                 "success_rate": 100.0 * len(ok) / len(rs),
                 "success_rate_within_workspace": 100.0 * len(ok_ws) / len(rs),
+                "success_rate_tray_at_goal": (100.0 * len(at_goal) / len(rs)) if has_at_goal else None,
                 "path": mean_std(r.get("path_length_m") for r in ok),
                 "track": mean_std(r.get("tracking_error_mm.mean") for r in ok),
                 "switches": mean_std(r.get("agent_switches") for r in ok),
@@ -155,10 +159,11 @@ def table_iii(rows: Sequence[dict]) -> str:
         return "_No dynamic scenes in this batch._\n"
     s = summarize(dyn)
     lines = ["| mode | planner | runs | success [%] (paper) | success within workspace limits [%] "
+             "| success with the tray at the goal [%] "
              "| path length [m] (paper) | tracking error [mm] (paper) "
              "| best-agent switches (paper) | whole-body collision [%] | control-sphere hits | goal not reached "
              "| left workspace | joint limits | crashed/timeout |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for (mode, p), v in s.items():
         pp = PAPER_TABLE_III.get(p)
         paper = (lambda key, d=2: f" ({_fmt_ms(pp[key], d)})" if pp and pp[key] else " (–)")
@@ -171,6 +176,7 @@ def table_iii(rows: Sequence[dict]) -> str:
         lines.append(
             f"| {mode} | {PLANNER_LABEL.get(p, p)} | {v['runs']} | {v['success_rate']:.2f}"
             f"{psucc} | {v['success_rate_within_workspace']:.2f} "
+            f"| {'–' if v['success_rate_tray_at_goal'] is None else format(v['success_rate_tray_at_goal'], '.2f')} "
             f"| {_fmt_ms(v['path'])}{paper('path')} | {_fmt_ms(v['track'], 1)}{paper('track', 1)} "
             f"| {sw}{paper('switches')} | {coll} | {v['control_sphere_hits']} | {v['not_reached']} "
             f"| {v['workspace']} | {v['joint_limit']} | {v['task_failures']} |")
