@@ -59,8 +59,9 @@ def main(argv=None) -> int:
                      graphviz_file=args.graphviz, plots=args.plots)
         metrics = result.metrics
         (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-        print(json.dumps({k: metrics[k] for k in ("scenario", "planner", "success", "reached_goal",
-                                                   "time_to_goal_s", "collision", "path_length_m")}))
+        print(json.dumps({k: metrics[k] for k in ("scenario", "planner", "success", "failure_reason",
+                                                   "reached_goal", "tray_at_goal", "time_to_goal_s",
+                                                   "collision", "min_clearance_body", "path_length_m")}))
         print(f"wrote {out / 'metrics.json'}")
         if meshcat is not None:
             print(f"wrote {out / 'replay.html'} (self-contained Meshcat replay)")

@@ -47,6 +47,10 @@ def test_hold_still_scene_is_stable(tmp_path):
     assert m["absolute_position_drift_m"] < 1e-3
     assert m["max_tilt_deg"] < 0.5
     assert m["success"] is False and m["reached_goal"] is False   # holding never reaches the goal
+    assert m["tray_at_goal"] is False
+    summary = json.loads(r.stdout.splitlines()[0])                 # the line the CLI prints
+    assert summary["tray_at_goal"] is False and "min_clearance_body" in summary
+    assert summary["failure_reason"] == m["failure_reason"]
     for key in ("planner_cycle_us", "controller_step_us"):
         assert m["timing"][key] is None                           # nothing ran: null, not made up
 
@@ -58,4 +62,5 @@ def test_point_mass_mode_through_the_cli(tmp_path):
     assert r.returncode == 0, r.stderr
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert m["success"] and m["mode"] == "point_mass"
+    assert m["tray_at_goal"] is None and m["contacts"] is None    # no tray, no body: null, not made up
     assert abs(m["path_length_m"] - 1.51) / 1.51 < 0.10       # paper Table IV, static 3 (trap)
