@@ -83,8 +83,9 @@ class PlannerState:
 
     def __deepcopy__(self, memo) -> "PlannerState":
         # Drake clones the abstract state (twice per planner cycle); the generic deepcopy recursion
-        # over ten predicted paths cost ~0.45 ms per clone. Every field is a scalar, an array or the
-        # tuple of path arrays, so copying the arrays is a complete deep copy.
+        # over ten predicted paths costs 110 µs per clone, this 64 µs (about 1 % of the loop).
+        # Every field is a scalar, an array or the tuple of path arrays, so copying the arrays is a
+        # complete deep copy.
         new = dataclasses.replace(self)
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
