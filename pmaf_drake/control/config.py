@@ -117,6 +117,18 @@ class ControllerConfig:
     # Last-resort clamp of the commanded joints at the (reduced) limits.
     clamp_joints: bool = True
 
+    # --- tray yaw (choice of this re-implementation; off = the paper's task set) ---
+    # The paper's tasks leave the tray's rotation about the vertical free (relative pose, absolute
+    # position, tilt line): it is self-motion, and the joint-limit centring and the tasks' damped
+    # inverses turn the tray about z during a detour (gen_s0_001: 91° -> 55°). A yawed tray moves
+    # one hand away from its base, and after a detour the arms then cannot reach the goal. With
+    # yaw_gain > 0 the yaw of the hand-to-hand line is driven back to its start value (desired rate
+    # yaw_gain * error, capped at yaw_max_rate) as the lowest priority, in the nullspace of every
+    # task (it never disturbs them). 1/s; 0 = off.
+    yaw_gain: float = 2.0
+    yaw_max_rate: float = 0.5  # rad/s
+    yaw_damping: float = 0.01
+
     # --- prioritised resolution ---
     # "recursive": each task is resolved in the nullspace of the augmented Jacobian of the tasks
     # above and compensates what they already do (exact for feasible tasks);
@@ -185,7 +197,7 @@ class ControllerConfig:
                   "singular_value_damping", "tilt_activation_margin_deg", "tilt_hysteresis_deg",
                   "funnel_dmin_near", "funnel_hysteresis", "joint_limit_margin",
                   "joint_limit_hysteresis", "blend_time", "rate_deadband", "min_dwell_time", "singular_value_min",
-                  "funnel_inner_gain"]
+                  "funnel_inner_gain", "yaw_gain", "yaw_max_rate", "yaw_damping"]
         for name in positive + nonneg + ["tilt_bound_deg", "funnel_dmin_far", "goal_filter"]:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):

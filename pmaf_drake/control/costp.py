@@ -118,6 +118,7 @@ class StateLayout:
         self.p_abs = take(3)
         self.J_abs = take(42)
         self.v_abs_prev = take(3)  # the absolute task's desired velocity of the last step
+        self.yaw0 = one()  # yaw of the hand-to-hand line at the start (yaw task's target)
         self.ref = ReferenceLayout(o, buffer_size)
         self.size = self.ref.end
 
@@ -258,6 +259,7 @@ class CostpCore:
         reference_initialize(x, S.ref, 0.5 * (p[0] + p[1]))
         x[S.p_abs] = 0.5 * (p[0] + p[1])
         x[S.J_abs] = (0.5 * self.kin.Jv).reshape(-1)
+        x[S.yaw0] = math.atan2(p[0][1] - p[1][1], p[0][0] - p[1][0])
         x[S.initialized] = 1.0
 
     # ------------------------------------------------------------------------------------------
@@ -406,6 +408,17 @@ class CostpCore:
         if m > cfg.joint_limit_max_speed:
             u_jl *= cfg.joint_limit_max_speed / m
         L["s"], L["J_s"], L["n"], L["u_jl"] = s, J_s, n, u_jl
+        # --- tray yaw (lowest priority, optional): yaw of d = p_1 - p_2, ψ = atan2(d_y, d_x);
+        # ψ̇ = (d_x ḋ_y - d_y ḋ_x) / (d_x² + d_y²) with ḋ = [J_v,1  -J_v,2] q̇ ---
+        if cfg.yaw_gain > 0:
+            dxh, dyh = p1x - p2x, p1y - p2y
+            h2 = dxh * dxh + dyh * dyh
+            Jd = np.concatenate((Jv[:, :7], -Jv[:, 7:]), axis=1)
+            L["J_yaw"] = (dxh * Jd[1] - dyh * Jd[0]) / max(h2, 1e-12)
+            e_yaw = x[S.yaw0] - math.atan2(dyh, dxh)
+            e_yaw -= 2.0 * math.pi * round(e_yaw / (2.0 * math.pi))  # wrap to [-π, π]
+            L["e_yaw"] = e_yaw
+            L["yaw_dot"] = max(-cfg.yaw_max_rate, min(cfg.yaw_max_rate, cfg.yaw_gain * e_yaw))
         # --- optional σ_min of the cooperative position Jacobian [J_rel; J_pa] ---
         if cfg.singular_value_task:
             sig, J_sig = self._sigma_gradient(q)
@@ -505,6 +518,10 @@ class CostpCore:
                 u, r = self._task_u_rows(L, t, blocked)
                 us.append(u)
                 rows.append(r)
+            if self.cfg.yaw_gain > 0:
+                J = L["J_yaw"]
+                us.append(J * (L["yaw_dot"] / (float(J @ J) + self.cfg.yaw_damping)))
+                rows.append(J[None, :])
             return tk.prioritized_velocity(L["u_rel"], L["P_rel"], us, rows)
         return self._recursive_velocity(L, order, blocked)
 
@@ -518,10 +535,11 @@ class CostpCore:
         P = L["P_rel"]
         n = len(order)
         hold = cfg.joint_limit_hold and cfg.switching
+        yaw = cfg.yaw_gain > 0
         abs_done = False
         for k in range(1, n):
             t = order[k]
-            last = k == n - 1
+            last = k == n - 1 and not yaw  # the yaw task, when on, comes after every task
             if t == ABS:
                 abs_done = True
                 J = L["J_pa"]
@@ -579,6 +597,10 @@ class CostpCore:
                 qd += a * ((L["sdot"] - float(J @ qd)) / (n2 + cfg.singular_value_damping))
                 if not last:
                     P = tk.project_out_rows(P, J[None, :])
+        if yaw:
+            J = L["J_yaw"]
+            a = P @ J
+            qd += a * ((L["yaw_dot"] - float(J @ qd)) / (float(a @ a) + cfg.yaw_damping))
         return qd
 
     def desired_mode(self, x):

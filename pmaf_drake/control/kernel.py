@@ -33,8 +33,8 @@ REL, ABS, TILT, JL, SV = 0, 1, 2, 3, 4
 F_T, F_INVT, F_TP, F_VMAX, F_RAMP, F_FILT, F_KREL, F_LREL, F_LABS, F_LTILT, F_LJL = range(11)
 (F_RMIN, F_RMAX, F_DNEAR, F_DFAR, F_INNER, F_GABS, F_MAXCORR, F_MAXRESC, F_GTILT, F_GJL,
  F_JLMAX, F_DWELL, F_DB, F_TBOUND, F_TON, F_TOFF, F_FHYST, F_JLON, F_JLOFF, F_BLEND, F_QDMAX,
- F_JLSCALE, F_AMAXT, F_ACAP, F_JLHOLD) = range(11, 36)
-N_FP = 36
+ F_JLSCALE, F_AMAXT, F_ACAP, F_JLHOLD, F_GYAW, F_YAWMAX, F_LYAW) = range(11, 39)
+N_FP = 39
 # integer parameters (ip[...])
 I_FROWS, I_SWITCH, I_CLAMP, I_JLEXP, I_JLNORM, I_NPRIO, I_NINACT, I_NFIXED = range(8)
 I_PRIO, I_INACT, I_FIXED = 8, 13, 18
@@ -42,8 +42,8 @@ N_IP = 23
 # state offsets (off[...])
 (O_Q, O_QD, O_PREL0, O_RREL0, O_H0, O_L0, O_ACT, O_BLK, O_BLKP, O_ORD, O_ORDP, O_NACT, O_NACTP, O_LAM,
  O_TPREV, O_DPREV, O_ERR, O_RELROT, O_RAD, O_SINCE, O_SINCEJ, O_SW, O_CL, O_PABS, O_JABS, O_REF,
- O_BUFSIZE, O_VABS) = range(28)
-N_OFF = 28
+ O_BUFSIZE, O_VABS, O_YAW0) = range(29)
+N_OFF = 29
 
 
 def _njit(f):
@@ -478,13 +478,14 @@ def _update_activation(active, e, e_dot, lo, hi, lo_on, hi_on, lo_off, hi_off, d
 
 @_njit
 def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_rows_is_J, J_f, fdot,
-                   nJ_f, rows_tilt, u_jl, nvec, fp):
+                   nJ_f, rows_tilt, u_jl, nvec, fp, J_yaw, yaw_dot):
     qd = u_rel.copy()
     P = P_rel
     abs_done = False
+    yaw = fp[F_GYAW] > 0.0
     for k in range(1, n):
         t = order[k]
-        last = k == n - 1
+        last = k == n - 1 and not yaw  # the yaw task, when on, comes after every task
         if t == ABS:
             abs_done = True
             J = J_pa
@@ -569,6 +570,14 @@ def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_r
                     _add(qd, _mtv(A, _mv(_inv(G), r)))
                 if not last:
                     P = _project_out_rows(P, Sb, 1e-9)
+    if yaw:  # tray yaw, lowest priority (CostpCore._recursive_velocity)
+        a = _mv(P, J_yaw)
+        n2 = 0.0
+        jq = 0.0
+        for j in range(14):
+            n2 += a[j] * a[j]
+            jq += J_yaw[j] * qd[j]
+        _axpy(qd, (yaw_dot - jq) / (n2 + fp[F_LYAW]), a)
     return qd
 
 
@@ -788,6 +797,20 @@ def costp_step(x, tx, ty, tz, d_min, fp, ip, off, M, D, bases, lims, snap):
         sc = fp[F_JLMAX] / m
         for j in range(14):
             u_jl[j] *= sc
+    # --- tray yaw of d = p_1 - p_2 (CostpCore._lower_task_quantities) ---
+    J_yaw = np.zeros(14)
+    yaw_dot = 0.0
+    if fp[F_GYAW] > 0.0:
+        dxh = p[0, 0] - p[1, 0]
+        dyh = p[0, 1] - p[1, 1]
+        ih2 = 1.0 / max(dxh * dxh + dyh * dyh, 1e-12)
+        for c in range(7):
+            J_yaw[c] = (dxh * Jv[1, c] - dyh * Jv[0, c]) * ih2
+        for c in range(7, 14):
+            J_yaw[c] = -(dxh * Jv[1, c] - dyh * Jv[0, c]) * ih2
+        e_yaw = x[off[O_YAW0]] - math.atan2(dyh, dxh)
+        e_yaw -= 2.0 * math.pi * round(e_yaw / (2.0 * math.pi))  # wrap to [-π, π]
+        yaw_dot = max(-fp[F_YAWMAX], min(fp[F_YAWMAX], fp[F_GYAW] * e_yaw))
     # --- activation flags ---
     oa = off[O_ACT]
     osn = off[O_SINCE]
@@ -912,7 +935,7 @@ def costp_step(x, tx, ty, tz, d_min, fp, ip, off, M, D, bases, lims, snap):
     for j in range(14):
         bcur[j] = x[obk + j] > 0.5
     qd = _mode_velocity(order, n, bcur, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_rows_is_J, J_f, fdot,
-                        nJ, rows_tilt, u_jl, nvec, fp)
+                        nJ, rows_tilt, u_jl, nvec, fp, J_yaw, yaw_dot)
     if lam < 1.0:
         n = 0
         for k in range(5):
@@ -922,7 +945,7 @@ def costp_step(x, tx, ty, tz, d_min, fp, ip, off, M, D, bases, lims, snap):
         for j in range(14):
             bcur[j] = x[obp + j] > 0.5
         qd_p = _mode_velocity(order, n, bcur, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_rows_is_J, J_f,
-                              fdot, nJ, rows_tilt, u_jl, nvec, fp)
+                              fdot, nJ, rows_tilt, u_jl, nvec, fp, J_yaw, yaw_dot)
         for j in range(14):
             qd[j] = lam * qd[j] + (1.0 - lam) * qd_p[j]
     vmax = -math.inf
@@ -1031,6 +1054,9 @@ def pack_params(core):
     fp[F_JLSCALE] = float(np.mean(core.half_range)) ** 2
     fp[F_AMAXT] = cfg.max_tray_acceleration  # 0: off
     fp[F_ACAP] = cfg.tray_acceleration_cap  # 0: off
+    fp[F_GYAW] = cfg.yaw_gain  # 0: off
+    fp[F_YAWMAX] = cfg.yaw_max_rate
+    fp[F_LYAW] = cfg.yaw_damping
     fp[F_JLHOLD] = cfg.joint_limit_hold_centring if (cfg.joint_limit_hold and cfg.switching) else 1.0
     ip = np.full(N_IP, -1, dtype=np.int64)
     ip[I_FROWS] = cfg.funnel_rows
@@ -1055,6 +1081,7 @@ def pack_params(core):
     off[O_REF] = S.ref.lg.start
     off[O_BUFSIZE] = S.ref.buffer_size
     off[O_VABS] = S.v_abs_prev.start
+    off[O_YAW0] = S.yaw0
     assert S.ref.buffer.start == S.ref.lg.start + 31 and S.ref.started == S.ref.lg.start + 30
     kin = core.kin
     M = np.stack([np.array([[1.0, 0.0, 0.0, a], [0.0, math.cos(al), -math.sin(al), 0.0],
