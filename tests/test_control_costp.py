@@ -367,6 +367,86 @@ def test_kinematic_closed_loop_straight_line(a_max):
 
 
 # ----------------------------------------------------------------------------------------------
+# Tray yaw task (extension: lowest priority, in the nullspace of every task)
+# ----------------------------------------------------------------------------------------------
+
+def _hand_line_yaw(kin, q):
+    kin.evaluate(q)
+    d = kin.p[0] - kin.p[1]
+    return math.atan2(d[1], d[0])
+
+
+def test_yaw_jacobian_matches_finite_differences():
+    core = CostpCore(ControllerConfig(backend="numpy"))
+    x = core.new_state()
+    core.initialize(x, Q_START)
+    p0 = core.absolute_position(Q_START)
+    for _ in range(300):
+        core.step(x, p0 + np.array([0.05, 0.03, 0.02]), 1.0)
+    q = x[core.layout.q].copy()
+    core.step(x, p0 + np.array([0.05, 0.03, 0.02]), 1.0)
+    J = core.last["J_yaw"]  # of the joints the step started from
+    kin = DualArmKinematics()
+    h = 1e-6
+    fd = np.array([(_hand_line_yaw(kin, q + h * e) - _hand_line_yaw(kin, q - h * e)) / (2 * h)
+                   for e in np.eye(14)])
+    np.testing.assert_allclose(J, fd, atol=1e-7)
+    assert np.abs(J).max() > 0.1
+
+
+@pytest.mark.parametrize("resolution", ["recursive", "paper"])
+def test_yaw_task_leaves_every_task_above_unchanged(resolution):
+    on = CostpCore(ControllerConfig(resolution=resolution, backend="numpy"))
+    off = CostpCore(ControllerConfig(resolution=resolution, backend="numpy", yaw_gain=0.0))
+    x = on.new_state()
+    on.initialize(x, Q_START)
+    p0 = on.absolute_position(Q_START)
+    for _ in range(200):
+        on.step(x, p0 + np.array([0.02, 0.0, 0.01]), 1.0)
+    x[on.layout.yaw0] += 0.3  # a yaw error the task has to act on
+    on.step(x, p0 + np.array([0.02, 0.0, 0.01]), 1.0)
+    L = on.last
+    blocked = np.zeros(14, bool)
+    blocked[[5, 12]] = True
+    rows = [L["J_rel"], L["J_pa"], L["J_f"][None, :], np.eye(14)[blocked]]
+    for order in ([REL, ABS, JL, TILT], [REL, TILT, ABS, JL], [REL, JL, ABS, TILT], [REL, TILT, JL, ABS]):
+        with_yaw = on.mode_velocity(L, order, blocked)
+        without = off.mode_velocity(L, order, blocked)
+        assert np.linalg.norm(with_yaw - without) > 1e-3  # it does act
+        for r in rows:
+            np.testing.assert_allclose(r @ with_yaw, r @ without, atol=1e-9)
+        # and it turns the tray toward its start yaw
+        assert L["J_yaw"] @ with_yaw > L["J_yaw"] @ without
+
+
+def test_yaw_task_keeps_the_tray_yaw_through_a_detour():
+    """Kinematic closed loop on a detour (up, sideways, over, down to the goal): without the yaw task
+    the tray turns by about 30° and the arms end short of the goal; with it the yaw stays within 3°
+    and the goal is reached."""
+    result = {}
+    for gain in (0.0, 2.0):
+        core = CostpCore(ControllerConfig(yaw_gain=gain))
+        x = core.new_state()
+        core.initialize(x, Q_START)
+        p0 = core.absolute_position(Q_START)
+        wps = [p0, p0 + np.array([0.4, 0.2, 0.25]), np.array([0.2, -0.15, 0.95]), GOAL]
+        pts = []
+        for a, b in zip(wps[:-1], wps[1:]):
+            n = int(np.linalg.norm(b - a) / 0.002) + 1
+            pts += [a + (b - a) * (k + 1) / n for k in range(n)]
+        kin = DualArmKinematics()
+        y0 = _hand_line_yaw(kin, Q_START)
+        worst = 0.0
+        for i in range(len(pts) * 10 + 3000):
+            core.step(x, pts[min(i // 10, len(pts) - 1)], 1.0)
+            if i % 50 == 0:
+                worst = max(worst, abs(math.degrees(_hand_line_yaw(kin, x[core.layout.q]) - y0)))
+        result[gain] = (worst, np.linalg.norm(core.absolute_position(x[core.layout.q]) - GOAL))
+    assert result[0.0][0] > 20.0 and result[0.0][1] > 5e-3
+    assert result[2.0][0] < 3.0 and result[2.0][1] < 1e-3
+
+
+# ----------------------------------------------------------------------------------------------
 # Configuration
 # ----------------------------------------------------------------------------------------------
 
@@ -393,6 +473,8 @@ v_max: 0.3
         (dict(max_tray_acceleration=float("inf")), "controller.max_tray_acceleration"),
         (dict(tray_acceleration_cap=-0.5), "controller.tray_acceleration_cap"),
         (dict(joint_limit_hold_centring=1.5), "controller.joint_limit_hold_centring"),
+        (dict(yaw_gain=-1.0), "controller.yaw_gain"),
+        (dict(yaw_max_rate=float("nan")), "controller.yaw_max_rate"),
     ]
     for kwargs, field in bad:
         with pytest.raises(ScenarioError) as info:

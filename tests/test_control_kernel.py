@@ -93,6 +93,7 @@ CLOSED_LOOPS = {
     "normalized_jl_no_blend": (dict(joint_limit_normalized=True, joint_limit_exponent=2, blend_time=0.0,
                                     clamp_joints=False), None, 2500),
     "tight_joint_limit": (dict(joint_limit_gain=1.0), "tight", 3000),
+    "yaw_task_off": (dict(yaw_gain=0.0), None, 2000),
 }
 
 
