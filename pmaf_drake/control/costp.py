@@ -9,7 +9,7 @@ One step:
 2. kinematics of the *commanded* joints (perfect low-level control, as paper and code);
 3. task primitives: relative pose (equality, first, never disturbed), absolute funnel (Eq. 45,
    radius from d_min), tray tilt (Eqs. 46-48, set-based bound), joint limits (set-based per joint),
-   optional σ_min;
+   optional σ_min; the tray yaw (an extension, `yaw_gain`) last, in the nullspace of all of them;
 4. set-based activation by conditions (i)-(iii) of §VI-A with hysteresis; active tasks keep their
    nominal order, deactivated ones drop below all active ones; or a fixed order (ablation);
 5. prioritised resolution q̇ = u_1 + P_1 u_2 + P_{1:2} u_3 + ... with damped pseudo-inverses and
@@ -73,6 +73,8 @@ class StateLayout:
     clamped (1)        number of steps in which the last-resort joint clamp acted
     p_abs (3), J_abs (42)   absolute position and its 3x14 Jacobian (row-major) of the commanded
                        joints q (outputs of the Drake system: stored so the ports are plain copies)
+    v_abs_prev (3)     the absolute task's desired velocity of the last step (tray acceleration limit)
+    yaw0 (1)           yaw of the hand line p_1 - p_2 at the start (target of the tray yaw task)
     reference (...)    see reference.ReferenceLayout
     """
 
