@@ -22,7 +22,7 @@ METRIC_KEYS = (
     "scenario", "planner", "mode", "success", "reached_goal", "time_to_goal_s", "final_goal_error_m", "tray_at_goal",
     "absolute_position_drift_m",
     "collision", "min_clearance_m", "min_clearance_body", "contacts", "control_point_clearance_m", "joint_limit_violation", "path_length_m",
-    "workspace_violation_m", "left_workspace", "tracking_error_mm", "agent_switches", "max_tilt_deg", "cup_on_tray", "tray_held", "landed", "landing",
+    "workspace_violation_m", "left_workspace", "tracking_error_mm", "agent_switches", "max_tilt_deg", "max_yaw_deg", "cup_on_tray", "tray_held", "landed", "landing",
     "initial_absolute_position", "planner_status", "perception", "failure_reason", "timing",
 )
 
@@ -117,6 +117,15 @@ def tilt_deg(R_WT: np.ndarray) -> np.ndarray:
     """Angle between the tray's z axis and world z, degrees; R_WT is (T, 3, 3)."""
     z = np.asarray(R_WT)[:, :, 2]
     return np.degrees(np.arccos(np.clip(z[:, 2], -1.0, 1.0)))
+
+
+def yaw_deviation_deg(R_WT: np.ndarray) -> np.ndarray:
+    """Turn of the tray about world z against the first sample, degrees in (-180, 180]: the heading
+    of the tray's x axis (its long side, hand to hand) projected on the horizontal plane."""
+    R = np.asarray(R_WT)
+    psi = np.arctan2(R[:, 1, 0], R[:, 0, 0])
+    d = psi - psi[0]
+    return np.degrees(np.arctan2(np.sin(d), np.cos(d)))
 
 
 def workspace_violation(positions, limits) -> float:

@@ -238,6 +238,7 @@ def full_metrics(scenario, station, context, logs, wall_time) -> dict:
 
     # Tray and cup.
     m["max_tilt_deg"] = float(np.max(M.tilt_deg(R_tray)))
+    m["max_yaw_deg"] = float(np.max(np.abs(M.yaw_deviation_deg(R_tray))))
     hands_drift = np.max(np.linalg.norm(tray_hands - tray_hands[0], axis=2))
     welds_active = all(plant.GetConstraintActiveStatus(plant.GetMyContextFromRoot(context), cid)
                        for cid in scene.welds)

@@ -48,6 +48,17 @@ def test_tilt_of_a_rotation_about_x():
     np.testing.assert_allclose(M.tilt_deg(np.stack([np.eye(3), R])), [0.0, 30.0], atol=1e-9)
 
 
+def _rz(deg):
+    a = np.radians(deg)
+    return np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+
+
+def test_yaw_deviation_about_world_z_wraps_and_ignores_tilt():
+    tilt = np.array([[1, 0, 0], [0, np.cos(0.08), -np.sin(0.08)], [0, np.sin(0.08), np.cos(0.08)]])
+    Rs = np.stack([_rz(170.0), _rz(-175.0), _rz(150.0), _rz(180.0) @ tilt])
+    np.testing.assert_allclose(M.yaw_deviation_deg(Rs), [0.0, 15.0, -20.0, 10.0], atol=1e-9)
+
+
 def test_joint_limits_and_workspace():
     lo, hi = np.zeros(2), np.ones(2)
     assert not M.joint_limit_violation(np.array([[0.5, 0.5]]), lo, hi)
