@@ -112,7 +112,9 @@ def test_crash_hang_and_dying_worker_are_recorded(two_scenes):
 def test_serial_timeout_and_error():
     names = ["crash_x", "hang_y", "ok_z"]
     scenes = _named([load_scenario(name="dual_arm_dyn_1") for _ in names], names)
-    rows = batch.run_tasks(batch.make_tasks(scenes, ["apf"], run_fn=fake_run), workers=0, timeout_s=1.0)
+    # 5 s: loading a scene takes well under 1 s on an idle machine, but over 1 s was seen with three
+    # simulations running beside the test suite (the crash then counted as a timeout)
+    rows = batch.run_tasks(batch.make_tasks(scenes, ["apf"], run_fn=fake_run), workers=0, timeout_s=5.0)
     assert [r["status"] for r in rows] == ["error", "timeout", "ok"]
 
 
