@@ -32,8 +32,8 @@ Input ports
                                      admittance; second discrete state group).
 
 Landing (tilt_enabled = 0): the step runs in a second core built from the same configuration
-with the tilt task (and the joint-limit centring, which would act on the same self-motion) taken
-out of every order, so the stack is [relative pose, absolute position]; both cores share the state
+with the tilt task (and the joint-limit centring and the tray yaw task, which would act on the same
+self-motion) taken out of every order, so the stack is [relative pose, absolute position]; both cores share the state
 layout, so they switch on the same discrete state (with the usual blending). The admittance is then
 added at the tilt task's place: q̇ += (J_ω N)# s, N = I − J⁺J, J = [J_rel; J_abs] of the commanded
 joints, J_ω = ½[J_ω,left, J_ω,right] (damped inverse, λ = 0.01; numpy, only while landing), so
@@ -94,10 +94,12 @@ class CostpController(LeafSystem):
             planner = getattr(scenario_or_config, "planner", None)
             v_max = getattr(planner, "v_max", None)
         self.core = CostpCore(cfg, q_min=q_min, q_max=q_max, v_max=v_max)
-        # the landing variant: same state layout, no tilt task and no joint-limit centring
+        # the landing variant: same state layout, no tilt task, no joint-limit centring and no yaw
+        # task (the admittance, or the orientation hold of the direct mode, owns all three rotations
+        # in the nullspace of [J_rel; J_abs])
         landing_cfg = dataclasses.replace(
             cfg, priority_order=["relative_pose", "absolute_funnel"], inactive_order=["absolute_funnel"],
-            fixed_order=["relative_pose", "absolute_funnel"])
+            fixed_order=["relative_pose", "absolute_funnel"], yaw_gain=0.0)
         self.landing_core = CostpCore(landing_cfg, q_min=q_min, q_max=q_max, v_max=v_max)
         assert self.landing_core.layout.size == self.core.layout.size
         self.config = cfg
