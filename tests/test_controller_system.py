@@ -66,7 +66,8 @@ def test_discrete_updates_move_toward_the_reference():
     assert p[0] > P0[0] + 0.01  # moving toward the reference 2 cm ahead
     stack = c.GetOutputPort("task_stack").Eval(ctx)
     assert stack[0]["name"] == "relative_pose" and stack[0]["active"] and stack[0]["activation"] == 1.0
-    assert {s["name"] for s in stack} == {"relative_pose", "absolute_funnel", "tilt", "joint_limits"}
+    assert {s["name"] for s in stack} == {"relative_pose", "absolute_funnel", "tilt", "joint_limits", "tray_yaw"}
+    assert stack[-1]["name"] == "tray_yaw" and stack[-1]["error"] < 1.0  # degrees, lowest priority
     for s in stack:
         assert 0.0 <= s["activation"] <= 1.0
     # tracking error = filtered goal minus the *measured* position (here: the fixed start)

@@ -796,7 +796,18 @@ class CostpCore:
             t = int(t)
             out.append({"name": TASK_NAMES[t], "error": float(x[S.errors][t]),
                         "activation": float(acts[t]), "active": rank < n_act})
+        if self.cfg.yaw_gain > 0:  # the tray yaw task, always last (error in degrees)
+            out.append({"name": "tray_yaw", "error": math.degrees(abs(self.yaw_error(x))),
+                        "activation": 1.0, "active": True})
         return out
+
+    def yaw_error(self, x: np.ndarray) -> float:
+        """Start yaw minus the yaw of the hand line p_1 - p_2 of the commanded joints, rad in [-π, π]."""
+        kin = self._kin_out
+        kin.evaluate(x[self.layout.q])
+        d = kin.p[0] - kin.p[1]
+        e = x[self.layout.yaw0] - math.atan2(d[1], d[0])
+        return e - 2.0 * math.pi * round(e / (2.0 * math.pi))
 
     def absolute_position(self, q: np.ndarray) -> np.ndarray:
         self.kin.evaluate(q)
