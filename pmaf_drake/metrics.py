@@ -39,7 +39,8 @@ def empty_metrics(scenario, mode: str) -> dict:
     m["planner"] = scenario.planner.kind
     m["mode"] = mode
     m["timing"] = {"planner_cycle_us": None, "controller_step_us": None, "sim_time_s": None,
-                   "wall_time_s": None, "real_time_factor": None}
+                   "wall_time_s": None, "real_time_factor": None, "cpu_time_s": None,
+                   "cpu_real_time_factor": None}
     return m
 
 

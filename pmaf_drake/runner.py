@@ -116,7 +116,7 @@ def _run_full(scenario, meshcat, output_dir, graphviz_file, plots) -> RunResult:
     if station.visualizer is not None:
         station.visualizer.StartRecording()
     simulator.Initialize()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     if slac is None:
         simulator.AdvanceTo(scenario.duration)
     else:
@@ -124,14 +124,14 @@ def _run_full(scenario, meshcat, output_dir, graphviz_file, plots) -> RunResult:
 
         advance_with_release(simulator, scenario.duration, WeldRelease(station.plant, slac, station.scene.welds),
                              monitor=monitor)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.thread_time() - c0
     if station.visualizer is not None:
         station.visualizer.StopRecording()
         station.visualizer.PublishRecording()
         if output_dir is not None:
             _save_replay(station.meshcat, output_dir)
     logs = extract_logs(station, context)
-    m = full_metrics(scenario, station, context, logs, wall)
+    m = full_metrics(scenario, station, context, logs, wall, cpu)
     if plots and output_dir is not None:
         from pmaf_drake.plots import write_full_plots
 
@@ -181,7 +181,7 @@ def _kinematics_from_plant_log(station, plant_q):
     return p_a, R_tray, p_cup_T, R_cup, X_tray_hands
 
 
-def full_metrics(scenario, station, context, logs, wall_time) -> dict:
+def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> dict:
     from pmaf_drake.panda_kinematics import Q_MAX, Q_MIN
 
     m = M.empty_metrics(scenario, "full")
@@ -282,6 +282,11 @@ def full_metrics(scenario, station, context, logs, wall_time) -> dict:
     m["timing"]["sim_time_s"] = sim_time
     m["timing"]["wall_time_s"] = float(wall_time)
     m["timing"]["real_time_factor"] = sim_time / wall_time if wall_time > 0 else None
+    # CPU time of the simulating thread: on a shared VM the wall time also counts the time the
+    # hypervisor gave the CPU to others (steal), which says nothing about the loop's cost
+    if cpu_time is not None and cpu_time > 0:
+        m["timing"]["cpu_time_s"] = float(cpu_time)
+        m["timing"]["cpu_real_time_factor"] = sim_time / cpu_time
 
     if scenario.perception.source != "ground_truth" and "estimator" in station.systems:
         from pmaf_drake.perception.metrics import perception_metrics_from_logs

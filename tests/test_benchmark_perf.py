@@ -10,7 +10,8 @@ def test_render_rows_and_todos():
         "full": {"scenario": "dual_arm_static_1", "sim_time_s": 12.0, "wall_time_s": 100.0,
                  "planner_cycle_us": {"median": 700.0, "p99": 1500.0, "n": 1200},
                  "controller_step_us": None,
-                 "real_time_factor": {"median": 0.12, "p99": 0.05, "overall": 0.11, "n": 24}},
+                 "real_time_factor": {"median": 0.12, "p99": 0.05, "overall": 0.11, "n": 24,
+                                      "cpu_overall": 0.25}},
         "cdts": {"cdts_us": {"median": 40.0, "p99": 90.0}, "dqrobotics_us": {"median": 80.0, "p99": 270.0},
                  "ratio_median": 2.0, "ratio_p99": 3.0},
         "costp": {"CoSTP controller step (standalone loop)": {"median": 300.0, "p99": 600.0},
@@ -23,6 +24,7 @@ def test_render_rows_and_todos():
     assert "| planner cycle (100 Hz update) | 700.0 | 1500.0 | µs |" in md
     assert "| controller step (1 kHz update) | TODO | TODO |" in md and "step_times" in md
     assert "| real-time factor" in md and "| 0.120 | 0.050 | × |" in md
+    assert "overall 0.110, by the thread's CPU time 0.250" in md
     assert "| ratio DQ Robotics / CDTS | 2.00 | 3.00 | × |" in md
     assert "| CoSTP controller step (standalone loop) | 300.0 | 600.0 | µs |" in md
     assert "| ratio QP / CoSTP | 3.00 | 2.00 | × |" in md

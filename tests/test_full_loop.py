@@ -34,6 +34,9 @@ def test_full_loop_succeeds(name, tmp_path):
     _check_paper_success(m)
     assert m["planner"] == "cfp"
     assert m["timing"]["controller_step_us"]["median"] > 0
+    tm = m["timing"]
+    assert 0 < tm["cpu_time_s"] <= tm["wall_time_s"] * 1.01  # one thread's CPU time, within the wall time
+    assert tm["cpu_real_time_factor"] == pytest.approx(tm["sim_time_s"] / tm["cpu_time_s"])
 
 
 def test_hold_still_scene_is_stable(tmp_path):

@@ -74,13 +74,15 @@ def full_run_perf(scenario_name: Optional[str] = None, chunk_s: float = 0.5, set
     t_build = time.perf_counter()
     simulator.Initialize()
     walls = []
+    cpu = 0.0  # CPU time of this (the simulating) thread: excludes time a shared VM lost to steal
     t_reached = None
     t = 0.0
     while t < scenario.duration - 1e-9:
         t_next = min(scenario.duration, t + chunk_s)
-        w0 = time.perf_counter()
+        w0, c0 = time.perf_counter(), time.thread_time()
         simulator.AdvanceTo(t_next)
         walls.append((t_next - t, time.perf_counter() - w0))
+        cpu += time.thread_time() - c0
         t = t_next
         if reached_port is not None and t_reached is None and reached_port.Eval(planner_context)[0] > 0.5:
             t_reached = t
@@ -101,7 +103,8 @@ def full_run_perf(scenario_name: Optional[str] = None, chunk_s: float = 0.5, set
         "planner_cycle_us": _stats(to_us(_timer(station, "planner", planner, "cycle_times"))),
         "controller_step_us": _stats(to_us(_timer(station, "controller", controller, "step_times"))),
         "real_time_factor": {"median": float(np.median(rtf)), "p99": float(chunk_s / p99_wall),
-                             "overall": float(t / wall.sum()), "n": int(rtf.size)},
+                             "overall": float(t / wall.sum()), "n": int(rtf.size),
+                             "cpu_overall": float(t / cpu) if cpu > 0 else None},
     }
 
 
@@ -284,7 +287,9 @@ def render(res: dict, command: str = "") -> str:
                                                               "the controller system keeps no `step_times`"))
         r = full["real_time_factor"]
         lines.append(f"| real-time factor (sim s / wall s, 0.5 s pieces; p99 = slowest 1 %) | {r['median']:.3f} | "
-                     f"{r['p99']:.3f} | × | {src}; overall {r['overall']:.3f} |")
+                     f"{r['p99']:.3f} | × | {src}; overall {r['overall']:.3f}"
+                     + (f", by the thread's CPU time {r['cpu_overall']:.3f}" if r.get("cpu_overall") else "")
+                     + " |")
     elif full is not None:
         for label in ("planner cycle (100 Hz update)", "controller step (1 kHz update)", "real-time factor"):
             lines.append(_todo(label, f"full run failed: {full['todo']}"))
