@@ -36,6 +36,11 @@ from pmaf_drake.control.reference import ReferenceLayout, reference_initialize, 
 REL, ABS, TILT, JL, SV = range(5)
 N_TASKS = len(TASK_NAMES)
 
+def wrap_pi(a: float) -> float:
+    """a wrapped to [-π, π] (ties to even, as the compiled kernel's round)."""
+    return a - 2.0 * math.pi * round(a / (2.0 * math.pi))
+
+
 #: Layout of the `task_activations` logging vector (length ACTIVATION_SIZE), per TASK_NAMES order:
 #: [activation Λ_i (5), priority rank (5; 0 = top, -1 = not scheduled), error (5), relative rotation
 #: error deg, blend Λ, funnel radius m, v_act m/s].  Errors: relative position error m, funnel
@@ -417,8 +422,7 @@ class CostpCore:
             h2 = dxh * dxh + dyh * dyh
             Jd = np.concatenate((Jv[:, :7], -Jv[:, 7:]), axis=1)
             L["J_yaw"] = (dxh * Jd[1] - dyh * Jd[0]) / max(h2, 1e-12)
-            e_yaw = x[S.yaw0] - math.atan2(dyh, dxh)
-            e_yaw -= 2.0 * math.pi * round(e_yaw / (2.0 * math.pi))  # wrap to [-π, π]
+            e_yaw = wrap_pi(x[S.yaw0] - math.atan2(dyh, dxh))
             L["e_yaw"] = e_yaw
             L["yaw_dot"] = max(-cfg.yaw_max_rate, min(cfg.yaw_max_rate, cfg.yaw_gain * e_yaw))
         # --- optional σ_min of the cooperative position Jacobian [J_rel; J_pa] ---
@@ -806,8 +810,7 @@ class CostpCore:
         kin = self._kin_out
         kin.evaluate(x[self.layout.q])
         d = kin.p[0] - kin.p[1]
-        e = x[self.layout.yaw0] - math.atan2(d[1], d[0])
-        return e - 2.0 * math.pi * round(e / (2.0 * math.pi))
+        return wrap_pi(x[self.layout.yaw0] - math.atan2(d[1], d[0]))
 
     def absolute_position(self, q: np.ndarray) -> np.ndarray:
         self.kin.evaluate(q)
