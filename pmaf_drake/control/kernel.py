@@ -477,6 +477,20 @@ def _update_activation(active, e, e_dot, lo, hi, lo_on, hi_on, lo_off, hi_off, d
 # ----------------------------------------------------------------------------------------------
 
 @_njit
+def _row_task(qd, P, J, target, damping):
+    """One-row task in the nullspace P of the tasks above: q̇ += a (target − J q̇)/(aᵀa + λ), a = P J
+    (P symmetric); returns (a, aᵀa) for the projector of the tasks below."""
+    a = _mtv(P, J)
+    n2 = 0.0
+    jq = 0.0
+    for j in range(14):
+        n2 += a[j] * a[j]
+        jq += J[j] * qd[j]
+    _axpy(qd, (target - jq) / (n2 + damping), a)
+    return a, n2
+
+
+@_njit
 def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_rows_is_J, J_f, fdot,
                    nJ_f, rows_tilt, u_jl, nvec, fp, J_yaw, yaw_dot):
     qd = u_rel.copy()
@@ -520,13 +534,7 @@ def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_r
                 else:
                     P = _project_out_rows(P, rows_abs, 1e-9)
         elif t == TILT:
-            a = _mtv(P, J_f)
-            n2 = 0.0
-            jq = 0.0
-            for j in range(14):
-                n2 += a[j] * a[j]
-                jq += J_f[j] * qd[j]
-            _axpy(qd, (fdot - jq) / (n2 + fp[F_LTILT]), a)
+            a, n2 = _row_task(qd, P, J_f, fdot, fp[F_LTILT])
             if not last:
                 if n2 > 1e-9 * nJ_f and rows_tilt.shape[0] == 1:
                     inv_n2 = 1.0 / n2
@@ -571,13 +579,7 @@ def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_r
                 if not last:
                     P = _project_out_rows(P, Sb, 1e-9)
     if yaw:  # tray yaw, lowest priority (CostpCore._recursive_velocity)
-        a = _mv(P, J_yaw)
-        n2 = 0.0
-        jq = 0.0
-        for j in range(14):
-            n2 += a[j] * a[j]
-            jq += J_yaw[j] * qd[j]
-        _axpy(qd, (yaw_dot - jq) / (n2 + fp[F_LYAW]), a)
+        _row_task(qd, P, J_yaw, yaw_dot, fp[F_LYAW])
     return qd
 
 
