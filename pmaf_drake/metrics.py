@@ -22,7 +22,7 @@ METRIC_KEYS = (
     "scenario", "planner", "mode", "success", "reached_goal", "time_to_goal_s", "final_goal_error_m", "tray_at_goal",
     "absolute_position_drift_m",
     "collision", "min_clearance_m", "min_clearance_body", "contacts", "control_point_clearance_m", "joint_limit_violation", "path_length_m",
-    "workspace_violation_m", "left_workspace", "tracking_error_mm", "agent_switches", "max_tilt_deg", "max_yaw_deg", "cup_on_tray", "tray_held", "landed", "landing",
+    "workspace_violation_m", "left_workspace", "tracking_error_mm", "agent_switches", "max_tilt_deg", "max_yaw_deg", "cup_on_tray", "max_cup_shift_mm", "tray_held", "landed", "landing",
     "initial_absolute_position", "planner_status", "perception", "failure_reason", "timing",
 )
 
@@ -40,7 +40,8 @@ def empty_metrics(scenario, mode: str) -> dict:
     m["mode"] = mode
     m["timing"] = {"planner_cycle_us": None, "controller_step_us": None, "sim_time_s": None,
                    "wall_time_s": None, "real_time_factor": None, "cpu_time_s": None,
-                   "cpu_real_time_factor": None}
+                   "cpu_real_time_factor": None, "process_cpu_time_s": None,
+                   "planner_predictions_started_early": None}
     return m
 
 

@@ -116,7 +116,7 @@ def _run_full(scenario, meshcat, output_dir, graphviz_file, plots) -> RunResult:
     if station.visualizer is not None:
         station.visualizer.StartRecording()
     simulator.Initialize()
-    t0, c0 = time.perf_counter(), time.thread_time()
+    t0, c0, pc0 = time.perf_counter(), time.thread_time(), time.process_time()
     if slac is None:
         simulator.AdvanceTo(scenario.duration)
     else:
@@ -125,6 +125,7 @@ def _run_full(scenario, meshcat, output_dir, graphviz_file, plots) -> RunResult:
         advance_with_release(simulator, scenario.duration, WeldRelease(station.plant, slac, station.scene.welds),
                              monitor=monitor)
     wall, cpu = time.perf_counter() - t0, time.thread_time() - c0
+    process_cpu = time.process_time() - pc0
     if station.visualizer is not None:
         station.visualizer.StopRecording()
         station.visualizer.PublishRecording()
@@ -132,6 +133,7 @@ def _run_full(scenario, meshcat, output_dir, graphviz_file, plots) -> RunResult:
             _save_replay(station.meshcat, output_dir)
     logs = extract_logs(station, context)
     m = full_metrics(scenario, station, context, logs, wall, cpu)
+    m["timing"]["process_cpu_time_s"] = float(process_cpu)
     if plots and output_dir is not None:
         from pmaf_drake.plots import write_full_plots
 
@@ -246,6 +248,7 @@ def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> 
     m["tray_held"] = bool(hands_drift < 0.005 and (welds_active or released))
     cup_shift = np.linalg.norm(p_cup_T[:, :2] - p_cup_T[0, :2], axis=1)
     cup_upright = R_cup[:, 2, 2] > np.cos(np.radians(20.0))
+    m["max_cup_shift_mm"] = 1000.0 * float(np.max(cup_shift))   # how far the cup slid on the tray
     m["cup_on_tray"] = bool(np.max(cup_shift) < 0.02 and np.all(cup_upright)
                             and np.max(np.abs(p_cup_T[:, 2] - p_cup_T[0, 2])) < 0.01)
 
@@ -278,6 +281,9 @@ def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> 
     # Timing.
     m["timing"]["planner_cycle_us"] = M.stats_us(station.timing.get("planner"))
     m["timing"]["controller_step_us"] = M.stats_us(getattr(station.systems.get("controller"), "step_times", None))
+    speculation = getattr(station.systems.get("planner"), "speculation", None)
+    if speculation is not None:
+        m["timing"]["planner_predictions_started_early"] = {"hits": speculation.hits, "misses": speculation.misses}
     sim_time = float(context.get_time())
     m["timing"]["sim_time_s"] = sim_time
     m["timing"]["wall_time_s"] = float(wall_time)

@@ -117,6 +117,10 @@ class PlannerConfig:
     # default: on this 2-core machine the worker threads slow the rest of the loop more than they
     # save (static 1: real-time factor 0.64 with, 0.74 without; README Speed).
     parallel: bool = False
+    # Start each cycle's prediction at the end of the cycle before, in a worker thread, guessing that
+    # the obstacles do not change; a cycle whose inputs differ recomputes, so results are identical
+    # either way (planning/speculation.py). Static obstacles hit every cycle, moving ones never.
+    speculate: bool = True
     # Self-collision spheres for the repulsive field (Eq. 10), 4 numbers each: cx, cy, cz, r.
     self_collision_spheres: list[float] = field(default_factory=list)
 

@@ -24,8 +24,9 @@ _GV, _PL, _OD, _PLO, _VEL, _RAND = 0, 1, 2, 3, 4, 5
 
 
 def _njit(f):
+    # nogil: a rollout may run in a worker thread beside the simulation (planning/speculation.py).
     if HAVE_NUMBA:
-        return numba.njit(cache=True, fastmath=False)(f)
+        return numba.njit(cache=True, fastmath=False, nogil=True)(f)
     return f
 
 
@@ -363,6 +364,6 @@ if HAVE_NUMBA:  # pragma: no branch
     _rollout_impl_parallel = types.FunctionType(_rollout_impl.__code__, _rollout_impl.__globals__,
                                                 "_rollout_impl_parallel")
     _rollout_impl_parallel.__qualname__ = "_rollout_impl_parallel"
-    rollout_kernel_parallel = numba.njit(cache=True, fastmath=False, parallel=True)(_rollout_impl_parallel)
+    rollout_kernel_parallel = numba.njit(cache=True, fastmath=False, parallel=True, nogil=True)(_rollout_impl_parallel)
 else:  # pragma: no cover
     rollout_kernel_parallel = _rollout_impl

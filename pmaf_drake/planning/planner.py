@@ -245,16 +245,54 @@ def _guidance(consts: PlannerConsts, jacobian, joints):
     return extra, manip
 
 
-def planner_step(consts: PlannerConsts, state: PlannerState, obstacles, jacobian=None, joints=None,
-                 measured=None):
-    """One planning cycle. Returns (new_state, PlannerOutput)."""
-    if not state.initialized:
-        raise ValueError("planner state is not initialized (call initial_state with the start position)")
+def _checked_obstacles(consts: PlannerConsts, obstacles):
     C, R, W, valid = split_obstacles(obstacles, consts.n_obstacles)
     if not (np.all(np.isfinite(C[valid])) and np.all(np.isfinite(R[valid])) and np.all(np.isfinite(W[valid]))):
         raise ValueError("obstacle input contains NaN or inf for a valid obstacle")
     if np.any(R[valid] <= 0.0):
         raise ValueError(f"obstacle semi-axes must be > 0, got {R[valid].tolist()}")
+    return C, R, W, valid
+
+
+def _valid_obstacles(C, R, W, valid):
+    idx = np.flatnonzero(valid)
+    return idx, Obstacles(C[idx].copy(), R[idx].copy(), W[idx].copy(),
+                          bool(np.all(is_sphere(R[idx]))) if idx.size else True)
+
+
+def _prediction_args(consts: PlannerConsts, state: PlannerState, idx, obs, extra, manip) -> tuple:
+    """The arguments of :func:`rollout` for the prediction of a cycle that starts in ``state``."""
+    group, cfg = consts.group, consts.config
+    A = group.n
+    known0 = state.known[idx][None, :] & state.committed[:, idx]
+    return (np.broadcast_to(state.p, (A, 3)), np.broadcast_to(state.v, (A, 3)), known0, state.b_pred[:, idx],
+            obs, group, group.rnd[:, idx], consts.fp, consts.goal, state.p_start, cfg.max_pred_steps,
+            cfg.prediction_goal_dist, extra, manip)
+
+
+def next_prediction_args(consts: PlannerConsts, state: PlannerState, obstacles, jacobian=None, joints=None):
+    """The :func:`rollout` arguments of the prediction that ``planner_step(consts, state, obstacles,
+    jacobian, joints)`` would run, or None when that cycle predicts nothing (not ``cfp``, reached, or
+    not a ``prediction_multiple``-th cycle). Used to start the next cycle's prediction early
+    (:class:`pmaf_drake.planning.speculation.SpeculativePredictor`), guessing that the inputs do not change."""
+    if (consts.kind != "cfp" or not state.initialized or state.reached
+            or state.step % consts.config.prediction_multiple != 0):
+        return None
+    idx, obs = _valid_obstacles(*_checked_obstacles(consts, obstacles))
+    extra, manip = _guidance(consts, jacobian, joints)
+    return _prediction_args(consts, state, idx, obs, extra, manip)
+
+
+def planner_step(consts: PlannerConsts, state: PlannerState, obstacles, jacobian=None, joints=None,
+                 measured=None, predict=rollout):
+    """One planning cycle. Returns (new_state, PlannerOutput).
+
+    ``predict``: called as ``predict(*args)`` with :func:`rollout`'s arguments for the agents'
+    prediction; it must return what ``rollout(*args)`` returns (a cache of precomputed rollouts can
+    stand in for it)."""
+    if not state.initialized:
+        raise ValueError("planner state is not initialized (call initial_state with the start position)")
+    C, R, W, valid = _checked_obstacles(consts, obstacles)
     p_meas = state.p if measured is None else np.asarray(measured, dtype=float).reshape(3)
     boxes = consts.fp.body_boxes
     d_min = distance_to_obstacles(p_meas, C, R, valid, boxes)
@@ -274,8 +312,7 @@ def planner_step(consts: PlannerConsts, state: PlannerState, obstacles, jacobian
             new = state.replace(d_min=d_min, waited=waited + 1)
             return new, outputs(new, consts)
 
-    idx = np.flatnonzero(valid)
-    obs = Obstacles(C[idx].copy(), R[idx].copy(), W[idx].copy(), bool(np.all(is_sphere(R[idx]))) if idx.size else True)
+    idx, obs = _valid_obstacles(C, R, W, valid)
     fp, goal, group, cfg = consts.fp, consts.goal, consts.group, consts.config
     extra, manip = _guidance(consts, jacobian, joints)
     known, b = state.known.copy(), state.b.copy()
@@ -289,10 +326,7 @@ def planner_step(consts: PlannerConsts, state: PlannerState, obstacles, jacobian
     else:
         if kind == "cfp" and state.step % cfg.prediction_multiple == 0:
             A = group.n
-            known0 = known[idx][None, :] & committed[:, idx]
-            ro = rollout(np.broadcast_to(state.p, (A, 3)), np.broadcast_to(state.v, (A, 3)), known0,
-                         b_pred[:, idx], obs, group, group.rnd[:, idx], fp, goal, state.p_start,
-                         cfg.max_pred_steps, cfg.prediction_goal_dist, extra, manip)
+            ro = predict(*_prediction_args(consts, state, idx, obs, extra, manip))
             costs, terms = agent_costs(ro.paths, ro.lengths, ro.clear_min, ro.collided, goal, consts.weights)
             b_pred = b_pred.copy()
             b_pred[:, idx] = ro.B

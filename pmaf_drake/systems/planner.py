@@ -28,8 +28,10 @@ from pydrake.systems.framework import LeafSystem
 from pmaf_drake.errors import SensorError
 from pmaf_drake.interfaces import OBSTACLE_STRIDE
 from pmaf_drake.planning.config import PlannerConfig
-from pmaf_drake.planning.planner import (PlannerState, initial_state, make_consts, planner_step,
-                                         uninitialized_state)
+from pmaf_drake.planning.agents import rollout
+from pmaf_drake.planning.planner import (PlannerState, initial_state, make_consts, next_prediction_args,
+                                         planner_step, uninitialized_state)
+from pmaf_drake.planning.speculation import SpeculativePredictor
 
 
 class MultiAgentPlanner(LeafSystem):
@@ -50,6 +52,8 @@ class MultiAgentPlanner(LeafSystem):
         self.heuristics = list(self._consts.heuristics)
         self.period = 1.0 / config.rate_hz
         self._timing = timing_log
+        # Scratch, not state: a cache of one precomputed rollout keyed by its full argument list.
+        self.speculation = SpeculativePredictor() if config.speculate and config.kind == "cfp" else None
         self._obstacles = self.DeclareVectorInputPort("obstacles", OBSTACLE_STRIDE * self.n_obstacles)
         self._position = self.DeclareVectorInputPort("absolute_position", 3)
         self._jacobian = self.DeclareVectorInputPort("absolute_jacobian", 42)
@@ -114,8 +118,14 @@ class MultiAgentPlanner(LeafSystem):
             raise SensorError(f"MultiAgentPlanner: absolute_position is not finite at t={context.get_time():.3f}")
         J = self._jacobian.Eval(context) if self._jacobian.HasValue(context) else None
         q = self._joints.Eval(context) if self._joints.HasValue(context) else None
-        new, _ = planner_step(self._consts, s, obstacles, jacobian=J, joints=q, measured=measured)
+        new, _ = planner_step(self._consts, s, obstacles, jacobian=J, joints=q, measured=measured,
+                              predict=self.speculation or rollout)
         state.get_mutable_abstract_state(self._state_index).set_value(new)
+        if self.speculation is not None:
+            cfg = self._consts.config
+            guided = cfg.k_manip > 0.0 or cfg.k_jl > 0.0   # the rollouts then depend on J and q too
+            self.speculation.launch(next_prediction_args(self._consts, new, obstacles, J, q),
+                                    inputs=(obstacles, J, q) if guided else obstacles)
         if self._timing is not None:
             self._timing.append(time.perf_counter() - t0)
 
