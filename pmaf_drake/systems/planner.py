@@ -4,6 +4,9 @@ A thin wrapper around :func:`pmaf_drake.planning.planner.planner_step`: the whol
 (:class:`PlannerState`) lives in the Context as one abstract state, updated by a periodic unrestricted
 update every T_c = 1 / ``config.rate_hz``. Every output is computed from that state only (no direct
 feedthrough), so the measured position may be fed back from the reference (point-mass mode).
+With ``config.speculate`` the next cycle's prediction is started at the end of each update in a
+worker thread and used only if the next cycle's inputs equal the guessed ones
+(:mod:`pmaf_drake.planning.speculation`): the outputs are the same with and without it.
 
 Input ports
   obstacles           10 per obstacle [center, radii, velocity, valid] (docs/architecture.md)
