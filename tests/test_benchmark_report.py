@@ -165,3 +165,23 @@ def test_success_with_the_tray_at_the_goal_counts_only_successes_whose_tray_arri
     assert v["success_rate_tray_at_goal"] == pytest.approx(100 / 3)  # only s0
     line = [l for l in R.table_iii(rows).splitlines() if l.startswith("| full | CFP")][0]
     assert "| 66.67 (96.67) | 66.67 | 33.33 | 1.40" in line
+
+
+def test_carried_table_counts_by_hand():
+    # CFP: s0 success, tray at goal, nothing touched; s1 success but tray short and a contact;
+    # s2 failed (control sphere hit, cup lost). APF: s0 timeout, s1 crashed, s2 success, tray at goal.
+    tray = {("s0", "cfp"): True, ("s1", "cfp"): False, ("s2", "cfp"): False,
+            ("s0", "apf"): False, ("s1", "apf"): None, ("s2", "apf"): True}
+    cup = {("s2", "cfp"): False, ("s0", "apf"): True}
+    rows = [dict(r, tray_at_goal=tray[(r["scene"], r["planner"])], cup_on_tray=cup.get((r["scene"], r["planner"]), True))
+            for r in ROWS]
+    rows[5]["collision"] = False
+    t = R.table_carried(rows)
+    cfp = [l for l in t.splitlines() if l.startswith("| CFP")][0]
+    # tray at goal 1/3; reached with the sphere clear: s0, s1 (s2 has cp < 0) = 2/3; contact-free
+    # success: s0 only; cup lost: s2; successes short of the goal: s1
+    assert cfp == "| CFP | 3 | 33 | 67 | 33 | 1 | 1 |"
+    apf = [l for l in t.splitlines() if l.startswith("| APF")][0]
+    # s0 not reached, s1 crashed: only s2 counts, at the goal and contact-free
+    assert apf == "| APF | 3 | 33 | 33 | 33 | 0 | 0 |"
+    assert "No full-mode runs" in R.table_carried([dict(r, mode="point_mass") for r in ROWS])

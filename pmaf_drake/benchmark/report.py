@@ -183,6 +183,41 @@ def table_iii(rows: Sequence[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def table_carried(rows: Sequence[dict]) -> str:
+    """Full mode only: what happened to the carried tray and cup, per planner (all rows of the batch).
+
+    Columns, each over all runs of the planner: success with the tray at the goal; the planned point
+    at the goal with the control sphere never in an obstacle (the planner's part done, whatever the
+    arms did); success with nothing touching an obstacle (``collision`` false); runs that lost the
+    cup; successes whose tray ended short of the goal (``tray_at_goal`` false)."""
+    full = [r for r in rows if r.get("mode") == "full"]
+    if not full:
+        return "_No full-mode runs in this batch._\n"
+    lines = ["| planner | runs | success with the tray at the goal [%] | goal reached, control sphere clear [%] "
+             "| success without any contact [%] | cup lost (runs) | successes with the tray short of the goal (runs) |",
+             "|---|---|---|---|---|---|---|"]
+    for p in planner_order(full):
+        rs = [r for r in full if r.get("planner") == p]
+        n = len(rs)
+
+        def pct(pred):
+            return 100.0 * sum(1 for r in rs if pred(r)) / n
+
+        def clear(r):
+            c = _num(r.get("control_point_clearance_m"))
+            return c is not None and c >= 0.0
+
+        ok = [r for r in rs if r.get("status", "ok") == "ok" and _truthy(r.get("success"))]
+        lines.append(
+            f"| {PLANNER_LABEL.get(p, p)} | {n} "
+            f"| {100.0 * sum(_truthy(r.get('tray_at_goal')) for r in ok) / n:.0f} "
+            f"| {pct(lambda r: r.get('status', 'ok') == 'ok' and _truthy(r.get('reached_goal')) and clear(r)):.0f} "
+            f"| {100.0 * sum(r.get('collision') in (False, 'False', 'false', 0) for r in ok) / n:.0f} "
+            f"| {sum(1 for r in rs if r.get('cup_on_tray') in (False, 'False', 'false', 0))} "
+            f"| {sum(1 for r in ok if not _truthy(r.get('tray_at_goal')))} |")
+    return "\n".join(lines) + "\n"
+
+
 def table_iv(rows: Sequence[dict]) -> str:
     """Markdown Table IV: per static scene and planner, ours | paper."""
     st = [r for r in rows if r.get("scene_set") == "static"]
@@ -445,6 +480,13 @@ def write_report(rows: Sequence[dict], out_dir: str | Path, command: str = "", w
         " state its limit; our scenes run for their `duration`).",
         "",
         success_vs_time_limit(rows),
+        "### Full mode: the carried tray and cup",
+        "",
+        "Over all runs of each planner: the tray ending at the goal, the planner's part alone (goal reached with"
+        " the control sphere clear), success with nothing of the robots, tray or cup touching an obstacle, runs"
+        " that lost the cup, and successes (the authors' criterion) whose tray ended short of the goal.",
+        "",
+        table_carried(rows),
         "## Table IV — static scenes",
         "",
         "Ours (paper in parentheses). Dual Arm Static 3 is the trap scene (`dual_arm_trap`). Straight-line"
