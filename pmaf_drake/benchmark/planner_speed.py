@@ -6,7 +6,8 @@
 Reports, as median / p99 in microseconds:
 * ``in_simulation``: the wall time of every MultiAgentPlanner update (one 100 Hz cycle = the 10
   rollouts until 0.1 m from the goal or 1500 steps, the cost, the choice and one real-agent step)
-  during a point-mass Drake simulation of the scene until the goal is reached;
+  during a point-mass Drake simulation of the scene until the goal is reached (``speculate`` off:
+  each cycle computes its own prediction);
 * ``worst_case_cycle``: cycles whose rollouts all run the full 1500 steps (goal distance set to 0),
   from states along the executed path;
 * ``real_step``: one real-agent step alone (the ``cf`` planner kind's cycle);
@@ -52,6 +53,8 @@ def main(argv=None) -> int:
 
     sc = load_scenario(args.scenario)
     sc.planner.backend = args.backend
+    # Time whole cycles: with speculation the cycle would mostly be served by the worker thread.
+    sc.planner.speculate = False
     body = planner_body_boxes(sc)
     # warm up (numba loads its compiled kernel on the first call)
     consts = make_consts(sc.planner, sc.goal.position, len(sc.obstacles), sc.seed, body_boxes=body)
