@@ -147,7 +147,9 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
         planner = builder.AddNamedSystem("planner", MultiAgentPlanner(
             scenario.planner, scenario.goal.position, len(scenario.obstacles), seed=scenario.seed,
             goal_tolerance=scenario.goal.tolerance, start_position=start_absolute_position(scenario),
-            timing_log=timing["planner"], body_boxes=planner_body_boxes(scenario)))
+            timing_log=timing["planner"], body_boxes=planner_body_boxes(scenario),
+            # the planner reads the true obstacles: their next values are known ahead
+            obstacle_forecast=obstacles.obstacles_at if perception.source == "ground_truth" else None))
         controller = builder.AddNamedSystem("controller", CostpController(scenario))
         builder.Connect(obstacle_estimate_port, planner.GetInputPort("obstacles"))
         for name in ("absolute_position", "absolute_jacobian", "joint_positions"):

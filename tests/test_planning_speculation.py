@@ -160,3 +160,43 @@ def test_planner_system_with_and_without_speculation_in_a_simulation():
     _assert_states_equal(s_on, s_off)
     assert p_off.speculation is None
     assert p_on.speculation.hits >= 45 and p_on.speculation.misses <= 2
+
+
+def test_forecast_obstacles_are_guessed_exactly_in_a_simulation():
+    """Moving ground-truth obstacles: with the source's forecast the next update's input is known
+    ahead, so the predictions are served early, and every planner state equals the plain run's."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+
+    from pmaf_drake.scenario import ObstacleConfig
+    from pmaf_drake.systems.obstacles import ObstacleSource
+
+    obstacles = [ObstacleConfig(center=[-0.3, -0.3, 0.7], radii=[0.1] * 3, velocity=[0.0, 0.15, 0.0]),
+                 ObstacleConfig(center=[0.1, 0.4, 0.75], radii=[0.08] * 3, velocity=[0.0, -0.1, 0.0],
+                                start_time=0.2)]
+
+    def run(speculate, forecast):
+        cfg = PlannerConfig(n_agents=4, max_pred_steps=200, max_lead=0.0, speculate=speculate)
+        b = DiagramBuilder()
+        src = b.AddSystem(ObstacleSource(obstacles))
+        planner = b.AddSystem(MultiAgentPlanner(cfg, [0.5, 0.0, 0.7], n_obstacles=2, seed=1,
+                                                start_position=[-0.6, 0.0, 0.7],
+                                                obstacle_forecast=src.obstacles_at if forecast else None))
+        b.Connect(src.GetOutputPort("obstacles"), planner.GetInputPort("obstacles"))
+        diagram = b.Build()
+        sim = Simulator(diagram)
+        ctx = planner.GetMyContextFromRoot(sim.get_mutable_context())
+        planner.GetInputPort("absolute_position").FixValue(ctx, np.array([-0.6, 0.0, 0.7]))
+        sim.AdvanceTo(0.6)
+        return planner, planner.get_planner_state(ctx)
+
+    p_plain, s_plain = run(False, False)
+    p_fc, s_fc = run(True, True)
+    p_rep, s_rep = run(True, False)
+    _assert_states_equal(s_fc, s_plain)
+    _assert_states_equal(s_rep, s_plain)
+    # every cycle but the first served from the forecast (the obstacle appearing at 0.2 s included)
+    assert s_plain.step == 60
+    assert (p_fc.speculation.hits, p_fc.speculation.misses) == (59, 1)
+    # without the forecast the moving inputs are never guessed
+    assert p_rep.speculation.launched == 0 and p_rep.speculation.hits == 0

@@ -9,10 +9,12 @@ it gets the precomputed result (waiting for the thread if it has not finished); 
 is dropped and the rollout runs there and then. Either way the answer is ``rollout(*args)`` for the
 arguments of this cycle, so the planner's outputs are identical with and without speculation.
 
-Static obstacles (with ground-truth obstacles) hit on every cycle. Obstacles that move change the
-inputs of every cycle, so nothing is started while the inputs keep changing (a guess that misses
-would only take the other core from the simulation); estimates that change at the camera rate
-(30 Hz) are guessed on the cycles between two frames.
+What is guessed is up to the caller. The planner system guesses the true obstacles' values at the
+next update time when it knows them (ground truth: every cycle hits, moving obstacles too), and
+otherwise this cycle's obstacles, started only when they did not change since the last cycle
+(:meth:`SpeculativePredictor.launch` with ``inputs``): inputs that keep changing are not guessed, a
+guess that misses would only take the other core from the simulation; estimates that change at the
+camera rate (30 Hz) are guessed on the cycles between two frames.
 
 The compiled rollout kernel releases the GIL (``nogil``), so the thread runs beside the simulation.
 """

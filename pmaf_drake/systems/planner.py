@@ -22,7 +22,7 @@ Output ports
 from __future__ import annotations
 
 import time
-from typing import Optional
+from typing import Callable, Optional
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -40,10 +40,14 @@ from pmaf_drake.planning.speculation import SpeculativePredictor
 class MultiAgentPlanner(LeafSystem):
     def __init__(self, config: PlannerConfig, goal, n_obstacles: int, seed: int = 0, goal_tolerance: float = 0.01,
                  start_position=None, q_min=None, q_max=None, timing_log: Optional[list] = None,
-                 body_boxes=None):
+                 body_boxes=None, obstacle_forecast: Optional[Callable[[float], np.ndarray]] = None):
         """``timing_log``: optional list that receives the wall time (s) of every update (diagnostics only).
         ``body_boxes``: the carried assembly's boxes for ``config.body == 'carried'``
-        (:func:`pmaf_drake.scene.planner_body_boxes`)."""
+        (:func:`pmaf_drake.scene.planner_body_boxes`).
+        ``obstacle_forecast``: t -> the obstacle input the planner will read at time t, when that is
+        known ahead (ground-truth obstacles: ``ObstacleSource.obstacles_at``); with ``config.speculate``
+        the next cycle's prediction is then started on the forecast, so moving obstacles are guessed
+        too. A wrong forecast only costs the early start: the cycle checks its real input."""
         super().__init__()
         if q_min is None or q_max is None:
             from pmaf_drake.panda_kinematics import Q_MAX, Q_MIN
@@ -57,6 +61,7 @@ class MultiAgentPlanner(LeafSystem):
         self._timing = timing_log
         # Scratch, not state: a cache of one precomputed rollout keyed by its full argument list.
         self.speculation = SpeculativePredictor() if config.speculate and config.kind == "cfp" else None
+        self._forecast = obstacle_forecast
         self._obstacles = self.DeclareVectorInputPort("obstacles", OBSTACLE_STRIDE * self.n_obstacles)
         self._position = self.DeclareVectorInputPort("absolute_position", 3)
         self._jacobian = self.DeclareVectorInputPort("absolute_jacobian", 42)
@@ -125,12 +130,26 @@ class MultiAgentPlanner(LeafSystem):
                               predict=self.speculation or rollout)
         state.get_mutable_abstract_state(self._state_index).set_value(new)
         if self.speculation is not None:
-            cfg = self._consts.config
-            guided = cfg.k_manip > 0.0 or cfg.k_jl > 0.0   # the rollouts then depend on J and q too
-            self.speculation.launch(next_prediction_args(self._consts, new, obstacles, J, q),
-                                    inputs=(obstacles, J, q) if guided else obstacles)
+            self._speculate(context.get_time(), new, obstacles, J, q)
         if self._timing is not None:
             self._timing.append(time.perf_counter() - t0)
+
+    def _speculate(self, t, new, obstacles, J, q) -> None:
+        """Start the next cycle's prediction (see planning/speculation.py) on the best guess of its
+        inputs: the forecast obstacles at the next update time when a forecast is known, else this
+        cycle's obstacles, started only when they did not change since the last cycle. With guidance
+        forces the rollouts depend on J and q as well, which move with the arms."""
+        cfg = self._consts.config
+        guided = cfg.k_manip > 0.0 or cfg.k_jl > 0.0
+        if self._forecast is not None and not guided:
+            # Drake's next periodic update time (offset 0): the next multiple of the period, computed
+            # as Drake computes it, so that the forecast is the very input of that update.
+            t_next = (round(t / self.period) + 1) * self.period
+            guess = np.asarray(self._forecast(t_next), float)
+            self.speculation.launch(next_prediction_args(self._consts, new, guess, J, q))
+            return
+        self.speculation.launch(next_prediction_args(self._consts, new, obstacles, J, q),
+                                inputs=(obstacles, J, q) if guided else obstacles)
 
     def _calc_reference(self, context, output):
         s = self._s(context)
