@@ -200,3 +200,19 @@ def test_forecast_obstacles_are_guessed_exactly_in_a_simulation():
     assert (p_fc.speculation.hits, p_fc.speculation.misses) == (59, 1)
     # without the forecast the moving inputs are never guessed
     assert p_rep.speculation.launched == 0 and p_rep.speculation.hits == 0
+
+
+def test_arguments_are_built_only_for_a_guess_that_is_started():
+    built = []
+
+    def args():
+        built.append(1)
+        return (2,)
+
+    sp = SpeculativePredictor(lambda x: x)
+    sp.launch(args, inputs=np.array([0.0]))      # first cycle: not started, not built
+    sp.launch(args, inputs=np.array([1.0]))      # changed: not started, not built
+    assert built == [] and sp.launched == 0
+    sp.launch(args, inputs=np.array([1.0]))      # repeated: built and started
+    assert built == [1] and sp.launched == 1 and sp(2) == 2 and sp.hits == 1
+    sp.close()

@@ -78,6 +78,11 @@ def _truthy(v) -> bool:
     return v is True or v == 1 or v == "True"
 
 
+def _falsy(v) -> bool:
+    """False as read back from results.csv ('False', 0); None / empty (not recorded) is not false."""
+    return v is not None and v != "" and not _truthy(v)
+
+
 def planner_order(rows) -> list[str]:
     present = []
     for r in rows:
@@ -198,23 +203,21 @@ def table_carried(rows: Sequence[dict]) -> str:
              "|---|---|---|---|---|---|---|"]
     for p in planner_order(full):
         rs = [r for r in full if r.get("planner") == p]
-        n = len(rs)
+        ok = [r for r in rs if r.get("status", "ok") == "ok" and _truthy(r.get("success"))]
 
-        def pct(pred):
-            return 100.0 * sum(1 for r in rs if pred(r)) / n
+        def pct(runs, pred):
+            return 100.0 * sum(1 for r in runs if pred(r)) / len(rs)
 
         def clear(r):
             c = _num(r.get("control_point_clearance_m"))
             return c is not None and c >= 0.0
 
-        ok = [r for r in rs if r.get("status", "ok") == "ok" and _truthy(r.get("success"))]
+        reached_clear = pct(rs, lambda r: r.get("status", "ok") == "ok" and _truthy(r.get("reached_goal")) and clear(r))
         lines.append(
-            f"| {PLANNER_LABEL.get(p, p)} | {n} "
-            f"| {100.0 * sum(_truthy(r.get('tray_at_goal')) for r in ok) / n:.0f} "
-            f"| {pct(lambda r: r.get('status', 'ok') == 'ok' and _truthy(r.get('reached_goal')) and clear(r)):.0f} "
-            f"| {100.0 * sum(r.get('collision') in (False, 'False', 'false', 0) for r in ok) / n:.0f} "
-            f"| {sum(1 for r in rs if r.get('cup_on_tray') in (False, 'False', 'false', 0))} "
-            f"| {sum(1 for r in ok if not _truthy(r.get('tray_at_goal')))} |")
+            f"| {PLANNER_LABEL.get(p, p)} | {len(rs)} | {pct(ok, lambda r: _truthy(r.get('tray_at_goal'))):.0f} "
+            f"| {reached_clear:.0f} | {pct(ok, lambda r: _falsy(r.get('collision'))):.0f} "
+            f"| {sum(_falsy(r.get('cup_on_tray')) for r in rs)} "
+            f"| {sum(not _truthy(r.get('tray_at_goal')) for r in ok)} |")
     return "\n".join(lines) + "\n"
 
 

@@ -71,7 +71,8 @@ class SpeculativePredictor:
         self.misses = 0
 
     def launch(self, args, inputs=None) -> None:
-        """Start ``function(*args)`` in the worker (None: nothing to start).
+        """Start ``function(*args)`` in the worker (None: nothing to start). ``args`` may be a
+        callable returning them (or None), called only once the guess is to be started.
 
         ``inputs``: the inputs the guess assumes will not change (the obstacle list, and the Jacobian
         and joints when guidance forces use them). When given, the
@@ -83,6 +84,8 @@ class SpeculativePredictor:
             self._last_inputs = copy.deepcopy(inputs)
             if not repeated:
                 return
+        if callable(args):
+            args = args()
         if args is None:
             return
         if self._pending is not None:

@@ -148,7 +148,8 @@ class MultiAgentPlanner(LeafSystem):
             guess = np.asarray(self._forecast(t_next), float)
             self.speculation.launch(next_prediction_args(self._consts, new, guess, J, q))
             return
-        self.speculation.launch(next_prediction_args(self._consts, new, obstacles, J, q),
+        # built only if the inputs repeated (launch checks that first)
+        self.speculation.launch(lambda: next_prediction_args(self._consts, new, obstacles, J, q),
                                 inputs=(obstacles, J, q) if guided else obstacles)
 
     def _calc_reference(self, context, output):
