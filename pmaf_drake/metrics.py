@@ -22,7 +22,7 @@ METRIC_KEYS = (
     "scenario", "planner", "mode", "success", "reached_goal", "time_to_goal_s", "final_goal_error_m", "tray_at_goal",
     "absolute_position_drift_m",
     "collision", "min_clearance_m", "min_clearance_body", "contacts", "control_point_clearance_m", "joint_limit_violation", "path_length_m",
-    "workspace_violation_m", "left_workspace", "tracking_error_mm", "agent_switches", "max_tilt_deg", "max_yaw_deg", "cup_on_tray", "max_cup_shift_mm", "tray_held", "landed", "landing",
+    "workspace_violation_m", "left_workspace", "min_reach_margin", "tracking_error_mm", "agent_switches", "max_tilt_deg", "max_yaw_deg", "cup_on_tray", "max_cup_shift_mm", "tray_held", "landed", "landing",
     "initial_absolute_position", "planner_status", "perception", "failure_reason", "timing",
 )
 
@@ -138,6 +138,19 @@ def workspace_violation(positions, limits) -> float:
         return 0.0
     excess = np.maximum(p - lim[0::2], 0.0) + np.maximum(lim[1::2] - p, 0.0)
     return float(excess.max())
+
+
+def min_reach_margin(positions, scenario) -> Optional[float]:
+    """Smallest value of the arms' reach map (planning/reach.py: 1 mid-range, 0 at a joint limit,
+    negative out of reach) along an (N, 3) path of the absolute position; None when no map exists for
+    the scenario's start joints without computing one."""
+    from pmaf_drake.planning.reach import reach_map_for
+
+    rmap = reach_map_for(scenario.robot.q_left, scenario.robot.q_right, compute=False)
+    p = np.asarray(positions, dtype=float).reshape(-1, 3)
+    if rmap is None or p.size == 0:
+        return None
+    return float(np.min(rmap.margin(p)))
 
 
 def joint_limit_violation(q: np.ndarray, q_min: np.ndarray, q_max: np.ndarray, tol: float = 1e-3) -> bool:

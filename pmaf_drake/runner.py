@@ -213,6 +213,7 @@ def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> 
     m["absolute_position_drift_m"] = float(np.max(np.linalg.norm(p_a - p_a[0], axis=1)))
     m["workspace_violation_m"] = M.workspace_violation(p_a[upto], scenario.planner.workspace_limits)
     m["left_workspace"] = m["workspace_violation_m"] > 1e-3
+    m["min_reach_margin"] = M.min_reach_margin(p_a[upto], scenario)
 
     # Obstacles: control point and whole body.
     t_obs, obs = logs["obstacles_true"]

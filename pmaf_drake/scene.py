@@ -359,6 +359,15 @@ def carried_body_boxes(q_left, q_right) -> np.ndarray:
     return _carried_body_boxes(tuple(float(v) for v in q_left), tuple(float(v) for v in q_right)).copy()
 
 
+def planner_reach_map(scenario):
+    """The arms' reach map for a scenario whose planner cost reads it, else None."""
+    if not scenario.planner.uses_reach():
+        return None
+    from pmaf_drake.planning.reach import reach_map_for
+
+    return reach_map_for(scenario.robot.q_left, scenario.robot.q_right)
+
+
 def planner_body_boxes(scenario) -> Optional[np.ndarray]:
     """The carried body's boxes for a scenario whose planner guards the carried body, else None."""
     if scenario.planner.body != "carried":

@@ -142,12 +142,12 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
     else:
         # Planner (100 Hz) and controller (1 kHz).
         from pmaf_drake.scenario import start_absolute_position
-        from pmaf_drake.scene import planner_body_boxes
+        from pmaf_drake.scene import planner_body_boxes, planner_reach_map
 
         planner = builder.AddNamedSystem("planner", MultiAgentPlanner(
             scenario.planner, scenario.goal.position, len(scenario.obstacles), seed=scenario.seed,
             goal_tolerance=scenario.goal.tolerance, start_position=start_absolute_position(scenario),
-            timing_log=timing["planner"], body_boxes=planner_body_boxes(scenario),
+            timing_log=timing["planner"], body_boxes=planner_body_boxes(scenario), reach_map=planner_reach_map(scenario),
             # the planner reads the true obstacles: their next values are known ahead
             obstacle_forecast=obstacles.obstacles_at if perception.source == "ground_truth" else None))
         controller = builder.AddNamedSystem("controller", CostpController(scenario))

@@ -77,6 +77,13 @@ class PlannerConfig:
     # Added to an agent's cost when its rollout leaves the workspace limits (0 = the paper's soft
     # workspace term only; the paper counts leaving the workspace as a failure, Fig. 2).
     workspace_penalty: float = 0.0
+    # Reach-aware cost (extension; 0 = the paper): the arms' reach map (planning/reach.py: how far from
+    # their joint limits the arms can hold the level tray at a point, 1 mid-range, 0 at a limit) read
+    # along every rollout. w_reach * sum over the rollout's points of max(0, reach_margin - m(p)), plus
+    # reach_penalty for a rollout with any point below reach_margin.
+    w_reach: float = 0.0
+    reach_penalty: float = 0.0
+    reach_margin: float = 0.1
     # Planner rate 1/T_c (Hz) and prediction period T_p = prediction_multiple * T_c.
     rate_hz: float = 100.0
     prediction_multiple: int = 1
@@ -154,7 +161,8 @@ class PlannerConfig:
                       v_max=">0", a_max=">0", mass=">0", agent_radius=">=0", approach_dist=">=0",
                       v_min_factor=">=0", goal_vicinity=">=0", prediction_goal_dist=">0",
                       w_goal_dist=">=0", w_path_len=">=0", w_safe_dist=">=0", w_workspace=">=0",
-                      collision_penalty=">=0", workspace_penalty=">=0", rate_hz=">0", switching_hysteresis=">0",
+                      collision_penalty=">=0", workspace_penalty=">=0", w_reach=">=0", reach_penalty=">=0",
+                      reach_margin="any", rate_hz=">0", switching_hysteresis=">0",
                       k_manip=">=0", manip_sigma_eps=">0", k_jl=">=0", jl_range_fraction=">0")
         for name, rule in floats.items():
             value = getattr(self, name)
@@ -164,6 +172,8 @@ class PlannerConfig:
                 err(name, f"must be > 0, got {value!r}")
             if rule == ">=0" and value < 0:
                 err(name, f"must be >= 0, got {value!r}")
+        if not -1.0 <= self.reach_margin <= 1.0:
+            err("reach_margin", f"must be a joint margin in [-1, 1], got {self.reach_margin}")
         if self.switching_hysteresis > 1.0:
             err("switching_hysteresis", f"must be in (0, 1], got {self.switching_hysteresis}")
         if self.jl_range_fraction > 1.0:
@@ -218,6 +228,10 @@ class PlannerConfig:
         if self.kind == "mfi":
             return ["velocity"]
         return ["none"]
+
+    def uses_reach(self) -> bool:
+        """Whether the cost reads the arms' reach map (w_reach or reach_penalty set)."""
+        return self.w_reach > 0.0 or self.reach_penalty > 0.0
 
     def agent_count(self) -> int:
         return len(self.agent_heuristics())

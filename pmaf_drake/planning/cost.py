@@ -18,6 +18,11 @@ class CostWeights:
     approach_dist: float
     variant: str            # 'paper' | 'code'
     workspace_penalty: float = 0.0
+    # the reach map (origin, spacing, values) of planning/reach.py, or None (the paper's cost)
+    reach: tuple | None = None
+    w_reach: float = 0.0
+    reach_penalty: float = 0.0
+    reach_margin: float = 0.1
 
 
 def workspace_limits(limits):
@@ -34,7 +39,8 @@ def agent_costs(paths, lengths, clear_min, collided, goal, w: CostWeights):
     c_pl = w_pl sum |p(i) - p(i-1)|; c_gd = w_gd |p_g - p_last|; c_od = w_od / d_min;
     c_ws = w_ws sum_i sum_k (excess over the limits)^2 ('code': (w_ws excess)^2, goal term only beyond
     approach_dist); plus collision_penalty for a rollout that touched an obstacle and workspace_penalty
-    for one that left the workspace.
+    for one that left the workspace; with a reach map (extension) c_re = w_re sum_k max(0, m_0 - m(p_k))
+    plus reach_penalty for a rollout with any point below m_0 = min(reach_margin, m(p_0)).
     """
     pl, sq_sum, outside = path_terms(paths, lengths, w.upper, w.lower)
     c_pl = w.w_path_len * pl
@@ -52,8 +58,14 @@ def agent_costs(paths, lengths, clear_min, collided, goal, w: CostWeights):
     c_col = np.where(collided, w.collision_penalty, 0.0)
     c_ws = c_ws + np.where(outside, w.workspace_penalty, 0.0)
     total = c_pl + c_gd + c_od + c_ws + c_col
-    return total, dict(path_length=c_pl, goal_dist=c_gd, safe_dist=c_od, workspace=c_ws, collision=c_col,
-                       left_workspace=outside)
+    terms = dict(path_length=c_pl, goal_dist=c_gd, safe_dist=c_od, workspace=c_ws, collision=c_col,
+                 left_workspace=outside)
+    if w.reach is not None:
+        deficit, low = reach_terms(paths, lengths, *w.reach, w.reach_margin)
+        c_re = w.w_reach * deficit + np.where(low, w.reach_penalty, 0.0)
+        total = total + c_re
+        terms.update(reach=c_re, low_reach=low)
+    return total, terms
 
 
 def path_terms_numpy(paths, lengths, upper, lower):
@@ -110,3 +122,67 @@ def path_terms(paths, lengths, upper, lower):
     _path_terms_kernel(np.ascontiguousarray(paths, float), np.asarray(lengths, np.int64),
                        np.asarray(upper, float), np.asarray(lower, float), pl, sq, out)
     return pl, sq, out
+
+
+def reach_terms_numpy(paths, lengths, origin, spacing, values, margin):
+    """Per agent: sum over its points 0..length of max(0, m_0 - m(p)) on the reach map, and whether
+    any point is below m_0, where m_0 = min(margin, m(first point)): a rollout that starts where the
+    arms already are below the margin is charged only for going lower."""
+    from pmaf_drake.planning.reach import interpolate
+
+    m = interpolate(paths, origin, spacing, values)                  # (K+1, A)
+    mask = (np.arange(paths.shape[0])[:, None] <= lengths[None, :])
+    d = np.maximum(np.minimum(margin, m[0])[None, :] - m, 0.0) * mask
+    return d.sum(axis=0), (d > 0.0).any(axis=0)
+
+
+def _reach_terms_loops(paths, lengths, origin, spacing, values, margin, deficit, low):
+    nx, ny, nz = values.shape
+    for a in range(paths.shape[1]):
+        acc = 0.0
+        below = False
+        thr = margin
+        for k in range(lengths[a] + 1):
+            u = (paths[k, a, 0] - origin[0]) / spacing[0]
+            v = (paths[k, a, 1] - origin[1]) / spacing[1]
+            w = (paths[k, a, 2] - origin[2]) / spacing[2]
+            u = min(max(u, 0.0), nx - 1.0)
+            v = min(max(v, 0.0), ny - 1.0)
+            w = min(max(w, 0.0), nz - 1.0)
+            i = min(int(u), nx - 2)
+            j = min(int(v), ny - 2)
+            l = min(int(w), nz - 2)
+            fu = u - i
+            fv = v - j
+            fw = w - l
+            c00 = values[i, j, l] * (1 - fu) + values[i + 1, j, l] * fu
+            c01 = values[i, j, l + 1] * (1 - fu) + values[i + 1, j, l + 1] * fu
+            c10 = values[i, j + 1, l] * (1 - fu) + values[i + 1, j + 1, l] * fu
+            c11 = values[i, j + 1, l + 1] * (1 - fu) + values[i + 1, j + 1, l + 1] * fu
+            m = (c00 * (1 - fv) + c10 * fv) * (1 - fw) + (c01 * (1 - fv) + c11 * fv) * fw
+            if k == 0:
+                thr = min(margin, m)
+            elif m < thr:
+                acc += thr - m
+                below = True
+        deficit[a] = acc
+        low[a] = below
+
+
+try:  # pragma: no cover - depends on the environment
+    import numba
+
+    _reach_terms_kernel = numba.njit(cache=True)(_reach_terms_loops)
+except ImportError:  # pragma: no cover
+    _reach_terms_kernel = None
+
+
+def reach_terms(paths, lengths, origin, spacing, values, margin):
+    """:func:`reach_terms_numpy` compiled when numba is installed."""
+    if _reach_terms_kernel is None:
+        return reach_terms_numpy(paths, lengths, origin, spacing, values, margin)
+    A = paths.shape[1]
+    deficit, low = np.empty(A), np.empty(A, dtype=np.bool_)
+    _reach_terms_kernel(np.ascontiguousarray(paths, float), np.asarray(lengths, np.int64), origin, spacing,
+                        values, float(margin), deficit, low)
+    return deficit, low

@@ -124,10 +124,12 @@ def agent_body(config: PlannerConfig, body_boxes=None) -> np.ndarray:
 
 
 def make_consts(config: PlannerConfig, goal, n_obstacles: int, seed: int = 0, goal_tolerance: float = 0.01,
-                q_min=None, q_max=None, body_boxes=None) -> PlannerConsts:
+                q_min=None, q_max=None, body_boxes=None, reach_map=None) -> PlannerConsts:
     """Precomputes everything constant over a plan (agent parameter sets, random vectors from the seed).
 
     body_boxes: the carried assembly's boxes for ``config.body == 'carried'`` (see :func:`agent_body`).
+    reach_map: the arms' :class:`pmaf_drake.planning.reach.ReachMap`, needed when the config's cost
+    reads it (``w_reach`` or ``reach_penalty`` > 0), ignored otherwise.
     """
     config.validate("planner")
     boxes = agent_body(config, body_boxes)
@@ -157,6 +159,13 @@ def make_consts(config: PlannerConfig, goal, n_obstacles: int, seed: int = 0, go
     weights = CostWeights(config.w_path_len, config.w_goal_dist, config.w_safe_dist, config.w_workspace,
                           upper, lower, config.collision_penalty, config.approach_dist, config.cost,
                           config.workspace_penalty)
+    if config.uses_reach():
+        if reach_map is None:
+            raise ValueError("planner.w_reach / planner.reach_penalty need the arms' reach map "
+                             "(pmaf_drake.planning.reach.reach_map_for(q_left, q_right))")
+        weights.reach = reach_map.arrays()
+        weights.w_reach, weights.reach_penalty = config.w_reach, config.reach_penalty
+        weights.reach_margin = config.reach_margin
     goal = np.asarray(goal, dtype=float).reshape(3)
     if not np.all(np.isfinite(goal)):
         raise ValueError(f"planner goal must be finite, got {goal}")

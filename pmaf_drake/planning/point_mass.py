@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 
+from pmaf_drake.metrics import min_reach_margin
 from pmaf_drake.planning.ellipsoid import closest_point
 
 CONTROL_POINT_RADIUS = 0.05
@@ -23,7 +24,7 @@ def build_point_mass_diagram(scenario, meshcat=None, timing_log=None, start_posi
     from pydrake.systems.primitives import Demultiplexer, LogVectorOutput
 
     from pmaf_drake.scenario import start_absolute_position
-    from pmaf_drake.scene import planner_body_boxes
+    from pmaf_drake.scene import planner_body_boxes, planner_reach_map
     from pmaf_drake.systems.obstacles import ObstacleSource
     from pmaf_drake.systems.planner import MultiAgentPlanner
 
@@ -33,7 +34,7 @@ def build_point_mass_diagram(scenario, meshcat=None, timing_log=None, start_posi
     planner = builder.AddNamedSystem("planner", MultiAgentPlanner(
         scenario.planner, scenario.goal.position, len(scenario.obstacles), seed=scenario.seed,
         goal_tolerance=scenario.goal.tolerance, start_position=p0, timing_log=timing_log,
-        body_boxes=planner_body_boxes(scenario), obstacle_forecast=source.obstacles_at))
+        body_boxes=planner_body_boxes(scenario), reach_map=planner_reach_map(scenario), obstacle_forecast=source.obstacles_at))
     demux = builder.AddNamedSystem("reference_split", Demultiplexer([3, 3]))
     builder.Connect(source.GetOutputPort("obstacles"), planner.GetInputPort("obstacles"))
     builder.Connect(planner.GetOutputPort("reference"), demux.get_input_port(0))
@@ -159,6 +160,7 @@ def run_point_mass(scenario, meshcat=None, start_position=None) -> dict:
         "failure_reason": failure,
         "workspace_violation_m": ws_excess,
         "left_workspace": bool(left_ws),
+        "min_reach_margin": min_reach_margin(upto, scenario),
         "reached_goal": reached,
         "time_to_goal_s": time_to_goal,
         "collision": collision,

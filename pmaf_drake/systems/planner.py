@@ -40,10 +40,12 @@ from pmaf_drake.planning.speculation import SpeculativePredictor
 class MultiAgentPlanner(LeafSystem):
     def __init__(self, config: PlannerConfig, goal, n_obstacles: int, seed: int = 0, goal_tolerance: float = 0.01,
                  start_position=None, q_min=None, q_max=None, timing_log: Optional[list] = None,
-                 body_boxes=None, obstacle_forecast: Optional[Callable[[float], np.ndarray]] = None):
+                 body_boxes=None, obstacle_forecast: Optional[Callable[[float], np.ndarray]] = None,
+                 reach_map=None):
         """``timing_log``: optional list that receives the wall time (s) of every update (diagnostics only).
         ``body_boxes``: the carried assembly's boxes for ``config.body == 'carried'``
         (:func:`pmaf_drake.scene.planner_body_boxes`).
+        ``reach_map``: the arms' reach map when the cost reads it (:func:`pmaf_drake.scene.planner_reach_map`).
         ``obstacle_forecast``: t -> the obstacle input the planner will read at time t, when that is
         known ahead (ground-truth obstacles: ``ObstacleSource.obstacles_at``); with ``config.speculate``
         the next cycle's prediction is then started on the forecast, so moving obstacles are guessed
@@ -53,7 +55,8 @@ class MultiAgentPlanner(LeafSystem):
             from pmaf_drake.panda_kinematics import Q_MAX, Q_MIN
 
             q_min, q_max = np.r_[Q_MIN, Q_MIN], np.r_[Q_MAX, Q_MAX]
-        self._consts = make_consts(config, goal, n_obstacles, seed, goal_tolerance, q_min, q_max, body_boxes)
+        self._consts = make_consts(config, goal, n_obstacles, seed, goal_tolerance, q_min, q_max, body_boxes,
+                                   reach_map)
         self.n_obstacles = int(n_obstacles)
         self.n_agents = self._consts.n_agents
         self.heuristics = list(self._consts.heuristics)
