@@ -37,6 +37,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m pmaf_drake.benchmark.planner_speed", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenario", default="dual_arm_static_1")
+    ap.add_argument("--scenario_text", default=None,
+                    help="YAML merged over the scenario, e.g. '{planner: {reach_penalty: 1000, w_reach: 100}}'")
     ap.add_argument("--backend", default="auto", choices=("auto", "numpy", "numba"))
     ap.add_argument("--worst-cycles", type=int, default=30)
     ap.add_argument("--numpy-cycles", type=int, default=2)
@@ -49,15 +51,16 @@ def main(argv=None) -> int:
     from pmaf_drake.scenario import load_scenario, start_absolute_position
     from pmaf_drake.systems.obstacles import ObstacleSource
 
-    from pmaf_drake.scene import planner_body_boxes
+    from pmaf_drake.scene import planner_body_boxes, planner_reach_map
 
-    sc = load_scenario(args.scenario)
+    sc = load_scenario(args.scenario, text=args.scenario_text)
     sc.planner.backend = args.backend
     # Time whole cycles: with speculation the cycle would mostly be served by the worker thread.
     sc.planner.speculate = False
     body = planner_body_boxes(sc)
+    reach = planner_reach_map(sc)
     # warm up (numba loads its compiled kernel on the first call)
-    consts = make_consts(sc.planner, sc.goal.position, len(sc.obstacles), sc.seed, body_boxes=body)
+    consts = make_consts(sc.planner, sc.goal.position, len(sc.obstacles), sc.seed, body_boxes=body, reach_map=reach)
     src = ObstacleSource(sc.obstacles)
     s0 = initial_state(consts, start_absolute_position(sc))
     planner_step(consts, s0, src.obstacles_at(0.0))
@@ -75,9 +78,9 @@ def main(argv=None) -> int:
     traj = m["trajectories"]
     ks = np.linspace(0, len(traj["t"]) - 1, args.worst_cycles).astype(int)
     worst_cfg = dataclasses.replace(sc.planner, prediction_goal_dist=1e-9)
-    wc = make_consts(worst_cfg, sc.goal.position, len(sc.obstacles), sc.seed, body_boxes=body)
+    wc = make_consts(worst_cfg, sc.goal.position, len(sc.obstacles), sc.seed, body_boxes=body, reach_map=reach)
     real_cfg = dataclasses.replace(sc.planner, kind="cf")
-    rc = make_consts(real_cfg, sc.goal.position, len(sc.obstacles), sc.seed, body_boxes=body)
+    rc = make_consts(real_cfg, sc.goal.position, len(sc.obstacles), sc.seed, body_boxes=body, reach_map=reach)
     worst, real, steps = [], [], []
     for k in ks:
         t = float(traj["t"][k])
@@ -99,7 +102,7 @@ def main(argv=None) -> int:
     print(_fmt("real_step (one agent, one step)", out["real_step"]))
     if args.numpy_cycles > 0:
         npc = make_consts(dataclasses.replace(worst_cfg, backend="numpy"), sc.goal.position, len(sc.obstacles),
-                          sc.seed, body_boxes=body)
+                          sc.seed, body_boxes=body, reach_map=reach)
         nt = []
         for k in ks[: args.numpy_cycles]:
             st = initial_state(npc, traj["position"][k]).replace(v=np.asarray(traj["velocity"][k], float))
