@@ -162,3 +162,33 @@ def test_planner_picks_the_agent_the_arms_can_follow():
     d_aware, low = reach_terms(path2[:, None], np.array([len(path2) - 1]), *rmap.arrays(), 0.1)
     assert not low[0] and d_aware[0] == 0.0
     assert np.max((path2 - obs[0][0]) @ side) < 0.1
+
+
+def test_min_reach_margin_metric(tmp_path, monkeypatch):
+    from pmaf_drake import metrics as M
+    from pmaf_drake.scenario import load_scenario
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    sc = load_scenario("dual_arm_static_1")
+    path = np.array([[-0.7, 0.0, 0.6], [-0.1, 0.1, 0.4], [0.5, 0.0, 0.8]])
+    rmap = R.reach_map_for(START_Q_LEFT, START_Q_RIGHT)
+    assert M.min_reach_margin(path, sc) == pytest.approx(float(rmap.margin(path).min()))
+    # other start joints and nothing cached: no value, and nothing computed for a metric
+    sc.robot.q_left = list(np.asarray(sc.robot.q_left) + 0.01)
+    assert M.min_reach_margin(path, sc) is None
+    assert not list(tmp_path.rglob("reach_*.npz"))
+
+
+def test_other_start_joints_are_computed_once_and_cached(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    grid = ((0.4, 0.5, 0.1), (-0.1, 0.0, 0.1), (0.7, 0.8, 0.1))             # 8 points: quick
+    q_l = START_Q_LEFT + 0.01
+    a = R.reach_map_for(q_l, START_Q_RIGHT, grid=grid)
+    assert "computing the reach map" in capsys.readouterr().err
+    files = list((tmp_path / "pmaf_drake").glob("reach_*.npz"))
+    assert len(files) == 1
+    b = R.reach_map_for(q_l, START_Q_RIGHT, grid=grid)                      # from the cache
+    assert "computing" not in capsys.readouterr().err
+    np.testing.assert_array_equal(a.values, b.values)
+    # in front of the goal: the arms reach (the seeds may miss a posture at a grid corner)
+    assert a.values.shape == (2, 2, 2) and np.mean(a.values > 0.2) >= 0.75
