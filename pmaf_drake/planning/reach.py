@@ -191,16 +191,16 @@ def compute_reach_map(q_left, q_right, grid=DEFAULT_GRID, n_random: int = 5, ite
             progress(f"reach map: {min(s + chunk, len(P))}/{len(P)} points")
     _, arms = hand_targets(q_left, q_right, P)
     idx = np.arange(len(P)).reshape(shape)
+    nbrs = []                                                        # the six grid neighbours (N, 6)
+    for axis in range(3):
+        for d in (-1, 1):
+            nb = np.roll(idx, d, axis=axis)
+            edge = [slice(None)] * 3
+            edge[axis] = 0 if d == 1 else -1
+            nb[tuple(edge)] = idx[tuple(edge)]                       # no wrap-around at the edges
+            nbrs.append(nb.reshape(-1))
+    nbrs = np.stack(nbrs, 1)
     for it in range(passes):
-        nbrs = []
-        for axis in range(3):
-            for d in (-1, 1):
-                nb = np.roll(idx, d, axis=axis)
-                edge = [slice(None)] * 3
-                edge[axis] = 0 if d == 1 else -1
-                nb[tuple(edge)] = idx[tuple(edge)]
-                nbrs.append(nb.reshape(-1))
-        nbrs = np.stack(nbrs, 1)                                     # (N, 6)
         for i, (base, p_t, R_t) in enumerate(arms):
             seeds = q[nbrs, i]                                       # (N, 6, 7)
             for s in range(0, len(P), chunk):
