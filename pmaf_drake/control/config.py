@@ -97,7 +97,10 @@ class ControllerConfig:
     # range-normalised s ∝ Σ n^(2p) that pushes hardest on the joints nearest a limit.
     joint_limit_normalized: bool = False
     joint_limit_exponent: int = 1
-    joint_limit_max_speed: float = 5.0  # rad/s cap on the centring velocity (inf-norm)
+    # rad/s cap on the centring velocity (inf-norm), applied before its projection into the
+    # self-motion: near a limit it binds, so with the normalised centring a higher gain changes
+    # little unless this is raised too (README, "a stronger joint-limit centring").
+    joint_limit_max_speed: float = 5.0
     # While the joint-limit task is active (with switching: placed above the absolute task), hold the
     # blocked joints at their activation boundary instead of also centring every joint (the
     # authors' code centres, u = κ J_q#(-½ s)). Centring above the funnel pulls the tray off the
