@@ -59,13 +59,21 @@ def test_table_iii_has_ours_and_paper():
 
 
 def test_table_iv_per_scene():
-    rows = [_row("dual_arm_static_1", "cfp", True, 1.41, 1.5, 1, False, scene_set="static", mode="full"),
+    rows = [dict(_row("dual_arm_static_1", "cfp", True, 1.41, 1.5, 1, False, scene_set="static", mode="full"),
+                 tray_at_goal=True, left_workspace=False, workspace_violation_m=0.0),
             _row("dual_arm_static_1", "apf", False, scene_set="static", mode="full", reason="timeout"),
-            _row("dual_arm_trap", "mfi", True, 2.5, 0.7, 0, False, scene_set="static", mode="full")]
+            dict(_row("dual_arm_trap", "mfi", True, 2.5, 0.7, 0, False, scene_set="static", mode="full"),
+                 tray_at_goal=False, left_workspace=True, workspace_violation_m=0.1592),
+            dict(_row("dual_arm_trap", "cfp", True, 1.5, None, 2, scene_set="static", mode="point_mass"),
+                 left_workspace=False, workspace_violation_m=0.0005)]
     t = R.table_iv(rows)
-    assert "| Dual Arm Static 1 | full | CFP | Yes (Yes) | 1.41 (1.37) | 1.5 (1.9) | 1 (1) |" in t
-    assert "| Dual Arm Static 1 | full | APF | No (No) | – (–) | – (–) | – (–) | timeout |" in t
-    assert "| Dual Arm Static 3 (trap) | full | MFI | Yes (Yes) | 2.50 (2.35) | 0.7 (0.9) | – (–) |" in t
+    assert "| Dual Arm Static 1 | full | CFP | Yes (Yes) | Yes | Yes | 1.41 (1.37) | 1.5 (1.9) | 1 (1) |" in t
+    assert "| Dual Arm Static 1 | full | APF | No (No) | – | – | – (–) | – (–) | – (–) | timeout |" in t
+    # a success outside the workspace limits says by how much; the tray short of the goal says so
+    assert "| Dual Arm Static 3 (trap) | full | MFI | Yes (Yes) | No (0.16 m out) | No | 2.50 (2.35) | 0.7 (0.9) " \
+           "| – (–) |" in t
+    # within the 1 mm tolerance counts as inside; point-mass mode has no tray
+    assert "| Dual Arm Static 3 (trap) | point_mass | CFP | Yes (Yes) | Yes | – | 1.50 (1.51) |" in t
     assert "No static scenes" in R.table_iv(ROWS)
 
 

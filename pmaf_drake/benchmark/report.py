@@ -226,9 +226,9 @@ def table_iv(rows: Sequence[dict]) -> str:
     st = [r for r in rows if r.get("scene_set") == "static"]
     if not st:
         return "_No static scenes in this batch (add --static)._\n"
-    lines = ["| scene | mode | planner | success (paper) | path length [m] (paper) | tracking error [mm] (paper) "
-             "| best-agent switches (paper) | failure reason |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = ["| scene | mode | planner | success (paper) | within workspace limits | tray at the goal "
+             "| path length [m] (paper) | tracking error [mm] (paper) | best-agent switches (paper) | failure reason |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     scenes = []
     for r in st:
         if r["scene"] not in scenes:
@@ -256,8 +256,19 @@ def table_iv(rows: Sequence[dict]) -> str:
             else:
                 p_succ = p_path = p_track = p_sw = "–"
             reason = "" if ok else str(r.get("failure_reason") or "")
+            # The paper counts leaving the workspace as failure (Fig. 2); `success` follows the
+            # authors' code, so a success outside the limits says by how much.
+            if not ok:
+                ws = "–"
+            elif _success_within_workspace(r):
+                ws = "Yes"
+            else:
+                v = _num(r.get("workspace_violation_m"))
+                ws = "No" + (f" ({v:.2f} m out)" if v is not None and v > 1e-3 else "")
+            tray = ("Yes" if _truthy(r.get("tray_at_goal")) else "No") if (ok and r.get("mode") == "full") else "–"
             lines.append(f"| {label} | {r.get('mode')} | {PLANNER_LABEL.get(p, p)} | {'Yes' if ok else 'No'} ({p_succ}) "
-                         f"| {ours_path} ({p_path}) | {ours_track} ({p_track}) | {ours_sw} ({p_sw}) | {reason} |")
+                         f"| {ws} | {tray} | {ours_path} ({p_path}) | {ours_track} ({p_track}) | {ours_sw} ({p_sw}) "
+                         f"| {reason} |")
     return "\n".join(lines) + "\n"
 
 
