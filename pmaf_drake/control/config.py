@@ -99,7 +99,7 @@ class ControllerConfig:
     joint_limit_exponent: int = 1
     # rad/s cap on the centring velocity (inf-norm), applied before its projection into the
     # self-motion: near a limit it binds, so with the normalised centring a higher gain changes
-    # little unless this is raised too (README, "a stronger joint-limit centring").
+    # little unless this is raised too (docs/readme-benchmark.md, "a stronger joint-limit centring").
     joint_limit_max_speed: float = 5.0
     # While the joint-limit task is active (with switching: placed above the absolute task), hold the
     # blocked joints at their activation boundary instead of also centring every joint (the
