@@ -193,3 +193,20 @@ def test_carried_table_counts_by_hand():
     # s0 not reached, s1 crashed: only s2 counts, at the goal and contact-free
     assert apf == "| APF | 3 | 33 | 33 | 33 | 0 | 0 |"
     assert "No full-mode runs" in R.table_carried([dict(r, mode="point_mass") for r in ROWS])
+
+
+def test_table_per_scene_counts_exclusive_solutions():
+    def row(scene, planner, success, tray=True, mode="full"):
+        return dict(_row(scene, planner, success, mode=mode), tray_at_goal=tray)
+    rows = [row("a", "cfp", True), row("a", "cf", False),                # CFP alone
+            row("b", "cfp", True, tray=False), row("b", "cf", True),     # CF alone: CFP's tray short
+            row("c", "cfp", True), row("c", "cf", True),                 # both
+            row("d", "cfp", False), row("d", "cf", False),               # neither
+            row("e", "cfp", True)]                                       # CF did not run it: left out
+    t = R.table_per_scene(rows)
+    assert "| full | CFP | 4 | 2 | 1 | 1 |" in t
+    assert "| full | CF | 4 | 2 | 1 | 1 |" in t
+    # point mass: success alone decides (no tray)
+    pm = [row("a", "cfp", True, tray=False, mode="point_mass"), row("a", "cf", False, mode="point_mass")]
+    assert "| point_mass | CFP | 1 | 1 | 1 | 0 |" in R.table_per_scene(pm)
+    assert "at least two planners" in R.table_per_scene([row("a", "cfp", True)])

@@ -272,6 +272,41 @@ def table_iv(rows: Sequence[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _solved(r: dict) -> bool:
+    """A run that did the whole job: success, and in full mode the tray at the goal."""
+    if r.get("status", "ok") != "ok" or not _truthy(r.get("success")):
+        return False
+    return r.get("mode") != "full" or _truthy(r.get("tray_at_goal"))
+
+
+def table_per_scene(rows: Sequence[dict]) -> str:
+    """Per planner and mode, over the dynamic scenes every planner of the batch ran: the scenes it
+    solves (success; full mode: with the tray at the goal) that no other planner solves, and the scenes
+    it does not solve that some other planner does."""
+    dyn = [r for r in rows if r.get("scene_set", "dynamic") == "dynamic"]
+    out = ["| mode | planner | scenes | solved | solved by it alone | solved by another, not by it |",
+           "|---|---|---|---|---|---|"]
+    n_lines = 0
+    for mode in sorted({str(r.get("mode")) for r in dyn}):
+        by_scene: dict = {}
+        for r in dyn:
+            if str(r.get("mode")) == mode:
+                by_scene.setdefault(r.get("scene"), {})[r.get("planner")] = _solved(r)
+        planners = planner_order([r for r in dyn if str(r.get("mode")) == mode])
+        if len(planners) < 2:
+            continue
+        common = [v for v in by_scene.values() if all(p in v for p in planners)]
+        for p in planners:
+            alone = sum(v[p] and not any(v[q] for q in planners if q != p) for v in common)
+            missed = sum((not v[p]) and any(v[q] for q in planners if q != p) for v in common)
+            out.append(f"| {mode} | {PLANNER_LABEL.get(p, p)} | {len(common)} | {sum(v[p] for v in common)} "
+                       f"| {alone} | {missed} |")
+            n_lines += 1
+    if not n_lines:
+        return "_Needs at least two planners on the same dynamic scenes._\n"
+    return "\n".join(out) + "\n"
+
+
 def success_vs_time_limit(rows: Sequence[dict], limits=(10.0, 15.0, 20.0, 30.0, 40.0)) -> str:
     """Success rate [%] if the run had to reach the goal within T s (from the same runs' time_to_goal_s).
 
@@ -501,6 +536,12 @@ def write_report(rows: Sequence[dict], out_dir: str | Path, command: str = "", w
         " that lost the cup, and successes (the authors' criterion) whose tray ended short of the goal.",
         "",
         table_carried(rows),
+        "### Per scene: what each planner solves that the others do not",
+        "",
+        "Over the dynamic scenes every planner of the batch ran; a scene counts as solved by a run with success"
+        " (full mode: and the tray at the goal).",
+        "",
+        table_per_scene(rows),
         "## Table IV — static scenes",
         "",
         "Ours (paper in parentheses). Dual Arm Static 3 is the trap scene (`dual_arm_trap`). Straight-line"
