@@ -1,7 +1,9 @@
-# Two Franka Pandas on a table holding a tray with a cup (the paper's dual-arm set-up).
+# Two Franka Pandas on a table holding a tray (the paper's dual-arm set-up). The cup is added by
+# pmaf_drake.scene.add_dual_panda_scene: cup.sdf (eight contact points) or cup_hydroelastic.sdf,
+# as the scenario's simulation.cup_contact says.
 # Bases: the authors' DQ base poses (reference facts 1.2); joints: the scenes' start values (1.4).
-# The tray and cup poses below are the start poses rounded; pmaf_drake.scene.add_dual_panda_scene
-# recomputes them exactly from the arms' forward kinematics and adds the two weld constraints.
+# The tray pose below is the start pose rounded; pmaf_drake.scene.add_dual_panda_scene
+# recomputes it exactly from the arms' forward kinematics and adds the two weld constraints.
 directives:
 - add_model:
     name: table
@@ -49,13 +51,6 @@ directives:
     default_free_body_pose:
       tray:
         translation: [-0.757, 0.0063, 0.6185]
-        rotation: !Rpy { deg: [0.0, 0.0, 91.26] }
-- add_model:
-    name: cup
-    file: package://pmaf_drake_models/cup.sdf
-    default_free_body_pose:
-      cup:
-        translation: [-0.757, 0.0063, 0.6265]
         rotation: !Rpy { deg: [0.0, 0.0, 91.26] }
 # Collision filters across models (self-collision inside each arm is filtered in panda.sdf).
 # The first links' capsules reach into the table top under the bases.

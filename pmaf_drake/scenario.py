@@ -71,6 +71,10 @@ class SimulationConfig:
     time_step: float = 0.001
     # hydroelastic_with_fallback | point
     contact_model: str = "hydroelastic_with_fallback"
+    # How the cup touches the tray: feet (eight point contacts under its bottom, models/cup.sdf) |
+    # hydroelastic (a compliant-hydroelastic cylinder, models/cup_hydroelastic.sdf; the plant step
+    # costs about 1.6x as much).
+    cup_contact: str = "feet"
     # Meshcat publish period of the visualiser, s.
     publish_period: float = 0.02
     # Rate of the gravity feed-forward (a zero-order hold on the plant state); 0 = every plant step.
@@ -265,6 +269,9 @@ def validate_scenario(s: Scenario) -> None:
     if s.simulation.contact_model not in ("hydroelastic_with_fallback", "point"):
         raise ScenarioError("simulation.contact_model",
                             f"must be hydroelastic_with_fallback or point, got '{s.simulation.contact_model}'")
+    if s.simulation.cup_contact not in ("feet", "hydroelastic"):
+        raise ScenarioError("simulation.cup_contact",
+                            f"must be feet or hydroelastic, got '{s.simulation.cup_contact}'")
     for arm, q in (("q_left", s.robot.q_left), ("q_right", s.robot.q_right)):
         qa = _vector(q, 7, f"robot.{arm}")
         for j in range(7):

@@ -39,6 +39,12 @@ from pydrake.multibody.tree import (
 PACKAGE_NAME = "pmaf_drake_models"
 DIRECTIVES_URL = f"package://{PACKAGE_NAME}/dual_panda.dmd.yaml"
 LANDING_SURFACE_URL = f"package://{PACKAGE_NAME}/landing_surface.sdf"
+CUP_URLS = {
+    "feet": f"package://{PACKAGE_NAME}/cup.sdf",
+    "hydroelastic": f"package://{PACKAGE_NAME}/cup_hydroelastic.sdf",
+}
+"""Cup models by ``simulation.cup_contact``: eight point contacts under the bottom (default, cheap)
+or a compliant-hydroelastic cylinder (its contact surface with the tray has ~40 faces)."""
 
 TIME_STEP = 1e-3
 """Plant step [s] (discrete plant; the weld constraints need one)."""
@@ -200,6 +206,7 @@ def add_dual_panda_scene(
     *,
     landing_surface_pose: Optional[RigidTransform] = None,
     pd_gains: GainsLike = DEFAULT_PD_GAINS,
+    cup_contact: str = "feet",
     finalize: bool = True,
 ) -> SceneHandles:
     """Loads the dual-arm scene into ``plant`` and returns handles to it.
@@ -207,7 +214,8 @@ def add_dual_panda_scene(
     ``plant`` must be discrete (``time_step > 0``; SAP weld constraints need it) and not finalized.
     This function sets the plant's contact approximation to SAP and its contact model to
     hydroelastic with fallback, loads ``dual_panda.dmd.yaml`` (table, ``left_panda``,
-    ``right_panda``, ``tray``, ``cup`` and the collision filters), sets the arms' default joints to
+    ``right_panda``, ``tray`` and the collision filters) and the cup (``cup_contact``: ``"feet"``,
+    ``cup.sdf``, or ``"hydroelastic"``, ``cup_hydroelastic.sdf``), sets the arms' default joints to
     ``q_left`` / ``q_right``, places the tray level between the two ``panda_ee`` frames (see
     :func:`tray_pose_between`) and the cup standing on its centre, adds one weld constraint per
     hand (``panda_ee`` body ↔ tray, satisfied exactly at the start), sets joint PD gains
@@ -225,12 +233,15 @@ def add_dual_panda_scene(
         raise ValueError("add_dual_panda_scene: the plant must be discrete (time_step > 0); "
                          "weld constraints fail on a continuous plant")
     p_gain, d_gain = _gains(pd_gains)
+    if cup_contact not in CUP_URLS:
+        raise ValueError(f"cup_contact: expected one of {sorted(CUP_URLS)}, got {cup_contact!r}")
 
     plant.set_discrete_contact_approximation(DiscreteContactApproximation.kSap)
     plant.set_contact_model(ContactModel.kHydroelasticWithFallback)
 
     parser = configure_parser(Parser(plant))
     parser.AddModels(url=DIRECTIVES_URL)
+    parser.AddModels(url=CUP_URLS[cup_contact])
     instance = plant.GetModelInstanceByName
     left, right = instance("left_panda"), instance("right_panda")
     tray, cup, table = instance("tray"), instance("cup"), instance("table")

@@ -71,7 +71,8 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
 
         landing_pose = surface_pose(scenario.landing)
     scene = add_dual_panda_scene(plant, scenario.robot.q_left, scenario.robot.q_right,
-                                 landing_surface_pose=landing_pose, finalize=False)
+                                 landing_surface_pose=landing_pose,
+                                 cup_contact=sim.cup_contact, finalize=False)
     if sim.contact_model == "point":
         from pydrake.multibody.plant import ContactModel
 

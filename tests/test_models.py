@@ -91,7 +91,7 @@ def dual_scene():
 
 def test_models_dir_and_package():
     d = scene.models_dir()
-    for f in ("package.xml", "panda/panda.sdf", "table.sdf", "tray.sdf", "cup.sdf",
+    for f in ("package.xml", "panda/panda.sdf", "table.sdf", "tray.sdf", "cup.sdf", "cup_hydroelastic.sdf",
               "landing_surface.sdf", "dual_panda.dmd.yaml"):
         assert (d / f).is_file(), f
     parser = scene.configure_parser(Parser(MultibodyPlant(0.0)))

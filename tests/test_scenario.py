@@ -67,6 +67,8 @@ def test_round_trip_through_yaml(tmp_path):
     ("{goal: {position: [2.5, 0.0, 0.7]}}", "goal.position", "reach"),
     ("{robot: {q_left: [0, 0, 0, 0, 0, 0, 0]}}", "robot.q_left[3]", "range"),
     ("{duration: -1}", "duration", "> 0"),
+    ("{simulation: {cup_contact: spheres}}", "simulation.cup_contact", "feet or hydroelastic"),
+    ("{simulation: {contact_model: soft}}", "simulation.contact_model", "point"),
 ])
 def test_bad_input_names_the_field(text, field, words):
     with pytest.raises(ScenarioError) as e:

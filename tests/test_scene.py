@@ -137,17 +137,19 @@ def test_releasing_both_welds_drops_the_tray(hold):
     assert z0 - z1 > 0.3, (z0, z1)
 
 
-def _cup_on_tilted_tray(tilt_deg, duration=0.3):
-    """A tray welded to the world, tilted by tilt_deg about its y axis, cup on its centre.
-    Returns the cup's displacement along the tray's surface [m]."""
+def _cup_on_tilted_tray(tilt_deg, cup_contact="feet", duration=0.3, yaw_deg=0.0):
+    """A tray welded to the world, tilted by tilt_deg about its y axis, cup on its centre (turned
+    by yaw_deg about its own axis). Returns the cup's displacement along the tray's surface [m]
+    and its pose in the tray frame."""
     builder = DiagramBuilder()
     plant, _ = scene.add_plant(builder)
     parser = scene.configure_parser(Parser(plant))
     (tray,) = parser.AddModels(url="package://pmaf_drake_models/tray.sdf")
-    (cup,) = parser.AddModels(url="package://pmaf_drake_models/cup.sdf")
+    (cup,) = parser.AddModels(url=scene.CUP_URLS[cup_contact])
     X_W_tray = RigidTransform(RotationMatrix.MakeYRotation(np.radians(tilt_deg)), [0, 0, 0.5])
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("tray", tray), X_W_tray)
-    X_W_cup = X_W_tray @ RigidTransform([0, 0, scene.TRAY_THICKNESS / 2])
+    X_W_cup = X_W_tray @ RigidTransform(RotationMatrix.MakeZRotation(np.radians(yaw_deg)),
+                                        [0, 0, scene.TRAY_THICKNESS / 2])
     plant.SetDefaultFloatingBaseBodyPose(plant.GetBodyByName("cup", cup), X_W_cup)
     plant.Finalize()
     diagram = builder.Build()
@@ -158,15 +160,65 @@ def _cup_on_tilted_tray(tilt_deg, duration=0.3):
     return np.linalg.norm(X.translation()[:2]), X
 
 
-def test_cup_slides_on_a_steep_tray_and_sticks_on_a_shallow_one():
+def _tipped(X):
+    """Angle [rad] between the cup's axis and the tray's normal."""
+    return np.arccos(np.clip(X.rotation().matrix()[2, 2], -1.0, 1.0))
+
+
+@pytest.mark.parametrize("cup_contact", ["feet", "hydroelastic"])
+def test_cup_slides_on_a_steep_tray_and_sticks_on_a_shallow_one(cup_contact):
     # mu = 0.5 against 0.5: sliding starts at atan(0.5) = 26.6 deg (the platform notes measured 28).
-    slid_shallow, _ = _cup_on_tilted_tray(15.0)
-    assert slid_shallow < 1e-3
-    slid_steep, X = _cup_on_tilted_tray(35.0)
-    # Sliding with a = g (sin 35 - 0.5 cos 35) = 1.6 m/s^2 covers ~0.07 m in 0.3 s (still on the
-    # tray: half length 0.18 m); tipping would instead tilt the cup.
-    assert 0.04 < slid_steep < 0.1
-    assert RollPitchYaw(X.rotation()).vector() == pytest.approx(np.zeros(3), abs=np.radians(5))
+    for tilt in (15.0, 25.0):
+        slid, X = _cup_on_tilted_tray(tilt, cup_contact)
+        assert slid < 1e-3, (tilt, slid)
+        assert _tipped(X) < np.radians(0.5), (tilt, np.degrees(_tipped(X)))
+    # Sliding with a = g (sin θ - 0.5 cos θ): 0.3 m/s^2 at 28 deg (1.4 cm in 0.3 s), 1.6 m/s^2 at
+    # 35 deg (7 cm; still on the tray: half length 0.18 m). It slides upright: it does not tip.
+    for tilt, lo, hi in ((28.0, 0.005, 0.03), (35.0, 0.04, 0.1)):
+        slid, X = _cup_on_tilted_tray(tilt, cup_contact)
+        assert lo < slid < hi, (tilt, slid)
+        assert _tipped(X) < np.radians(3), (tilt, np.degrees(_tipped(X)))
+
+
+def test_cup_feet_slide_upright_in_their_weakest_direction():
+    # Turned by 22.5 deg the downhill direction points between two feet, where the support ring is
+    # narrowest (apothem 0.032 cos 22.5 = 0.0296 m): the cup still slides and does not tip, since
+    # mu = 0.5 < 0.0296 / 0.045 (centre of mass height).
+    slid, X = _cup_on_tilted_tray(35.0, "feet", yaw_deg=22.5)
+    assert 0.04 < slid < 0.1
+    assert _tipped(X) < np.radians(3)
+
+
+def test_cup_feet_carry_the_cup_and_its_body_stays_clear_of_the_tray():
+    """Standing on the tray, only the feet touch it (eight point contacts, each carrying an eighth of
+    the weight), and the raised body cylinder stays clear."""
+    builder = DiagramBuilder()
+    plant, _ = scene.add_plant(builder)
+    parser = scene.configure_parser(Parser(plant))
+    (tray,) = parser.AddModels(url="package://pmaf_drake_models/tray.sdf")
+    (cup,) = parser.AddModels(url=scene.CUP_URLS["feet"])
+    X_W_tray = RigidTransform([0, 0, 0.5])
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("tray", tray), X_W_tray)
+    plant.SetDefaultFloatingBaseBodyPose(plant.GetBodyByName("cup", cup),
+                                         X_W_tray @ RigidTransform([0, 0, scene.TRAY_THICKNESS / 2]))
+    plant.Finalize()
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = plant.GetMyContextFromRoot(simulator.get_mutable_context())
+    simulator.AdvanceTo(0.5)
+    results = plant.get_contact_results_output_port().Eval(context)
+    assert results.num_hydroelastic_contacts() == 0
+    assert results.num_point_pair_contacts() == 8
+    normal = [results.point_pair_contact_info(i).contact_force()[2] for i in range(8)]
+    m = plant.GetBodyByName("cup", cup).default_mass()
+    np.testing.assert_allclose(np.abs(normal), m * G / 8, rtol=0.05)
+    X = X_W_tray.inverse() @ plant.GetBodyByName("cup", cup).EvalPoseInWorld(context)
+    assert abs(X.translation()[2] - scene.TRAY_THICKNESS / 2) < 1e-4
+
+
+def test_unknown_cup_contact_is_reported():
+    with pytest.raises(ValueError, match="cup_contact"):
+        scene.add_dual_panda_scene(MultibodyPlant(scene.TIME_STEP), cup_contact="spheres")
 
 
 def test_landing_surface_welded_at_given_pose():

@@ -3,6 +3,7 @@
     python -m pmaf_drake.benchmark.plant_speed                      # default scene, 8 s of motion
     python -m pmaf_drake.benchmark.plant_speed --hold               # arms holding still
     python -m pmaf_drake.benchmark.plant_speed --contact_model point --repeats 3
+    python -m pmaf_drake.benchmark.plant_speed --cup_contact hydroelastic
 
 The arms' commanded joints of a full run of the scenario (planner + controller, logged at 100 Hz)
 are recorded once (cached under ``--cache``) and replayed as desired states [q; q̇] through a
@@ -50,7 +51,8 @@ def build_replay(scenario, t: np.ndarray, q: np.ndarray, hold: bool = False):
     plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(
         time_step=sim.time_step, discrete_contact_approximation="sap",
         contact_model="hydroelastic_with_fallback" if sim.contact_model != "point" else "point"), builder)
-    scene = add_dual_panda_scene(plant, scenario.robot.q_left, scenario.robot.q_right, finalize=False)
+    scene = add_dual_panda_scene(plant, scenario.robot.q_left, scenario.robot.q_right, finalize=False,
+                                 cup_contact=sim.cup_contact)
     if sim.contact_model == "point":
         plant.set_contact_model(ContactModel.kPoint)
     plant.Finalize()
@@ -103,14 +105,19 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--hold", action="store_true", help="arms hold their start joints")
     ap.add_argument("--contact_model", choices=("hydroelastic_with_fallback", "point"), default=None)
+    ap.add_argument("--cup_contact", choices=("feet", "hydroelastic"), default=None,
+                    help="cup model (default: the scenario's simulation.cup_contact)")
     ap.add_argument("--cache", default="/tmp/pmaf_drake_plant_speed", help="directory of recorded motions")
     a = ap.parse_args(argv)
     scenario = load_scenario(name=a.scenario_name, text=a.scenario_text)
     if a.contact_model:
         scenario.simulation.contact_model = a.contact_model
+    if a.cup_contact:
+        scenario.simulation.cup_contact = a.cup_contact
     t = q = None
     if not a.hold:
-        key = hashlib.sha1(f"{scenario.name}|{a.scenario_text}|{a.duration}".encode()).hexdigest()[:12]
+        key = f"{scenario.name}|{a.scenario_text}|{a.duration}|{scenario.simulation.cup_contact}"
+        key = hashlib.sha1(key.encode()).hexdigest()[:12]
         path = Path(a.cache) / f"{scenario.name}_{key}.npz"
         if path.exists():
             data = np.load(path)
@@ -123,7 +130,7 @@ def main(argv=None) -> int:
     runs = [time_replay(scenario, t, q, a.duration, hold=a.hold) for _ in range(a.repeats)]
     med = {k: float(np.median([r[k] for r in runs])) for k in runs[0]}
     what = "hold" if a.hold else "replayed motion"
-    print(f"plant step ({scenario.name}, {scenario.simulation.contact_model}, {what}): "
+    print(f"plant step ({scenario.name}, {scenario.simulation.contact_model}, cup {scenario.simulation.cup_contact}, {what}): "
           f"{med['step_us']:.0f} us wall ({med['cpu_step_us']:.0f} us cpu) per 1 ms step, "
           f"real-time factor {med['rtf']:.2f}; runs: " + ", ".join(f"{r['step_us']:.0f}" for r in runs))
     return 0
