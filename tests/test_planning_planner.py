@@ -180,7 +180,7 @@ def test_compiled_path_terms_equal_the_numpy_terms():
 
 def test_planner_state_deepcopy_is_complete_and_independent():
     """Drake clones the abstract planner state with copy.deepcopy; the fast __deepcopy__ must copy
-    every array (including each predicted path) and keep every scalar."""
+    every writeable array and keep every scalar; the predicted paths are read-only and shared."""
     import copy
     import dataclasses
 
@@ -195,12 +195,15 @@ def test_planner_state_deepcopy_is_complete_and_independent():
         if isinstance(a, np.ndarray):
             assert b is not a and np.array_equal(a, b), f.name
         elif isinstance(a, tuple):
-            assert len(a) == len(b) and all(x is not y and np.array_equal(x, y) for x, y in zip(a, b)), f.name
+            assert len(a) == len(b) and all(np.array_equal(x, y) for x, y in zip(a, b)), f.name
         else:
             assert a == b or (a != a and b != b), f.name
     c.p[0] += 1.0
-    c.paths[0][0, 0] += 1.0
-    assert c.p[0] != s.p[0] and c.paths[0][0, 0] != s.paths[0][0, 0]
+    assert c.p[0] != s.p[0]
+    # the paths cannot be changed through either state (so sharing them is a complete copy)
+    for state in (s, c):
+        with pytest.raises(ValueError, match="read-only"):
+            state.paths[0][0, 0] += 1.0
     # the copy steps exactly like the original
     s2, o2 = planner_step(consts, s, _obs_wall())
     c2, oc = planner_step(consts, copy.deepcopy(s), _obs_wall())

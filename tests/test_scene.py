@@ -216,6 +216,53 @@ def test_cup_feet_carry_the_cup_and_its_body_stays_clear_of_the_tray():
     assert abs(X.translation()[2] - scene.TRAY_THICKNESS / 2) < 1e-4
 
 
+def _cup_on_shaken_tray(cup_contact, acc_g, tilt_deg, duration=1.0, freq=2.0):
+    """A tray (tilted by tilt_deg about y) on a carriage that a stiff PD drives along x as
+    x = A (1 - cos ωt), peak acceleration acc_g · g; cup on its centre. Returns the cup's largest
+    displacement on the tray [m]."""
+    from pydrake.multibody.tree import PrismaticJoint, SpatialInertia, UnitInertia
+    from pydrake.systems.primitives import TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+
+    builder = DiagramBuilder()
+    plant, _ = scene.add_plant(builder)
+    parser = scene.configure_parser(Parser(plant))
+    (tray,) = parser.AddModels(url="package://pmaf_drake_models/tray.sdf")
+    (cup,) = parser.AddModels(url=scene.CUP_URLS[cup_contact])
+    carriage = plant.AddRigidBody("carriage", tray, SpatialInertia(5.0, np.zeros(3), UnitInertia.SolidSphere(0.1)))
+    joint = plant.AddJoint(PrismaticJoint("x", plant.world_frame(), carriage.body_frame(), [1, 0, 0]))
+    plant.AddJointActuator("x", joint).set_controller_gains(PdControllerGains(p=1e5, d=2e3))
+    X_C_tray = RigidTransform(RotationMatrix.MakeYRotation(np.radians(tilt_deg)), [0, 0, 0.5])
+    plant.WeldFrames(carriage.body_frame(), plant.GetFrameByName("tray", tray), X_C_tray)
+    plant.SetDefaultFloatingBaseBodyPose(plant.GetBodyByName("cup", cup),
+                                         X_C_tray @ RigidTransform([0, 0, scene.TRAY_THICKNESS / 2]))
+    plant.Finalize()
+    w = 2 * np.pi * freq
+    amplitude = acc_g * G / w ** 2
+    t = np.linspace(0.0, duration, 1001)
+    x = np.vstack([amplitude * (1 - np.cos(w * t)), amplitude * w * np.sin(w * t)])
+    src = builder.AddSystem(TrajectorySource(PiecewisePolynomial.CubicShapePreserving(t, x, False)))
+    builder.Connect(src.get_output_port(), plant.get_desired_state_input_port(tray))
+    simulator = Simulator(builder.Build())
+    context = plant.GetMyContextFromRoot(simulator.get_mutable_context())
+    shift = 0.0
+    for t_k in np.arange(0.01, duration + 1e-9, 0.01):
+        simulator.AdvanceTo(t_k)
+        X = (plant.GetBodyByName("tray", tray).EvalPoseInWorld(context).inverse()
+             @ plant.GetBodyByName("cup", cup).EvalPoseInWorld(context))
+        shift = max(shift, float(np.linalg.norm(X.translation()[:2])))
+    return shift
+
+
+@pytest.mark.parametrize("cup_contact", ["feet", "hydroelastic"])
+def test_cup_on_a_shaken_tray_sticks_below_the_friction_limit_and_slides_above(cup_contact):
+    # Level tray, 0.45 g back and forth: below mu g, the cup must not creep.
+    assert _cup_on_shaken_tray(cup_contact, 0.45, 0.0) < 1e-4
+    # Tilted by 5 deg the downhill push reaches g (0.45 cos 5 + sin 5) = 0.54 g > mu g (less the
+    # normal-force change): it slides, by millimetres per half cycle (measured 9 / 12 mm in 2 s).
+    assert 2e-3 < _cup_on_shaken_tray(cup_contact, 0.45, 5.0) < 3e-2
+
+
 def test_unknown_cup_contact_is_reported():
     with pytest.raises(ValueError, match="cup_contact"):
         scene.add_dual_panda_scene(MultibodyPlant(scene.TIME_STEP), cup_contact="spheres")

@@ -55,6 +55,17 @@ class PlannerConsts:
         return self.group.n
 
 
+def _copy_unless_frozen(a: np.ndarray) -> np.ndarray:
+    return a if not a.flags.writeable else a.copy()
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    """A read-only view of ``a`` (``a`` itself is left as it is): see PlannerState.__deepcopy__."""
+    v = a.view()
+    v.flags.writeable = False
+    return v
+
+
 @dataclass
 class PlannerState:
     initialized: bool
@@ -83,16 +94,16 @@ class PlannerState:
 
     def __deepcopy__(self, memo) -> "PlannerState":
         # Drake clones the abstract state (twice per planner cycle); the generic deepcopy recursion
-        # over ten predicted paths costs 110 µs per clone, this 64 µs (about 1 % of the loop).
-        # Every field is a scalar, an array or the tuple of path arrays, so copying the arrays is a
-        # complete deep copy.
+        # over ten predicted paths costs 110 µs per clone. Every field is a scalar, an array or the
+        # tuple of path arrays, so copying the arrays is a complete deep copy; read-only arrays (the
+        # predicted paths, frozen when a cycle makes them) cannot change, so the copy shares them.
         new = dataclasses.replace(self)
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             if isinstance(v, np.ndarray):
-                setattr(new, f.name, v.copy())
+                setattr(new, f.name, _copy_unless_frozen(v))
             elif isinstance(v, tuple):
-                setattr(new, f.name, tuple(a.copy() if isinstance(a, np.ndarray) else a for a in v))
+                setattr(new, f.name, tuple(_copy_unless_frozen(a) if isinstance(a, np.ndarray) else a for a in v))
         return new
 
 
@@ -346,7 +357,8 @@ def planner_step(consts: PlannerConsts, state: PlannerState, obstacles, jacobian
                 if j != best and costs[j] < cfg.switching_hysteresis * costs[best]:
                     best = j
                     switches += 1
-            paths = tuple(ro.paths[: ro.lengths[a] + 1, a].copy() for a in range(A))
+            # read-only views of this rollout's own result (no copy; the state's clones share them)
+            paths = tuple(_frozen(ro.paths[: ro.lengths[a] + 1, a]) for a in range(A))
             pred_steps = ro.steps
         real = consts.singles[best]
         B_use = b[idx]
