@@ -73,7 +73,7 @@ class SimulationConfig:
     contact_model: str = "hydroelastic_with_fallback"
     # How the cup touches the tray: feet (eight point contacts under its bottom, models/cup.sdf) |
     # hydroelastic (a compliant-hydroelastic cylinder, models/cup_hydroelastic.sdf; the plant step
-    # costs about 1.6x as much).
+    # costs about 1.6x as much; a cup rocked by a shaking tray stays put on it, where the feet walk).
     cup_contact: str = "feet"
     # Meshcat publish period of the visualiser, s.
     publish_period: float = 0.02

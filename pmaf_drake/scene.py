@@ -43,8 +43,9 @@ CUP_URLS = {
     "feet": f"package://{PACKAGE_NAME}/cup.sdf",
     "hydroelastic": f"package://{PACKAGE_NAME}/cup_hydroelastic.sdf",
 }
-"""Cup models by ``simulation.cup_contact``: eight point contacts under the bottom (default, cheap)
-or a compliant-hydroelastic cylinder (its contact surface with the tray has ~40 faces)."""
+"""Cup models by ``simulation.cup_contact``: eight point contacts under the bottom (default; the plant
+step costs about 0.6x as much) or a compliant-hydroelastic cylinder (its contact surface with the tray
+has ~40 faces; a rocked cup stays put on it where the feet walk, README Models)."""
 
 TIME_STEP = 1e-3
 """Plant step [s] (discrete plant; the weld constraints need one)."""
