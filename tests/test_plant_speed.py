@@ -21,3 +21,26 @@ def test_hold_and_replay_time_the_plant():
     x_left = plant.get_state_output_port(plant.GetModelInstanceByName("left_panda")).Eval(
         plant.GetMyContextFromRoot(sim.get_context()))
     np.testing.assert_allclose(x_left[:7], scenario.robot.q_left, atol=2e-3)
+
+
+def _contacts_after(diagram, plant, t=0.05):
+    from pydrake.systems.analysis import Simulator
+
+    sim = Simulator(diagram)
+    sim.Initialize()
+    sim.AdvanceTo(t)
+    results = plant.get_contact_results_output_port().Eval(plant.GetMyContextFromRoot(sim.get_context()))
+    return results.num_point_pair_contacts(), results.num_hydroelastic_contacts()
+
+
+def test_the_scenarios_cup_model_is_the_one_simulated():
+    """simulation.cup_contact reaches the plant in the replay and in the station: the cup stands on
+    its eight feet (point contacts) or on the hydroelastic cylinder (one contact surface)."""
+    from pmaf_drake.station import build_station
+
+    for text, expected in ((None, (8, 0)), ("{simulation: {cup_contact: hydroelastic}}", (0, 1))):
+        scenario = load_scenario(text=text)
+        diagram, plant = plant_speed.build_replay(scenario, None, None, hold=True)
+        assert _contacts_after(diagram, plant) == expected, text
+        station = build_station(scenario)
+        assert _contacts_after(station.diagram, station.plant) == expected, text
