@@ -38,9 +38,14 @@ def test_the_scenarios_cup_model_is_the_one_simulated():
     its eight feet (point contacts) or on the hydroelastic cylinder (one contact surface)."""
     from pmaf_drake.station import build_station
 
-    for text, expected in ((None, (8, 0)), ("{simulation: {cup_contact: hydroelastic}}", (0, 1))):
-        scenario = load_scenario(text=text)
+    for cup, expected in ((None, (8, 0)), ("hydroelastic", (0, 1))):
+        cup_text = "" if cup is None else f"simulation: {{cup_contact: {cup}}}"
+        scenario = load_scenario(text=f"{{{cup_text}}}")
+        assert scenario.simulation.cup_contact == (cup or "feet")
         diagram, plant = plant_speed.build_replay(scenario, None, None, hold=True)
-        assert _contacts_after(diagram, plant) == expected, text
-        station = build_station(scenario)
-        assert _contacts_after(station.diagram, station.plant) == expected, text
+        assert _contacts_after(diagram, plant) == expected, cup
+        # the station holding its start pose (the closed loop's start-up transient rocks the cup
+        # for its first 0.5 s, README Controller)
+        station = build_station(load_scenario(text=f"{{planner: {{kind: none}}, {cup_text}}}" if cup
+                                              else "{planner: {kind: none}}"))
+        assert _contacts_after(station.diagram, station.plant) == expected, cup
