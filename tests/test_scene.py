@@ -137,26 +137,47 @@ def test_releasing_both_welds_drops_the_tray(hold):
     assert z0 - z1 > 0.3, (z0, z1)
 
 
-def _cup_on_tilted_tray(tilt_deg, cup_contact="feet", duration=0.3, yaw_deg=0.0):
-    """A tray welded to the world, tilted by tilt_deg about its y axis, cup on its centre (turned
-    by yaw_deg about its own axis). Returns the cup's displacement along the tray's surface [m]
-    and its pose in the tray frame."""
+def _tray_with_cup(cup_contact, X_P_tray, yaw_deg=0.0, carriage_axis=None):
+    """Plant (not yet in a built diagram) with a tray welded at X_P_tray and the cup of
+    ``cup_contact`` standing on its centre, turned by yaw_deg. P is the world, or with
+    ``carriage_axis`` a 5 kg carriage on a PD-driven prismatic joint along that world axis (desired
+    state through the tray instance's port). Returns (builder, plant, tray_body, cup_body)."""
     builder = DiagramBuilder()
     plant, _ = scene.add_plant(builder)
     parser = scene.configure_parser(Parser(plant))
     (tray,) = parser.AddModels(url="package://pmaf_drake_models/tray.sdf")
     (cup,) = parser.AddModels(url=scene.CUP_URLS[cup_contact])
-    X_W_tray = RigidTransform(RotationMatrix.MakeYRotation(np.radians(tilt_deg)), [0, 0, 0.5])
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("tray", tray), X_W_tray)
-    X_W_cup = X_W_tray @ RigidTransform(RotationMatrix.MakeZRotation(np.radians(yaw_deg)),
-                                        [0, 0, scene.TRAY_THICKNESS / 2])
-    plant.SetDefaultFloatingBaseBodyPose(plant.GetBodyByName("cup", cup), X_W_cup)
+    parent = plant.world_frame()
+    if carriage_axis is not None:
+        from pydrake.multibody.tree import PrismaticJoint, SpatialInertia, UnitInertia
+
+        carriage = plant.AddRigidBody("carriage", tray, SpatialInertia(5.0, np.zeros(3), UnitInertia.SolidSphere(0.1)))
+        joint = plant.AddJoint(PrismaticJoint("x", parent, carriage.body_frame(), carriage_axis))
+        plant.AddJointActuator("x", joint).set_controller_gains(PdControllerGains(p=1e5, d=2e3))
+        parent = carriage.body_frame()  # at the world origin while the joint is at 0
+    plant.WeldFrames(parent, plant.GetFrameByName("tray", tray), X_P_tray)
+    cup_body = plant.GetBodyByName("cup", cup)
+    plant.SetDefaultFloatingBaseBodyPose(cup_body, X_P_tray @ RigidTransform(
+        RotationMatrix.MakeZRotation(np.radians(yaw_deg)), [0, 0, scene.TRAY_THICKNESS / 2]))
     plant.Finalize()
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
+    return builder, plant, plant.GetBodyByName("tray", tray), cup_body
+
+
+def _cup_in_tray(context, tray_body, cup_body):
+    """Pose of the cup's frame in the tray's frame."""
+    return tray_body.EvalPoseInWorld(context).inverse() @ cup_body.EvalPoseInWorld(context)
+
+
+def _cup_on_tilted_tray(tilt_deg, cup_contact="feet", duration=0.3, yaw_deg=0.0):
+    """A tray welded to the world, tilted by tilt_deg about its y axis, cup on its centre (turned
+    by yaw_deg about its own axis). Returns the cup's displacement along the tray's surface [m]
+    and its pose in the tray frame."""
+    X_W_tray = RigidTransform(RotationMatrix.MakeYRotation(np.radians(tilt_deg)), [0, 0, 0.5])
+    builder, plant, tray, cup = _tray_with_cup(cup_contact, X_W_tray, yaw_deg)
+    simulator = Simulator(builder.Build())
     context = plant.GetMyContextFromRoot(simulator.get_mutable_context())
     simulator.AdvanceTo(duration)
-    X = X_W_tray.inverse() @ plant.GetBodyByName("cup", cup).EvalPoseInWorld(context)
+    X = _cup_in_tray(context, tray, cup)
     return np.linalg.norm(X.translation()[:2]), X
 
 
@@ -192,65 +213,39 @@ def test_cup_feet_slide_upright_in_their_weakest_direction():
 def test_cup_feet_carry_the_cup_and_its_body_stays_clear_of_the_tray():
     """Standing on the tray, only the feet touch it (eight point contacts, each carrying an eighth of
     the weight), and the raised body cylinder stays clear."""
-    builder = DiagramBuilder()
-    plant, _ = scene.add_plant(builder)
-    parser = scene.configure_parser(Parser(plant))
-    (tray,) = parser.AddModels(url="package://pmaf_drake_models/tray.sdf")
-    (cup,) = parser.AddModels(url=scene.CUP_URLS["feet"])
-    X_W_tray = RigidTransform([0, 0, 0.5])
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("tray", tray), X_W_tray)
-    plant.SetDefaultFloatingBaseBodyPose(plant.GetBodyByName("cup", cup),
-                                         X_W_tray @ RigidTransform([0, 0, scene.TRAY_THICKNESS / 2]))
-    plant.Finalize()
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
+    builder, plant, tray, cup = _tray_with_cup("feet", RigidTransform([0, 0, 0.5]))
+    simulator = Simulator(builder.Build())
     context = plant.GetMyContextFromRoot(simulator.get_mutable_context())
     simulator.AdvanceTo(0.5)
     results = plant.get_contact_results_output_port().Eval(context)
     assert results.num_hydroelastic_contacts() == 0
     assert results.num_point_pair_contacts() == 8
     normal = [results.point_pair_contact_info(i).contact_force()[2] for i in range(8)]
-    m = plant.GetBodyByName("cup", cup).default_mass()
-    np.testing.assert_allclose(np.abs(normal), m * G / 8, rtol=0.05)
-    X = X_W_tray.inverse() @ plant.GetBodyByName("cup", cup).EvalPoseInWorld(context)
-    assert abs(X.translation()[2] - scene.TRAY_THICKNESS / 2) < 1e-4
+    np.testing.assert_allclose(np.abs(normal), cup.default_mass() * G / 8, rtol=0.05)
+    assert abs(_cup_in_tray(context, tray, cup).translation()[2] - scene.TRAY_THICKNESS / 2) < 1e-4
 
 
 def _cup_on_shaken_tray(cup_contact, acc_g, tilt_deg, duration=1.0, freq=2.0):
     """A tray (tilted by tilt_deg about y) on a carriage that a stiff PD drives along x as
     x = A (1 - cos ωt), peak acceleration acc_g · g; cup on its centre. Returns the cup's largest
     displacement on the tray [m]."""
-    from pydrake.multibody.tree import PrismaticJoint, SpatialInertia, UnitInertia
     from pydrake.systems.primitives import TrajectorySource
     from pydrake.trajectories import PiecewisePolynomial
 
-    builder = DiagramBuilder()
-    plant, _ = scene.add_plant(builder)
-    parser = scene.configure_parser(Parser(plant))
-    (tray,) = parser.AddModels(url="package://pmaf_drake_models/tray.sdf")
-    (cup,) = parser.AddModels(url=scene.CUP_URLS[cup_contact])
-    carriage = plant.AddRigidBody("carriage", tray, SpatialInertia(5.0, np.zeros(3), UnitInertia.SolidSphere(0.1)))
-    joint = plant.AddJoint(PrismaticJoint("x", plant.world_frame(), carriage.body_frame(), [1, 0, 0]))
-    plant.AddJointActuator("x", joint).set_controller_gains(PdControllerGains(p=1e5, d=2e3))
     X_C_tray = RigidTransform(RotationMatrix.MakeYRotation(np.radians(tilt_deg)), [0, 0, 0.5])
-    plant.WeldFrames(carriage.body_frame(), plant.GetFrameByName("tray", tray), X_C_tray)
-    plant.SetDefaultFloatingBaseBodyPose(plant.GetBodyByName("cup", cup),
-                                         X_C_tray @ RigidTransform([0, 0, scene.TRAY_THICKNESS / 2]))
-    plant.Finalize()
+    builder, plant, tray, cup = _tray_with_cup(cup_contact, X_C_tray, carriage_axis=[1, 0, 0])
     w = 2 * np.pi * freq
     amplitude = acc_g * G / w ** 2
     t = np.linspace(0.0, duration, 1001)
     x = np.vstack([amplitude * (1 - np.cos(w * t)), amplitude * w * np.sin(w * t)])
     src = builder.AddSystem(TrajectorySource(PiecewisePolynomial.CubicShapePreserving(t, x, False)))
-    builder.Connect(src.get_output_port(), plant.get_desired_state_input_port(tray))
+    builder.Connect(src.get_output_port(), plant.get_desired_state_input_port(tray.model_instance()))
     simulator = Simulator(builder.Build())
     context = plant.GetMyContextFromRoot(simulator.get_mutable_context())
     shift = 0.0
     for t_k in np.arange(0.01, duration + 1e-9, 0.01):
         simulator.AdvanceTo(t_k)
-        X = (plant.GetBodyByName("tray", tray).EvalPoseInWorld(context).inverse()
-             @ plant.GetBodyByName("cup", cup).EvalPoseInWorld(context))
-        shift = max(shift, float(np.linalg.norm(X.translation()[:2])))
+        shift = max(shift, float(np.linalg.norm(_cup_in_tray(context, tray, cup).translation()[:2])))
     return shift
 
 
@@ -259,7 +254,7 @@ def test_cup_on_a_shaken_tray_sticks_below_the_friction_limit_and_slides_above(c
     # Level tray, 0.45 g back and forth: below mu g, the cup must not creep.
     assert _cup_on_shaken_tray(cup_contact, 0.45, 0.0) < 1e-4
     # Tilted by 5 deg the downhill push reaches g (0.45 cos 5 + sin 5) = 0.54 g > mu g (less the
-    # normal-force change): it slides, by millimetres per half cycle (measured 9 / 12 mm in 2 s).
+    # normal-force change): it slides, by millimetres per half cycle.
     assert 2e-3 < _cup_on_shaken_tray(cup_contact, 0.45, 5.0) < 3e-2
 
 
