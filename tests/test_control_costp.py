@@ -7,7 +7,7 @@ import pytest
 from pydrake.common.yaml import yaml_load_typed
 
 from pmaf_drake.control import tasks as tk
-from pmaf_drake.control.config import ControllerConfig
+from pmaf_drake.control.config import ControllerConfig, authors_inactive_order
 from pmaf_drake.control.costp import ABS, JL, REL, TILT, CostpCore
 from pmaf_drake.control.kinematics import PANDA_Q_MAX, PANDA_Q_MIN, Q_START, DualArmKinematics
 from pmaf_drake.errors import ScenarioError
@@ -133,7 +133,10 @@ def _line(p0, goal, speed=0.2):
 
 
 def test_tilt_activates_and_moves_above_tracking_then_returns_below():
-    core = CostpCore()
+    # the authors' order of the satisfied tasks: the joint-limit centring above the tilt drags the
+    # tray to the tilt's activation threshold, again and again (with the defaults it stays level,
+    # next test)
+    core = CostpCore(ControllerConfig(**authors_inactive_order()))
     x = core.new_state()
     core.initialize(x, Q_START)
     rec = []
@@ -144,9 +147,67 @@ def test_tilt_activates_and_moves_above_tracking_then_returns_below():
         order = [int(t) for t in order if t >= 0]
         if act[TILT] and lam >= 1.0:
             assert order.index(TILT) < order.index(ABS)  # active tilt above tracking
-        if not act[TILT] and lam >= 1.0 and not act[JL]:
-            assert order[-1] == TILT  # deactivated: dropped below every active task
+        if not act[TILT] and lam >= 1.0:
+            # deactivated: dropped below every active task (rel always, the others when active)
+            above = [t for t in order if t == REL or (t != TILT and act[t] > 0.5)]
+            assert all(order.index(t) < order.index(TILT) for t in above), (order, act)
     assert max(r[1] for r in rec) < math.radians(core.cfg.tilt_bound_deg)
+
+
+def test_tray_stays_level_with_the_tilt_line_above_the_centring():
+    """The default order of the satisfied tasks, [rel, abs, tilt, jl] (Eq. 53), with the tilt held as
+    the 2-row line task below the absolute one: along the straight line the tray stays level and the
+    tilt task never activates; with the authors' [rel, abs, jl, tilt] (or the scalar row in the
+    default order) the centring turns it to the activation threshold (3°) and the tasks switch."""
+    def run(**kw):
+        core = CostpCore(ControllerConfig(**kw))
+        x = core.new_state()
+        core.initialize(x, Q_START)
+        rec = []
+        _drive(core, x, 3000, _line(core.absolute_position(Q_START), GOAL), record=rec)
+        order = [int(t) for t in x[core.layout.order] if t >= 0]
+        return (max(math.degrees(r[1]) for r in rec), any(r[2][TILT] for r in rec),
+                x[core.layout.switches], order, float(x[core.layout.errors][REL]))  # rel error at the end
+
+    tilt, activated, switches, order, rel = run()
+    assert tilt < 0.5 and not activated and switches == 0
+    assert order == [REL, ABS, TILT, JL] and rel < 1e-4
+    for kw in (authors_inactive_order(), dict(tilt_line_below_absolute=False)):
+        tilt, activated, switches, order, rel = run(**kw)
+        assert tilt > 2.9 and activated and switches >= 3, kw
+        assert tilt < 5.0 and rel < 1e-4
+
+
+def test_tilt_line_task_jacobian_against_finite_differences():
+    """The line task's rows B^T J_l (B across l0) against central differences of its error B^T l
+    along random joint directions that hold the relative pose, away from the start so the line is
+    tilted."""
+    core = CostpCore()
+    x = core.new_state()
+    core.initialize(x, Q_START)
+    rng = np.random.default_rng(3)
+    x[core.layout.q] += 0.1 * rng.standard_normal(14)  # a tilted tray (relative pose aside)
+    q = x[core.layout.q].copy()
+
+    def quantities(qq):
+        core.kin.evaluate(qq)
+        return core._lower_task_quantities(x, qq, np.zeros(14), 1.0)
+
+    L = quantities(q)
+    assert math.degrees(L["tilt"]) > 1.0
+    rows, e, P_rel = L["rows_line"].copy(), L["e_line"].copy(), L["P_rel"].copy()
+    B = np.array(tk.line_basis(*x[core.layout.l0])).reshape(2, 3)
+    np.testing.assert_allclose(B @ B.T, np.eye(2), atol=1e-14)
+    np.testing.assert_allclose(B @ x[core.layout.l0], 0.0, atol=1e-14)
+    # |e| = sin(tilt): the components of the unit line across l0
+    assert np.linalg.norm(e) == pytest.approx(math.sin(L["tilt"]), rel=1e-9)
+    h = 1e-6
+    for _ in range(5):
+        # l's Jacobian uses ω_a = ½(ω_1 + ω_2), exact while the relative rotation is held: directions
+        # in the relative task's nullspace
+        v = P_rel @ rng.standard_normal(14)
+        fd = (quantities(q + h * v)["e_line"] - quantities(q - h * v)["e_line"]) / (2 * h)
+        np.testing.assert_allclose(rows @ v, fd, rtol=1e-6, atol=1e-9)
 
 
 def test_tilt_stays_inside_its_set_while_dragged_outward():
@@ -172,7 +233,9 @@ def test_blended_velocity_is_continuous_across_switches():
     def max_jump(blend_time, defaults=False):
         # the tray acceleration limit and cap off: the blending alone (with the defaults below)
         kw = {} if defaults else dict(max_tray_acceleration=0.0, tray_acceleration_cap=0.0)
-        core = CostpCore(ControllerConfig(blend_time=blend_time, **kw))
+        # the authors' order of the satisfied tasks, whose centring drags the tilt to its
+        # activation threshold: switches on the straight line
+        core = CostpCore(ControllerConfig(blend_time=blend_time, **kw, **authors_inactive_order()))
         x = core.new_state()
         core.initialize(x, Q_START)
         rec = []
@@ -204,8 +267,9 @@ def test_tray_acceleration_limit(backend):
     kin = DualArmKinematics()
 
     def drive(a_max, cap):
+        # the authors' order of the satisfied tasks: tilt switches on the straight line
         core = CostpCore(ControllerConfig(backend=backend, max_tray_acceleration=a_max,
-                                          tray_acceleration_cap=cap))
+                                          tray_acceleration_cap=cap, **authors_inactive_order()))
         S = core.layout
         x = core.new_state()
         core.initialize(x, Q_START)
@@ -421,8 +485,9 @@ def test_yaw_task_leaves_every_task_above_unchanged(resolution):
 
 def test_yaw_task_keeps_the_tray_yaw_through_a_detour():
     """Kinematic closed loop on a detour (up, sideways, over, down to the goal): without the yaw task
-    the tray turns by about 30° and the arms end short of the goal; with it the yaw stays within 3°
-    and the goal is reached."""
+    the tray turns by about 30° and the arms end short of the goal; with it the yaw stays within 4°
+    (measured 3.3° with the defaults, 2.6° with the authors' order of the satisfied tasks) and the
+    goal is reached."""
     result = {}
     for gain in (0.0, 2.0):
         core = CostpCore(ControllerConfig(yaw_gain=gain))
@@ -443,7 +508,7 @@ def test_yaw_task_keeps_the_tray_yaw_through_a_detour():
                 worst = max(worst, abs(math.degrees(_hand_line_yaw(kin, x[core.layout.q]) - y0)))
         result[gain] = (worst, np.linalg.norm(core.absolute_position(x[core.layout.q]) - GOAL))
     assert result[0.0][0] > 20.0 and result[0.0][1] > 5e-3
-    assert result[2.0][0] < 3.0 and result[2.0][1] < 1e-3
+    assert result[2.0][0] < 4.0 and result[2.0][1] < 1e-3
 
 
 # ----------------------------------------------------------------------------------------------

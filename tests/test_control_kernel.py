@@ -8,7 +8,7 @@ import pytest
 
 from pmaf_drake.control import kernel as kn
 from pmaf_drake.control import tasks as tk
-from pmaf_drake.control.config import ControllerConfig
+from pmaf_drake.control.config import ControllerConfig, authors_inactive_order
 from pmaf_drake.control.costp import JL, TILT, CostpCore
 from pmaf_drake.control.kinematic_loop import straight_line_targets
 from pmaf_drake.control.kinematics import PANDA_Q_MAX, PANDA_Q_MIN, Q_START, DualArmKinematics
@@ -87,13 +87,19 @@ def _tight_q_max():
     return q_max
 
 
+# name: (config, joint limits, steps, what the run must pass through). With the defaults the tray
+# stays level on the straight line (no tilt switching); the authors' order of the satisfied tasks
+# (the centring above the tilt) drags the tilt to its activation threshold again and again.
 CLOSED_LOOPS = {
-    "defaults": (dict(), None, 3000),
-    "fixed_order_exp2": (dict(switching=False, joint_limit_gain=2.0, tilt_gain=0.1), None, 3000),
+    "defaults": (dict(), None, 3000, ()),
+    "authors_order": (authors_inactive_order(), None, 3000, ("tilt", "blend")),
+    "fixed_order_exp2": (dict(switching=False, joint_limit_gain=2.0, tilt_gain=0.1), None, 3000, ()),
     "normalized_jl_no_blend": (dict(joint_limit_normalized=True, joint_limit_exponent=2, blend_time=0.0,
-                                    clamp_joints=False), None, 2500),
-    "tight_joint_limit": (dict(joint_limit_gain=1.0), "tight", 3000),
-    "yaw_task_off": (dict(yaw_gain=0.0), None, 2000),
+                                    clamp_joints=False, **authors_inactive_order()), None, 2500, ("tilt",)),
+    "tight_joint_limit": (dict(joint_limit_gain=1.0), "tight", 3000, ("jl", "blend")),
+    "tight_joint_limit_authors_order": (dict(joint_limit_gain=1.0, **authors_inactive_order()), "tight", 3000,
+                                        ("jl", "tilt", "blend")),
+    "yaw_task_off": (dict(yaw_gain=0.0, **authors_inactive_order()), None, 2000, ("tilt", "blend")),
 }
 
 
@@ -102,7 +108,7 @@ def test_closed_loop_matches_numpy_reference(name):
     """Kinematic closed loop (commanded joints = robot) on the straight line, d_min varying so the
     funnel radius moves: the compiled and the numpy step give the same state to 1e-9 at every step,
     through task activations, blends and (for the tight limit) blocked joints."""
-    kw, qm, steps = CLOSED_LOOPS[name]
+    kw, qm, steps, expect = CLOSED_LOOPS[name]
     a, b, xa, xb = _pair(q_max=_tight_q_max() if qm == "tight" else None, **kw)
     S = a.layout
     tg = straight_line_targets(a.absolute_position(Q_START), GOAL)
@@ -119,11 +125,14 @@ def test_closed_loop_matches_numpy_reference(name):
         seen["jl"] |= bool(xa[S.active][JL])
         seen["blend"] |= bool(xa[S.lam] < 1.0) and i > 50
     assert xa[S.switches] == xb[S.switches]
-    if kw.get("switching", True):
+    if "tilt" in expect:
         assert xa[S.switches] >= 3 and seen["tilt"]
-        assert seen["blend"] or kw.get("blend_time") == 0.0
-    if qm == "tight":
-        assert seen["jl"]
+    if "blend" in expect:
+        assert seen["blend"]
+    if "jl" in expect:
+        assert seen["jl"] and xa[S.switches] >= 1
+    if not expect:
+        assert not seen["tilt"]
 
 
 @pytest.mark.parametrize("kw,steps", [(dict(joint_range_reduction=REDUCED), 7000),

@@ -29,6 +29,14 @@ TASK_ALIASES = {
 }
 
 
+def authors_inactive_order() -> dict:
+    """The satisfied tasks ordered as in the authors' code, [rel, abs, jl, tilt]: the tilt last, as
+    the scalar row f, below the joint-limit centring (`ControllerConfig(**authors_inactive_order())`;
+    a scenario writes the same two keys under `controller`). There the centring turns the tray to
+    the tilt task's activation threshold again and again (a 2-3° saw-tooth at about 1 Hz)."""
+    return {"inactive_order": ["absolute_funnel", "joint_limits", "tilt"], "tilt_line_below_absolute": False}
+
+
 def canonical_task(name: str) -> str:
     return TASK_ALIASES.get(str(name).strip().lower(), "")
 
@@ -57,6 +65,15 @@ class ControllerConfig:
     tilt_bound_deg: float = 5.0  # the set: tilt <= bound (code: 5°)
     tilt_activation_margin_deg: float = 2.0  # activate this far inside the bound
     tilt_hysteresis_deg: float = 1.0  # deactivate only this much below the activation threshold
+    # Below the absolute task (with the default orders: while the tilt is inside its set) the tilt
+    # task holds the tray's line l = R_aᵀ e_z as a 2-row task, ė = −(tilt_gain / T) e with e the
+    # components of l across its start value, and both rows are projected out for the tasks below
+    # (Eq. 53, whose joint-limit term acts in the nullspace of [J_rel; J_pa; J_lzerr]). The scalar
+    # f = |l − l0|² (its one row, used above the absolute task, where the tilt may move along the
+    # cone's boundary) has a vanishing gradient at zero tilt: as a lower task it lets the
+    # joint-limit centring turn the tray in the other direction, 2-3° within a second and, at the
+    # start of every run, at the 2 rad/s joint speed limit. False = the scalar row everywhere.
+    tilt_line_below_absolute: bool = True
 
     # --- funnel around the planner reference (Eq. 45), radius tied to d_min ---
     funnel_radius_min: float = 0.001  # m, radius when d_min <= funnel_dmin_near
@@ -146,11 +163,13 @@ class ControllerConfig:
     priority_order: list[str] = field(
         default_factory=lambda: ["relative_pose", "tilt", "joint_limits", "absolute_funnel"])
     # Order of the *deactivated* tasks, which drop below all active ones and act in their
-    # self-motion. The default reverses the active order, which reproduces the four orders of the
-    # authors' code (reference facts §5.5): all satisfied -> [rel, abs, jl, tilt]; tilt active ->
-    # [rel, tilt, abs, jl]; joint limits active -> [rel, jl, abs, tilt]; both -> [rel, tilt, jl, abs].
+    # self-motion. The default is the paper's example order (Eq. 53: rel, abs, tilt, jl, the
+    # joint-limit avoidance "in the augmented nullspace of the three main tasks", §VIII): all
+    # satisfied -> [rel, abs, tilt, jl]; tilt active -> [rel, tilt, abs, jl]; joint limits active ->
+    # [rel, jl, abs, tilt]; both -> [rel, tilt, jl, abs]. The authors' code has [rel, abs, jl, tilt]
+    # when all are satisfied (reference facts §5.5; `authors_inactive_order()`), the other three alike.
     inactive_order: list[str] = field(
-        default_factory=lambda: ["absolute_funnel", "joint_limits", "tilt"])
+        default_factory=lambda: ["absolute_funnel", "tilt", "joint_limits"])
     # Order used when switching is false (the ablation Exp. 2: rel, jl, abs, tilt).
     fixed_order: list[str] = field(
         default_factory=lambda: ["relative_pose", "joint_limits", "absolute_funnel", "tilt"])

@@ -390,18 +390,22 @@ class CostpCore:
         w1 = ra1[0] * dx + ra1[1] * dy + ra1[2] * dz
         J_f = w1 * Jw[0] - w0 * Jw[1]
         c = lx * l0x + ly * l0y + lz * l0z
-        phi = math.acos(c if c < 1.0 else 1.0)
+        # φ = atan2(|l × l0|, l·l0): acos(l·l0) loses half the digits near zero tilt
+        cx, cy, cz = ly * l0z - lz * l0y, lz * l0x - lx * l0z, lx * l0y - ly * l0x
+        phi = math.atan2(math.sqrt(cx * cx + cy * cy + cz * cz), c)
         nJ = float(J_f @ J_f)
         fdot = -cfg.tilt_gain * self._invT * f  # desired ḟ (drive the line back to its start)
         L["fdot"] = fdot
-        if nJ < 1e-16:
-            # at zero tilt the gradient of f vanishes: stack the 2 tilt directions instead
-            J_l = tk.tilt_line_jacobian(R_a, 0.5 * Jw)
-            l0 = x[S.l0]
-            rows_tilt = (J_l - np.outer(l0, l0 @ J_l))[:2]
-        else:
-            rows_tilt = J_f[None, :]
+        # The tray's line as a 2-row task: the components e = Bᵀ l of l across l0 (B = [b1 b2], an
+        # orthonormal basis of the plane across l0) and their Jacobian Bᵀ J_l (Eq. 53's J_lzerr),
+        # well conditioned at zero tilt where the gradient of f vanishes.
+        J_l = tk.tilt_line_jacobian(R_a, 0.5 * Jw)
+        B = np.array(tk.line_basis(l0x, l0y, l0z)).reshape(2, 3)
+        rows_line = B @ J_l
+        e_line = B @ np.array((lx, ly, lz))
+        rows_tilt = rows_line if nJ < 1e-16 else J_f[None, :]
         L["tilt"], L["f_tilt"], L["J_f"], L["rows_tilt"] = phi, f, J_f, rows_tilt
+        L["rows_line"], L["e_line"] = rows_line, e_line
         L["nJ_f"] = nJ
         L["R_a"] = R_a
         if cfg.resolution == "paper":
@@ -564,12 +568,23 @@ class CostpCore:
                 if not last:
                     if L["rows_abs"] is J:
                         Gi = inv_small(G)
-                        if math.isfinite(Gi[0, 0]) and G.trace() * Gi.trace() < 1e12:
+                        # an inverse Gram matrix beyond condition ~1e8 amplifies rounding into the
+                        # tasks below (1e-7 between the backends at 1e10): the rank-revealing path
+                        if math.isfinite(Gi[0, 0]) and G.trace() * Gi.trace() < 1e8:
                             P = P - A.T @ (Gi @ A)
                         else:
                             P = tk.project_out_rows(P, J)
                     else:
                         P = tk.project_out_rows(P, L["rows_abs"])
+            elif t == TILT and abs_done and cfg.tilt_line_below_absolute:
+                # below the absolute task (the tilt inside its set): hold the tray's line, both
+                # tilt directions, so the tasks below (the joint-limit centring) cannot turn it
+                Jl = L["rows_line"]
+                A = Jl @ P
+                r = -(cfg.tilt_gain * self._invT) * L["e_line"] - Jl @ qd
+                qd += tk.damped_pinv_apply(A, r, cfg.tilt_damping)
+                if not last:
+                    P = tk.project_out_rows(P, Jl)
             elif t == TILT:
                 J = L["J_f"]
                 a = J @ P

@@ -20,6 +20,8 @@ import math
 
 import numpy as np
 
+from pmaf_drake.control.tasks import line_basis
+
 try:  # pragma: no cover - depends on the environment
     import numba
     HAVE_NUMBA = True
@@ -33,8 +35,8 @@ REL, ABS, TILT, JL, SV = 0, 1, 2, 3, 4
 F_T, F_INVT, F_TP, F_VMAX, F_RAMP, F_FILT, F_KREL, F_LREL, F_LABS, F_LTILT, F_LJL = range(11)
 (F_RMIN, F_RMAX, F_DNEAR, F_DFAR, F_INNER, F_GABS, F_MAXCORR, F_MAXRESC, F_GTILT, F_GJL,
  F_JLMAX, F_DWELL, F_DB, F_TBOUND, F_TON, F_TOFF, F_FHYST, F_JLON, F_JLOFF, F_BLEND, F_QDMAX,
- F_JLSCALE, F_AMAXT, F_ACAP, F_JLHOLD, F_GYAW, F_YAWMAX, F_LYAW) = range(11, 39)
-N_FP = 39
+ F_JLSCALE, F_AMAXT, F_ACAP, F_JLHOLD, F_GYAW, F_YAWMAX, F_LYAW, F_TLINE) = range(11, 40)
+N_FP = 40
 # integer parameters (ip[...])
 I_FROWS, I_SWITCH, I_CLAMP, I_JLEXP, I_JLNORM, I_NPRIO, I_NINACT, I_NFIXED = range(8)
 I_PRIO, I_INACT, I_FIXED = 8, 13, 18
@@ -50,6 +52,9 @@ def _njit(f):
     if HAVE_NUMBA:
         return numba.njit(cache=True, fastmath=False, error_model="numpy")(f)
     return f
+
+
+_line_basis = _njit(line_basis)  # the numpy step's own function, compiled
 
 
 # ----------------------------------------------------------------------------------------------
@@ -492,7 +497,7 @@ def _row_task(qd, P, J, target, damping):
 
 @_njit
 def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_rows_is_J, J_f, fdot,
-                   nJ_f, rows_tilt, u_jl, nvec, fp, J_yaw, yaw_dot):
+                   nJ_f, rows_tilt, rows_line, edot_line, u_jl, nvec, fp, J_yaw, yaw_dot):
     qd = u_rel.copy()
     P = P_rel
     abs_done = False
@@ -527,12 +532,24 @@ def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_r
                     Gi = _inv(G)
                     trG = G[0, 0] + G[1, 1] + G[2, 2]
                     trGi = Gi[0, 0] + Gi[1, 1] + Gi[2, 2]
-                    if math.isfinite(Gi[0, 0]) and trG * trGi < 1e12:
+                    if math.isfinite(Gi[0, 0]) and trG * trGi < 1e8:  # CostpCore: condition
                         P = _msub(P, _mtm(A, _mm(Gi, A)))
                     else:
                         P = _project_out_rows(P, J, 1e-9)
                 else:
                     P = _project_out_rows(P, rows_abs, 1e-9)
+        elif t == TILT and abs_done and fp[F_TLINE] > 0.0:
+            # below the absolute task: the tray's line held as a 2-row task (CostpCore)
+            A = _mm(rows_line, P)
+            r = _mv(rows_line, qd)
+            for i in range(2):
+                r[i] = edot_line[i] - r[i]
+            G = _mmt(A, A)
+            for i in range(2):
+                G[i, i] += fp[F_LTILT]
+            _add(qd, _mtv(A, _mv(_inv(G), r)))
+            if not last:
+                P = _project_out_rows(P, rows_line, 1e-9)
         elif t == TILT:
             a, n2 = _row_task(qd, P, J_f, fdot, fp[F_LTILT])
             if not last:
@@ -746,20 +763,25 @@ def costp_step(x, tx, ty, tz, d_min, fp, ip, off, M, D, bases, lims, snap):
         J_f[c] = w1 * Jw[0, c] - w0 * Jw[1, c]
         nJ += J_f[c] * J_f[c]
     cc = lx * l0x + ly * l0y + lz * l0z
-    phi = math.acos(cc if cc < 1.0 else 1.0)
+    c1, c2, c3 = ly * l0z - lz * l0y, lz * l0x - lx * l0z, lx * l0y - ly * l0x
+    phi = math.atan2(math.sqrt(c1 * c1 + c2 * c2 + c3 * c3), cc)
     fdot = -fp[F_GTILT] * iT * f
+    # the line task: J_l = R_aᵀ [e_z]× (½ Jw), rows Bᵀ J_l, error Bᵀ l, desired rate −(g/T) Bᵀ l
+    SJ = np.zeros((3, 14))
+    for c in range(14):
+        SJ[0, c] = -0.5 * Jw[1, c]
+        SJ[1, c] = 0.5 * Jw[0, c]
+    J_l = _mtm(R_a, SJ)
+    b1x, b1y, b1z, b2x, b2y, b2z = _line_basis(l0x, l0y, l0z)
+    rows_line = np.empty((2, 14))
+    for c in range(14):
+        rows_line[0, c] = b1x * J_l[0, c] + b1y * J_l[1, c] + b1z * J_l[2, c]
+        rows_line[1, c] = b2x * J_l[0, c] + b2y * J_l[1, c] + b2z * J_l[2, c]
+    edot_line = np.empty(2)
+    edot_line[0] = -fp[F_GTILT] * iT * (b1x * lx + b1y * ly + b1z * lz)
+    edot_line[1] = -fp[F_GTILT] * iT * (b2x * lx + b2y * ly + b2z * lz)
     if nJ < 1e-16:
-        # J_l = R_aᵀ [e_z]× (½ Jw); rows (J_l − l0 (l0ᵀ J_l))[:2]
-        SJ = np.zeros((3, 14))
-        for c in range(14):
-            SJ[0, c] = -0.5 * Jw[1, c]
-            SJ[1, c] = 0.5 * Jw[0, c]
-        J_l = _mtm(R_a, SJ)
-        rows_tilt = np.empty((2, 14))
-        for c in range(14):
-            lj = l0x * J_l[0, c] + l0y * J_l[1, c] + l0z * J_l[2, c]
-            rows_tilt[0, c] = J_l[0, c] - l0x * lj
-            rows_tilt[1, c] = J_l[1, c] - l0y * lj
+        rows_tilt = rows_line
     else:
         rows_tilt = np.empty((1, 14))
         for c in range(14):
@@ -937,7 +959,7 @@ def costp_step(x, tx, ty, tz, d_min, fp, ip, off, M, D, bases, lims, snap):
     for j in range(14):
         bcur[j] = x[obk + j] > 0.5
     qd = _mode_velocity(order, n, bcur, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_rows_is_J, J_f, fdot,
-                        nJ, rows_tilt, u_jl, nvec, fp, J_yaw, yaw_dot)
+                        nJ, rows_tilt, rows_line, edot_line, u_jl, nvec, fp, J_yaw, yaw_dot)
     if lam < 1.0:
         n = 0
         for k in range(5):
@@ -947,7 +969,7 @@ def costp_step(x, tx, ty, tz, d_min, fp, ip, off, M, D, bases, lims, snap):
         for j in range(14):
             bcur[j] = x[obp + j] > 0.5
         qd_p = _mode_velocity(order, n, bcur, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_rows_is_J, J_f,
-                              fdot, nJ, rows_tilt, u_jl, nvec, fp, J_yaw, yaw_dot)
+                              fdot, nJ, rows_tilt, rows_line, edot_line, u_jl, nvec, fp, J_yaw, yaw_dot)
         for j in range(14):
             qd[j] = lam * qd[j] + (1.0 - lam) * qd_p[j]
     vmax = -math.inf
@@ -1059,6 +1081,7 @@ def pack_params(core):
     fp[F_GYAW] = cfg.yaw_gain  # 0: off
     fp[F_YAWMAX] = cfg.yaw_max_rate
     fp[F_LYAW] = cfg.yaw_damping
+    fp[F_TLINE] = 1.0 if cfg.tilt_line_below_absolute else 0.0
     fp[F_JLHOLD] = cfg.joint_limit_hold_centring if (cfg.joint_limit_hold and cfg.switching) else 1.0
     ip = np.full(N_IP, -1, dtype=np.int64)
     ip[I_FROWS] = cfg.funnel_rows

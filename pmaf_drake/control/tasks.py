@@ -204,8 +204,26 @@ def tilt_line_jacobian(R_a: np.ndarray, Jw_a: np.ndarray) -> np.ndarray:
     return R_a.T @ (_SKEW_EZ @ Jw_a)
 
 
+def line_basis(l0x: float, l0y: float, l0z: float):
+    """(b1x, b1y, b1z, b2x, b2y, b2z): an orthonormal basis of the plane across the unit vector l0
+    (b1 = l0 × e_i / |…| with e_i the axis least aligned with l0, b2 = l0 × b1). Scalars only, so
+    the compiled step (`pmaf_drake.control.kernel`) uses the same function."""
+    ax, ay, az = abs(l0x), abs(l0y), abs(l0z)
+    if ax <= ay and ax <= az:  # l0 × e_x
+        cx, cy, cz = 0.0, l0z, -l0y
+    elif ay <= az:  # l0 × e_y
+        cx, cy, cz = -l0z, 0.0, l0x
+    else:  # l0 × e_z
+        cx, cy, cz = l0y, -l0x, 0.0
+    nc = math.sqrt(cx * cx + cy * cy + cz * cz)
+    b1x, b1y, b1z = cx / nc, cy / nc, cz / nc
+    dx, dy, dz = l0y * b1z - l0z * b1y, l0z * b1x - l0x * b1z, l0x * b1y - l0y * b1x
+    nd = math.sqrt(dx * dx + dy * dy + dz * dz)
+    return b1x, b1y, b1z, dx / nd, dy / nd, dz / nd
+
+
 def tilt_angle(l: np.ndarray, l0: np.ndarray) -> float:
-    return math.acos(max(-1.0, min(1.0, float(l @ l0))))
+    return math.atan2(float(np.linalg.norm(np.cross(l, l0))), float(l @ l0))  # exact near 0
 
 
 def joint_limit_primitive(q: np.ndarray, q_mid: np.ndarray, half_range: np.ndarray,
