@@ -147,6 +147,7 @@ class ControllerConfig:
     # task (it never disturbs them). 1/s; 0 = off.
     yaw_gain: float = 2.0
     yaw_max_rate: float = 0.5  # rad/s
+    yaw_above_centring: bool = False  # experimental
     yaw_damping: float = 0.01
 
     # --- prioritised resolution ---

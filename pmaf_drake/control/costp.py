@@ -546,6 +546,7 @@ class CostpCore:
         n = len(order)
         hold = cfg.joint_limit_hold and cfg.switching
         yaw = cfg.yaw_gain > 0
+        yaw_done = False
         abs_done = False
         for k in range(1, n):
             t = order[k]
@@ -596,6 +597,16 @@ class CostpCore:
                     else:
                         P = tk.project_out_rows(P, L["rows_tilt"])
             elif t == JL:
+                if yaw and abs_done and cfg.yaw_above_centring:
+                    # the tray yaw before the centring, which then moves only the arms' own
+                    # self-motion
+                    J = L["J_yaw"]
+                    a = P @ J
+                    n2 = float(a @ a)
+                    qd += a * ((L["yaw_dot"] - float(J @ qd)) / (n2 + cfg.yaw_damping))
+                    if n2 > 1e-12:
+                        P = P - np.outer(a, a / n2)
+                    yaw_done = True
                 if abs_done or not hold:
                     qd += P @ L["u_jl"]  # centring in the remaining self-motion
                 elif cfg.joint_limit_hold_centring > 0:
@@ -618,7 +629,7 @@ class CostpCore:
                 qd += a * ((L["sdot"] - float(J @ qd)) / (n2 + cfg.singular_value_damping))
                 if not last:
                     P = tk.project_out_rows(P, J[None, :])
-        if yaw:
+        if yaw and not yaw_done:
             J = L["J_yaw"]
             a = P @ J
             qd += a * ((L["yaw_dot"] - float(J @ qd)) / (float(a @ a) + cfg.yaw_damping))
