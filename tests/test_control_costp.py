@@ -472,22 +472,31 @@ def test_yaw_task_leaves_every_task_above_unchanged(resolution):
     L = on.last
     blocked = np.zeros(14, bool)
     blocked[[5, 12]] = True
-    rows = [L["J_rel"], L["J_pa"], L["J_f"][None, :], np.eye(14)[blocked]]
-    for order in ([REL, ABS, JL, TILT], [REL, TILT, ABS, JL], [REL, JL, ABS, TILT], [REL, TILT, JL, ABS]):
+    assert on.cfg.yaw_above_centring  # the default: the yaw just above an inactive centring
+    for order in ([REL, ABS, TILT, JL], [REL, ABS, JL, TILT], [REL, TILT, ABS, JL], [REL, JL, ABS, TILT],
+                  [REL, TILT, JL, ABS]):
+        # the tilt's rows: the 2-row line below the absolute task (recursive resolution), else the
+        # scalar row f (the other tilt direction is free there)
+        line = resolution == "recursive" and order.index(TILT) > order.index(ABS)
+        task_rows = {REL: L["J_rel"], ABS: L["J_pa"], TILT: L["rows_line"] if line else L["J_f"][None, :],
+                     JL: np.eye(14)[blocked]}
+        # the tasks above the yaw: all, or (recursive) those before the centring when that is below
+        # the absolute task
+        jl_low = resolution == "recursive" and order.index(JL) > order.index(ABS)
+        above = order[:order.index(JL)] if jl_low else order
         with_yaw = on.mode_velocity(L, order, blocked)
         without = off.mode_velocity(L, order, blocked)
         assert np.linalg.norm(with_yaw - without) > 1e-3  # it does act
-        for r in rows:
-            np.testing.assert_allclose(r @ with_yaw, r @ without, atol=1e-9)
+        for t in above:
+            np.testing.assert_allclose(task_rows[t] @ with_yaw, task_rows[t] @ without, atol=1e-9)
         # and it turns the tray toward its start yaw
         assert L["J_yaw"] @ with_yaw > L["J_yaw"] @ without
 
 
 def test_yaw_task_keeps_the_tray_yaw_through_a_detour():
     """Kinematic closed loop on a detour (up, sideways, over, down to the goal): without the yaw task
-    the tray turns by about 30° and the arms end short of the goal; with it the yaw stays within 4°
-    (measured 3.3° with the defaults, 2.6° with the authors' order of the satisfied tasks) and the
-    goal is reached."""
+    the tray turns by about 30° and the arms end short of the goal; with it the yaw stays within 3°
+    (1.8° measured with the defaults, 3.3° with the yaw below the centring) and the goal is reached."""
     result = {}
     for gain in (0.0, 2.0):
         core = CostpCore(ControllerConfig(yaw_gain=gain))
@@ -508,7 +517,7 @@ def test_yaw_task_keeps_the_tray_yaw_through_a_detour():
                 worst = max(worst, abs(math.degrees(_hand_line_yaw(kin, x[core.layout.q]) - y0)))
         result[gain] = (worst, np.linalg.norm(core.absolute_position(x[core.layout.q]) - GOAL))
     assert result[0.0][0] > 20.0 and result[0.0][1] > 5e-3
-    assert result[2.0][0] < 4.0 and result[2.0][1] < 1e-3
+    assert result[2.0][0] < 3.0 and result[2.0][1] < 1e-3
 
 
 # ----------------------------------------------------------------------------------------------

@@ -143,11 +143,19 @@ class ControllerConfig:
     # inverses turn the tray about z during a detour (gen_s0_001: 91° -> 55°). A yawed tray moves
     # one hand away from its base, and after a detour the arms then cannot reach the goal. With
     # yaw_gain > 0 the yaw of the hand-to-hand line is driven back to its start value (desired rate
-    # yaw_gain * error, capped at yaw_max_rate) as the lowest priority, in the nullspace of every
-    # task (it never disturbs them). 1/s; 0 = off.
+    # yaw_gain * error, capped at yaw_max_rate) in the nullspace of every task above it: just above
+    # the joint-limit centring while that is inactive (`yaw_above_centring`), else the lowest
+    # priority. 1/s; 0 = off.
     yaw_gain: float = 2.0
     yaw_max_rate: float = 0.5  # rad/s
-    yaw_above_centring: bool = False  # experimental
+    # With the tilt line held below the absolute task (`tilt_line_below_absolute`), the joint-limit
+    # centring below it turns the tray about the vertical instead (gen_s0_001: yaw 16° and the tray
+    # 5 cm short of the goal). True: while the joint-limit task is below the absolute one, the yaw
+    # task comes just before the centring (in the nullspace of the tasks above it, its row
+    # projected out), so the centring moves only the arms' own self-motion and never the tray;
+    # while the joint-limit task is active (above the absolute one) the yaw stays last. False: the
+    # yaw last in every mode (before 2026-12-20).
+    yaw_above_centring: bool = True
     yaw_damping: float = 0.01
 
     # --- prioritised resolution ---
