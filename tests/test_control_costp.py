@@ -458,9 +458,9 @@ def test_yaw_jacobian_matches_finite_differences():
     assert np.abs(J).max() > 0.1
 
 
-@pytest.mark.parametrize("resolution", ["recursive", "paper"])
-def test_yaw_task_leaves_every_task_above_unchanged(resolution):
-    on = CostpCore(ControllerConfig(resolution=resolution, backend="numpy"))
+@pytest.mark.parametrize("resolution,yaw_up", [("recursive", False), ("recursive", True), ("paper", False)])
+def test_yaw_task_leaves_every_task_above_unchanged(resolution, yaw_up):
+    on = CostpCore(ControllerConfig(resolution=resolution, backend="numpy", yaw_above_centring=yaw_up))
     off = CostpCore(ControllerConfig(resolution=resolution, backend="numpy", yaw_gain=0.0))
     x = on.new_state()
     on.initialize(x, Q_START)
@@ -472,7 +472,6 @@ def test_yaw_task_leaves_every_task_above_unchanged(resolution):
     L = on.last
     blocked = np.zeros(14, bool)
     blocked[[5, 12]] = True
-    assert on.cfg.yaw_above_centring  # the default: the yaw just above an inactive centring
     for order in ([REL, ABS, TILT, JL], [REL, ABS, JL, TILT], [REL, TILT, ABS, JL], [REL, JL, ABS, TILT],
                   [REL, TILT, JL, ABS]):
         # the tilt's rows: the 2-row line below the absolute task (recursive resolution), else the
@@ -480,9 +479,9 @@ def test_yaw_task_leaves_every_task_above_unchanged(resolution):
         line = resolution == "recursive" and order.index(TILT) > order.index(ABS)
         task_rows = {REL: L["J_rel"], ABS: L["J_pa"], TILT: L["rows_line"] if line else L["J_f"][None, :],
                      JL: np.eye(14)[blocked]}
-        # the tasks above the yaw: all, or (recursive) those before the centring when that is below
-        # the absolute task
-        jl_low = resolution == "recursive" and order.index(JL) > order.index(ABS)
+        # the tasks above the yaw: all, or (yaw_above_centring) those before the centring when that
+        # is below the absolute task
+        jl_low = yaw_up and order.index(JL) > order.index(ABS)
         above = order[:order.index(JL)] if jl_low else order
         with_yaw = on.mode_velocity(L, order, blocked)
         without = off.mode_velocity(L, order, blocked)
@@ -495,11 +494,12 @@ def test_yaw_task_leaves_every_task_above_unchanged(resolution):
 
 def test_yaw_task_keeps_the_tray_yaw_through_a_detour():
     """Kinematic closed loop on a detour (up, sideways, over, down to the goal): without the yaw task
-    the tray turns by about 30° and the arms end short of the goal; with it the yaw stays within 3°
-    (1.8° measured with the defaults, 3.3° with the yaw below the centring) and the goal is reached."""
+    the tray turns by about 30° and the arms end short of the goal; with it the yaw stays within 4°
+    with the defaults (3.3° measured; the authors' order 2.6°) and within 2.5° with the yaw above
+    the centring (1.8°), and the goal is reached."""
     result = {}
-    for gain in (0.0, 2.0):
-        core = CostpCore(ControllerConfig(yaw_gain=gain))
+    for gain, up in ((0.0, False), (2.0, False), (2.0, True)):
+        core = CostpCore(ControllerConfig(yaw_gain=gain, yaw_above_centring=up))
         x = core.new_state()
         core.initialize(x, Q_START)
         p0 = core.absolute_position(Q_START)
@@ -515,9 +515,10 @@ def test_yaw_task_keeps_the_tray_yaw_through_a_detour():
             core.step(x, pts[min(i // 10, len(pts) - 1)], 1.0)
             if i % 50 == 0:
                 worst = max(worst, abs(math.degrees(_hand_line_yaw(kin, x[core.layout.q]) - y0)))
-        result[gain] = (worst, np.linalg.norm(core.absolute_position(x[core.layout.q]) - GOAL))
-    assert result[0.0][0] > 20.0 and result[0.0][1] > 5e-3
-    assert result[2.0][0] < 3.0 and result[2.0][1] < 1e-3
+        result[gain, up] = (worst, np.linalg.norm(core.absolute_position(x[core.layout.q]) - GOAL))
+    assert result[0.0, False][0] > 20.0 and result[0.0, False][1] > 5e-3
+    assert result[2.0, False][0] < 4.0 and result[2.0, False][1] < 1e-3
+    assert result[2.0, True][0] < 2.5 and result[2.0, True][1] < 1e-3
 
 
 # ----------------------------------------------------------------------------------------------

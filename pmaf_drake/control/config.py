@@ -153,9 +153,11 @@ class ControllerConfig:
     # 5 cm short of the goal). True: while the joint-limit task is below the absolute one, the yaw
     # task comes just before the centring (in the nullspace of the tasks above it, its row
     # projected out), so the centring moves only the arms' own self-motion and never the tray;
-    # while the joint-limit task is active (above the absolute one) the yaw stays last. False: the
-    # yaw last in every mode (before 2026-12-20).
-    yaw_above_centring: bool = True
+    # while the joint-limit task is active (above the absolute one) the yaw stays last. Not the
+    # default: on the 100 generated scenes it succeeds in 74 runs against 72 but brings the tray to
+    # the goal in 57 against 55 (within the scenes' spread), and it loses the cup of the shipped
+    # `dual_arm_dyn_2` (31 mm slide; docs/readme-benchmark.md, 2026-12-20). False: the yaw last.
+    yaw_above_centring: bool = False
     yaw_damping: float = 0.01
 
     # --- prioritised resolution ---

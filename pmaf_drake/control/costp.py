@@ -9,9 +9,10 @@ One step:
 2. kinematics of the *commanded* joints (perfect low-level control, as paper and code);
 3. task primitives: relative pose (equality, first, never disturbed), absolute funnel (Eq. 45,
    radius from d_min), tray tilt (Eqs. 46-48, set-based bound), joint limits (set-based per joint),
-   optional σ_min; the tray yaw (an extension, `yaw_gain`), in the nullspace of all of them but the
-   joint-limit centring (`yaw_above_centring`); below the absolute task the tilt is held as the 2-row
-   line task (`tilt_line_below_absolute`), so the centring moves only the arms' own self-motion;
+   optional σ_min; the tray yaw (an extension, `yaw_gain`) last, in the nullspace of all of them (or
+   just above an inactive joint-limit centring, `yaw_above_centring`); below the absolute task the
+   tilt is held as the 2-row line task (`tilt_line_below_absolute`), so the centring cannot tilt
+   the tray;
 4. set-based activation by conditions (i)-(iii) of §VI-A with hysteresis; active tasks keep their
    nominal order, deactivated ones drop below all active ones; or a fixed order (ablation);
 5. prioritised resolution q̇ = u_1 + P_1 u_2 + P_{1:2} u_3 + ... with damped pseudo-inverses and
