@@ -482,6 +482,17 @@ def _update_activation(active, e, e_dot, lo, hi, lo_on, hi_on, lo_off, hi_off, d
 # ----------------------------------------------------------------------------------------------
 
 @_njit
+def _minus_rank_one(P, a, n2):
+    """P − a aᵀ / n2: the projector once the row a = P J (aᵀa = n2) is stacked."""
+    inv_n2 = 1.0 / n2
+    Pn = P.copy()
+    for i in range(14):
+        for j in range(14):
+            Pn[i, j] -= a[i] * (a[j] * inv_n2)
+    return Pn
+
+
+@_njit
 def _row_task(qd, P, J, target, damping):
     """One-row task in the nullspace P of the tasks above: q̇ += a (target − J q̇)/(aᵀa + λ), a = P J
     (P symmetric); returns (a, aᵀa) for the projector of the tasks below."""
@@ -555,12 +566,7 @@ def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_r
             a, n2 = _row_task(qd, P, J_f, fdot, fp[F_LTILT])
             if not last:
                 if n2 > 1e-9 * nJ_f and rows_tilt.shape[0] == 1:
-                    inv_n2 = 1.0 / n2
-                    Pn = P.copy()
-                    for i in range(14):
-                        for j in range(14):
-                            Pn[i, j] -= a[i] * (a[j] * inv_n2)
-                    P = Pn
+                    P = _minus_rank_one(P, a, n2)
                 else:
                     P = _project_out_rows(P, rows_tilt, 1e-9)
         elif t == JL:
@@ -568,12 +574,7 @@ def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_r
                 # the tray yaw before the centring (CostpCore._recursive_velocity)
                 a, n2 = _row_task(qd, P, J_yaw, yaw_dot, fp[F_LYAW])
                 if n2 > 1e-12:
-                    inv_n2 = 1.0 / n2
-                    Pn = P.copy()
-                    for i in range(14):
-                        for j in range(14):
-                            Pn[i, j] -= a[i] * (a[j] * inv_n2)
-                    P = Pn
+                    P = _minus_rank_one(P, a, n2)
                 yaw_done = True
             if abs_done:
                 _add(qd, _mv(P, u_jl))
