@@ -603,10 +603,7 @@ class CostpCore:
                 if yaw and abs_done and cfg.yaw_above_centring:
                     # the tray yaw before the centring, which then moves only the arms' own
                     # self-motion
-                    J = L["J_yaw"]
-                    a = P @ J
-                    n2 = float(a @ a)
-                    qd += a * ((L["yaw_dot"] - float(J @ qd)) / (n2 + cfg.yaw_damping))
+                    a, n2 = self._yaw_row(L, P, qd)
                     if n2 > 1e-12:
                         P = P - np.outer(a, a / n2)
                     yaw_done = True
@@ -633,10 +630,17 @@ class CostpCore:
                 if not last:
                     P = tk.project_out_rows(P, J[None, :])
         if yaw and not yaw_done:
-            J = L["J_yaw"]
-            a = P @ J
-            qd += a * ((L["yaw_dot"] - float(J @ qd)) / (float(a @ a) + cfg.yaw_damping))
+            self._yaw_row(L, P, qd)
         return qd
+
+    def _yaw_row(self, L, P, qd):
+        """The tray yaw as a one-row task in the nullspace P: q̇ += a (ψ̇* − J_ψ q̇)/(aᵀa + λ),
+        a = P J_ψ (in place); returns (a, aᵀa) for the projector of what comes below."""
+        J = L["J_yaw"]
+        a = P @ J
+        n2 = float(a @ a)
+        qd += a * ((L["yaw_dot"] - float(J @ qd)) / (n2 + self.cfg.yaw_damping))
+        return a, n2
 
     def desired_mode(self, x):
         """(order, n_active): relative pose first, active set-based tasks in nominal order, then the
