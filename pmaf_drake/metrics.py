@@ -23,6 +23,7 @@ METRIC_KEYS = (
     "absolute_position_drift_m",
     "collision", "min_clearance_m", "min_clearance_body", "contacts", "control_point_clearance_m", "joint_limit_violation", "path_length_m",
     "workspace_violation_m", "left_workspace", "min_reach_margin", "tracking_error_mm", "agent_switches", "max_tilt_deg", "max_yaw_deg", "cup_on_tray", "max_cup_shift_mm", "tray_held", "landed", "landing",
+    "max_joint_acceleration_ratio", "joint_acceleration_over_limit_s",
     "initial_absolute_position", "planner_status", "perception", "failure_reason", "timing",
 )
 

@@ -52,6 +52,9 @@ DH_ALPHA = np.array([0.0, -np.pi / 2, np.pi / 2, np.pi / 2, -np.pi / 2, np.pi / 
 Q_MIN = np.array([-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973])
 Q_MAX = np.array([2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973])
 Q_MID = 0.5 * (Q_MIN + Q_MAX)
+# Joint acceleration limits (rad/s²) the robot accepts in commands (libfranka, franka/rate_limiting.h,
+# kMaxJointAcceleration; the FCI rejects commands beyond them).
+QDD_MAX = np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0])
 
 LEFT_BASE_POSITION = np.array([-0.035, -0.75, 0.07])
 RIGHT_BASE_POSITION = np.array([-0.035, 0.75, 0.07])

@@ -263,6 +263,15 @@ def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> 
         e = np.linalg.norm(terr, axis=1) * 1e3
         m["tracking_error_mm"] = {"mean": float(np.mean(e)), "max": float(np.max(e))}
 
+    # Commanded joint accelerations against the Panda's published limits (controller state; a real
+    # robot's interface rejects a command beyond them, controller.joint_acceleration_limit keeps them)
+    ctrl = station.systems.get("controller")
+    if ctrl is not None:
+        xc = ctrl.core_state(ctrl.GetMyContextFromRoot(context))
+        S = ctrl.core.layout
+        m["max_joint_acceleration_ratio"] = float(xc[S.qdd_peak])
+        m["joint_acceleration_over_limit_s"] = float(xc[S.qdd_over]) * ctrl.period
+
     m["success"] = bool(m["reached_goal"] and (m["control_point_clearance_m"] is None
                                                or m["control_point_clearance_m"] >= 0.0)
                         and not m["joint_limit_violation"] and m["tray_held"] and m["cup_on_tray"])

@@ -149,6 +149,10 @@ class CostpController(LeafSystem):
     def _x(self, context) -> np.ndarray:
         return context.get_discrete_state(self._state_index).get_value()
 
+    def core_state(self, context) -> np.ndarray:
+        """The CoSTP state vector (``self.core.layout``) in this system's ``context`` (read only)."""
+        return self._x(context)
+
     def _measured_q(self, context) -> np.ndarray:
         ql = self._left.Eval(context)[:7]
         qr = self._right.Eval(context)[:7]
