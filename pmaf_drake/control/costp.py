@@ -674,6 +674,9 @@ class CostpCore:
                     v = cfg.joint_limit_hold_centring * (P @ L["u_jl"])  # holding: slow centring
                 else:
                     v = np.zeros(14)
+                if limit is None:  # (limited: the centring and the hold below are one share)
+                    qd += v
+                    v = np.zeros(14)
                 if blocked.any():
                     Sb = self._sel[blocked]
                     A = Sb @ P

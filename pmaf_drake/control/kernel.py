@@ -661,6 +661,9 @@ def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_r
                     v[j] *= fp[F_JLHOLD]
             else:
                 v = np.zeros(14)
+            if not on:  # (limited: the centring and the hold below are one share)
+                _add(qd, v)
+                v = np.zeros(14)
             nb = 0
             for j in range(14):
                 if blocked[j]:
