@@ -569,3 +569,30 @@ def test_step_rejects_bad_inputs():
         core.step(x, np.zeros(3), float("nan"))
     with pytest.raises(ValueError, match="non-finite"):
         core.initialize(x, np.full(14, np.nan))
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_commanded_joint_accelerations_are_reported_against_the_panda_limits(backend):
+    """State qdd_peak / qdd_over against an independent count over the recorded q̇: the largest
+    |Δq̇_j| / (a_j T) with a_j the Panda's published limits (libfranka), and the steps above 1. The
+    authors' order of the satisfied tasks asks for several times the limits on the straight line
+    (the centring's self-motion and the tilt switches); the defaults stay far lower there."""
+    from pmaf_drake.panda_kinematics import QDD_MAX
+
+    bound = np.r_[QDD_MAX, QDD_MAX] * 1e-3
+    peaks = {}
+    for name, kw in (("authors", authors_inactive_order()), ("defaults", {})):
+        core = CostpCore(ControllerConfig(backend=backend, **kw))
+        S = core.layout
+        x = core.new_state()
+        core.initialize(x, Q_START)
+        target = _line(core.absolute_position(Q_START), GOAL)
+        qd = [x[S.qd].copy()]
+        for i in range(3000):
+            core.step(x, target(i), 1.0)
+            qd.append(x[S.qd].copy())
+        ratio = (np.abs(np.diff(np.array(qd), axis=0)) / bound).max(axis=1)
+        assert x[S.qdd_peak] == pytest.approx(ratio.max(), rel=1e-9)
+        assert x[S.qdd_over] == np.sum(ratio > 1.0 + 1e-6)
+        peaks[name] = ratio.max()
+    assert peaks["authors"] > 5.0 and peaks["defaults"] < peaks["authors"]

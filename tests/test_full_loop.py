@@ -34,6 +34,8 @@ def test_full_loop_succeeds(name, tmp_path):
     _check_paper_success(m)
     assert m["planner"] == "cfp"
     assert m["timing"]["controller_step_us"]["median"] > 0
+    # the commanded joint accelerations against the Panda's limits are reported (README, Controller)
+    assert m["max_joint_acceleration_ratio"] > 0 and m["joint_acceleration_over_limit_s"] >= 0
     tm = m["timing"]
     assert 0 < tm["cpu_time_s"] <= tm["wall_time_s"] * 1.01  # one thread's CPU time, within the wall time
     assert tm["cpu_real_time_factor"] == pytest.approx(tm["sim_time_s"] / tm["cpu_time_s"])
@@ -49,6 +51,7 @@ def test_hold_still_scene_is_stable(tmp_path):
     assert m["tray_held"] and m["cup_on_tray"]
     assert m["absolute_position_drift_m"] < 1e-3
     assert m["max_tilt_deg"] < 0.5
+    assert m["max_joint_acceleration_ratio"] is None  # no controller ran
     assert m["success"] is False and m["reached_goal"] is False   # holding never reaches the goal
     assert m["tray_at_goal"] is False
     summary = json.loads(r.stdout.splitlines()[0])                 # the line the CLI prints

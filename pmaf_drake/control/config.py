@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 from pmaf_drake.errors import ScenarioError
-from pmaf_drake.panda_kinematics import QDD_MAX
 
 #: Task names, in the order used for every per-task array (activations, errors, logging).
 TASK_NAMES = ("relative_pose", "absolute_funnel", "tilt", "joint_limits", "singular_value")
@@ -104,21 +103,6 @@ class ControllerConfig:
     # its bound (static 1 without hold: 9.7°) and the tray falls centimetres behind; `joint_limit_hold` removes
     # that chatter instead. 0 = off.
     tray_acceleration_cap: float = 0.0  # m/s² (off by default)
-    # Joint acceleration limit of the commanded joints (choice of this re-implementation; rad/s², 7
-    # values for both arms or 14; [] = off, the default): no commanded joint velocity changes by more
-    # than these times T in one step, nor leaves ±max_joint_speed. The Panda's published limits,
-    # beyond which its interface rejects a command (libfranka, franka/rate_limiting.h), are
-    # pmaf_drake.panda_kinematics.QDD_MAX = [15, 7.5, 10, 12.5, 15, 20, 20]. Resolved by priority:
-    # each task's share of q̇ moves from its share of the last step (state `contrib`) only as far as
-    # the tasks above it leave room (CostpCore: RateLimit); the relative pose is never limited and
-    # never disturbed. Without it the controller commands up to ~100x these near joint limits: the
-    # damped rows (tray yaw, centring against the joint-speed cap) alternate the commanded joint
-    # velocities by up to 1.4 rad/s from one 1 ms step to the next, a 1 kHz chatter that shakes the
-    # tray at 10-30 m/s² and walks the cup off it (gen_s0_038, docs/readme-benchmark.md). With it a
-    # task above that needs more than the joints can give in a step lags: the tilt then leaves its
-    # 5° set (README, Controller). metrics.json reports the commanded accelerations against QDD_MAX
-    # either way (max_joint_acceleration_ratio, joint_acceleration_over_limit_s).
-    joint_acceleration_limit: list[float] = field(default_factory=list)
 
     # --- joint limits (set-based per joint; centring primitive s = ½Σ(q - q_c)², ṡ* = -½ κ s) ---
     joint_limit_margin: float = 0.05  # activation band: fraction of the half range inside each limit
@@ -291,12 +275,6 @@ class ControllerConfig:
         for i, r in enumerate(self.joint_range_reduction):
             if not isinstance(r, (int, float)) or not math.isfinite(r) or not 0 <= r < 0.9:
                 err(f"joint_range_reduction[{i}]", f"must be a fraction in [0, 0.9), got {r!r}")
-        if len(self.joint_acceleration_limit) not in (0, 7, 14):
-            err("joint_acceleration_limit",
-                f"needs 0 (off), 7 or 14 values, got {len(self.joint_acceleration_limit)}")
-        for i, a in enumerate(self.joint_acceleration_limit):
-            if isinstance(a, bool) or not isinstance(a, (int, float)) or not math.isfinite(a) or a <= 0:
-                err(f"joint_acceleration_limit[{i}]", f"must be a finite number > 0 (rad/s²), got {a!r}")
         if not isinstance(self.joint_limit_exponent, int) or not 1 <= self.joint_limit_exponent <= 4:
             err("joint_limit_exponent", f"must be an integer in [1, 4], got {self.joint_limit_exponent!r}")
         if not isinstance(self.target_buffer, int) or self.target_buffer < 2:

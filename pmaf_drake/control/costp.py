@@ -32,7 +32,6 @@ import numpy as np
 
 from pmaf_drake.control import tasks as tk
 from pmaf_drake.control._fastlinalg import inv_small
-from pmaf_drake.control.tasks import N_SLOTS, SLOT_YAW
 from pmaf_drake.control.config import TASK_NAMES, ControllerConfig, canonical_task
 from pmaf_drake.control.kinematics import PANDA_Q_MAX, PANDA_Q_MIN, DualArmKinematics
 from pmaf_drake.panda_kinematics import QDD_MAX
@@ -40,46 +39,6 @@ from pmaf_drake.control.reference import ReferenceLayout, reference_initialize, 
 
 REL, ABS, TILT, JL, SV = range(5)
 N_TASKS = len(TASK_NAMES)
-
-class RateLimit:
-    """The joint acceleration limit of one mode's resolution (:meth:`CostpCore.mode_velocity`).
-
-    Each task's share c_t of q̇ may move from its share of the last step only as far as the tasks
-    above it leave room within the bounds around q̇_prev (clipped to the joint speed limit,
-    :func:`tasks.rate_bounds`): first the last share towards its projection P c_t,prev into the
-    nullspace of the tasks above it now (a mode switch re-projects the lower tasks' shares; where
-    the bounds allow it at once the tasks above are not disturbed), base = c_t,prev + t (P c_t,prev
-    − c_t,prev), then c_t = base + s (c_t* − base), with the largest t, then s in [0, 1] that keep the
-    predicted q̇ (the new u_rel, the shares decided so far, the last shares of the tasks still to
-    come) within the bounds (:func:`tasks.rate_limit_scale`)."""
-
-    def __init__(self, lo, hi, c_prev, u_rel, P_rel):
-        self.lo, self.hi = lo, hi
-        # the last shares in the relative pose's nullspace of now, whole: the relative pose is
-        # never disturbed (its own change is not limited either)
-        self.c_prev = c_prev @ P_rel
-        self.Q = u_rel + self.c_prev.sum(axis=0)
-        self.c = np.zeros_like(c_prev)
-
-    def share(self, slot: int, v: np.ndarray, P: np.ndarray) -> np.ndarray:
-        cp = self.c_prev[slot]
-        rest = self.Q - cp
-        proj = P @ cp
-        # the last share moved into the nullspace of the tasks above as far as the bounds allow
-        t = tk.rate_limit_scale(rest + proj, rest + cp, self.lo, self.hi)
-        base = proj if t >= 1.0 else cp + t * (proj - cp)
-        s = tk.rate_limit_scale(rest + v, rest + base, self.lo, self.hi)
-        c = v if s >= 1.0 else base + s * (v - base)
-        self.Q += c - cp
-        self.c[slot] = c
-        return c
-
-
-def _add_share(qd: np.ndarray, v: np.ndarray, limit, slot: int, P: np.ndarray) -> None:
-    """q̇ += v (a task's share, in the nullspace P of the tasks above), joint-acceleration limited
-    with ``limit`` (in place)."""
-    qd += v if limit is None else limit.share(slot, v, P)
-
 
 def wrap_pi(a: float) -> float:
     """a wrapped to [-π, π] (ties to even, as the compiled kernel's round)."""
@@ -125,12 +84,9 @@ class StateLayout:
                        joints q (outputs of the Drake system: stored so the ports are plain copies)
     v_abs_prev (3)     the absolute task's desired velocity of the last step (tray acceleration limit)
     yaw0 (1)           yaw of the hand line p_1 - p_2 at the start (target of the tray yaw task)
-    contrib (5 x 14)   each task's share of the last commanded q̇ (slots: absolute, tilt, joint
-                       limits, σ_min, yaw; the joint acceleration limit measures each task's change
-                       against its own share)
     qdd_peak, qdd_over (1 each)   the largest ratio so far of a commanded joint acceleration |Δq̇|/T
                        to the Panda's published limit (panda_kinematics.QDD_MAX), and the number of
-                       steps above it (reported whether or not the limit is on)
+                       steps above it (a report: nothing limits the accelerations)
     reference (...)    see reference.ReferenceLayout
     """
 
@@ -177,7 +133,6 @@ class StateLayout:
         self.J_abs = take(42)
         self.v_abs_prev = take(3)  # the absolute task's desired velocity of the last step
         self.yaw0 = one()  # yaw of the hand-to-hand line at the start (yaw task's target)
-        self.contrib = take(N_SLOTS * 14)  # each task's share of the last q̇ (joint acceleration limit)
         self.qdd_peak = one()  # largest commanded joint acceleration so far / the Panda's limit
         self.qdd_over = one()  # steps whose commanded joint acceleration exceeded the Panda's limit
         self.ref = ReferenceLayout(o, buffer_size)
@@ -219,11 +174,8 @@ class CostpCore:
         half = 0.5 * (qmax - qmin) * (1.0 - red)
         self.q_min, self.q_max = mid - half, mid + half  # effective (possibly reduced) limits
         self.q_mid, self.half_range = mid, half
-        # the Panda's accepted change of each joint velocity in one step (for the report)
+        # the Panda's accepted change of each joint velocity in one step (the report qdd_peak/_over)
         self.dqd_panda = np.r_[QDD_MAX, QDD_MAX] * cfg.control_period
-        # per-step bound on the change of each commanded joint velocity (0 = no joint acceleration limit)
-        self.dqd_max = (np.zeros(14) if not cfg.joint_acceleration_limit else
-                        np.resize(np.asarray(cfg.joint_acceleration_limit, float), 14) * cfg.control_period)
         self.T = cfg.control_period
         # activation thresholds
         self.tilt_bound = math.radians(cfg.tilt_bound_deg)
@@ -577,10 +529,8 @@ class CostpCore:
             return L["u_jl"], self._sel[blocked] if blocked.any() else None
         return L["u_sv"], L["J_sig"][None, :]
 
-    def mode_velocity(self, L, order, blocked, limit=None) -> np.ndarray:
-        """Joint velocity of one mode (task order + blocked joints). ``limit``: a :class:`RateLimit`,
-        the joint acceleration limit applied task by task from the top (recursive resolution; the
-        paper's form is limited only as a whole, in the step)."""
+    def mode_velocity(self, L, order, blocked) -> np.ndarray:
+        """Joint velocity of one mode (task order + blocked joints)."""
         if self.cfg.resolution == "paper":
             us, rows = [], []
             for t in order:
@@ -594,15 +544,13 @@ class CostpCore:
                 us.append(J * (L["yaw_dot"] / (float(J @ J) + self.cfg.yaw_damping)))
                 rows.append(J[None, :])
             return tk.prioritized_velocity(L["u_rel"], L["P_rel"], us, rows)
-        return self._recursive_velocity(L, order, blocked, limit)
+        return self._recursive_velocity(L, order, blocked)
 
-    def _recursive_velocity(self, L, order, blocked, limit=None) -> np.ndarray:
+    def _recursive_velocity(self, L, order, blocked) -> np.ndarray:
         """Recursive resolution: each task adds (J_i P_{1:i-1})# (ẋ_i* − J_i q̇_{1:i-1}), i.e. it is
         executed exactly in the nullspace of the augmented Jacobian of all tasks above it,
         compensating what they already do (the damped inverse only picks the direction; the abs
-        task is rescaled to its exact Cartesian speed like Eqs. 56-57). With ``limit`` each task's
-        share moves from its share of the last step only as far as the joints' acceleration bounds
-        leave room after the tasks above it (:class:`RateLimit`)."""
+        task is rescaled to its exact Cartesian speed like Eqs. 56-57)."""
         cfg = self.cfg
         qd = L["u_rel"].copy()
         P = L["P_rel"]
@@ -628,7 +576,7 @@ class CostpCore:
                     nw = math.sqrt(float(r @ r))
                     d *= min(nw / nh, cfg.max_rescale)
                 if math.isfinite(d[0]):
-                    _add_share(qd, d, limit, 0, P)
+                    qd += d
                 if not last:
                     if L["rows_abs"] is J:
                         Gi = inv_small(G)
@@ -646,14 +594,14 @@ class CostpCore:
                 Jl = L["rows_line"]
                 A = Jl @ P
                 r = -(cfg.tilt_gain * self._invT) * L["e_line"] - Jl @ qd
-                _add_share(qd, tk.damped_pinv_apply(A, r, cfg.tilt_damping), limit, 1, P)
+                qd += tk.damped_pinv_apply(A, r, cfg.tilt_damping)
                 if not last:
                     P = tk.project_out_rows(P, Jl)
             elif t == TILT:
                 J = L["J_f"]
                 a = J @ P
                 n2 = float(a @ a)
-                _add_share(qd, a * ((L["fdot"] - float(J @ qd)) / (n2 + cfg.tilt_damping)), limit, 1, P)
+                qd += a * ((L["fdot"] - float(J @ qd)) / (n2 + cfg.tilt_damping))
                 if not last:
                     if n2 > 1e-9 * L["nJ_f"] and L["rows_tilt"].shape[0] == 1:
                         P = P - a[:, None] * (a * (1.0 / n2))
@@ -663,50 +611,43 @@ class CostpCore:
                 if yaw and abs_done and cfg.yaw_above_centring:
                     # the tray yaw before the centring, which then moves only the arms' own
                     # self-motion
-                    a, n2 = self._yaw_row(L, P, qd, limit)
+                    a, n2 = self._yaw_row(L, P, qd)
                     if n2 > 1e-12:
                         P = P - np.outer(a, a / n2)
                     yaw_done = True
-                P_jl = P  # the nullspace the joint-limit task's share lives in
                 if abs_done or not hold:
-                    v = P @ L["u_jl"]  # centring in the remaining self-motion
+                    qd += P @ L["u_jl"]  # centring in the remaining self-motion
                 elif cfg.joint_limit_hold_centring > 0:
-                    v = cfg.joint_limit_hold_centring * (P @ L["u_jl"])  # holding: slow centring
-                else:
-                    v = np.zeros(14)
-                if limit is None:  # (limited: the centring and the hold below are one share)
-                    qd += v
-                    v = np.zeros(14)
+                    qd += cfg.joint_limit_hold_centring * (P @ L["u_jl"])  # holding: slow centring
                 if blocked.any():
                     Sb = self._sel[blocked]
                     A = Sb @ P
                     # blocked joints: cancel any outward velocity the tasks above command
-                    qb = Sb @ (qd + v)
+                    qb = Sb @ qd
                     out = np.sign(L["n"][blocked])
                     r = -np.where(qb * out > 0.0, qb, 0.0)
                     if np.any(r != 0.0):
-                        v = v + tk.damped_pinv_apply(A, r, cfg.joint_limit_damping)
+                        qd += tk.damped_pinv_apply(A, r, cfg.joint_limit_damping)
                     if not last:
                         P = tk.project_out_rows(P, Sb)
-                _add_share(qd, v, limit, 2, P_jl)
             elif t == SV:
                 J = L["J_sig"]
                 a = J @ P
                 n2 = float(a @ a)
-                _add_share(qd, a * ((L["sdot"] - float(J @ qd)) / (n2 + cfg.singular_value_damping)), limit, 3, P)
+                qd += a * ((L["sdot"] - float(J @ qd)) / (n2 + cfg.singular_value_damping))
                 if not last:
                     P = tk.project_out_rows(P, J[None, :])
         if yaw and not yaw_done:
-            self._yaw_row(L, P, qd, limit)
+            self._yaw_row(L, P, qd)
         return qd
 
-    def _yaw_row(self, L, P, qd, limit=None):
+    def _yaw_row(self, L, P, qd):
         """The tray yaw as a one-row task in the nullspace P: q̇ += a (ψ̇* − J_ψ q̇)/(aᵀa + λ),
         a = P J_ψ (in place); returns (a, aᵀa) for the projector of what comes below."""
         J = L["J_yaw"]
         a = P @ J
         n2 = float(a @ a)
-        _add_share(qd, a * ((L["yaw_dot"] - float(J @ qd)) / (n2 + self.cfg.yaw_damping)), limit, SLOT_YAW, P)
+        qd += a * ((L["yaw_dot"] - float(J @ qd)) / (n2 + self.cfg.yaw_damping))
         return a, n2
 
     def desired_mode(self, x):
@@ -801,27 +742,15 @@ class CostpCore:
         lam = min(1.0, lam + self.blend_step)
         x[S.lam] = lam
         order = [int(t) for t in x[S.order].tolist() if t >= 0]
-        rate = cfg.joint_acceleration_limit and cfg.resolution == "recursive"
-        c_prev = x[S.contrib].reshape(N_SLOTS, 14)
-        if rate:
-            lo, hi = np.empty(14), np.empty(14)
-            tk.rate_bounds(qd_prev, self.dqd_max, cfg.max_joint_speed, lo, hi)
-        limit = RateLimit(lo, hi, c_prev, L["u_rel"], L["P_rel"]) if rate else None
-        qd = self.mode_velocity(L, order, x[S.blocked] > 0.5, limit)
-        c_new = limit.c if rate else None
+        qd = self.mode_velocity(L, order, x[S.blocked] > 0.5)
         if lam < 1.0:
             order_p = [int(t) for t in x[S.order_prev] if t >= 0]
-            limit = RateLimit(lo, hi, c_prev, L["u_rel"], L["P_rel"]) if rate else None
-            qd_p = self.mode_velocity(L, order_p, x[S.blocked_prev] > 0.5, limit)
+            qd_p = self.mode_velocity(L, order_p, x[S.blocked_prev] > 0.5)
             qd = lam * qd + (1.0 - lam) * qd_p
-            if rate:
-                c_new = lam * c_new + (1.0 - lam) * limit.c
-        # --- speed cap (uniform scaling keeps every task's direction and the priorities; with the
-        # joint acceleration limit the tasks' shares were already kept within the speed limit) ---
+        # --- speed cap (uniform scaling keeps every task's direction and the priorities) ---
         vmax = max(qd.max(), -qd.min())
-        k = 1.0 if vmax <= cfg.max_joint_speed or rate else cfg.max_joint_speed / vmax
-        if k < 1.0:
-            qd = qd * k
+        if vmax > cfg.max_joint_speed:
+            qd = qd * (cfg.max_joint_speed / vmax)
         # --- tray acceleration cap: scales the change of q̇ below the relative pose ---
         if cfg.tray_acceleration_cap > 0:
             dqd = qd - qd_prev
@@ -829,18 +758,9 @@ class CostpCore:
             if a_tray > cfg.tray_acceleration_cap:
                 # q̇ = u_rel + w, w in range(P_rel): keep the relative part new, move the nullspace
                 # part from its previous value, b = u_rel + P_rel q̇_prev (speed cap factor included)
+                k = 1.0 if vmax <= cfg.max_joint_speed else cfg.max_joint_speed / vmax
                 b = k * L["u_rel"] + L["P_rel"] @ qd_prev
-                sc = cfg.tray_acceleration_cap / a_tray
-                qd = b + sc * (qd - b)
-                if rate:
-                    c_new = sc * c_new + (1.0 - sc) * limit.c_prev
-                    # back inside the joint bounds if the cap moved the relative part's b outside
-                    sc = tk.rate_limit_scale(qd, b, lo, hi)
-                    if sc < 1.0:
-                        qd = b + sc * (qd - b)
-                        c_new = sc * c_new + (1.0 - sc) * limit.c_prev
-        if rate:
-            x[S.contrib] = c_new.ravel()
+                qd = b + (cfg.tray_acceleration_cap / a_tray) * (qd - b)
         # --- integrate (perfect low-level control), last-resort clamp at the limits ---
         q_new = q + qd * T
         if cfg.clamp_joints:

@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from pmaf_drake.control.tasks import N_SLOTS, SLOT_YAW, line_basis, rate_bounds, rate_limit_scale
+from pmaf_drake.control.tasks import line_basis
 
 try:  # pragma: no cover - depends on the environment
     import numba
@@ -40,13 +40,12 @@ N_FP = 41
 # integer parameters (ip[...])
 I_FROWS, I_SWITCH, I_CLAMP, I_JLEXP, I_JLNORM, I_NPRIO, I_NINACT, I_NFIXED = range(8)
 I_PRIO, I_INACT, I_FIXED = 8, 13, 18
-I_QDDLIM = 23
-N_IP = 24
+N_IP = 23
 # state offsets (off[...])
 (O_Q, O_QD, O_PREL0, O_RREL0, O_H0, O_L0, O_ACT, O_BLK, O_BLKP, O_ORD, O_ORDP, O_NACT, O_NACTP, O_LAM,
  O_TPREV, O_DPREV, O_ERR, O_RELROT, O_RAD, O_SINCE, O_SINCEJ, O_SW, O_CL, O_PABS, O_JABS, O_REF,
- O_BUFSIZE, O_VABS, O_YAW0, O_CONTRIB, O_QDDPK, O_QDDOV) = range(32)
-N_OFF = 32
+ O_BUFSIZE, O_VABS, O_YAW0, O_QDDPK, O_QDDOV) = range(31)
+N_OFF = 31
 
 
 def _njit(f):
@@ -55,9 +54,7 @@ def _njit(f):
     return f
 
 
-_line_basis = _njit(line_basis)  # the numpy step's own functions, compiled
-_rate_limit_scale = _njit(rate_limit_scale)
-_rate_bounds = _njit(rate_bounds)
+_line_basis = _njit(line_basis)  # the numpy step's own function, compiled
 
 
 # ----------------------------------------------------------------------------------------------
@@ -496,95 +493,22 @@ def _minus_rank_one(P, a, n2):
 
 
 @_njit
-def _share(qd, f, v, slot, P, lim, on):
-    """q̇ += f v, a task's share in the nullspace P of the tasks above; with ``on`` joint-acceleration
-    limited against its share of the last step (CostpCore: `RateLimit.share`). ``lim`` rows: the
-    last shares (N_SLOTS), the new shares (N_SLOTS), the predicted q̇, the lower and upper bounds."""
-    if not on:
-        _axpy(qd, f, v)
-        return
-    cp = lim[slot]
-    proj = _mv(P, cp)
-    Q = lim[2 * N_SLOTS]
-    lo = lim[2 * N_SLOTS + 1]
-    hi = lim[2 * N_SLOTS + 2]
-    cand = np.empty(14)
-    bb = np.empty(14)
-    for j in range(14):
-        r = Q[j] - cp[j]
-        cand[j] = r + proj[j]
-        bb[j] = r + cp[j]
-    t = _rate_limit_scale(cand, bb, lo, hi)  # the last share towards its projection
-    base = proj
-    if t < 1.0:
-        for j in range(14):
-            base[j] = cp[j] + t * (proj[j] - cp[j])
-    for j in range(14):
-        r = Q[j] - cp[j]
-        cand[j] = r + f * v[j]
-        bb[j] = r + base[j]
-    s = _rate_limit_scale(cand, bb, lo, hi)
-    for j in range(14):
-        c = f * v[j] if s >= 1.0 else base[j] + s * (f * v[j] - base[j])
-        Q[j] += c - cp[j]
-        lim[N_SLOTS + slot, j] = c
-        qd[j] += c
-
-
-def new_rate_limit(x, off, u_rel, P_rel, qd_prev, dqd_max, v_max):
-    """The ``lim`` array of :func:`_share` for one mode, the last shares projected into the relative
-    pose's nullspace P_rel (CostpCore: `RateLimit`; numpy, compiled below)."""
-    lim = np.zeros((2 * N_SLOTS + 3, 14))
-    o = off[O_CONTRIB]
-    for k in range(N_SLOTS):
-        for i in range(14):
-            acc = 0.0
-            for j in range(14):
-                acc += P_rel[i, j] * x[o + 14 * k + j]
-            lim[k, i] = acc
-    for j in range(14):
-        acc = u_rel[j]
-        for k in range(N_SLOTS):
-            acc += lim[k, j]
-        lim[2 * N_SLOTS, j] = acc
-    _rate_bounds(qd_prev, dqd_max, v_max, lim[2 * N_SLOTS + 1], lim[2 * N_SLOTS + 2])
-    return lim
-
-
-_new_rate_limit = _njit(new_rate_limit)
-
-
-@_njit
-def _rel_base(k, u_rel, P_rel, qd_prev):
-    """b = k u_rel + P_rel q̇_prev: the relative pose's velocity (speed-cap factor k) and the last
-    step's q̇ in its nullspace, the part the tray and joint acceleration limits keep whole."""
-    b = np.empty(14)
-    for i in range(14):
-        acc = k * u_rel[i]
-        for j in range(14):
-            acc += P_rel[i, j] * qd_prev[j]
-        b[i] = acc
-    return b
-
-
-@_njit
-def _row_task(qd, P, J, target, damping, slot, lim, on):
+def _row_task(qd, P, J, target, damping):
     """One-row task in the nullspace P of the tasks above: q̇ += a (target − J q̇)/(aᵀa + λ), a = P J
-    (P symmetric; the share joint-acceleration limited with ``on``, :func:`_share`); returns
-    (a, aᵀa) for the projector of the tasks below."""
+    (P symmetric); returns (a, aᵀa) for the projector of the tasks below."""
     a = _mtv(P, J)
     n2 = 0.0
     jq = 0.0
     for j in range(14):
         n2 += a[j] * a[j]
         jq += J[j] * qd[j]
-    _share(qd, (target - jq) / (n2 + damping), a, slot, P, lim, on)
+    _axpy(qd, (target - jq) / (n2 + damping), a)
     return a, n2
 
 
 @_njit
 def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_rows_is_J, J_f, fdot,
-                   nJ_f, rows_tilt, rows_line, edot_line, u_jl, nvec, fp, J_yaw, yaw_dot, lim, on):
+                   nJ_f, rows_tilt, rows_line, edot_line, u_jl, nvec, fp, J_yaw, yaw_dot):
     qd = u_rel.copy()
     P = P_rel
     abs_done = False
@@ -614,7 +538,7 @@ def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_r
                 for i in range(14):
                     d[i] *= sc
             if math.isfinite(d[0]):
-                _share(qd, 1.0, d, 0, P, lim, on)
+                _add(qd, d)
             if not last:
                 if abs_rows_is_J:
                     Gi = _inv(G)
@@ -635,11 +559,11 @@ def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_r
             G = _mmt(A, A)
             for i in range(2):
                 G[i, i] += fp[F_LTILT]
-            _share(qd, 1.0, _mtv(A, _mv(_inv(G), r)), 1, P, lim, on)
+            _add(qd, _mtv(A, _mv(_inv(G), r)))
             if not last:
                 P = _project_out_rows(P, rows_line, 1e-9)
         elif t == TILT:
-            a, n2 = _row_task(qd, P, J_f, fdot, fp[F_LTILT], 1, lim, on)
+            a, n2 = _row_task(qd, P, J_f, fdot, fp[F_LTILT])
             if not last:
                 if n2 > 1e-9 * nJ_f and rows_tilt.shape[0] == 1:
                     P = _minus_rank_one(P, a, n2)
@@ -648,22 +572,14 @@ def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_r
         elif t == JL:
             if yaw and abs_done and fp[F_YAWUP] > 0.0:
                 # the tray yaw before the centring (CostpCore._recursive_velocity)
-                a, n2 = _row_task(qd, P, J_yaw, yaw_dot, fp[F_LYAW], SLOT_YAW, lim, on)
+                a, n2 = _row_task(qd, P, J_yaw, yaw_dot, fp[F_LYAW])
                 if n2 > 1e-12:
                     P = _minus_rank_one(P, a, n2)
                 yaw_done = True
-            P_jl = P  # the nullspace the joint-limit task's share lives in
             if abs_done:
-                v = _mv(P, u_jl)
+                _add(qd, _mv(P, u_jl))
             elif fp[F_JLHOLD] > 0.0:  # 1 = full centring (no hold), else the holding fraction
-                v = _mv(P, u_jl)
-                for j in range(14):
-                    v[j] *= fp[F_JLHOLD]
-            else:
-                v = np.zeros(14)
-            if not on:  # (limited: the centring and the hold below are one share)
-                _add(qd, v)
-                v = np.zeros(14)
+                _axpy(qd, fp[F_JLHOLD], _mv(P, u_jl))
             nb = 0
             for j in range(14):
                 if blocked[j]:
@@ -678,7 +594,7 @@ def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_r
                     if blocked[j]:
                         Sb[k2, j] = 1.0
                         A[k2, :] = P[j, :]
-                        qb = qd[j] + v[j]
+                        qb = qd[j]
                         nj = nvec[j]
                         sg = 1.0 if nj > 0 else (-1.0 if nj < 0 else 0.0)
                         if qb * sg > 0.0:
@@ -689,12 +605,11 @@ def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_r
                     G = _mmt(A, A)
                     for i in range(nb):
                         G[i, i] += fp[F_LJL]
-                    _add(v, _mtv(A, _mv(_inv(G), r)))
+                    _add(qd, _mtv(A, _mv(_inv(G), r)))
                 if not last:
                     P = _project_out_rows(P, Sb, 1e-9)
-            _share(qd, 1.0, v, 2, P_jl, lim, on)
     if yaw and not yaw_done:  # tray yaw, lowest priority (CostpCore._recursive_velocity)
-        _row_task(qd, P, J_yaw, yaw_dot, fp[F_LYAW], SLOT_YAW, lim, on)
+        _row_task(qd, P, J_yaw, yaw_dot, fp[F_LYAW])
     return qd
 
 
@@ -1056,11 +971,8 @@ def costp_step(x, tx, ty, tz, d_min, fp, ip, off, M, D, bases, lims, snap):
     bcur = np.empty(14, dtype=np.bool_)
     for j in range(14):
         bcur[j] = x[obk + j] > 0.5
-    lim_on = ip[I_QDDLIM] != 0
-    lim = _new_rate_limit(x, off, u_rel, P_rel, qd_prev, lims[4], fp[F_QDMAX])
     qd = _mode_velocity(order, n, bcur, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_rows_is_J, J_f, fdot,
-                        nJ, rows_tilt, rows_line, edot_line, u_jl, nvec, fp, J_yaw, yaw_dot, lim, lim_on)
-    c_new = lim[N_SLOTS:2 * N_SLOTS]  # the new shares (joint acceleration limit)
+                        nJ, rows_tilt, rows_line, edot_line, u_jl, nvec, fp, J_yaw, yaw_dot)
     if lam < 1.0:
         n = 0
         for k in range(5):
@@ -1069,19 +981,15 @@ def costp_step(x, tx, ty, tz, d_min, fp, ip, off, M, D, bases, lims, snap):
                 n += 1
         for j in range(14):
             bcur[j] = x[obp + j] > 0.5
-        lim_p = _new_rate_limit(x, off, u_rel, P_rel, qd_prev, lims[4], fp[F_QDMAX])
         qd_p = _mode_velocity(order, n, bcur, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_rows_is_J, J_f,
-                              fdot, nJ, rows_tilt, rows_line, edot_line, u_jl, nvec, fp, J_yaw, yaw_dot,
-                              lim_p, lim_on)
+                              fdot, nJ, rows_tilt, rows_line, edot_line, u_jl, nvec, fp, J_yaw, yaw_dot)
         for j in range(14):
             qd[j] = lam * qd[j] + (1.0 - lam) * qd_p[j]
-            for k in range(N_SLOTS):
-                c_new[k, j] = lam * c_new[k, j] + (1.0 - lam) * lim_p[N_SLOTS + k, j]
     vmax = -math.inf
     for j in range(14):
         vmax = max(vmax, abs(qd[j]))
     k_cap = 1.0
-    if vmax > fp[F_QDMAX] and not lim_on:  # with the limit the shares are within the speed limit
+    if vmax > fp[F_QDMAX]:
         k_cap = fp[F_QDMAX] / vmax
         for j in range(14):
             qd[j] = qd[j] * k_cap
@@ -1097,24 +1005,14 @@ def costp_step(x, tx, ty, tz, d_min, fp, ip, off, M, D, bases, lims, snap):
         a_t = 0.5 * math.sqrt(at0 * at0 + at1 * at1 + at2 * at2) * iT
         if a_t > fp[F_ACAP]:
             sc = fp[F_ACAP] / a_t
-            bq = _rel_base(k_cap, u_rel, P_rel, qd_prev)
+            bq = np.empty(14)
+            for i in range(14):
+                acc = k_cap * u_rel[i]
+                for j in range(14):
+                    acc += P_rel[i, j] * qd_prev[j]
+                bq[i] = acc
             for j in range(14):
                 qd[j] = bq[j] + sc * (qd[j] - bq[j])
-                if lim_on:
-                    for k in range(N_SLOTS):
-                        c_new[k, j] = sc * c_new[k, j] + (1.0 - sc) * lim[k, j]
-            if lim_on:  # back inside the joint bounds (CostpCore._step_numpy)
-                sc = _rate_limit_scale(qd, bq, lim[2 * N_SLOTS + 1], lim[2 * N_SLOTS + 2])
-                if sc < 1.0:
-                    for j in range(14):
-                        qd[j] = bq[j] + sc * (qd[j] - bq[j])
-                        for k in range(N_SLOTS):
-                            c_new[k, j] = sc * c_new[k, j] + (1.0 - sc) * lim[k, j]
-    if lim_on:  # the tasks' shares for the next step's joint acceleration limit
-        oc = off[O_CONTRIB]
-        for k in range(N_SLOTS):
-            for j in range(14):
-                x[oc + 14 * k + j] = c_new[k, j]
     q_new = np.empty(14)
     for j in range(14):
         q_new[j] = q[j] + qd[j] * T
@@ -1134,7 +1032,7 @@ def costp_step(x, tx, ty, tz, d_min, fp, ip, off, M, D, bases, lims, snap):
     for j in range(14):
         x[oq + j] = q_new[j]
         x[oqd + j] = qd[j]
-        r = max(r, abs(qd[j] - qd_prev[j]) / lims[5, j])
+        r = max(r, abs(qd[j] - qd_prev[j]) / lims[4, j])
     if r > x[off[O_QDDPK]]:  # the commanded joint acceleration against the Panda's (CostpCore)
         x[off[O_QDDPK]] = r
     if r > 1.0 + 1e-6:
@@ -1209,7 +1107,6 @@ def pack_params(core):
     ip[I_FROWS] = cfg.funnel_rows
     ip[I_SWITCH] = 1 if cfg.switching else 0
     ip[I_CLAMP] = 1 if cfg.clamp_joints else 0
-    ip[I_QDDLIM] = 1 if cfg.joint_acceleration_limit else 0
     ip[I_JLEXP] = cfg.joint_limit_exponent
     ip[I_JLNORM] = 1 if cfg.joint_limit_normalized else 0
     for base, cnt, lst in ((I_PRIO, I_NPRIO, core.priority), (I_INACT, I_NINACT, core.inactive),
@@ -1230,7 +1127,6 @@ def pack_params(core):
     off[O_BUFSIZE] = S.ref.buffer_size
     off[O_VABS] = S.v_abs_prev.start
     off[O_YAW0] = S.yaw0
-    off[O_CONTRIB] = S.contrib.start
     off[O_QDDPK] = S.qdd_peak
     off[O_QDDOV] = S.qdd_over
     assert S.ref.buffer.start == S.ref.lg.start + 31 and S.ref.started == S.ref.lg.start + 30
@@ -1239,5 +1135,5 @@ def pack_params(core):
                             [0.0, math.sin(al), math.cos(al), 0.0], [0.0, 0.0, 0.0, 1.0]])
                   for al, a in zip(DH_ALPHA, DH_A)])
     bases = np.stack([kin._T[0, :4, :4], kin._T[0, 4:, 4:]]).copy()
-    lims = np.stack([core.q_min, core.q_max, core.q_mid, core.half_range, core.dqd_max, core.dqd_panda]).astype(float)
+    lims = np.stack([core.q_min, core.q_max, core.q_mid, core.half_range, core.dqd_panda]).astype(float)
     return fp, ip, off, M, np.array(DH_D, float), bases, np.ascontiguousarray(lims)

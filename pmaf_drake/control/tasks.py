@@ -222,44 +222,6 @@ def line_basis(l0x: float, l0y: float, l0z: float):
     return b1x, b1y, b1z, dx / nd, dy / nd, dz / nd
 
 
-#: The tasks' shares of q̇ kept for the joint acceleration limit (controller state `contrib`), one
-#: slot each: absolute position, tilt, joint limits, σ_min (slot = task index − 1) and the tray yaw.
-N_SLOTS = 5
-SLOT_YAW = 4
-
-
-def rate_limit_scale(qd, b, lo, hi) -> float:
-    """The largest s in [0, 1] for which b + s (q̇ − b) stays within [lo, hi] joint by joint, where
-    b is what is kept whole (b itself may lie outside the bounds: then s only keeps such a joint
-    from moving further out). With lo/hi = q̇_prev ∓ a_max T, clipped to the speed limit, this is
-    the joint velocity and acceleration limit (:func:`rate_bounds`). Scalar loops, so the compiled
-    step (`pmaf_drake.control.kernel`) uses the same function. A joint whose change |q̇_j − b_j| is
-    below 1e-9 rad/s does not limit s (it could leave the bounds by no more than that): the joint
-    that limited the share before sits exactly at its bound, and a rounding-size change of it
-    would otherwise decide s."""
-    s = 1.0
-    for j in range(qd.shape[0]):
-        d = qd[j] - b[j]
-        if d > 1e-9:
-            sj = 0.0 if b[j] >= hi[j] else (hi[j] - b[j]) / d
-        elif d < -1e-9:
-            sj = 0.0 if b[j] <= lo[j] else (lo[j] - b[j]) / d
-        else:
-            continue
-        if sj < s:
-            s = sj
-    return s
-
-
-def rate_bounds(qd_prev, dqd_max, v_max, lo, hi) -> None:
-    """lo, hi (in place) = q̇_prev ∓ dqd_max (per step; 0 = no acceleration bound), clipped to
-    ±v_max: the box a joint-acceleration-limited q̇ must stay in."""
-    for j in range(qd_prev.shape[0]):
-        m = dqd_max[j]
-        lo[j] = -v_max if m <= 0.0 else max(qd_prev[j] - m, -v_max)
-        hi[j] = v_max if m <= 0.0 else min(qd_prev[j] + m, v_max)
-
-
 def tilt_angle(l: np.ndarray, l0: np.ndarray) -> float:
     return math.atan2(float(np.linalg.norm(np.cross(l, l0))), float(l @ l0))  # exact near 0
 
