@@ -264,7 +264,7 @@ def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> 
         m["tracking_error_mm"] = {"mean": float(np.mean(e)), "max": float(np.max(e))}
 
     # Commanded joint accelerations against the Panda's published limits (controller state; a real
-    # robot's interface rejects a command beyond them, controller.joint_acceleration_limit keeps them)
+    # robot's interface rejects a command beyond them; nothing here limits them)
     ctrl = station.systems.get("controller")
     if ctrl is not None:
         xc = ctrl.core_state(ctrl.GetMyContextFromRoot(context))

@@ -34,8 +34,8 @@ from pmaf_drake.control import tasks as tk
 from pmaf_drake.control._fastlinalg import inv_small
 from pmaf_drake.control.config import TASK_NAMES, ControllerConfig, canonical_task
 from pmaf_drake.control.kinematics import PANDA_Q_MAX, PANDA_Q_MIN, DualArmKinematics
-from pmaf_drake.panda_kinematics import QDD_MAX
 from pmaf_drake.control.reference import ReferenceLayout, reference_initialize, reference_step
+from pmaf_drake.panda_kinematics import QDD_MAX
 
 REL, ABS, TILT, JL, SV = range(5)
 N_TASKS = len(TASK_NAMES)
