@@ -40,6 +40,11 @@ from pmaf_drake.panda_kinematics import QDD_MAX
 REL, ABS, TILT, JL, SV = range(5)
 N_TASKS = len(TASK_NAMES)
 
+def _minus_rank_one(P: np.ndarray, a: np.ndarray, n2: float) -> np.ndarray:
+    """P − a aᵀ / n2: the projector once the row a = P J (aᵀa = n2) is stacked (kernel: the same)."""
+    return P - a[:, None] * (a * (1.0 / n2))
+
+
 def wrap_pi(a: float) -> float:
     """a wrapped to [-π, π] (ties to even, as the compiled kernel's round)."""
     return a - 2.0 * math.pi * round(a / (2.0 * math.pi))
@@ -604,7 +609,7 @@ class CostpCore:
                 qd += a * ((L["fdot"] - float(J @ qd)) / (n2 + cfg.tilt_damping))
                 if not last:
                     if n2 > 1e-9 * L["nJ_f"] and L["rows_tilt"].shape[0] == 1:
-                        P = P - a[:, None] * (a * (1.0 / n2))
+                        P = _minus_rank_one(P, a, n2)
                     else:
                         P = tk.project_out_rows(P, L["rows_tilt"])
             elif t == JL:
@@ -613,7 +618,7 @@ class CostpCore:
                     # self-motion
                     a, n2 = self._yaw_row(L, P, qd)
                     if n2 > 1e-12:
-                        P = P - np.outer(a, a / n2)
+                        P = _minus_rank_one(P, a, n2)
                     yaw_done = True
                 if abs_done or not hold:
                     qd += P @ L["u_jl"]  # centring in the remaining self-motion
