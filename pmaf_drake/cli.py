@@ -24,8 +24,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-serve", dest="serve", action="store_false",
                    help="with Meshcat: exit after the run instead of serving until Ctrl-C")
     p.add_argument("--graphviz", help="write the diagram's Graphviz source to this file")
-    p.add_argument("--mode", choices=("full", "point_mass"), default="full",
-                   help="full: planner + controller + plant; point_mass: the planner alone on the control point")
+    p.add_argument("--mode", choices=("full", "kinematic", "point_mass"), default="full",
+                   help="full: planner + controller + plant (arms, tray and cup in contact); kinematic: planner + "
+                        "controller on kinematic arms, the tray and cup carried rigidly (the paper's simulation "
+                        "setting); point_mass: the planner alone on the control point")
     p.add_argument("--no-plots", dest="plots", action="store_false", help="skip the PNG plots")
     p.add_argument("--list", action="store_true", help="list the shipped scenarios and exit")
     return p

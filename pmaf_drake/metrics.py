@@ -3,7 +3,8 @@
 Definitions follow the paper and reference facts §8:
 - ``success``: the goal is reached (the planner's executed point within ``goal.tolerance``) within
   ``duration``; the 5 cm control sphere at the executed absolute position never enters an obstacle;
-  no joint leaves its range; in full mode the tray stays held and the cup stays on it.
+  no joint leaves its range; in full mode the tray stays held and the cup stays on it (kinematic
+  mode carries them rigidly: `tray_held`, `cup_on_tray` and `max_cup_shift_mm` are null there).
 - ``collision``: anything of the robots, the tray or the cup touched an obstacle (whole body; the
   paper's planner guards only the control point).
 - ``path_length_m``: Σ‖Δp_a‖ of the executed absolute position until the goal is reached (or the end).

@@ -1,4 +1,9 @@
-"""Runs a scenario (full or point-mass mode) and computes its metrics."""
+"""Runs a scenario (full, kinematic or point-mass mode) and computes its metrics.
+
+MODES: ``full`` the planner, the controller and the plant (arms, tray, cup in contact);
+``kinematic`` the planner and the controller on kinematic arms (the paper's simulation setting:
+the arms are where the controller commands them, the tray and cup carried rigidly, no dynamics);
+``point_mass`` the planner alone on the control point."""
 from __future__ import annotations
 
 import time
@@ -14,6 +19,8 @@ from pmaf_drake.scenario import CONTROL_POINT_RADIUS, Scenario, start_absolute_p
 # After the planner reports the goal reached, keep simulating this long so the tray settles.
 SETTLE_AFTER_GOAL_S = 1.0
 
+MODES = ("full", "kinematic", "point_mass")
+
 
 @dataclass
 class RunResult:
@@ -28,9 +35,9 @@ def run(scenario: Scenario, mode: str = "full", meshcat=None, output_dir: Option
         Path(output_dir).mkdir(parents=True, exist_ok=True)
     if mode == "point_mass":
         return _run_point_mass(scenario, meshcat, output_dir, plots)
-    if mode != "full":
-        raise ValueError(f"mode must be 'full' or 'point_mass', got {mode!r}")
-    return _run_full(scenario, meshcat, output_dir, graphviz_file, plots)
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+    return _run_full(scenario, meshcat, output_dir, graphviz_file, plots, kinematic=(mode == "kinematic"))
 
 
 def _run_point_mass(scenario, meshcat, output_dir, plots) -> RunResult:
@@ -65,13 +72,13 @@ def _save_replay(meshcat, output_dir) -> None:
     Path(output_dir, "replay.html").write_text(html)
 
 
-def _run_full(scenario, meshcat, output_dir, graphviz_file, plots) -> RunResult:
+def _run_full(scenario, meshcat, output_dir, graphviz_file, plots, kinematic: bool = False) -> RunResult:
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import EventStatus
 
     from pmaf_drake.station import build_station
 
-    station = build_station(scenario, meshcat=meshcat)
+    station = build_station(scenario, meshcat=meshcat, kinematic=kinematic)
     diagram = station.diagram
     if graphviz_file:
         Path(graphviz_file).write_text(diagram.GetGraphvizString(max_depth=1))
@@ -186,7 +193,8 @@ def _kinematics_from_plant_log(station, plant_q):
 def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> dict:
     from pmaf_drake.panda_kinematics import Q_MAX, Q_MIN
 
-    m = M.empty_metrics(scenario, "full")
+    kinematic = bool(getattr(station, "kinematic", False))
+    m = M.empty_metrics(scenario, "kinematic" if kinematic else "full")
     plant = station.plant
     scene = station.scene
     t, x = logs["plant_state"]
@@ -242,16 +250,18 @@ def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> 
     # Tray and cup.
     m["max_tilt_deg"] = float(np.max(M.tilt_deg(R_tray)))
     m["max_yaw_deg"] = float(np.max(np.abs(M.yaw_deviation_deg(R_tray))))
-    hands_drift = np.max(np.linalg.norm(tray_hands - tray_hands[0], axis=2))
-    welds_active = all(plant.GetConstraintActiveStatus(plant.GetMyContextFromRoot(context), cid)
-                       for cid in scene.welds)
-    released = scenario.landing is not None and not welds_active
-    m["tray_held"] = bool(hands_drift < 0.005 and (welds_active or released))
-    cup_shift = np.linalg.norm(p_cup_T[:, :2] - p_cup_T[0, :2], axis=1)
-    cup_upright = R_cup[:, 2, 2] > np.cos(np.radians(20.0))
-    m["max_cup_shift_mm"] = 1000.0 * float(np.max(cup_shift))   # how far the cup slid on the tray
-    m["cup_on_tray"] = bool(np.max(cup_shift) < 0.02 and np.all(cup_upright)
-                            and np.max(np.abs(p_cup_T[:, 2] - p_cup_T[0, 2])) < 0.01)
+    released = False
+    if not kinematic:  # kinematic mode: the tray and the cup are carried rigidly (null: not simulated)
+        hands_drift = np.max(np.linalg.norm(tray_hands - tray_hands[0], axis=2))
+        welds_active = all(plant.GetConstraintActiveStatus(plant.GetMyContextFromRoot(context), cid)
+                           for cid in scene.welds)
+        released = scenario.landing is not None and not welds_active
+        m["tray_held"] = bool(hands_drift < 0.005 and (welds_active or released))
+        cup_shift = np.linalg.norm(p_cup_T[:, :2] - p_cup_T[0, :2], axis=1)
+        cup_upright = R_cup[:, 2, 2] > np.cos(np.radians(20.0))
+        m["max_cup_shift_mm"] = 1000.0 * float(np.max(cup_shift))   # how far the cup slid on the tray
+        m["cup_on_tray"] = bool(np.max(cup_shift) < 0.02 and np.all(cup_upright)
+                                and np.max(np.abs(p_cup_T[:, 2] - p_cup_T[0, 2])) < 0.01)
 
     # Planner and controller.
     if "best_agent" in logs:
@@ -274,7 +284,8 @@ def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> 
 
     m["success"] = bool(m["reached_goal"] and (m["control_point_clearance_m"] is None
                                                or m["control_point_clearance_m"] >= 0.0)
-                        and not m["joint_limit_violation"] and m["tray_held"] and m["cup_on_tray"])
+                        and not m["joint_limit_violation"]
+                        and (kinematic or (m["tray_held"] and m["cup_on_tray"])))
     reasons = []
     if not m["reached_goal"]:
         reasons.append("timeout: goal not reached within duration")
@@ -282,9 +293,9 @@ def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> 
         reasons.append("control sphere entered an obstacle")
     if m["joint_limit_violation"]:
         reasons.append("joint limit violated")
-    if not m["tray_held"]:
+    if not kinematic and not m["tray_held"]:
         reasons.append("tray not held")
-    if not m["cup_on_tray"]:
+    if not kinematic and not m["cup_on_tray"]:
         reasons.append("cup left the tray")
     m["failure_reason"] = "; ".join(reasons) or None
 

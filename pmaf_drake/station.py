@@ -23,6 +23,7 @@ from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import VectorLogSink
 
+from pmaf_drake.errors import ScenarioError
 from pmaf_drake.scenario import Scenario
 
 LOG_PERIOD = 0.01
@@ -40,6 +41,7 @@ class Station:
     loggers: dict = field(default_factory=dict)
     meshcat: Optional[object] = None
     visualizer: Optional[object] = None
+    kinematic: bool = False  # kinematic mode: the plant is not simulated (KinematicArms)
 
 
 def _log(builder, port, name, loggers, period=LOG_PERIOD):
@@ -49,8 +51,13 @@ def _log(builder, port, name, loggers, period=LOG_PERIOD):
     return sink
 
 
-def build_station(scenario: Scenario, meshcat=None) -> Station:
-    """Builds the full-mode diagram (robots, tray, cup, obstacles, planner, controller)."""
+def build_station(scenario: Scenario, meshcat=None, kinematic: bool = False) -> Station:
+    """Builds the full-mode diagram (robots, tray, cup, obstacles, planner, controller).
+
+    ``kinematic=True`` builds the paper's simulation setting instead (kinematic mode): the same
+    planner, controller, obstacles and perception, but no dynamics: the plant is not simulated and
+    :class:`pmaf_drake.systems.kinematic_robot.KinematicArms` puts the arms where the controller
+    commands them, the tray and the cup carried rigidly (no gravity feed-forward, no landing)."""
     from pmaf_drake.scene import add_dual_panda_scene
     from pmaf_drake.systems.controller import CostpController
     from pmaf_drake.systems.gravity import GravityFeedforward
@@ -60,11 +67,26 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
 
     builder = DiagramBuilder()
     sim = scenario.simulation
-    plant_config = MultibodyPlantConfig(time_step=sim.time_step, discrete_contact_approximation="sap",
-                                        contact_model=("hydroelastic_with_fallback"
-                                                       if sim.contact_model == "hydroelastic_with_fallback"
-                                                       else "point"))
-    plant, scene_graph = AddMultibodyPlant(plant_config, builder)
+    if kinematic:
+        if scenario.landing is not None:
+            raise ScenarioError("landing", "a landing needs the plant's contact forces: run it in full mode, "
+                                           "not kinematic mode")
+        if scenario.planner.kind == "none":
+            raise ScenarioError("planner.kind", "'none' has no controller to drive the kinematic arms: "
+                                                "run it in full mode")
+        from pydrake.geometry import SceneGraph
+        from pydrake.multibody.plant import MultibodyPlant
+
+        # The plant only holds the models and poses their geometry; it is not part of the diagram.
+        scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
+        plant = MultibodyPlant(sim.time_step)
+        plant.RegisterAsSourceForSceneGraph(scene_graph)
+    else:
+        plant_config = MultibodyPlantConfig(time_step=sim.time_step, discrete_contact_approximation="sap",
+                                            contact_model=("hydroelastic_with_fallback"
+                                                           if sim.contact_model == "hydroelastic_with_fallback"
+                                                           else "point"))
+        plant, scene_graph = AddMultibodyPlant(plant_config, builder)
     landing_pose = None
     if scenario.landing is not None:
         from pmaf_drake.slac.config import surface_pose
@@ -80,6 +102,17 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
     plant.Finalize()
     systems = {}
     loggers = {}
+    arms = None
+    if kinematic:
+        from pydrake.systems.rendering import MultibodyPositionToGeometryPose
+
+        from pmaf_drake.systems.kinematic_robot import KinematicArms
+
+        arms = builder.AddNamedSystem("kinematic_arms", KinematicArms(plant, scene, scenario.controller.control_period))
+        to_pose = builder.AddNamedSystem("plant_geometry_pose", MultibodyPositionToGeometryPose(plant))
+        builder.Connect(arms.GetOutputPort("plant_positions"), to_pose.get_input_port())
+        builder.Connect(to_pose.get_output_port(), scene_graph.get_source_pose_port(plant.get_source_id()))
+        systems["kinematic_arms"] = arms
 
     # Obstacles (and their ArUco plates when the camera is on).
     marker_geometry = None
@@ -114,8 +147,10 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
         _log(builder, parts["estimator"].GetOutputPort("detected"), "perception_detected", loggers)
 
     # Gravity feed-forward for both arms.
-    gravity = builder.AddNamedSystem("gravity_feedforward", GravityFeedforward(plant, scene))
-    if sim.gravity_feedforward_rate_hz > 0:
+    gravity = None if kinematic else builder.AddNamedSystem("gravity_feedforward", GravityFeedforward(plant, scene))
+    if kinematic:
+        pass
+    elif sim.gravity_feedforward_rate_hz > 0:
         # Gravity changes slowly: a zero-order hold on the state makes Drake's cache recompute the
         # feed-forward only at this rate instead of every 1 ms plant step (the joint PD absorbs the rest).
         from pmaf_drake.systems.sample_hold import SampleAndHold
@@ -126,8 +161,9 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
         builder.Connect(hold.get_output_port(), gravity.GetInputPort("plant_state"))
     else:
         builder.Connect(plant.get_state_output_port(), gravity.GetInputPort("plant_state"))
-    builder.Connect(gravity.GetOutputPort("left_actuation"), plant.get_actuation_input_port(scene.left))
-    builder.Connect(gravity.GetOutputPort("right_actuation"), plant.get_actuation_input_port(scene.right))
+    if gravity is not None:
+        builder.Connect(gravity.GetOutputPort("left_actuation"), plant.get_actuation_input_port(scene.left))
+        builder.Connect(gravity.GetOutputPort("right_actuation"), plant.get_actuation_input_port(scene.right))
 
     timing = {"planner": []}
     planner = controller = None
@@ -184,12 +220,18 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
         else:
             builder.Connect(planner.GetOutputPort("reference"), controller.GetInputPort("reference"))
         builder.Connect(planner.GetOutputPort("d_min"), controller.GetInputPort("d_min"))
-        builder.Connect(plant.get_state_output_port(scene.left), controller.GetInputPort("left_state"))
-        builder.Connect(plant.get_state_output_port(scene.right), controller.GetInputPort("right_state"))
-        builder.Connect(controller.GetOutputPort("left_desired_state"),
-                        plant.get_desired_state_input_port(scene.left))
-        builder.Connect(controller.GetOutputPort("right_desired_state"),
-                        plant.get_desired_state_input_port(scene.right))
+        if arms is not None:
+            for side in ("left", "right"):
+                builder.Connect(arms.GetOutputPort(f"{side}_state"), controller.GetInputPort(f"{side}_state"))
+                builder.Connect(controller.GetOutputPort(f"{side}_desired_state"),
+                                arms.GetInputPort(f"{side}_desired_state"))
+        else:
+            builder.Connect(plant.get_state_output_port(scene.left), controller.GetInputPort("left_state"))
+            builder.Connect(plant.get_state_output_port(scene.right), controller.GetInputPort("right_state"))
+            builder.Connect(controller.GetOutputPort("left_desired_state"),
+                            plant.get_desired_state_input_port(scene.left))
+            builder.Connect(controller.GetOutputPort("right_desired_state"),
+                            plant.get_desired_state_input_port(scene.right))
         systems["planner"] = planner
         systems["controller"] = controller
 
@@ -200,7 +242,9 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
                                                                                        body_geoms)))
     builder.Connect(scene_graph.get_query_output_port(), clearance.GetInputPort("query_object"))
     systems["clearance"] = clearance
-    _log(builder, plant.get_state_output_port(), "plant_state", loggers)
+    # kinematic mode: the plant's positions only (the metrics read nothing else of this log)
+    _log(builder, arms.GetOutputPort("plant_positions") if arms is not None else plant.get_state_output_port(),
+         "plant_state", loggers)
     _log(builder, obstacles.GetOutputPort("obstacles"), "obstacles_true", loggers)
     _log(builder, obstacle_estimate_port, "obstacles_estimated", loggers)
     if obstacles.n:
@@ -239,4 +283,5 @@ def build_station(scenario: Scenario, meshcat=None) -> Station:
     diagram = builder.Build()
     diagram.set_name(f"pmaf_drake:{scenario.name}")
     return Station(diagram=diagram, plant=plant, scene_graph=scene_graph, scene=scene, systems=systems,
-                   loggers=loggers, meshcat=meshcat, visualizer=visualizer, timing=timing)
+                   loggers=loggers, meshcat=meshcat, visualizer=visualizer, timing=timing,
+                   kinematic=kinematic)

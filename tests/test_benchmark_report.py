@@ -185,14 +185,17 @@ def test_carried_table_counts_by_hand():
             for r in ROWS]
     rows[5]["collision"] = False
     t = R.table_carried(rows)
-    cfp = [l for l in t.splitlines() if l.startswith("| CFP")][0]
+    cfp = [l for l in t.splitlines() if l.startswith("| full | CFP")][0]
     # tray at goal 1/3; reached with the sphere clear: s0, s1 (s2 has cp < 0) = 2/3; contact-free
     # success: s0 only; cup lost: s2; successes short of the goal: s1
-    assert cfp == "| CFP | 3 | 33 | 67 | 33 | 1 | 1 |"
-    apf = [l for l in t.splitlines() if l.startswith("| APF")][0]
+    assert cfp == "| full | CFP | 3 | 33 | 67 | 33 | 1 | 1 |"
+    apf = [l for l in t.splitlines() if l.startswith("| full | APF")][0]
     # s0 not reached, s1 crashed: only s2 counts, at the goal and contact-free
-    assert apf == "| APF | 3 | 33 | 33 | 33 | 0 | 0 |"
-    assert "No full-mode runs" in R.table_carried([dict(r, mode="point_mass") for r in ROWS])
+    assert apf == "| full | APF | 3 | 33 | 33 | 33 | 0 | 0 |"
+    assert "No full-mode or kinematic-mode runs" in R.table_carried([dict(r, mode="point_mass") for r in ROWS])
+    # kinematic mode carries the cup rigidly: the same counts, no cup column
+    kin = R.table_carried([dict(r, mode="kinematic", cup_on_tray=None) for r in rows])
+    assert [l for l in kin.splitlines() if l.startswith("| kinematic | CFP")][0] == "| kinematic | CFP | 3 | 33 | 67 | 33 | – | 1 |"
 
 
 def test_table_per_scene_counts_exclusive_solutions():

@@ -69,7 +69,9 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="run scenes x planners and write results.csv, report.md and plots")
     r.add_argument("--planners", type=_planners, default=["cfp", "cf", "mfi", "apf"],
                    help="comma-separated planner kinds (default cfp,cf,mfi,apf)")
-    r.add_argument("--mode", choices=("point_mass", "full"), default="point_mass")
+    r.add_argument("--mode", choices=("point_mass", "kinematic", "full"), default="point_mass",
+                   help="point_mass: the planner alone; kinematic: planner + controller on kinematic arms (the "
+                        "paper's simulation setting); full: planner + controller + plant, tray and cup (default point_mass)")
     r.add_argument("--n", type=_nonneg_int, default=100, help="generated dynamic scenes (default 100; 0 = none)")
     r.add_argument("--seed", type=_nonneg_int, default=0, help="generator seed (default 0)")
     r.add_argument("--static", action="store_true",

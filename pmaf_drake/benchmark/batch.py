@@ -589,8 +589,10 @@ def make_tasks(scenes: Sequence, planners: Sequence[str] = PLANNERS, mode: str =
     from pmaf_drake.planning.config import PLANNER_KINDS
     from pmaf_drake.scenario import Scenario, scenario_to_yaml
 
-    if mode not in ("point_mass", "full"):
-        raise ValueError(f"mode must be 'point_mass' or 'full', got {mode!r}")
+    from pmaf_drake.runner import MODES
+
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
     for p in planners:
         if p not in PLANNER_KINDS:
             raise ValueError(f"unknown planner {p!r}; choose from {', '.join(PLANNER_KINDS)}")

@@ -188,21 +188,27 @@ def table_iii(rows: Sequence[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+ROBOT_MODES = ("full", "kinematic")   # the modes with arms (and a tray) in the loop
+
+
 def table_carried(rows: Sequence[dict]) -> str:
-    """Full mode only: what happened to the carried tray and cup, per planner (all rows of the batch).
+    """Full and kinematic mode: what happened to the carried tray and cup, per mode and planner (all
+    rows of the batch; kinematic mode carries them rigidly, so it loses no cup: "–").
 
     Columns, each over all runs of the planner: success with the tray at the goal; the planned point
     at the goal with the control sphere never in an obstacle (the planner's part done, whatever the
     arms did); success with nothing touching an obstacle (``collision`` false); runs that lost the
     cup; successes whose tray ended short of the goal (``tray_at_goal`` false)."""
-    full = [r for r in rows if r.get("mode") == "full"]
+    full = [r for r in rows if r.get("mode") in ROBOT_MODES]
     if not full:
-        return "_No full-mode runs in this batch._\n"
-    lines = ["| planner | runs | success with the tray at the goal [%] | goal reached, control sphere clear [%] "
+        return "_No full-mode or kinematic-mode runs in this batch._\n"
+    lines = ["| mode | planner | runs | success with the tray at the goal [%] | goal reached, control sphere clear [%] "
              "| success without any contact [%] | cup lost (runs) | successes with the tray short of the goal (runs) |",
-             "|---|---|---|---|---|---|---|"]
-    for p in planner_order(full):
-        rs = [r for r in full if r.get("planner") == p]
+             "|---|---|---|---|---|---|---|---|"]
+    for mode, p in [(m, p) for m in ROBOT_MODES for p in planner_order(full)]:
+        rs = [r for r in full if r.get("planner") == p and r.get("mode") == mode]
+        if not rs:
+            continue
         ok = [r for r in rs if r.get("status", "ok") == "ok" and _truthy(r.get("success"))]
 
         def pct(runs, pred):
@@ -214,9 +220,9 @@ def table_carried(rows: Sequence[dict]) -> str:
 
         reached_clear = pct(rs, lambda r: r.get("status", "ok") == "ok" and _truthy(r.get("reached_goal")) and clear(r))
         lines.append(
-            f"| {PLANNER_LABEL.get(p, p)} | {len(rs)} | {pct(ok, lambda r: _truthy(r.get('tray_at_goal'))):.0f} "
+            f"| {mode} | {PLANNER_LABEL.get(p, p)} | {len(rs)} | {pct(ok, lambda r: _truthy(r.get('tray_at_goal'))):.0f} "
             f"| {reached_clear:.0f} | {pct(ok, lambda r: _falsy(r.get('collision'))):.0f} "
-            f"| {sum(_falsy(r.get('cup_on_tray')) for r in rs)} "
+            f"| {sum(_falsy(r.get('cup_on_tray')) for r in rs) if mode == 'full' else '–'} "
             f"| {sum(not _truthy(r.get('tray_at_goal')) for r in ok)} |")
     return "\n".join(lines) + "\n"
 
@@ -265,7 +271,7 @@ def table_iv(rows: Sequence[dict]) -> str:
             else:
                 v = _num(r.get("workspace_violation_m"))
                 ws = "No" + (f" ({v:.2f} m out)" if v is not None and v > 1e-3 else "")
-            tray = ("Yes" if _truthy(r.get("tray_at_goal")) else "No") if (ok and r.get("mode") == "full") else "–"
+            tray = ("Yes" if _truthy(r.get("tray_at_goal")) else "No") if (ok and r.get("mode") in ROBOT_MODES) else "–"
             lines.append(f"| {label} | {r.get('mode')} | {PLANNER_LABEL.get(p, p)} | {'Yes' if ok else 'No'} ({p_succ}) "
                          f"| {ws} | {tray} | {ours_path} ({p_path}) | {ours_track} ({p_track}) | {ours_sw} ({p_sw}) "
                          f"| {reason} |")
@@ -273,10 +279,10 @@ def table_iv(rows: Sequence[dict]) -> str:
 
 
 def _solved(r: dict) -> bool:
-    """A run that did the whole job: success, and in full mode the tray at the goal."""
+    """A run that did the whole job: success, and in full or kinematic mode the tray at the goal."""
     if r.get("status", "ok") != "ok" or not _truthy(r.get("success")):
         return False
-    return r.get("mode") != "full" or _truthy(r.get("tray_at_goal"))
+    return r.get("mode") not in ROBOT_MODES or _truthy(r.get("tray_at_goal"))
 
 
 def table_per_scene(rows: Sequence[dict]) -> str:
@@ -529,17 +535,18 @@ def write_report(rows: Sequence[dict], out_dir: str | Path, command: str = "", w
         " state its limit; our scenes run for their `duration`).",
         "",
         success_vs_time_limit(rows),
-        "### Full mode: the carried tray and cup",
+        "### Full and kinematic mode: the carried tray and cup",
         "",
-        "Over all runs of each planner: the tray ending at the goal, the planner's part alone (goal reached with"
+        "Over all runs of each mode and planner: the tray ending at the goal, the planner's part alone (goal reached with"
         " the control sphere clear), success with nothing of the robots, tray or cup touching an obstacle, runs"
-        " that lost the cup, and successes (the authors' criterion) whose tray ended short of the goal.",
+        " that lost the cup (full mode; kinematic mode carries it rigidly), and successes (the authors' criterion)"
+        " whose tray ended short of the goal.",
         "",
         table_carried(rows),
         "### Per scene: what each planner solves that the others do not",
         "",
         "Over the dynamic scenes every planner of the batch ran; a scene counts as solved by a run with success"
-        " (full mode: and the tray at the goal).",
+        " (full and kinematic mode: and the tray at the goal).",
         "",
         table_per_scene(rows),
         "## Table IV — static scenes",
@@ -554,7 +561,8 @@ def write_report(rows: Sequence[dict], out_dir: str | Path, command: str = "", w
         "## Definitions",
         "",
         "- success: goal reached within the scene's duration, the control sphere never inside an obstacle, no joint"
-        " outside its range (full mode also: tray held, cup on the tray) — `pmaf_drake/metrics.py`;"
+        " outside its range (full mode also: tray held, cup on the tray; kinematic mode carries them rigidly)"
+        " — `pmaf_drake/metrics.py`;"
         " a crashed or timed-out task is a failure (the authors' criterion, reference facts §8). \"success within"
         " workspace limits\" also requires the control point never to leave the scene's workspace limits by more"
         " than 1 mm, as the paper's Fig. 2 counts it.",
