@@ -178,3 +178,44 @@ def test_lock_step_never_deadlocks():
     # 100 cycles: about 10 to lead by 2 cm, 20 waiting, the rest moving on again.
     assert np.linalg.norm(s.p - [-0.6, 0.0, 0.7]) > 0.02 + 0.05
     assert s.waited == 20
+
+
+def test_lock_step_reseat_plans_from_where_the_robot_is():
+    """wait_policy 'reseat': when the wait is over the executed agent is moved to the measured
+    position (no step that cycle), so a robot stuck short of the plan never has it run away."""
+    start = np.array([-0.6, 0.0, 0.7])
+    stuck = start + [0.01, 0.0, 0.0]    # the robot got 1 cm along and stays there
+    planner = _planner(max_lead=0.02, max_wait_cycles=20, wait_policy="reseat")
+    context = planner.CreateDefaultContext()
+    _fix(planner, context, [[0.0, 2.0, 0.7], [0.0, -2.0, 0.7]])
+    planner.GetInputPort("absolute_position").FixValue(context, stuck)
+    sim = Simulator(planner, context)
+    leads, reseats = [], 0
+    prev = planner.get_planner_state(context).p.copy()
+    for k in range(1, 201):
+        sim.AdvanceTo(k * 0.01 + 1e-6)
+        s = planner.get_planner_state(context)
+        leads.append(np.linalg.norm(s.p - stuck))
+        if np.array_equal(s.p, stuck) and not np.array_equal(prev, stuck):
+            reseats += 1
+            assert s.waited == 0
+        prev = s.p.copy()
+    # the agent never leads the robot by more than max_lead plus one step (0.2 m/s x 10 ms)
+    assert max(leads) <= 0.02 + 0.2 * 0.01 + 1e-9
+    # 200 cycles: lead 2 cm in about 10, wait 20, reseat, and again: several reseats
+    assert reseats >= 4
+    # with the default policy the same robot lets the plan run away
+    planner = _planner(max_lead=0.02, max_wait_cycles=20)
+    context = planner.CreateDefaultContext()
+    _fix(planner, context, [[0.0, 2.0, 0.7], [0.0, -2.0, 0.7]])
+    planner.GetInputPort("absolute_position").FixValue(context, stuck)
+    Simulator(planner, context).AdvanceTo(2.0)
+    assert np.linalg.norm(planner.get_planner_state(context).p - stuck) > 0.1
+
+
+def test_wait_policy_is_validated():
+    from pmaf_drake.errors import ScenarioError
+    from pmaf_drake.planning.config import PlannerConfig
+
+    with pytest.raises(ScenarioError, match="wait_policy"):
+        PlannerConfig(wait_policy="replan").validate()
