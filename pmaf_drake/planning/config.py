@@ -93,11 +93,6 @@ class PlannerConfig:
     max_lead: float = 0.03
     # ... but it waits at most this many cycles in a row (then moves on until the robot is close again).
     max_wait_cycles: int = 50
-    # What the executed agent does when the wait is over (extension): 'continue' = move on from where
-    # it waits (the plan may run away from a robot that cannot follow); 'reseat' = move the executed
-    # agent to the measured position (its velocity, field vectors and known obstacles kept), so the
-    # next cycle plans from where the robot is.
-    wait_policy: str = "continue"
     # Best-agent switching: off = always agent 0; hysteresis: switch only below factor * current cost.
     switching: bool = True
     switching_hysteresis: float = 0.9
@@ -189,8 +184,6 @@ class PlannerConfig:
             err("max_lead", f"must be a finite distance >= 0, got {self.max_lead}")
         if self.max_wait_cycles < 0:
             err("max_wait_cycles", f"must be >= 0, got {self.max_wait_cycles}")
-        if self.wait_policy not in ("continue", "reseat"):
-            err("wait_policy", f"must be 'continue' or 'reseat', got '{self.wait_policy}'")
         if self.prediction_multiple < 1:
             err("prediction_multiple", f"must be >= 1, got {self.prediction_multiple}")
         self._vec("initial_velocity", 3, err)

@@ -330,11 +330,6 @@ def planner_step(consts: PlannerConsts, state: PlannerState, obstacles, jacobian
         if waited < consts.config.max_wait_cycles:
             new = state.replace(d_min=d_min, waited=waited + 1)
             return new, outputs(new, consts)
-        if consts.config.wait_policy == "reseat":
-            # the wait is over: the executed agent goes to where the robot is and plans from there
-            # next cycle (no step this cycle; the jump is not part of the path length)
-            new = state.replace(p=p_meas.copy(), d_min=d_min, waited=0)
-            return new, outputs(new, consts)
 
     idx, obs = _valid_obstacles(C, R, W, valid)
     fp, goal, group, cfg = consts.fp, consts.goal, consts.group, consts.config
