@@ -91,6 +91,21 @@ def test_real_point_mass_is_deterministic_serial_vs_pool(two_scenes):
         assert r["failure_reason"] == "timeout: goal not reached within duration"
 
 
+def test_real_kinematic_mode_is_deterministic_serial_vs_pool(two_scenes):
+    """Kinematic mode through the batch runner (1.5 s simulated): pool rows == serial rows, and the
+    rows carry the arms' metrics but no cup."""
+    tasks = batch.make_tasks(two_scenes, ["cfp"], "kinematic", overrides="{duration: 1.5}")
+    serial = batch.run_tasks(tasks, workers=0)
+    pool = batch.run_tasks(tasks, workers=2, timeout_s=300)
+    assert [r["status"] for r in serial] == ["ok"] * 2, [r.get("error") for r in serial]
+    assert [batch.comparable(r) for r in serial] == [batch.comparable(r) for r in pool]
+    for r in serial:
+        assert r["mode"] == "kinematic"
+        assert r["cup_on_tray"] is None and r["tray_held"] is None
+        assert r["tracking_error_mm.mean"] is not None and r["max_tilt_deg"] < 5.0 + 1e-6
+        assert r["reached_goal"] is False and r["failure_reason"] == "timeout: goal not reached within duration"
+
+
 def test_crash_hang_and_dying_worker_are_recorded(two_scenes):
     base = load_scenario(name="dual_arm_dyn_1")
     names = ["ok_a", "crash_b", "hang_c", "die_d", "ok_e"]
