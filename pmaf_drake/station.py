@@ -146,22 +146,22 @@ def build_station(scenario: Scenario, meshcat=None, kinematic: bool = False) -> 
         # Same period as the obstacle logs, so the metrics can pair the samples.
         _log(builder, parts["estimator"].GetOutputPort("detected"), "perception_detected", loggers)
 
-    # Gravity feed-forward for both arms.
-    gravity = None if kinematic else builder.AddNamedSystem("gravity_feedforward", GravityFeedforward(plant, scene))
-    if kinematic:
-        pass
-    elif sim.gravity_feedforward_rate_hz > 0:
-        # Gravity changes slowly: a zero-order hold on the state makes Drake's cache recompute the
-        # feed-forward only at this rate instead of every 1 ms plant step (the joint PD absorbs the rest).
-        from pmaf_drake.systems.sample_hold import SampleAndHold
+    # Gravity feed-forward for both arms (the plant's dynamics only: none in kinematic mode).
+    gravity = None
+    if not kinematic:
+        gravity = builder.AddNamedSystem("gravity_feedforward", GravityFeedforward(plant, scene))
+        if sim.gravity_feedforward_rate_hz > 0:
+            # Gravity changes slowly: a zero-order hold on the state makes Drake's cache recompute the
+            # feed-forward only at this rate instead of every 1 ms plant step (the joint PD absorbs the rest).
+            from pmaf_drake.systems.sample_hold import SampleAndHold
 
-        x0 = plant.GetPositionsAndVelocities(plant.CreateDefaultContext())
-        hold = builder.AddNamedSystem("gravity_state_hold", SampleAndHold(1.0 / sim.gravity_feedforward_rate_hz, x0))
-        builder.Connect(plant.get_state_output_port(), hold.get_input_port())
-        builder.Connect(hold.get_output_port(), gravity.GetInputPort("plant_state"))
-    else:
-        builder.Connect(plant.get_state_output_port(), gravity.GetInputPort("plant_state"))
-    if gravity is not None:
+            x0 = plant.GetPositionsAndVelocities(plant.CreateDefaultContext())
+            hold = builder.AddNamedSystem("gravity_state_hold",
+                                          SampleAndHold(1.0 / sim.gravity_feedforward_rate_hz, x0))
+            builder.Connect(plant.get_state_output_port(), hold.get_input_port())
+            builder.Connect(hold.get_output_port(), gravity.GetInputPort("plant_state"))
+        else:
+            builder.Connect(plant.get_state_output_port(), gravity.GetInputPort("plant_state"))
         builder.Connect(gravity.GetOutputPort("left_actuation"), plant.get_actuation_input_port(scene.left))
         builder.Connect(gravity.GetOutputPort("right_actuation"), plant.get_actuation_input_port(scene.right))
 
@@ -220,18 +220,14 @@ def build_station(scenario: Scenario, meshcat=None, kinematic: bool = False) -> 
         else:
             builder.Connect(planner.GetOutputPort("reference"), controller.GetInputPort("reference"))
         builder.Connect(planner.GetOutputPort("d_min"), controller.GetInputPort("d_min"))
-        if arms is not None:
-            for side in ("left", "right"):
-                builder.Connect(arms.GetOutputPort(f"{side}_state"), controller.GetInputPort(f"{side}_state"))
-                builder.Connect(controller.GetOutputPort(f"{side}_desired_state"),
-                                arms.GetInputPort(f"{side}_desired_state"))
-        else:
-            builder.Connect(plant.get_state_output_port(scene.left), controller.GetInputPort("left_state"))
-            builder.Connect(plant.get_state_output_port(scene.right), controller.GetInputPort("right_state"))
-            builder.Connect(controller.GetOutputPort("left_desired_state"),
-                            plant.get_desired_state_input_port(scene.left))
-            builder.Connect(controller.GetOutputPort("right_desired_state"),
-                            plant.get_desired_state_input_port(scene.right))
+        for side, arm in (("left", scene.left), ("right", scene.right)):
+            # the arm's measured state and its command: the plant's, or the kinematic arms'
+            measured = (arms.GetOutputPort(f"{side}_state") if arms is not None
+                        else plant.get_state_output_port(arm))
+            command = (arms.GetInputPort(f"{side}_desired_state") if arms is not None
+                       else plant.get_desired_state_input_port(arm))
+            builder.Connect(measured, controller.GetInputPort(f"{side}_state"))
+            builder.Connect(controller.GetOutputPort(f"{side}_desired_state"), command)
         systems["planner"] = planner
         systems["controller"] = controller
 

@@ -77,14 +77,20 @@ def test_pool_and_serial_rows_identical(two_scenes, tmp_path):
     assert sorted(p.name for p in (tmp_path / "logs").iterdir()) == [f"{two_scenes[0].name}__cfp__agent_costs.npz"]
 
 
-def test_real_point_mass_is_deterministic_serial_vs_pool(two_scenes):
-    """The real runner (point-mass mode, 1.5 s of simulated time): pool rows == serial rows."""
-    tasks = batch.make_tasks(two_scenes, ["cfp"], "point_mass", overrides="{duration: 1.5}")
+def _real_serial_rows_equal_pool_rows(scenes, mode):
+    """Runs the real runner on ``scenes`` (CFP, 1.5 s simulated) serially and in a pool, checks that
+    the rows agree and returns the serial ones."""
+    tasks = batch.make_tasks(scenes, ["cfp"], mode, overrides="{duration: 1.5}")
     serial = batch.run_tasks(tasks, workers=0)
     pool = batch.run_tasks(tasks, workers=2, timeout_s=300)
-    assert [r["status"] for r in serial] == ["ok"] * 2, [r.get("error") for r in serial]
+    assert [r["status"] for r in serial] == ["ok"] * len(scenes), [r.get("error") for r in serial]
     assert [batch.comparable(r) for r in serial] == [batch.comparable(r) for r in pool]
-    for r in serial:
+    return serial
+
+
+def test_real_point_mass_is_deterministic_serial_vs_pool(two_scenes):
+    """The real runner (point-mass mode, 1.5 s of simulated time): pool rows == serial rows."""
+    for r in _real_serial_rows_equal_pool_rows(two_scenes, "point_mass"):
         # 1.5 s at v_max = 0.2 m/s: at most 0.3 m of path.
         assert 0.05 < r["path_length_m"] <= 1.5 * 0.2 + 1e-6
         assert r["reached_goal"] is False and r["success"] is False
@@ -94,12 +100,7 @@ def test_real_point_mass_is_deterministic_serial_vs_pool(two_scenes):
 def test_real_kinematic_mode_is_deterministic_serial_vs_pool(two_scenes):
     """Kinematic mode through the batch runner (1.5 s simulated): pool rows == serial rows, and the
     rows carry the arms' metrics but no cup."""
-    tasks = batch.make_tasks(two_scenes, ["cfp"], "kinematic", overrides="{duration: 1.5}")
-    serial = batch.run_tasks(tasks, workers=0)
-    pool = batch.run_tasks(tasks, workers=2, timeout_s=300)
-    assert [r["status"] for r in serial] == ["ok"] * 2, [r.get("error") for r in serial]
-    assert [batch.comparable(r) for r in serial] == [batch.comparable(r) for r in pool]
-    for r in serial:
+    for r in _real_serial_rows_equal_pool_rows(two_scenes, "kinematic"):
         assert r["mode"] == "kinematic"
         assert r["cup_on_tray"] is None and r["tray_held"] is None
         assert r["tracking_error_mm.mean"] is not None and r["max_tilt_deg"] < 5.0 + 1e-6

@@ -106,7 +106,6 @@ def test_kinematic_mode_runs_the_paper_setting_end_to_end(tmp_path):
     k = min(len(t_c), len(t_p))
     assert np.allclose(t_c[:k], t_p[:k])
     lag = np.abs(qp[:k, idx] - qc[:k])
-    print("max lag", lag.max(), "max 10 ms step", np.abs(np.diff(qc[:k], axis=0)).max())
     assert 0.0 < lag.max() <= 0.1 * np.abs(np.diff(qc[:k], axis=0)).max() * 1.5
 
 

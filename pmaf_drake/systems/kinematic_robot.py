@@ -23,6 +23,8 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import EventStatus, LeafSystem
 
+from pmaf_drake.errors import SensorError
+
 
 class KinematicArms(LeafSystem):
     def __init__(self, plant, scene, period: float):
@@ -63,8 +65,6 @@ class KinematicArms(LeafSystem):
         x[:14] = ql
         x[14:] = qr
         if not np.all(np.isfinite(x)):
-            from pmaf_drake.errors import SensorError
-
             raise SensorError(f"KinematicArms: desired arm state is not finite at t={context.get_time():.3f}")
         return EventStatus.Succeeded()
 
