@@ -10,6 +10,11 @@ Definitions follow the paper and reference facts §8:
 - ``path_length_m``: Σ‖Δp_a‖ of the executed absolute position until the goal is reached (or the end).
 - ``tracking_error_mm``: time mean and max of ‖p_ref − p_a‖ between the controller's filtered
   reference and the measured absolute position (the controller's own absolute error).
+- ``plan_lag_mm``: time mean and max of ‖p_plan − p_a‖ between the planner's executed point (its
+  100 Hz reference, the point whose path the planner checked against the moving obstacles) and the
+  measured absolute position at the same instant, until the goal is reached. The controller's
+  interpolation trails the plan (the lock-step lets the plan lead by up to ``planner.max_lead``), so
+  the tray passes each point of the plan that much later than the plan did.
 - ``agent_switches``: cycles where the best agent differs from the one before (the first choice
   does not count).
 """
@@ -23,7 +28,7 @@ METRIC_KEYS = (
     "scenario", "planner", "mode", "success", "reached_goal", "time_to_goal_s", "final_goal_error_m", "tray_at_goal",
     "absolute_position_drift_m",
     "collision", "min_clearance_m", "min_clearance_body", "contacts", "control_point_clearance_m", "joint_limit_violation", "path_length_m",
-    "workspace_violation_m", "left_workspace", "min_reach_margin", "tracking_error_mm", "agent_switches", "max_tilt_deg", "max_yaw_deg", "cup_on_tray", "max_cup_shift_mm", "tray_held", "landed", "landing",
+    "workspace_violation_m", "left_workspace", "min_reach_margin", "tracking_error_mm", "plan_lag_mm", "agent_switches", "max_tilt_deg", "max_yaw_deg", "cup_on_tray", "max_cup_shift_mm", "tray_held", "landed", "landing",
     "max_joint_acceleration_ratio", "joint_acceleration_over_limit_s",
     "initial_absolute_position", "planner_status", "perception", "failure_reason", "timing",
 )
@@ -61,6 +66,21 @@ def path_length(positions: np.ndarray) -> float:
     if p.shape[0] < 2:
         return 0.0
     return float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)))
+
+
+def plan_lag(t_plan, p_plan, t_robot, p_robot, t_end=None) -> Optional[dict]:
+    """{mean, max} in mm of ‖p_plan(t) − p_robot(t)‖ over the plan's samples t ≤ t_end, the robot's
+    position taken at its last sample at or before t (both logs are periodic; None when empty)."""
+    t_plan = np.asarray(t_plan, dtype=float).ravel()
+    p_plan = np.asarray(p_plan, dtype=float).reshape(len(t_plan), -1)[:, :3]
+    t_robot = np.asarray(t_robot, dtype=float).ravel()
+    p_robot = np.asarray(p_robot, dtype=float).reshape(len(t_robot), 3)
+    keep = t_plan <= (np.inf if t_end is None else t_end) + 1e-9
+    if not np.any(keep) or t_robot.size == 0:
+        return None
+    idx = np.clip(np.searchsorted(t_robot, t_plan[keep] + 1e-9, side="right") - 1, 0, len(t_robot) - 1)
+    e = 1e3 * np.linalg.norm(p_plan[keep] - p_robot[idx], axis=1)
+    return {"mean": float(np.mean(e)), "max": float(np.max(e))}
 
 
 def count_switches(best_agent) -> int:

@@ -272,6 +272,8 @@ def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> 
         _, terr = logs["tracking_error"]
         e = np.linalg.norm(terr, axis=1) * 1e3
         m["tracking_error_mm"] = {"mean": float(np.mean(e)), "max": float(np.max(e))}
+        t_ref, ref = logs["reference"]
+        m["plan_lag_mm"] = M.plan_lag(t_ref, ref, t, p_a, t_goal)
 
     # Commanded joint accelerations against the Panda's published limits (controller state; a real
     # robot's interface rejects a command beyond them; nothing here limits them)

@@ -96,6 +96,11 @@ def test_kinematic_mode_runs_the_paper_setting_end_to_end(tmp_path):
     assert m["cup_on_tray"] is None and m["tray_held"] is None and m["max_cup_shift_mm"] is None
     assert m["max_tilt_deg"] < 5.0 + 1e-6        # the tilt task's set, seen on the carried tray
     assert m["tracking_error_mm"]["mean"] < 1.0
+    # the lock-step keeps the planner's point within max_lead (3 cm) of the arms, plus the one
+    # planner step (v_max T_c = 2 mm) it may take before it waits and 1 ms of the arms' lag
+    sc = load_scenario(name="dual_arm_static_1")
+    bound = 1e3 * (sc.planner.max_lead + sc.planner.v_max / sc.planner.rate_hz) + 1.0
+    assert 0.0 < m["plan_lag_mm"]["mean"] <= m["plan_lag_mm"]["max"] <= bound
     # the logged arms are the controller's commanded joints one control period (1 ms) earlier
     t_c, qc = res.logs["commanded_joints"]
     t_p, qp = res.logs["plant_state"]

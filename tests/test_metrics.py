@@ -72,3 +72,25 @@ def test_timing_stats():
     s = M.stats_us([1e-3, 2e-3, 3e-3])
     assert s["median"] == 2000.0 and s["n"] == 3
     assert M.stats_us([]) is None
+
+
+def test_plan_lag_of_a_delayed_straight_line():
+    # the plan moves along x at 0.2 m/s (100 Hz samples); the robot follows the same line 0.15 s
+    # later (1 kHz samples): 0.2 t behind while it has not started, then 30 mm behind
+    v, delay = 0.2, 0.15
+    t_plan = np.arange(0, 201) * 0.01
+    p_plan = np.c_[v * t_plan, np.zeros((201, 2))]
+    t_rob = np.arange(0, 2001) * 0.001
+    p_rob = np.c_[v * np.maximum(t_rob - delay, 0.0), np.zeros((2001, 2))]
+    lag = M.plan_lag(t_plan, p_plan, t_rob, p_rob)
+    e = 1e3 * v * np.minimum(t_plan, delay)
+    assert np.isclose(lag["max"], 30.0) and np.isclose(lag["mean"], e.mean())
+    # only up to t_end (the goal reached): the first 0.1 s lag 0.2 t, i.e. 0..20 mm
+    early = M.plan_lag(t_plan, p_plan, t_rob, p_rob, t_end=0.1)
+    assert np.isclose(early["max"], 20.0) and np.isclose(early["mean"], 10.0)
+    # the plan's velocity columns are ignored; the robot sample taken is the last one not after t
+    p6 = np.c_[p_plan, np.ones((201, 3))]
+    assert M.plan_lag(t_plan, p6, t_rob, p_rob) == lag
+    coarse = M.plan_lag(t_plan[:3], p_plan[:3], np.array([0.0, 0.015]), np.array([[0.0, 0, 0], [1.0, 0, 0]]))
+    assert np.isclose(coarse["max"], 1e3 * (1.0 - 0.004))   # at t = 0.02 the robot sample of 0.015
+    assert M.plan_lag(t_plan, p_plan, t_rob, p_rob, t_end=-1.0) is None
