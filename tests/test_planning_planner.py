@@ -100,6 +100,7 @@ def test_switching_hysteresis():
     ("workspace_limits", [1, 2, 0.3, -0.3, 1.1, 0.2], "x_max"), ("k_circ", float("nan"), "finite"),
     ("heuristics", ["goal_vector", "nope"], "heuristics[1]"), ("agent_margin", [0.0], "one value per agent"),
     ("self_collision_spheres", [0, 0, 0], "4 numbers"), ("switching_hysteresis", 1.5, "(0, 1]"),
+    ("obstacle_lead_time", -0.1, ">= 0"),
 ])
 def test_config_validation_names_the_field(field, value, msg):
     cfg = PlannerConfig(**{field: value})
@@ -208,3 +209,32 @@ def test_planner_state_deepcopy_is_complete_and_independent():
     s2, o2 = planner_step(consts, s, _obs_wall())
     c2, oc = planner_step(consts, copy.deepcopy(s), _obs_wall())
     np.testing.assert_array_equal(o2.reference, oc.reference)
+
+
+def test_obstacle_lead_time_plans_against_the_advanced_obstacles():
+    # planning with lead time tau against moving obstacles is planning with tau = 0 against the same
+    # obstacles moved on by w tau; d_min (the funnel's clearance) still measures the obstacles where
+    # they are
+    C = np.array([[-0.3, 0.05, 0.62], [0.1, -0.1, 0.7]])
+    R = np.array([[0.1, 0.1, 0.1], [0.08, 0.08, 0.08]])
+    W = np.array([[0.0, -0.2, 0.0], [0.1, 0.05, -0.05]])
+    valid = np.array([True, True])
+    tau = 0.15
+    lead = make_consts(PlannerConfig(n_agents=6, max_pred_steps=200, obstacle_lead_time=tau), [0.5, 0.0, 0.7], 2, seed=3)
+    plain = make_consts(PlannerConfig(n_agents=6, max_pred_steps=200), [0.5, 0.0, 0.7], 2, seed=3)
+    s_lead = initial_state(lead, [-0.757, 0.0063, 0.6185])
+    s_plain = initial_state(plain, [-0.757, 0.0063, 0.6185])
+    moved = False
+    for k in range(30):
+        Ck = C + W * 0.01 * k
+        p_before = s_lead.p.copy()      # d_min is measured where the cycle starts (no measured input)
+        s_lead, o_lead = planner_step(lead, s_lead, (Ck, R, W, valid))
+        s_plain, o_plain = planner_step(plain, s_plain, (Ck + W * tau, R, W, valid))
+        np.testing.assert_allclose(o_lead.reference, o_plain.reference, atol=1e-12)
+        np.testing.assert_allclose(o_lead.agent_costs, o_plain.agent_costs, rtol=1e-12)
+        p = o_lead.reference[:3]
+        d_here = np.min(np.linalg.norm(Ck - p_before, axis=1) - R[:, 0])
+        d_there = np.min(np.linalg.norm(Ck + W * tau - p_before, axis=1) - R[:, 0])
+        assert np.isclose(s_lead.d_min, d_here) and np.isclose(s_plain.d_min, d_there)
+        moved |= not np.allclose(p, [-0.757, 0.0063, 0.6185])
+    assert moved

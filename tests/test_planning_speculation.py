@@ -162,9 +162,11 @@ def test_planner_system_with_and_without_speculation_in_a_simulation():
     assert p_on.speculation.hits >= 45 and p_on.speculation.misses <= 2
 
 
-def test_forecast_obstacles_are_guessed_exactly_in_a_simulation():
+@pytest.mark.parametrize("lead_time", [0.0, 0.15])
+def test_forecast_obstacles_are_guessed_exactly_in_a_simulation(lead_time):
     """Moving ground-truth obstacles: with the source's forecast the next update's input is known
-    ahead, so the predictions are served early, and every planner state equals the plain run's."""
+    ahead, so the predictions are served early, and every planner state equals the plain run's
+    (also when the planner plans against the obstacles advanced by ``obstacle_lead_time``)."""
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
 
@@ -176,7 +178,8 @@ def test_forecast_obstacles_are_guessed_exactly_in_a_simulation():
                                 start_time=0.2)]
 
     def run(speculate, forecast):
-        cfg = PlannerConfig(n_agents=4, max_pred_steps=200, max_lead=0.0, speculate=speculate)
+        cfg = PlannerConfig(n_agents=4, max_pred_steps=200, max_lead=0.0, speculate=speculate,
+                            obstacle_lead_time=lead_time)
         b = DiagramBuilder()
         src = b.AddSystem(ObstacleSource(obstacles))
         planner = b.AddSystem(MultiAgentPlanner(cfg, [0.5, 0.0, 0.7], n_obstacles=2, seed=1,

@@ -93,6 +93,11 @@ class PlannerConfig:
     max_lead: float = 0.03
     # ... but it waits at most this many cycles in a row (then moves on until the robot is close again).
     max_wait_cycles: int = 50
+    # Obstacle lead time (s; extension, 0 = the paper): the planner plans against every obstacle
+    # advanced by its velocity times this, because the robot passes each point of the plan that much
+    # later than the plan did (the lock-step lead: max_lead / v_max = 0.15 s by default; metric
+    # plan_lag_mm). d_min (the funnel's clearance) still uses the obstacles where they are.
+    obstacle_lead_time: float = 0.0
     # Best-agent switching: off = always agent 0; hysteresis: switch only below factor * current cost.
     switching: bool = True
     switching_hysteresis: float = 0.9
@@ -163,7 +168,8 @@ class PlannerConfig:
                       w_goal_dist=">=0", w_path_len=">=0", w_safe_dist=">=0", w_workspace=">=0",
                       collision_penalty=">=0", workspace_penalty=">=0", w_reach=">=0", reach_penalty=">=0",
                       reach_margin="any", rate_hz=">0", switching_hysteresis=">0",
-                      k_manip=">=0", manip_sigma_eps=">0", k_jl=">=0", jl_range_fraction=">0")
+                      k_manip=">=0", manip_sigma_eps=">0", k_jl=">=0", jl_range_fraction=">0",
+                      obstacle_lead_time=">=0")
         for name, rule in floats.items():
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):

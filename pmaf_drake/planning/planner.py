@@ -279,6 +279,13 @@ def _valid_obstacles(C, R, W, valid):
                           bool(np.all(is_sphere(R[idx]))) if idx.size else True)
 
 
+def _planning_obstacles(consts: PlannerConsts, C, R, W, valid):
+    """The valid obstacles the agents plan against: each advanced by its velocity times
+    ``config.obstacle_lead_time`` (0: where they are)."""
+    lead = consts.config.obstacle_lead_time
+    return _valid_obstacles(C + lead * W if lead > 0.0 else C, R, W, valid)
+
+
 def _prediction_args(consts: PlannerConsts, state: PlannerState, idx, obs, extra, manip) -> tuple:
     """The arguments of :func:`rollout` for the prediction of a cycle that starts in ``state``."""
     group, cfg = consts.group, consts.config
@@ -297,7 +304,7 @@ def next_prediction_args(consts: PlannerConsts, state: PlannerState, obstacles, 
     if (consts.kind != "cfp" or not state.initialized or state.reached
             or state.step % consts.config.prediction_multiple != 0):
         return None
-    idx, obs = _valid_obstacles(*_checked_obstacles(consts, obstacles))
+    idx, obs = _planning_obstacles(consts, *_checked_obstacles(consts, obstacles))
     extra, manip = _guidance(consts, jacobian, joints)
     return _prediction_args(consts, state, idx, obs, extra, manip)
 
@@ -331,7 +338,7 @@ def planner_step(consts: PlannerConsts, state: PlannerState, obstacles, jacobian
             new = state.replace(d_min=d_min, waited=waited + 1)
             return new, outputs(new, consts)
 
-    idx, obs = _valid_obstacles(C, R, W, valid)
+    idx, obs = _planning_obstacles(consts, C, R, W, valid)
     fp, goal, group, cfg = consts.fp, consts.goal, consts.group, consts.config
     extra, manip = _guidance(consts, jacobian, joints)
     known, b = state.known.copy(), state.b.copy()
