@@ -87,7 +87,8 @@ def test_a_non_finite_command_is_a_sensor_error(arms):
 
 
 def test_kinematic_mode_runs_the_paper_setting_end_to_end(tmp_path):
-    res = run(load_scenario(name="dual_arm_static_1"), mode="kinematic", output_dir=tmp_path, plots=False)
+    sc = load_scenario(name="dual_arm_static_1")
+    res = run(sc, mode="kinematic", output_dir=tmp_path, plots=False)
     m = res.metrics
     assert m["mode"] == "kinematic"
     assert m["success"] and m["reached_goal"] and m["tray_at_goal"], m["failure_reason"]
@@ -97,8 +98,8 @@ def test_kinematic_mode_runs_the_paper_setting_end_to_end(tmp_path):
     assert m["max_tilt_deg"] < 5.0 + 1e-6        # the tilt task's set, seen on the carried tray
     assert m["tracking_error_mm"]["mean"] < 1.0
     # the lock-step keeps the planner's point within max_lead (3 cm) of the arms, plus the one
-    # planner step (v_max T_c = 2 mm) it may take before it waits and 1 ms of the arms' lag
-    sc = load_scenario(name="dual_arm_static_1")
+    # planner step (v_max T_c = 2 mm) it may take before it waits; 1 mm for the arms' 1 ms lag and
+    # the 10 ms sampling of the lead check
     bound = 1e3 * (sc.planner.max_lead + sc.planner.v_max / sc.planner.rate_hz) + 1.0
     assert 0.0 < m["plan_lag_mm"]["mean"] <= m["plan_lag_mm"]["max"] <= bound
     # the logged arms are the controller's commanded joints one control period (1 ms) earlier

@@ -96,7 +96,8 @@ class PlannerConfig:
     # Obstacle lead time (s; extension, 0 = the paper): the planner plans against every obstacle
     # advanced by its velocity times this, because the robot passes each point of the plan that much
     # later than the plan did (the lock-step lead: max_lead / v_max = 0.15 s by default; metric
-    # plan_lag_mm). d_min (the funnel's clearance) still uses the obstacles where they are.
+    # plan_lag_mm). d_min (the funnel's clearance) still uses the obstacles where they are. Point-mass
+    # mode has no lag (the plan is the robot): leave it 0 there.
     obstacle_lead_time: float = 0.0
     # Best-agent switching: off = always agent 0; hysteresis: switch only below factor * current cost.
     switching: bool = True
