@@ -458,14 +458,10 @@ def test_yaw_jacobian_matches_finite_differences():
     assert np.abs(J).max() > 0.1
 
 
-@pytest.mark.parametrize("resolution,yaw_up", [("recursive", False), ("recursive", True), ("paper", False),
-                                               ("recursive", "absolute")])
+@pytest.mark.parametrize("resolution,yaw_up", [("recursive", False), ("recursive", True), ("paper", False)])
 def test_yaw_task_leaves_every_task_above_unchanged(resolution, yaw_up):
-    yaw_abs = yaw_up == "absolute"
-    on = CostpCore(ControllerConfig(resolution=resolution, backend="numpy", yaw_above_centring=yaw_up is True,
-                                    yaw_above_absolute=yaw_abs))
+    on = CostpCore(ControllerConfig(resolution=resolution, backend="numpy", yaw_above_centring=yaw_up))
     off = CostpCore(ControllerConfig(resolution=resolution, backend="numpy", yaw_gain=0.0))
-    last = CostpCore(ControllerConfig(resolution=resolution, backend="numpy"))  # the yaw last (default)
     x = on.new_state()
     on.initialize(x, Q_START)
     p0 = on.absolute_position(Q_START)
@@ -484,22 +480,14 @@ def test_yaw_task_leaves_every_task_above_unchanged(resolution, yaw_up):
         task_rows = {REL: L["J_rel"], ABS: L["J_pa"], TILT: L["rows_line"] if line else L["J_f"][None, :],
                      JL: np.eye(14)[blocked]}
         # the tasks above the yaw: all, or (yaw_above_centring) those before the centring when that
-        # is below the absolute task, or (yaw_above_absolute) those before the absolute task
-        jl_low = yaw_up is True and order.index(JL) > order.index(ABS)
-        above = order[:order.index(ABS)] if yaw_abs else order[:order.index(JL)] if jl_low else order
+        # is below the absolute task
+        jl_low = yaw_up and order.index(JL) > order.index(ABS)
+        above = order[:order.index(JL)] if jl_low else order
         with_yaw = on.mode_velocity(L, order, blocked)
         without = off.mode_velocity(L, order, blocked)
         assert np.linalg.norm(with_yaw - without) > 1e-3  # it does act
         for t in above:
             np.testing.assert_allclose(task_rows[t] @ with_yaw, task_rows[t] @ without, atol=1e-9)
-        if yaw_abs:
-            # above the absolute task the yaw comes much closer to its own rate than when last (a
-            # damped row reaches aᵀa/(aᵀa + λ) of it; the blocked joints leave it little room)
-            miss, miss_last = (abs(L["J_yaw"] @ qd - L["yaw_dot"])
-                               for qd in (with_yaw, last.mode_velocity(L, order, blocked)))
-            assert miss < miss_last, (order, miss, miss_last)
-            if order.index(ABS) == 1:  # only the relative pose above it: most of its rate (damped)
-                assert miss < 0.2 * abs(L["yaw_dot"]) < miss_last, (order, miss, miss_last)
         # and it turns the tray toward its start yaw
         assert L["J_yaw"] @ with_yaw > L["J_yaw"] @ without
 

@@ -158,11 +158,6 @@ class ControllerConfig:
     # the goal in 57 against 55 (within the scenes' spread), and it loses the cup of the shipped
     # `dual_arm_dyn_2` (31 mm slide; docs/readme-benchmark.md, 2026-12-20). False: the yaw last.
     yaw_above_centring: bool = False
-    # True: the yaw task comes just above the absolute position in every mode (its row projected out
-    # for the absolute task and everything below), so the tray's position is never reached by
-    # turning it; the yaw of a detour near a joint limit otherwise stays (gen_s0_001: 15° at the end,
-    # one hand 5.5 cm short). Takes precedence over `yaw_above_centring`. False: as above.
-    yaw_above_absolute: bool = False
     yaw_damping: float = 0.01
 
     # --- prioritised resolution ---

@@ -568,12 +568,6 @@ class CostpCore:
             t = order[k]
             last = k == n - 1 and not yaw  # the yaw task, when on, comes after every task
             if t == ABS:
-                if yaw and cfg.yaw_above_absolute:
-                    # the tray yaw just above the absolute position: its position never turns the tray
-                    a, n2 = self._yaw_row(L, P, qd)
-                    if n2 > 1e-12:
-                        P = _minus_rank_one(P, a, n2)
-                    yaw_done = True
                 abs_done = True
                 J = L["J_pa"]
                 A = J @ P
@@ -619,7 +613,7 @@ class CostpCore:
                     else:
                         P = tk.project_out_rows(P, L["rows_tilt"])
             elif t == JL:
-                if yaw and abs_done and cfg.yaw_above_centring and not yaw_done:
+                if yaw and abs_done and cfg.yaw_above_centring:
                     # the tray yaw before the centring, which then moves only the arms' own
                     # self-motion
                     a, n2 = self._yaw_row(L, P, qd)

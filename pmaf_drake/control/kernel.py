@@ -35,8 +35,8 @@ REL, ABS, TILT, JL, SV = 0, 1, 2, 3, 4
 F_T, F_INVT, F_TP, F_VMAX, F_RAMP, F_FILT, F_KREL, F_LREL, F_LABS, F_LTILT, F_LJL = range(11)
 (F_RMIN, F_RMAX, F_DNEAR, F_DFAR, F_INNER, F_GABS, F_MAXCORR, F_MAXRESC, F_GTILT, F_GJL,
  F_JLMAX, F_DWELL, F_DB, F_TBOUND, F_TON, F_TOFF, F_FHYST, F_JLON, F_JLOFF, F_BLEND, F_QDMAX,
- F_JLSCALE, F_AMAXT, F_ACAP, F_JLHOLD, F_GYAW, F_YAWMAX, F_LYAW, F_TLINE, F_YAWUP, F_YAWABS) = range(11, 42)
-N_FP = 42
+ F_JLSCALE, F_AMAXT, F_ACAP, F_JLHOLD, F_GYAW, F_YAWMAX, F_LYAW, F_TLINE, F_YAWUP) = range(11, 41)
+N_FP = 41
 # integer parameters (ip[...])
 I_FROWS, I_SWITCH, I_CLAMP, I_JLEXP, I_JLNORM, I_NPRIO, I_NINACT, I_NFIXED = range(8)
 I_PRIO, I_INACT, I_FIXED = 8, 13, 18
@@ -518,12 +518,6 @@ def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_r
         t = order[k]
         last = k == n - 1 and not yaw  # the yaw task, when on, comes after every task
         if t == ABS:
-            if yaw and fp[F_YAWABS] > 0.0:
-                # the tray yaw just above the absolute position (CostpCore._recursive_velocity)
-                a, n2 = _row_task(qd, P, J_yaw, yaw_dot, fp[F_LYAW])
-                if n2 > 1e-12:
-                    P = _minus_rank_one(P, a, n2)
-                yaw_done = True
             abs_done = True
             J = J_pa
             A = _mm(J, P)
@@ -576,7 +570,7 @@ def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_r
                 else:
                     P = _project_out_rows(P, rows_tilt, 1e-9)
         elif t == JL:
-            if yaw and abs_done and fp[F_YAWUP] > 0.0 and not yaw_done:
+            if yaw and abs_done and fp[F_YAWUP] > 0.0:
                 # the tray yaw before the centring (CostpCore._recursive_velocity)
                 a, n2 = _row_task(qd, P, J_yaw, yaw_dot, fp[F_LYAW])
                 if n2 > 1e-12:
@@ -1108,7 +1102,6 @@ def pack_params(core):
     fp[F_LYAW] = cfg.yaw_damping
     fp[F_TLINE] = 1.0 if cfg.tilt_line_below_absolute else 0.0
     fp[F_YAWUP] = 1.0 if cfg.yaw_above_centring else 0.0
-    fp[F_YAWABS] = 1.0 if cfg.yaw_above_absolute else 0.0
     fp[F_JLHOLD] = cfg.joint_limit_hold_centring if (cfg.joint_limit_hold and cfg.switching) else 1.0
     ip = np.full(N_IP, -1, dtype=np.int64)
     ip[I_FROWS] = cfg.funnel_rows
