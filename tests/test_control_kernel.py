@@ -101,7 +101,6 @@ CLOSED_LOOPS = {
                                         ("jl", "tilt", "blend")),
     "yaw_task_off": (dict(yaw_gain=0.0, **authors_inactive_order()), None, 2000, ("tilt", "blend")),
     "yaw_above_centring": (dict(yaw_above_centring=True, joint_limit_gain=1.0), "tight", 3000, ("jl", "blend")),
-    "reference_catch_up": (dict(reference_catch_up=2.0), None, 3000, ()),
 }
 
 

@@ -55,47 +55,6 @@ def test_segment_speed_cap_and_drop():
     assert x2[L2.v_goal] == pytest.approx(VMAX)
 
 
-def test_catch_up_raises_the_segment_speed_by_the_queued_length_hand_worked():
-    """reference_catch_up k: a new segment's speed is min(|Δp|/T_p + k * (path queued beyond it),
-    v_max). Four 1 mm targets arrive in four steps; the first segment (nothing queued yet) runs at
-    0.1 m/s; when it ends, the second starts with 2 mm queued beyond it: 0.1 + k * 0.002."""
-    for k, expected in ((0.0, 0.1), (10.0, 0.12), (1000.0, VMAX)):
-        x, L = _fresh()
-        pts = [np.array([0.001 * (j + 1), 0.0, 0.0]) for j in range(4)]
-        reference_step(x, L, pts[0], T, TP, VMAX, RAMP, 1.0, k)
-        assert x[L.v_goal] == pytest.approx(0.1)  # 1 mm in 10 ms, nothing queued beyond
-        for p in pts[1:]:
-            reference_step(x, L, p, T, TP, VMAX, RAMP, 1.0, k)
-        assert int(x[L.count]) == 3 and np.allclose(x[L.cg], pts[0])
-        while np.allclose(x[L.cg], pts[0]):
-            reference_step(x, L, pts[-1], T, TP, VMAX, RAMP, 1.0, k)
-        np.testing.assert_allclose(x[L.cg], pts[1])
-        assert x[L.v_goal] == pytest.approx(expected)
-
-
-def test_catch_up_keeps_the_reference_with_a_fluctuating_plan():
-    """A plan at 0.1 m/s whose 10 ms steps alternate 1.2 and 0.8 mm: without catch-up the speed ramp
-    (up by 0.05 m/s², down at once) keeps v_act at the slower segments' 0.08 m/s and the reference
-    falls behind by 20 mm more every second (in the closed loop the lock-step then holds the plan
-    back, planner.max_lead); with catch-up 2/s the lag settles near 11 mm, and v_act stays below
-    v_max."""
-    lags = {}
-    for k in (0.0, 2.0):
-        x, L = _fresh(n_buf=1024)
-        p, trace, v_top = 0.0, [], 0.0
-        for i in range(8000):
-            if i % 10 == 0:
-                p += 0.0008 if (i // 10) % 2 else 0.0012
-            reference_step(x, L, np.array([p, 0.0, 0.0]), T, TP, VMAX, RAMP, 1.0, k)
-            v_top = max(v_top, x[L.v_act])
-            if i % 1000 == 999:
-                trace.append(p - x[L.ig][0])
-        lags[k] = trace
-        assert v_top <= VMAX
-    assert lags[0.0][-1] > 0.2 and all(b - a > 0.015 for a, b in zip(lags[0.0][2:], lags[0.0][3:]))
-    assert lags[2.0][-1] < 0.015 and abs(lags[2.0][-1] - lags[2.0][-3]) < 1e-3
-
-
 def test_queue_keeps_every_planner_point_and_reaches_the_last():
     """Targets that arrive faster than they are executed are queued, not skipped: the nominal goal
     visits each corner of a zig-zag in order, and the instantaneous goal ends on the last point."""

@@ -196,12 +196,6 @@ class ControllerConfig:
     v_max: Optional[float] = None
     speed_ramp: float = 0.05  # m/s² (code: 5e-5 m/s per 1 ms step)
     goal_filter: float = 0.1  # ig_f <- (1-a) ig_f + a ig; 1.0 = no filter (code: 0.1)
-    # Catch-up (1/s; an extension, 0 = the code): each new segment's speed is raised by this times
-    # the path length still queued beyond it, capped at v_max. Without it the reference runs each
-    # segment at the plan's own speed, so the distance it fell behind (the lock-step lets the plan
-    # lead by up to planner.max_lead) stays when the plan slows: on gen_s0_063 the plan hovers at
-    # 2-5 cm/s near an obstacle and the tray trails it by 30 mm, 0.6-2 s late, into the obstacle.
-    reference_catch_up: float = 0.0
     # Planner targets queued (FIFO). The open-loop 100 Hz planner runs ahead of the slower speed ramp
     # (about 0.4 m at 0.05 m/s²); the queue keeps every point, so the executed path is the planned
     # one (the code runs planner and controller in lock-step, which has the same effect).
@@ -227,7 +221,7 @@ class ControllerConfig:
                 and not isinstance(self.joint_limit_hold_centring, bool)
                 and 0.0 <= self.joint_limit_hold_centring <= 1.0):
             err("joint_limit_hold_centring", f"must be a fraction in [0, 1], got {self.joint_limit_hold_centring!r}")
-        for name in ("max_tray_acceleration", "tray_acceleration_cap", "reference_catch_up"):
+        for name in ("max_tray_acceleration", "tray_acceleration_cap"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
                 err(name, f"must be a finite number >= 0 (0 = no limit), got {v!r}")

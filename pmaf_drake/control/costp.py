@@ -713,7 +713,7 @@ class CostpCore:
         """The numpy reference step (backend 'numpy')."""
         S, cfg, T = self.layout, self.cfg, self.T
         reference_step(x, S.ref, p_target, T, cfg.planner_period, self.v_max, cfg.speed_ramp,
-                       cfg.goal_filter, cfg.reference_catch_up)
+                       cfg.goal_filter)
         q = x[S.q]
         self.kin.evaluate(q)
         qd_prev = x[S.qd].copy()

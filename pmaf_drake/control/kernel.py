@@ -35,8 +35,8 @@ REL, ABS, TILT, JL, SV = 0, 1, 2, 3, 4
 F_T, F_INVT, F_TP, F_VMAX, F_RAMP, F_FILT, F_KREL, F_LREL, F_LABS, F_LTILT, F_LJL = range(11)
 (F_RMIN, F_RMAX, F_DNEAR, F_DFAR, F_INNER, F_GABS, F_MAXCORR, F_MAXRESC, F_GTILT, F_GJL,
  F_JLMAX, F_DWELL, F_DB, F_TBOUND, F_TON, F_TOFF, F_FHYST, F_JLON, F_JLOFF, F_BLEND, F_QDMAX,
- F_JLSCALE, F_AMAXT, F_ACAP, F_JLHOLD, F_GYAW, F_YAWMAX, F_LYAW, F_TLINE, F_YAWUP, F_CATCH) = range(11, 42)
-N_FP = 42
+ F_JLSCALE, F_AMAXT, F_ACAP, F_JLHOLD, F_GYAW, F_YAWMAX, F_LYAW, F_TLINE, F_YAWUP) = range(11, 41)
+N_FP = 41
 # integer parameters (ip[...])
 I_FROWS, I_SWITCH, I_CLAMP, I_JLEXP, I_JLNORM, I_NPRIO, I_NINACT, I_NFIXED = range(8)
 I_PRIO, I_INACT, I_FIXED = 8, 13, 18
@@ -365,7 +365,7 @@ def absolute_outputs(q, M, D, bases, out_p, out_J):
 # ----------------------------------------------------------------------------------------------
 
 @_njit
-def _reference_step(x, b, nbuf, buf0, tx, ty, tz, T, T_p, v_max, ramp, filt, catch_up):
+def _reference_step(x, b, nbuf, buf0, tx, ty, tz, T, T_p, v_max, ramp, filt):
     # offsets from b: lg 0, cg 3, dir 6, ng 9, ig 12, igf 15, igf_prev 18, last_input 21,
     # s 24, seg_len 25, v_goal 26, v_act 27, head 28, count 29, started 30; buffer at buf0
     if tx != x[b + 21] or ty != x[b + 22] or tz != x[b + 23]:
@@ -386,7 +386,6 @@ def _reference_step(x, b, nbuf, buf0, tx, ty, tz, T, T_p, v_max, ramp, filt, cat
     seg_len = x[b + 25]
     v_goal = x[b + 26]
     v_act = x[b + 27]
-    popped = False
     while s >= seg_len and x[b + 29] > 0:
         over = s - seg_len
         head = int(x[b + 28])
@@ -419,19 +418,6 @@ def _reference_step(x, b, nbuf, buf0, tx, ty, tz, T, T_p, v_max, ramp, filt, cat
         s = min(over, length)
         v_goal = min(length / T_p, v_max)
         x[b + 30] = 1.0
-        popped = True
-    if popped and catch_up > 0.0 and seg_len > 0.0:
-        # reference.reference_step's catch-up: the path length queued beyond cg
-        count = int(x[b + 29])
-        head = int(x[b + 28])
-        px, py, pz = x[b + 3], x[b + 4], x[b + 5]
-        queued = 0.0
-        for i in range(count):
-            k = (head + i) % nbuf
-            qx, qy, qz = x[buf0 + 3 * k], x[buf0 + 3 * k + 1], x[buf0 + 3 * k + 2]
-            queued += math.sqrt((qx - px) ** 2 + (qy - py) ** 2 + (qz - pz) ** 2)
-            px, py, pz = qx, qy, qz
-        v_goal = min(seg_len / T_p + catch_up * queued, v_max)
     if v_act < v_goal:
         v_act = min(v_act + ramp * T, v_goal)
     else:
@@ -639,7 +625,7 @@ def costp_step(x, tx, ty, tz, d_min, fp, ip, off, M, D, bases, lims, snap):
     b = off[O_REF]
     nbuf = off[O_BUFSIZE]
     buf0 = b + 31
-    _reference_step(x, b, nbuf, buf0, tx, ty, tz, T, fp[F_TP], fp[F_VMAX], fp[F_RAMP], fp[F_FILT], fp[F_CATCH])
+    _reference_step(x, b, nbuf, buf0, tx, ty, tz, T, fp[F_TP], fp[F_VMAX], fp[F_RAMP], fp[F_FILT])
     for i in range(buf0):
         snap[i] = x[i]
     oq = off[O_Q]
@@ -1082,7 +1068,6 @@ def pack_params(core):
     fp[F_VMAX] = core.v_max
     fp[F_RAMP] = cfg.speed_ramp
     fp[F_FILT] = cfg.goal_filter
-    fp[F_CATCH] = cfg.reference_catch_up  # 0: off
     fp[F_KREL] = core._k_rel
     fp[F_LREL] = cfg.relative_damping
     fp[F_LABS] = cfg.absolute_damping

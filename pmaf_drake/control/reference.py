@@ -73,24 +73,9 @@ def _pop(x, L):
     return p
 
 
-def queued_length(x: np.ndarray, L: ReferenceLayout) -> float:
-    """Path length of the queued targets beyond the current segment's end cg (0 when empty)."""
-    count = int(x[L.count])
-    if count == 0:
-        return 0.0
-    n, head = L.buffer_size, int(x[L.head])
-    buf = x[L.buffer].reshape(n, 3)
-    pts = np.vstack([x[L.cg], buf[(head + np.arange(count)) % n]])
-    return float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
-
-
 def reference_step(x: np.ndarray, L: ReferenceLayout, p_target, T: float, T_p: float,
-                   v_max: float, ramp: float, filt: float, catch_up: float = 0.0) -> None:
+                   v_max: float, ramp: float, filt: float) -> None:
     """One control step of the interpolation. ``p_target`` is the planner's latest point.
-
-    ``catch_up`` (1/s, an extension; 0 = the code): each new segment's speed is raised by
-    ``catch_up`` times the path length still queued beyond it (capped at ``v_max``), so a reference
-    that fell behind a slowing plan catches up with it instead of trailing it by a constant distance.
 
     The 3-vectors are handled as Python floats (one read and one write of the contiguous block
     lg ... started): numpy's per-call overhead would dominate on 3-element arrays.
@@ -125,10 +110,6 @@ def reference_step(x: np.ndarray, L: ReferenceLayout, p_target, T: float, T_p: f
         s = min(over, length)
         v_goal = min(length / T_p, v_max)
         v[30] = 1.0
-    if popped and catch_up > 0.0 and seg_len > 0.0:
-        v[28], v[29] = float(x[L.head]), float(x[L.count])  # the queue indices _pop changed in x
-        x[lo:hi] = v  # queued_length reads cg, head and count from x
-        v_goal = min(seg_len / T_p + catch_up * queued_length(x, L), v_max)
     # Speed ramp (Eq. 55 text): up by ramp*T per step until v_goal, down to v_goal at once.
     if v_act < v_goal:
         v_act = min(v_act + ramp * T, v_goal)
