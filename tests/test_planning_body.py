@@ -191,30 +191,32 @@ def test_static_gate_keeps_the_fields_of_moving_obstacles(backend):
 @pytest.mark.parametrize("backend", ["numpy", "numba"])
 def test_approaching_gate_keeps_only_the_fields_of_obstacles_closing_in(backend):
     """gate 'approaching': inside the approach gate a moving obstacle keeps its circular field only
-    while its closing speed on the agent, W . (p - c)/|p - c|, is at least gate_speed. The upper
-    sphere, straight above the agent, closes at 0.05 m/s coming down and recedes going up."""
+    if, at its closing speed on the agent (W . (p - c)/|p - c|), it would reach the agent within
+    gate_time. The upper sphere, straight above the agent with 2 cm clearance, closes at 0.05 m/s
+    coming down (0.4 s to contact) and recedes going up."""
     goal = np.array([0.5, 0.0, 0.7])
     p0 = np.array([[0.4, 0.0, 0.7]])
     C = np.array([[0.4, 0.0, 0.87], [0.4, 0.0, 0.53]])
     group = AgentGroup(np.array([H.GOAL_VECTOR]), np.full(1, 0.015), np.full(1, 0.2), np.full(1, 0.05),
                        H.random_vectors(np.random.default_rng(0), 1, 2))
-    for w_z, gate_speed, field_on in ((-0.05, 0.03, True), (-0.05, 0.08, False), (0.05, 0.03, False),
-                                      (0.05, -np.inf, True), (0.05, -0.06, True)):
+    for w_z, gate_time, field_on in ((-0.05, 1.0, True), (-0.05, 0.2, False), (0.05, 1.0, False),
+                                     (0.05, 100.0, False), (0.05, np.inf, True)):
         obs = Obstacles(C, np.full((2, 3), 0.1), np.array([[0.0, 0.0, w_z], [0.0, 0.0, 0.0]]), True)
-        fp = _fp(np.zeros((0, 6)), backend, start_gate=False, gate_moving=False, gate_speed=gate_speed)
+        fp = _fp(np.zeros((0, 6)), backend, start_gate=False, gate_moving=False, gate_time=gate_time)
         out = rollout(p0, np.array([[0.05, 0.0, 0.0]]), np.zeros((1, 2), bool), np.tile([0, 1.0, 0], (1, 2, 1)),
                       obs, group, group.rnd, fp, goal, p0[0] - 5, 1, 0.0)
-        np.testing.assert_array_equal(out.known, [[field_on, False]], err_msg=f"w_z {w_z}, gate_speed {gate_speed}")
+        np.testing.assert_array_equal(out.known, [[field_on, False]], err_msg=f"w_z {w_z}, gate_time {gate_time}")
 
 
 def test_approaching_gate_in_the_planner_config():
-    cfg = PlannerConfig(gate="approaching", gate_speed=0.04)
-    assert make_consts(cfg, np.array([0.5, 0.0, 0.8]), 3).fp.gate_speed == 0.04
+    cfg = PlannerConfig(gate="approaching", gate_time=2.0)
+    assert make_consts(cfg, np.array([0.5, 0.0, 0.8]), 3).fp.gate_time == 2.0
     for gate in ("static", "all"):
-        assert make_consts(PlannerConfig(gate=gate, gate_speed=0.04), np.array([0.5, 0.0, 0.8]),
-                           3).fp.gate_speed == -np.inf
-    with pytest.raises(Exception, match="gate_speed"):
-        PlannerConfig(gate="approaching", gate_speed=float("nan")).validate("planner")
+        assert make_consts(PlannerConfig(gate=gate, gate_time=2.0), np.array([0.5, 0.0, 0.8]),
+                           3).fp.gate_time == np.inf
+    for bad in (float("nan"), 0.0, -1.0):
+        with pytest.raises(Exception, match="gate_time"):
+            PlannerConfig(gate="approaching", gate_time=bad).validate("planner")
     with pytest.raises(Exception, match="'approaching'"):
         PlannerConfig(gate="sometimes").validate("planner")
 
@@ -241,5 +243,5 @@ planner: {workspace_limits: [1.0, -1.0, 0.3, -0.3, 1.1, 0.2]}
         res[gate] = run_point_mass(sc)
     assert res["all"]["reached_goal"] and res["all"]["control_point_clearance_m"] < 0.0
     assert res["static"]["success"] and res["static"]["control_point_clearance_m"] > 0.0
-    # the crosser closes on the agent faster than gate_speed: 'approaching' keeps its field too
+    # the crosser would reach the agent within gate_time: 'approaching' keeps its field too
     assert res["approaching"]["success"] and res["approaching"]["control_point_clearance_m"] > 0.0

@@ -85,10 +85,10 @@ class FieldParams:
     # The approach and start gates switch the circular fields of every obstacle off (True, the
     # authors' code) or only of static ones (False).
     gate_moving: bool = True
-    # With gate_moving False: a moving obstacle that closes on the agent slower than this (m/s;
-    # closing speed W . (p - c)/|p - c|) loses its fields within the gates as well; -inf = never
-    # (gate 'static'), a finite value = gate 'approaching'.
-    gate_speed: float = -math.inf
+    # With gate_moving False: a moving obstacle keeps its fields within the gates only if, at its
+    # closing speed on the agent (W . (p - c)/|p - c|), it would reach the agent within this time (s);
+    # inf = always (gate 'static'), a finite value = gate 'approaching'.
+    gate_time: float = math.inf
     # Roll the agents out on several threads (numba parallel build; identical results).
     parallel: bool = False
 
@@ -181,9 +181,9 @@ def field_step(P, V, known, B, obs: Obstacles, group: AgentGroup, rnd_valid, fp:
                 active &= ~(gated | start_gated)[:, None]
             else:  # moving obstacles keep their fields near the goal (gate 'approaching': if they close in)
                 off = np.broadcast_to(np.all(obs.W == 0.0, axis=1)[None, :], active.shape)
-                if fp.gate_speed > -math.inf:
+                if fp.gate_time < math.inf:
                     closing = -_dot(rel, obs.W[None, :, :]) / np.maximum(np.sqrt(_dot(rel, rel)), 1e-12)
-                    off = off | (closing < fp.gate_speed)
+                    off = off | (closing * fp.gate_time <= clear)
                 active &= ~((gated[:, None] & off) | start_gated[:, None])
         if active.any():
             new = active & ~known
@@ -386,7 +386,7 @@ def _rollout_kernel(P0, V0, known0, B0, obs, group, rnd_valid, fp, goal, p_start
                        fp.closeness == "code", fp.goal_switch == "code", sc, np.asarray(goal, float),
                        np.asarray(p_start, float), extra, lam, w, int(max_steps), float(goal_dist),
                        paths, lengths, cmin, collided, np.ascontiguousarray(fp.body_boxes, float).reshape(-1, 6),
-                       bool(fp.gate_moving), float(fp.gate_speed))
+                       bool(fp.gate_moving), float(fp.gate_time))
     gd = np.linalg.norm(goal - P, axis=1)
     reached = gd < goal_dist * (1.0 + 1e-9)
     return Rollout(P, V, paths[: k + 1], lengths, cmin, known, B, reached, collided, k)

@@ -57,10 +57,11 @@ class PlannerConfig:
     # (moving obstacles keep their fields: a sphere crossing the goal as the agent arrives is avoided
     # instead of hitting it; docs/paper-map-planner.md).
     gate: str = "static"
-    # 'approaching' (an extension): within the gates a moving obstacle keeps its fields only while it
-    # closes on the agent faster than gate_speed (m/s); one drifting slowly past the goal then no
-    # longer holds the agent in orbit around it (gen_s0_070 times out with 'static').
-    gate_speed: float = 0.05
+    # 'approaching' (an extension): within the gates a moving obstacle keeps its fields only while,
+    # at its closing speed on the agent, it would reach the agent within gate_time (s); one drifting
+    # slowly past the goal then no longer holds the agent in orbit around it (gen_s0_070 times out
+    # with 'static').
+    gate_time: float = 3.0
     # Eq. (8): v_min = v_min_factor * v_max and vicinity xi (the paper gives no values; code: 0.9, 0.15 m).
     v_min_factor: float = 0.9
     goal_vicinity: float = 0.15
@@ -152,9 +153,9 @@ class PlannerConfig:
                 err(name, f"must be 'paper' or 'code', got '{getattr(self, name)}'")
         if self.gate not in ("all", "static", "approaching"):
             err("gate", f"must be 'all', 'static' or 'approaching', got '{self.gate}'")
-        if not (isinstance(self.gate_speed, (int, float)) and not isinstance(self.gate_speed, bool)
-                and math.isfinite(self.gate_speed)):
-            err("gate_speed", f"must be a finite speed (m/s), got {self.gate_speed!r}")
+        if not (isinstance(self.gate_time, (int, float)) and not isinstance(self.gate_time, bool)
+                and math.isfinite(self.gate_time) and self.gate_time > 0):
+            err("gate_time", f"must be a finite time > 0 (s), got {self.gate_time!r}")
         if self.body not in ("point", "carried"):
             err("body", f"must be 'point' or 'carried', got '{self.body}'")
         if not (isinstance(self.body_margin, (int, float)) and math.isfinite(self.body_margin)

@@ -160,7 +160,7 @@ def _entry_b(kind, gx, gy, gz, rx, ry, rz, nx, ny, nz, o, Cx, rb, O):
 def _rollout_impl(P0, V0, known, B, C0, R, W, sphere, kinds, kcirc, vmax_a, rad, rnd,
                    k_attr, k_damp, k_repel, r_d, a_max, mass, dt, approach, start_gate, vmin_f, xi,
                    law_code, clos_code, gs_code, sc, goal, pstart, extra, m_lam, m_w,
-                   max_steps, goal_dist, paths, lengths, cmin, collided, boxes, gate_moving, gate_speed):
+                   max_steps, goal_dist, paths, lengths, cmin, collided, boxes, gate_moving, gate_time):
     """Rolls out every agent (in place: known, B, paths, lengths, cmin, collided). Returns max steps.
 
     boxes (K, 6): the agent's body as boxes [lo, hi] offset from its point (K = 0: a point, the paper).
@@ -249,8 +249,9 @@ def _rollout_impl(P0, V0, known, B, C0, R, W, sphere, kinds, kcirc, vmax_a, rad,
                     continue
                 if start_gated or (gated and (gate_moving or (W[o, 0] == 0.0 and W[o, 1] == 0.0
                                                               and W[o, 2] == 0.0)
-                                              or (gate_speed > -1e300 and -(rx * W[o, 0] + ry * W[o, 1] + rz * W[o, 2])
-                                                  / max(math.sqrt(rx * rx + ry * ry + rz * rz), 1e-12) < gate_speed))):
+                                              or (gate_time < 1e300 and -(rx * W[o, 0] + ry * W[o, 1] + rz * W[o, 2])
+                                                  / max(math.sqrt(rx * rx + ry * ry + rz * rz), 1e-12) * gate_time
+                                                  <= cl))):
                     continue
                 if not known[a, o]:
                     B[a, o, 0], B[a, o, 1], B[a, o, 2] = _entry_b(kind, gx, gy, gz, rx, ry, rz, nx, ny, nz, o, Ct,

@@ -167,7 +167,7 @@ def make_consts(config: PlannerConfig, goal, n_obstacles: int, seed: int = 0, go
                      goal_switch=config.goal_switch, backend=config.backend,
                      sc_centers=sc[:, :3].copy(), sc_radii=sc[:, 3].copy(), body_boxes=boxes,
                      parallel=bool(config.parallel), gate_moving=config.gate == "all",
-                     gate_speed=config.gate_speed if config.gate == "approaching" else -math.inf)
+                     gate_time=config.gate_time if config.gate == "approaching" else math.inf)
     upper, lower = workspace_limits(config.workspace_limits)
     if config.uses_reach() and reach_map is None:
         raise ValueError("planner.w_reach / planner.reach_penalty need the arms' reach map "
