@@ -61,7 +61,7 @@ class PlannerConfig:
     # at its closing speed on the agent, it would reach the agent within gate_time (s); one drifting
     # slowly past the goal then no longer holds the agent in orbit around it (gen_s0_070 times out
     # with 'static').
-    gate_time: float = 3.0
+    gate_time: float = 10.0
     # Eq. (8): v_min = v_min_factor * v_max and vicinity xi (the paper gives no values; code: 0.9, 0.15 m).
     v_min_factor: float = 0.9
     goal_vicinity: float = 0.15
