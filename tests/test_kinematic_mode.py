@@ -115,6 +115,33 @@ def test_kinematic_mode_runs_the_paper_setting_end_to_end(tmp_path):
     assert 0.0 < lag.max() <= 0.1 * np.abs(np.diff(qc[:k], axis=0)).max() * 1.5
 
 
+# Generated scene 70 of seed 0: a barrier sphere drifting at 2 cm/s passes below the goal.
+DRIFT_PAST_GOAL = """
+name: drift_past_goal
+duration: 20.0
+seed: 1691649925
+goal: {position: [0.5, 0.0, 0.8], tolerance: 0.01}
+obstacles:
+- {center: [-0.0845, -0.0473, 0.6024], radii: [0.2293, 0.2293, 0.2293], velocity: [0.0198, 0.0, -0.0056]}
+- {center: [-0.0845, -0.0473, 0.007], radii: [0.1682, 0.1682, 0.1682], velocity: [0.0198, 0.0, -0.0056]}
+- {center: [-0.1177, 0.0123, 0.5759], radii: [0.1063, 0.1063, 0.1063], velocity: [0.0412, -0.0045, 0.0685]}
+planner: {workspace_limits: [1.0, -1.0, 0.3, -0.3, 1.1, 0.2], gate: GATE}
+"""
+
+
+def test_the_approaching_gate_lets_the_plan_reach_a_goal_a_slow_sphere_drifts_past():
+    """With gate 'static' the drifting sphere's circular field stays on inside the approach gate and
+    holds the plan circling the goal (it timed out at 40 s in every batch); 'approaching' switches
+    it off there (about 20 s to contact, more than gate_time) and the tray reaches the goal."""
+    res = {}
+    for gate in ("static", "approaching"):
+        sc = load_scenario(name="dual_arm_dyn_1", text=DRIFT_PAST_GOAL.replace("GATE", gate))
+        res[gate] = run(sc, mode="kinematic", plots=False).metrics
+    assert not res["static"]["reached_goal"]
+    m = res["approaching"]
+    assert m["success"] and m["tray_at_goal"] and m["time_to_goal_s"] < 16.0, m["failure_reason"]
+
+
 def test_kinematic_mode_refuses_what_needs_the_plant():
     with pytest.raises(ScenarioError, match="landing"):
         run(load_scenario(name="dual_arm_landing"), mode="kinematic", plots=False)

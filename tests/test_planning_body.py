@@ -4,6 +4,7 @@ planner keeping every box clear, and the boxes measured from the models."""
 import numpy as np
 import pytest
 
+from pmaf_drake.errors import ScenarioError
 from pmaf_drake.planning import heuristics as H
 from pmaf_drake.planning.agents import AgentGroup, FieldParams, Obstacles, body_points, obstacle_geometry, rollout
 from pmaf_drake.planning.config import PlannerConfig
@@ -215,9 +216,9 @@ def test_approaching_gate_in_the_planner_config():
         assert make_consts(PlannerConfig(gate=gate, gate_time=2.0), np.array([0.5, 0.0, 0.8]),
                            3).fp.gate_time == np.inf
     for bad in (float("nan"), 0.0, -1.0):
-        with pytest.raises(Exception, match="gate_time"):
+        with pytest.raises(ScenarioError, match="gate_time"):
             PlannerConfig(gate="approaching", gate_time=bad).validate("planner")
-    with pytest.raises(Exception, match="'approaching'"):
+    with pytest.raises(ScenarioError, match="'approaching'"):
         PlannerConfig(gate="sometimes").validate("planner")
 
 
