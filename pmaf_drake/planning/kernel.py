@@ -247,12 +247,16 @@ def _rollout_impl(P0, V0, known, B, C0, R, W, sphere, kinds, kcirc, vmax_a, rad,
                     continue
                 if cl >= r_d:
                     continue
-                if start_gated or (gated and (gate_moving or (W[o, 0] == 0.0 and W[o, 1] == 0.0
-                                                              and W[o, 2] == 0.0)
-                                              or (gate_time < 1e300 and -(rx * W[o, 0] + ry * W[o, 1] + rz * W[o, 2])
-                                                  / max(math.sqrt(rx * rx + ry * ry + rz * rz), 1e-12) * gate_time
-                                                  <= cl))):
+                if start_gated:
                     continue
+                if gated:
+                    if gate_moving or (W[o, 0] == 0.0 and W[o, 1] == 0.0 and W[o, 2] == 0.0):
+                        continue
+                    if gate_time < 1e300:  # 'approaching': gated unless it reaches the agent within gate_time
+                        closing = -(rx * W[o, 0] + ry * W[o, 1] + rz * W[o, 2]) / max(
+                            math.sqrt(rx * rx + ry * ry + rz * rz), 1e-12)
+                        if closing * gate_time <= cl:
+                            continue
                 if not known[a, o]:
                     B[a, o, 0], B[a, o, 1], B[a, o, 2] = _entry_b(kind, gx, gy, gz, rx, ry, rz, nx, ny, nz, o, Ct,
                                                                   rnd[a, o], O)
