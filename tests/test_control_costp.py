@@ -65,10 +65,36 @@ def test_damped_pinv_matches_formula():
     np.testing.assert_allclose(tk.damped_pinv_apply(J, v, lam), ref, atol=1e-12)
 
 
-@pytest.mark.parametrize("resolution", ["recursive", "paper"])
-def test_every_mode_keeps_the_tasks_above_each_task_unchanged(resolution):
-    """On the robot: in every mode the lower tasks do not change what the tasks above them get."""
-    core = CostpCore(ControllerConfig(resolution=resolution))
+def _assert_absolute_kept(core, L, order, rows, full, upper) -> int:
+    """The absolute task's velocity in `full` against `upper` (the same without the tasks below):
+    equal where J_pa P (P: the tasks above it in `order`) has σ² ≥ `absolute_projector_damping`
+    (everywhere with 0 or the 'paper' resolution); in a weaker direction the difference is at most
+    σ times the joint-velocity difference. Returns the number of weak directions checked."""
+    eps2 = core.cfg.absolute_projector_damping
+    if eps2 == 0 or core.cfg.resolution != "recursive":
+        np.testing.assert_allclose(L["J_pa"] @ full, L["J_pa"] @ upper, atol=1e-9)
+        return 0
+    P = L["P_rel"]
+    for above in order[1:order.index(ABS)]:
+        P = tk.project_out_rows(P, rows[above])
+    U, sig, _ = np.linalg.svd(L["J_pa"] @ P)
+    d = U.T @ (L["J_pa"] @ (full - upper))
+    strong = sig ** 2 >= eps2
+    np.testing.assert_allclose(d[strong], 0.0, atol=1e-9)
+    assert np.all(np.abs(d[~strong]) <= sig[~strong] * np.linalg.norm(full - upper) + 1e-12)
+    return int((~strong).sum())
+
+
+@pytest.mark.parametrize("resolution,projector_damping", [("recursive", 0.0), ("recursive", 1e-3),
+                                                          ("paper", 1e-3)])
+def test_every_mode_keeps_the_tasks_above_each_task_unchanged(resolution, projector_damping):
+    """On the robot: in every mode the lower tasks do not change what the tasks above them get.
+
+    With `absolute_projector_damping` > 0 (the default) the absolute task itself is kept exactly in
+    the directions where J_pa P (P: the tasks above it) has σ² above the damping, and in its weak
+    directions disturbed by at most σ times the lower tasks' joint speed; at this configuration
+    one direction is weak (σ ≈ 0.016 < √1e-3), so both parts are exercised."""
+    core = CostpCore(ControllerConfig(resolution=resolution, absolute_projector_damping=projector_damping))
     x = core.new_state()
     core.initialize(x, Q_START)
     p0 = core.absolute_position(Q_START)
@@ -77,7 +103,8 @@ def test_every_mode_keeps_the_tasks_above_each_task_unchanged(resolution):
     L = core.last
     blocked = np.zeros(14, bool)
     blocked[[5, 12]] = True
-    rows = {ABS: L["J_pa"], TILT: L["J_f"][None, :]}
+    rows = {ABS: L["J_pa"], TILT: L["J_f"][None, :], JL: np.eye(14)[blocked]}
+    n_weak = 0
     for order in ([REL, ABS, JL, TILT], [REL, TILT, ABS, JL], [REL, JL, ABS, TILT], [REL, TILT, JL, ABS]):
         full = core.mode_velocity(L, order, blocked)
         for k in range(1, len(order)):
@@ -86,8 +113,66 @@ def test_every_mode_keeps_the_tasks_above_each_task_unchanged(resolution):
             for t in order[1:k]:
                 if t == JL:
                     np.testing.assert_allclose(full[blocked], upper[blocked], atol=1e-9)
+                elif t == ABS:
+                    n_weak += _assert_absolute_kept(core, L, order, rows, full, upper)
                 else:
                     np.testing.assert_allclose(rows[t] @ full, rows[t] @ upper, atol=1e-9)
+    if projector_damping > 0 and resolution == "recursive":
+        assert n_weak > 0  # the weak-direction branch was checked
+
+
+def test_damped_projector_root_is_exact_above_the_damping_and_continuous_below():
+    """Q = P − Aᵀ C A: Q² removes the directions of A with σ² ≥ eps2 exactly and a weaker one with
+    weight 1 − (1 − σ²/eps2)²; the rows above A (P's own) stay exactly satisfied; continuous through
+    σ² = eps2; with every σ² above eps2, Q is the exact projector of [J_prev; J]."""
+    rng = np.random.default_rng(7)
+    eps2 = 1e-3
+    J1 = rng.standard_normal((6, 14))
+    P = tk.projector_from_rows(J1)
+    J = rng.standard_normal((3, 14))
+    A0 = J @ P
+    Ua, _, Vt = np.linalg.svd(A0, full_matrices=False)  # Vt rows lie in range(P)
+
+    def root(s2_weak):
+        A = (Ua * np.sqrt([0.4, 0.1, s2_weak])) @ Vt
+        return A, P - A.T @ tk.damped_projector_root_weights(A @ A.T, eps2) @ A
+
+    for s2 in (4e-4, 1e-6, 0.0):
+        A, Q = root(s2)
+        np.testing.assert_allclose(Q, Q.T, atol=1e-12)
+        Q2 = Q @ Q
+        assert Vt[2] @ Q2 @ Vt[2] == pytest.approx((1.0 - s2 / eps2) ** 2, abs=1e-9)
+        np.testing.assert_allclose(Vt[:2] @ Q2, 0.0, atol=1e-10)  # strong directions: removed
+        np.testing.assert_allclose(J1 @ Q, 0.0, atol=1e-10)  # the rows above: untouched
+    A, Q = root(0.01)  # every σ² above eps2: the exact projector of [J1; A]
+    np.testing.assert_allclose(Q, tk.projector_from_rows(np.vstack([J1, A])), atol=1e-10)
+    np.testing.assert_allclose(root(eps2 * (1 - 1e-9))[1], root(eps2 * (1 + 1e-9))[1], atol=1e-8)
+
+
+def test_the_absolute_projector_damping_ends_the_wrist_chatter_of_gen_s0_086():
+    """The controller state at t = 4.995 s of gen_s0_086 (full mode, reach-aware cost + lead time +
+    approaching gate + tray_acceleration_cap 3, code of d2382e3, exact projector), with the tilt task
+    above the absolute one and J_pa P nearly singular (σ_min 0.0025), stepped 60 times on the
+    recorded references: the exact projector keeps the commanded joint velocity alternating by
+    about 2 rad/s every step (the tray shook and the cup slid off); the damped one settles within
+    20 steps. Both backends where numba is installed."""
+    from pathlib import Path
+
+    from pmaf_drake.control import kernel as kn
+
+    data = np.load(Path(__file__).parent / "data" / "costp_state_gen_s0_086_t4.995.npz")
+    backends = ["numpy"] + (["numba"] if kn.HAVE_NUMBA else [])
+    for backend in backends:
+        jumps = {}
+        for eps2 in (0.0, 1e-3):
+            core = CostpCore(ControllerConfig(backend=backend, absolute_projector_damping=eps2,
+                                              tray_acceleration_cap=float(data["tray_acceleration_cap"])),
+                             v_max=float(data["v_max"]))
+            x = data["x0"].copy()
+            qd = np.array([core.step(x, r, dm).copy() for r, dm in zip(data["reference"], data["d_min"])])
+            jumps[eps2] = np.abs(np.diff(qd, axis=0)).max(axis=1)[20:]  # rad/s per 1 ms step
+        assert np.median(jumps[0.0]) > 1.0, backend
+        assert jumps[1e-3].max() < 0.1, backend
 
 
 # ----------------------------------------------------------------------------------------------
@@ -487,7 +572,10 @@ def test_yaw_task_leaves_every_task_above_unchanged(resolution, yaw_up):
         without = off.mode_velocity(L, order, blocked)
         assert np.linalg.norm(with_yaw - without) > 1e-3  # it does act
         for t in above:
-            np.testing.assert_allclose(task_rows[t] @ with_yaw, task_rows[t] @ without, atol=1e-9)
+            if t == ABS:  # exact in its strong directions (absolute_projector_damping)
+                _assert_absolute_kept(on, L, order, task_rows, with_yaw, without)
+            else:
+                np.testing.assert_allclose(task_rows[t] @ with_yaw, task_rows[t] @ without, atol=1e-9)
         # and it turns the tray toward its start yaw
         assert L["J_yaw"] @ with_yaw > L["J_yaw"] @ without
 

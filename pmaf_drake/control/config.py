@@ -57,6 +57,17 @@ class ControllerConfig:
     # --- damping λ of the robust pseudo-inverse M# = Mᵀ(MMᵀ + λI)⁻¹ per task (code §5.3) ---
     relative_damping: float = 0.001
     absolute_damping: float = 0.001  # code: 0.01 (with a larger rescale; see max_rescale)
+    # The absolute task's nullspace projector for the tasks below it (choice of this
+    # re-implementation): directions in which J_pa P (the absolute rows in the nullspace of the
+    # tasks above) has σ² below this are projected out only in part, with weight σ²/this
+    # (P <- P − Aᵀ V diag(1/max(σ², this)) Vᵀ A, A = J_pa P). Above it the projector is exact. Why:
+    # next to an algorithmic singularity (the tilt task above the absolute one, σ_min 0.002 on
+    # gen_s0_086) the exact projector turns by O(1) for a milliradian of joint motion, and the
+    # centring and yaw tasks below it chattered at 500 Hz (±2 rad/s on the wrists; the tray shook,
+    # 250 rad/s², and the cup slid off). The tasks above are untouched either way; the absolute
+    # task is disturbed only in its weak directions, by at most σ·(1 − σ²/this) of the lower
+    # tasks' speed. 0 = exact everywhere.
+    absolute_projector_damping: float = 0.001
     tilt_damping: float = 0.1
     joint_limit_damping: float = 0.001
     singular_value_damping: float = 0.01
@@ -226,7 +237,7 @@ class ControllerConfig:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
                 err(name, f"must be a finite number >= 0 (0 = no limit), got {v!r}")
         nonneg = ["relative_gain", "tilt_gain", "joint_limit_gain", "singular_value_gain",
-                  "relative_damping", "absolute_damping", "tilt_damping", "joint_limit_damping",
+                  "relative_damping", "absolute_damping", "absolute_projector_damping", "tilt_damping", "joint_limit_damping",
                   "singular_value_damping", "tilt_activation_margin_deg", "tilt_hysteresis_deg",
                   "funnel_dmin_near", "funnel_hysteresis", "joint_limit_margin",
                   "joint_limit_hysteresis", "blend_time", "rate_deadband", "min_dwell_time", "singular_value_min",

@@ -555,10 +555,18 @@ class CostpCore:
         """Recursive resolution: each task adds (J_i P_{1:i-1})# (ẋ_i* − J_i q̇_{1:i-1}), i.e. it is
         executed exactly in the nullspace of the augmented Jacobian of all tasks above it,
         compensating what they already do (the damped inverse only picks the direction; the abs
-        task is rescaled to its exact Cartesian speed like Eqs. 56-57)."""
+        task is rescaled to its exact Cartesian speed like Eqs. 56-57).
+
+        Below the absolute task, with `absolute_projector_damping` > 0, the tasks are resolved in
+        coordinates z with q̇ += Q Δz, Q = P − Aᵀ C A (A = J_pa P, C of
+        `tasks.damped_projector_root_weights`): Q² is the absolute task's projector with its weak
+        directions removed only in part, and the tasks below keep an exact projector P in z
+        (J_i Q in place of J_i), so they stay exactly prioritised among themselves and every task
+        above the absolute one stays exact."""
         cfg = self.cfg
         qd = L["u_rel"].copy()
         P = L["P_rel"]
+        Q = None  # set below the absolute task when its projector is damped
         n = len(order)
         hold = cfg.joint_limit_hold and cfg.switching
         yaw = cfg.yaw_gain > 0
@@ -583,7 +591,11 @@ class CostpCore:
                 if math.isfinite(d[0]):
                     qd += d
                 if not last:
-                    if L["rows_abs"] is J:
+                    eps2 = cfg.absolute_projector_damping
+                    if L["rows_abs"] is J and eps2 > 0:
+                        Q = P - A.T @ (tk.damped_projector_root_weights(G, eps2) @ A)
+                        P = self._I14
+                    elif L["rows_abs"] is J:
                         Gi = inv_small(G)
                         # an inverse Gram matrix beyond condition ~1e8 amplifies rounding into the
                         # tasks below (1e-7 between the backends at 1e10): the rank-revealing path
@@ -597,62 +609,73 @@ class CostpCore:
                 # below the absolute task (the tilt inside its set): hold the tray's line, both
                 # tilt directions, so the tasks below (the joint-limit centring) cannot turn it
                 Jl = L["rows_line"]
-                A = Jl @ P
+                Jz = Jl if Q is None else Jl @ Q
+                A = Jz @ P
                 r = -(cfg.tilt_gain * self._invT) * L["e_line"] - Jl @ qd
-                qd += tk.damped_pinv_apply(A, r, cfg.tilt_damping)
+                dz = tk.damped_pinv_apply(A, r, cfg.tilt_damping)
+                qd += dz if Q is None else Q @ dz
                 if not last:
-                    P = tk.project_out_rows(P, Jl)
+                    P = tk.project_out_rows(P, Jz)
             elif t == TILT:
                 J = L["J_f"]
-                a = J @ P
+                Jz = J if Q is None else J @ Q
+                a = Jz @ P
                 n2 = float(a @ a)
-                qd += a * ((L["fdot"] - float(J @ qd)) / (n2 + cfg.tilt_damping))
+                dz = a * ((L["fdot"] - float(J @ qd)) / (n2 + cfg.tilt_damping))
+                qd += dz if Q is None else Q @ dz
                 if not last:
                     if n2 > 1e-9 * L["nJ_f"] and L["rows_tilt"].shape[0] == 1:
                         P = _minus_rank_one(P, a, n2)
                     else:
-                        P = tk.project_out_rows(P, L["rows_tilt"])
+                        P = tk.project_out_rows(P, L["rows_tilt"] if Q is None else L["rows_tilt"] @ Q)
             elif t == JL:
                 if yaw and abs_done and cfg.yaw_above_centring:
                     # the tray yaw before the centring, which then moves only the arms' own
                     # self-motion
-                    a, n2 = self._yaw_row(L, P, qd)
+                    a, n2 = self._yaw_row(L, P, qd, Q)
                     if n2 > 1e-12:
                         P = _minus_rank_one(P, a, n2)
                     yaw_done = True
                 if abs_done or not hold:
-                    qd += P @ L["u_jl"]  # centring in the remaining self-motion
+                    # centring in the remaining self-motion
+                    qd += P @ L["u_jl"] if Q is None else Q @ (P @ (Q @ L["u_jl"]))
                 elif cfg.joint_limit_hold_centring > 0:
                     qd += cfg.joint_limit_hold_centring * (P @ L["u_jl"])  # holding: slow centring
                 if blocked.any():
                     Sb = self._sel[blocked]
-                    A = Sb @ P
+                    Sz = Sb if Q is None else Q[blocked]  # Sb Q (Q symmetric)
+                    A = Sz @ P
                     # blocked joints: cancel any outward velocity the tasks above command
                     qb = Sb @ qd
                     out = np.sign(L["n"][blocked])
                     r = -np.where(qb * out > 0.0, qb, 0.0)
                     if np.any(r != 0.0):
-                        qd += tk.damped_pinv_apply(A, r, cfg.joint_limit_damping)
+                        dz = tk.damped_pinv_apply(A, r, cfg.joint_limit_damping)
+                        qd += dz if Q is None else Q @ dz
                     if not last:
-                        P = tk.project_out_rows(P, Sb)
+                        P = tk.project_out_rows(P, Sz)
             elif t == SV:
                 J = L["J_sig"]
-                a = J @ P
+                Jz = J if Q is None else J @ Q
+                a = Jz @ P
                 n2 = float(a @ a)
-                qd += a * ((L["sdot"] - float(J @ qd)) / (n2 + cfg.singular_value_damping))
+                dz = a * ((L["sdot"] - float(J @ qd)) / (n2 + cfg.singular_value_damping))
+                qd += dz if Q is None else Q @ dz
                 if not last:
-                    P = tk.project_out_rows(P, J[None, :])
+                    P = tk.project_out_rows(P, Jz[None, :])
         if yaw and not yaw_done:
-            self._yaw_row(L, P, qd)
+            self._yaw_row(L, P, qd, Q)
         return qd
 
-    def _yaw_row(self, L, P, qd):
+    def _yaw_row(self, L, P, qd, Q=None):
         """The tray yaw as a one-row task in the nullspace P: q̇ += a (ψ̇* − J_ψ q̇)/(aᵀa + λ),
-        a = P J_ψ (in place); returns (a, aᵀa) for the projector of what comes below."""
+        a = P J_ψ (in place; with Q, a = P Q J_ψ in z and q̇ += Q Δz); returns (a, aᵀa) for the
+        projector of what comes below."""
         J = L["J_yaw"]
-        a = P @ J
+        a = P @ J if Q is None else P @ (Q @ J)
         n2 = float(a @ a)
-        qd += a * ((L["yaw_dot"] - float(J @ qd)) / (n2 + self.cfg.yaw_damping))
+        dz = a * ((L["yaw_dot"] - float(J @ qd)) / (n2 + self.cfg.yaw_damping))
+        qd += dz if Q is None else Q @ dz
         return a, n2
 
     def desired_mode(self, x):

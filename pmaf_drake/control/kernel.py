@@ -35,8 +35,8 @@ REL, ABS, TILT, JL, SV = 0, 1, 2, 3, 4
 F_T, F_INVT, F_TP, F_VMAX, F_RAMP, F_FILT, F_KREL, F_LREL, F_LABS, F_LTILT, F_LJL = range(11)
 (F_RMIN, F_RMAX, F_DNEAR, F_DFAR, F_INNER, F_GABS, F_MAXCORR, F_MAXRESC, F_GTILT, F_GJL,
  F_JLMAX, F_DWELL, F_DB, F_TBOUND, F_TON, F_TOFF, F_FHYST, F_JLON, F_JLOFF, F_BLEND, F_QDMAX,
- F_JLSCALE, F_AMAXT, F_ACAP, F_JLHOLD, F_GYAW, F_YAWMAX, F_LYAW, F_TLINE, F_YAWUP) = range(11, 41)
-N_FP = 41
+ F_JLSCALE, F_AMAXT, F_ACAP, F_JLHOLD, F_GYAW, F_YAWMAX, F_LYAW, F_TLINE, F_YAWUP, F_PABS) = range(11, 42)
+N_FP = 42
 # integer parameters (ip[...])
 I_FROWS, I_SWITCH, I_CLAMP, I_JLEXP, I_JLNORM, I_NPRIO, I_NINACT, I_NFIXED = range(8)
 I_PRIO, I_INACT, I_FIXED = 8, 13, 18
@@ -507,10 +507,34 @@ def _row_task(qd, P, J, target, damping):
 
 
 @_njit
+def _row_task_q(qd, P, Q, J, target, damping):
+    """`_row_task` below a damped absolute projector: in z coordinates (J Q for J, q̇ += Q Δz)."""
+    a = _mtv(P, _mv(Q, J))
+    n2 = 0.0
+    jq = 0.0
+    for j in range(14):
+        n2 += a[j] * a[j]
+        jq += J[j] * qd[j]
+    _add(qd, _mv(Q, a * ((target - jq) / (n2 + damping))))
+    return a, n2
+
+
+@_njit
+def _lift(qd, Q, use_q, dz):
+    """q̇ += Q Δz (below a damped absolute projector) or q̇ += Δz."""
+    if use_q:
+        _add(qd, _mv(Q, dz))
+    else:
+        _add(qd, dz)
+
+
+@_njit
 def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_rows_is_J, J_f, fdot,
                    nJ_f, rows_tilt, rows_line, edot_line, u_jl, nvec, fp, J_yaw, yaw_dot):
     qd = u_rel.copy()
     P = P_rel
+    Q = P_rel  # the z coordinates below a damped absolute projector (CostpCore._recursive_velocity)
+    use_q = False
     abs_done = False
     yaw = fp[F_GYAW] > 0.0
     yaw_done = False
@@ -540,7 +564,20 @@ def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_r
             if math.isfinite(d[0]):
                 _add(qd, d)
             if not last:
-                if abs_rows_is_J:
+                if abs_rows_is_J and fp[F_PABS] > 0.0:
+                    # weak directions removed in part: Q = P − Aᵀ C A (tasks.damped_projector_root_weights)
+                    eps2 = fp[F_PABS]
+                    w, V = _sym_eig(G)
+                    C = np.zeros((3, 3))
+                    for k2 in range(3):
+                        ck = 1.0 / max(w[k2], eps2)
+                        for i in range(3):
+                            for j in range(3):
+                                C[i, j] += V[i, k2] * ck * V[j, k2]
+                    Q = _msub(P, _mtm(A, _mm(C, A)))
+                    P = np.eye(14)
+                    use_q = True
+                elif abs_rows_is_J:
                     Gi = _inv(G)
                     trG = G[0, 0] + G[1, 1] + G[2, 2]
                     trGi = Gi[0, 0] + Gi[1, 1] + Gi[2, 2]
@@ -552,31 +589,40 @@ def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_r
                     P = _project_out_rows(P, rows_abs, 1e-9)
         elif t == TILT and abs_done and fp[F_TLINE] > 0.0:
             # below the absolute task: the tray's line held as a 2-row task (CostpCore)
-            A = _mm(rows_line, P)
+            Jz = _mm(rows_line, Q) if use_q else rows_line
+            A = _mm(Jz, P)
             r = _mv(rows_line, qd)
             for i in range(2):
                 r[i] = edot_line[i] - r[i]
             G = _mmt(A, A)
             for i in range(2):
                 G[i, i] += fp[F_LTILT]
-            _add(qd, _mtv(A, _mv(_inv(G), r)))
+            _lift(qd, Q, use_q, _mtv(A, _mv(_inv(G), r)))
             if not last:
-                P = _project_out_rows(P, rows_line, 1e-9)
+                P = _project_out_rows(P, Jz, 1e-9)
         elif t == TILT:
-            a, n2 = _row_task(qd, P, J_f, fdot, fp[F_LTILT])
+            if use_q:
+                a, n2 = _row_task_q(qd, P, Q, J_f, fdot, fp[F_LTILT])
+            else:
+                a, n2 = _row_task(qd, P, J_f, fdot, fp[F_LTILT])
             if not last:
                 if n2 > 1e-9 * nJ_f and rows_tilt.shape[0] == 1:
                     P = _minus_rank_one(P, a, n2)
                 else:
-                    P = _project_out_rows(P, rows_tilt, 1e-9)
+                    P = _project_out_rows(P, _mm(rows_tilt, Q) if use_q else rows_tilt, 1e-9)
         elif t == JL:
             if yaw and abs_done and fp[F_YAWUP] > 0.0:
                 # the tray yaw before the centring (CostpCore._recursive_velocity)
-                a, n2 = _row_task(qd, P, J_yaw, yaw_dot, fp[F_LYAW])
+                if use_q:
+                    a, n2 = _row_task_q(qd, P, Q, J_yaw, yaw_dot, fp[F_LYAW])
+                else:
+                    a, n2 = _row_task(qd, P, J_yaw, yaw_dot, fp[F_LYAW])
                 if n2 > 1e-12:
                     P = _minus_rank_one(P, a, n2)
                 yaw_done = True
-            if abs_done:
+            if abs_done and use_q:
+                _add(qd, _mv(Q, _mv(P, _mv(Q, u_jl))))
+            elif abs_done:
                 _add(qd, _mv(P, u_jl))
             elif fp[F_JLHOLD] > 0.0:  # 1 = full centring (no hold), else the holding fraction
                 _axpy(qd, fp[F_JLHOLD], _mv(P, u_jl))
@@ -592,8 +638,12 @@ def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_r
                 nonzero = False
                 for j in range(14):
                     if blocked[j]:
-                        Sb[k2, j] = 1.0
-                        A[k2, :] = P[j, :]
+                        if use_q:  # rows Sb Q (Q symmetric) and A = Sb Q P
+                            Sb[k2, :] = Q[j, :]
+                            A[k2, :] = _mtv(P, Q[j, :])
+                        else:
+                            Sb[k2, j] = 1.0
+                            A[k2, :] = P[j, :]
                         qb = qd[j]
                         nj = nvec[j]
                         sg = 1.0 if nj > 0 else (-1.0 if nj < 0 else 0.0)
@@ -605,11 +655,14 @@ def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_r
                     G = _mmt(A, A)
                     for i in range(nb):
                         G[i, i] += fp[F_LJL]
-                    _add(qd, _mtv(A, _mv(_inv(G), r)))
+                    _lift(qd, Q, use_q, _mtv(A, _mv(_inv(G), r)))
                 if not last:
                     P = _project_out_rows(P, Sb, 1e-9)
     if yaw and not yaw_done:  # tray yaw, lowest priority (CostpCore._recursive_velocity)
-        _row_task(qd, P, J_yaw, yaw_dot, fp[F_LYAW])
+        if use_q:
+            _row_task_q(qd, P, Q, J_yaw, yaw_dot, fp[F_LYAW])
+        else:
+            _row_task(qd, P, J_yaw, yaw_dot, fp[F_LYAW])
     return qd
 
 
@@ -1071,6 +1124,7 @@ def pack_params(core):
     fp[F_KREL] = core._k_rel
     fp[F_LREL] = cfg.relative_damping
     fp[F_LABS] = cfg.absolute_damping
+    fp[F_PABS] = cfg.absolute_projector_damping  # 0: the exact projector
     fp[F_LTILT] = cfg.tilt_damping
     fp[F_LJL] = cfg.joint_limit_damping
     fp[F_RMIN] = cfg.funnel_radius_min

@@ -49,6 +49,21 @@ def projector_from_rows(J: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
     return _I14[: J.shape[1], : J.shape[1]] - (A.T / w) @ A
 
 
+def damped_projector_root_weights(G: np.ndarray, eps2: float) -> np.ndarray:
+    """C = V diag(1 / max(σ_i², eps2)) Vᵀ for the Gram matrix G = A Aᵀ = V diag(σ_i²) Vᵀ of rows A = J P.
+
+    Q = P − Aᵀ C A is symmetric, and Q² = P − Σ w_i v_i v_iᵀ (v_i the unit directions Aᵀ V_i / σ_i)
+    with w_i = 1 where σ_i² ≥ eps2 (there Q = Q² is the exact projector of [J_prev; J]) and
+    w_i = 1 − (1 − σ_i²/eps2)² below: a weak direction is removed only in part, continuously
+    (with its slope) in σ and so smoothly in the joints near an algorithmic singularity, where the
+    exact projector's weak direction turns by O(1/σ) per unit of joint motion. Everything
+    subtracted lies in the row space of A ⊂ range(P): the rows above J stay exact. The tasks below
+    are resolved in z with q̇ += Q Δz (CostpCore._recursive_velocity).
+    """
+    w, V = np.linalg.eigh(G)
+    return (V / np.maximum(w, eps2)) @ V.T
+
+
 def project_out_rows(P: np.ndarray, rows: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
     """Projector of the augmented Jacobian [J_prev; rows] from P = P(J_prev) (P symmetric, P² = P).
 
