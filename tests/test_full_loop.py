@@ -70,3 +70,21 @@ def test_point_mass_mode_through_the_cli(tmp_path):
     assert m["success"] and m["mode"] == "point_mass"
     assert m["tray_at_goal"] is None and m["contacts"] is None    # no tray, no body: null, not made up
     assert abs(m["path_length_m"] - 1.51) / 1.51 < 0.10       # paper Table IV, static 3 (trap)
+
+
+def test_a_generated_scene_keeps_its_cup_with_the_damped_absolute_projector(tmp_path):
+    """gen_s0_086 (generator seed 0, scene 86, the benchmark's run seed) in full mode with the four
+    options of the best full-mode Table III row. With the exact absolute projector
+    (`absolute_projector_damping: 0`, the behaviour before 2026-12-21) the tilt task went above the
+    absolute one next to an algorithmic singularity at 4.2 s, the wrists chattered at 500 Hz and the
+    cup slid 22 mm (lost); with the damped projector (the default) it stays within a few mm."""
+    from pmaf_drake.benchmark.generator import generate_scene
+    from pmaf_drake.scenario import scenario_to_yaml
+
+    f = tmp_path / "gen_s0_086.yaml"
+    f.write_text(scenario_to_yaml(generate_scene(0, 86)))
+    sc = load_scenario(file=f, text="{seed: 1826001726, planner: {reach_penalty: 1000, w_reach: 100, "
+                       "obstacle_lead_time: 0.15, gate: approaching}, controller: {tray_acceleration_cap: 3.0}}")
+    m = run(sc, mode="full", plots=False).metrics
+    assert m["cup_on_tray"] and m["max_cup_shift_mm"] < 5.0, m["max_cup_shift_mm"]
+    assert m["success"] and m["tray_at_goal"], m["failure_reason"]
