@@ -638,6 +638,8 @@ v_max: 0.3
         (dict(joint_limit_hold_centring=1.5), "controller.joint_limit_hold_centring"),
         (dict(yaw_gain=-1.0), "controller.yaw_gain"),
         (dict(yaw_max_rate=float("nan")), "controller.yaw_max_rate"),
+        (dict(absolute_projector_damping=-1e-3), "controller.absolute_projector_damping"),
+        (dict(absolute_projector_damping=float("inf")), "controller.absolute_projector_damping"),
     ]
     for kwargs, field in bad:
         with pytest.raises(ScenarioError) as info:

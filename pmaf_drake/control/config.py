@@ -57,16 +57,17 @@ class ControllerConfig:
     # --- damping λ of the robust pseudo-inverse M# = Mᵀ(MMᵀ + λI)⁻¹ per task (code §5.3) ---
     relative_damping: float = 0.001
     absolute_damping: float = 0.001  # code: 0.01 (with a larger rescale; see max_rescale)
-    # The absolute task's nullspace projector for the tasks below it (choice of this
-    # re-implementation): directions in which J_pa P (the absolute rows in the nullspace of the
-    # tasks above) has σ² below this are projected out only in part, with weight σ²/this
-    # (P <- P − Aᵀ V diag(1/max(σ², this)) Vᵀ A, A = J_pa P). Above it the projector is exact. Why:
-    # next to an algorithmic singularity (the tilt task above the absolute one, σ_min 0.002 on
-    # gen_s0_086) the exact projector turns by O(1) for a milliradian of joint motion, and the
-    # centring and yaw tasks below it chattered at 500 Hz (±2 rad/s on the wrists; the tray shook,
-    # 250 rad/s², and the cup slid off). The tasks above are untouched either way; the absolute
-    # task is disturbed only in its weak directions, by at most σ·(1 − σ²/this) of the lower
-    # tasks' speed. 0 = exact everywhere.
+    # The absolute task's nullspace projector for the tasks below it (recursive resolution; choice
+    # of this re-implementation): the tasks below the absolute one are resolved in coordinates z
+    # with q̇ += Q Δz, Q = P − Aᵀ V diag(1/max(σ², this)) Vᵀ A (A = J_pa P, the absolute rows in the
+    # nullspace of the tasks above; `tasks.damped_projector_root_weights`), and an exact projector
+    # in z. Q² is the exact projector where σ² ≥ this and removes a weaker direction only by
+    # 1 − (1 − σ²/this)². Why: next to an algorithmic singularity (the tilt task above the absolute
+    # one, σ_min 0.0025 on gen_s0_086) the exact projector turns by O(1) for a milliradian of joint
+    # motion, and the centring and yaw tasks below it chattered at 500 Hz (±2 rad/s on the wrists;
+    # the tray shook and the cup slid off). The tasks above are untouched either way, the tasks
+    # below stay exactly prioritised among themselves, and the absolute task gives way only in a
+    # weak direction, by at most σ‖Δq̇‖. 0 = exact everywhere (the behaviour before 2026-12-21).
     absolute_projector_damping: float = 0.001
     tilt_damping: float = 0.1
     joint_limit_damping: float = 0.001
