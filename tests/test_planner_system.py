@@ -178,33 +178,3 @@ def test_lock_step_never_deadlocks():
     # 100 cycles: about 10 to lead by 2 cm, 20 waiting, the rest moving on again.
     assert np.linalg.norm(s.p - [-0.6, 0.0, 0.7]) > 0.02 + 0.05
     assert s.waited == 20
-
-
-def test_lock_step_wait_timeout_resync_restarts_the_plan_from_the_robot():
-    """With wait_timeout='resync' a robot stuck short of the plan pulls the plan back to it after
-    max_wait_cycles: the plan never runs away from the robot (it stays within max_lead plus one
-    step's travel of it), and it keeps trying to move on from the robot's position."""
-    start = np.array([-0.6, 0.0, 0.7])
-    planner = _planner(max_lead=0.02, max_wait_cycles=20, wait_timeout="resync")
-    context = planner.CreateDefaultContext()
-    _fix(planner, context, [[0.0, 2.0, 0.7], [0.0, -2.0, 0.7]])  # measured stays at the start
-    sim = Simulator(planner, context)
-    leads, resyncs = [], 0
-    for k in range(1, 201):
-        sim.AdvanceTo(0.01 * k + 1e-9)
-        s = planner.get_planner_state(context)
-        leads.append(float(np.linalg.norm(s.p - start)))
-        resyncs += int(len(leads) > 1 and leads[-1] < leads[-2] - 1e-6)
-    assert max(leads) < 0.02 + 0.2 * 0.01 + 1e-9
-    assert resyncs >= 3                 # pulled back again and again, never deadlocked at the start
-    assert max(leads[-40:]) > 0.01      # and it still moves off toward the goal after each resync
-    # The robot now follows: the plan moves on as with the default.
-    ref0 = planner.GetOutputPort("reference").Eval(context)[:3].copy()
-    planner.GetInputPort("absolute_position").FixValue(context, ref0)
-    sim.AdvanceTo(sim.get_context().get_time() + 0.5)
-    assert np.linalg.norm(planner.GetOutputPort("reference").Eval(context)[:3] - ref0) > 0.01
-
-
-def test_wait_timeout_is_validated():
-    with pytest.raises(ValueError, match="wait_timeout"):
-        PlannerConfig(wait_timeout="restart").validate()

@@ -98,11 +98,6 @@ class PlannerConfig:
     max_lead: float = 0.03
     # ... but it waits at most this many cycles in a row (then moves on until the robot is close again).
     max_wait_cycles: int = 50
-    # What the agent does when it has waited max_wait_cycles and the robot still lags by more than
-    # max_lead: 'move_on' (the default) plans on from the agent's own position, ahead of a robot that
-    # cannot follow; 'resync' (extension) restarts the plan from the measured absolute position, so
-    # the plan, its obstacle checks and its reach costs are those of where the tray really is.
-    wait_timeout: str = "move_on"
     # Obstacle lead time (s; extension, 0 = the paper): the planner plans against every obstacle
     # advanced by its velocity times this, because the robot passes each point of the plan that much
     # later than the plan did (the lock-step lead: max_lead / v_max = 0.15 s by default; metric
@@ -161,8 +156,6 @@ class PlannerConfig:
         if not (isinstance(self.gate_time, (int, float)) and not isinstance(self.gate_time, bool)
                 and math.isfinite(self.gate_time) and self.gate_time > 0):
             err("gate_time", f"must be a finite time > 0 (s), got {self.gate_time!r}")
-        if self.wait_timeout not in ("move_on", "resync"):
-            err("wait_timeout", f"must be 'move_on' or 'resync', got '{self.wait_timeout}'")
         if self.body not in ("point", "carried"):
             err("body", f"must be 'point' or 'carried', got '{self.body}'")
         if not (isinstance(self.body_margin, (int, float)) and math.isfinite(self.body_margin)

@@ -339,11 +339,6 @@ def planner_step(consts: PlannerConsts, state: PlannerState, obstacles, jacobian
         if waited < consts.config.max_wait_cycles:
             new = state.replace(d_min=d_min, waited=waited + 1)
             return new, outputs(new, consts)
-        if consts.config.wait_timeout == "resync":
-            # The plan restarts from where the robot is (its velocity kept): this cycle plans from
-            # the measured position, and the agent may wait for the robot again afterwards.
-            state = state.replace(p=p_meas.copy())
-            waited = 0
 
     idx, obs = _planning_obstacles(consts, C, R, W, valid)
     fp, goal, group, cfg = consts.fp, consts.goal, consts.group, consts.config
