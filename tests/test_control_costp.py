@@ -423,6 +423,37 @@ def test_joint_limits_are_set_based_and_respected():
     assert q_hist[:, 12].max() <= q_max[5] + 1e-12
 
 
+def test_joint_limit_band_sets_where_the_task_activates():
+    """joint_limit_margin is the activation band: the joint-limit task comes on at the first step
+    where a joint moving outward has reached |n| = 1 - margin of its half range (n the normalised
+    offset from mid-range), not before, and the joint stays inside its limit. A narrower band lets
+    the joints go that much farther (what the README's fifth option uses)."""
+    reach = {}
+    for margin in (0.05, 0.02):
+        q_max = PANDA_Q_MAX.copy()
+        q_max[5] = Q_START[5] + 0.25
+        core = CostpCore(ControllerConfig(joint_limit_gain=1.0, joint_limit_margin=margin),
+                         q_min=PANDA_Q_MIN, q_max=q_max)
+        x = core.new_state()
+        core.initialize(x, Q_START)
+        target = _line(core.absolute_position(Q_START), GOAL)
+        n_max, activated_at = 0.0, None
+        for i in range(3000):
+            n = np.abs((x[core.layout.q] - core.q_mid) / core.half_range)
+            core.step(x, target(i), 1.0)
+            if activated_at is None:
+                if x[core.layout.active][JL]:
+                    activated_at = n.max()
+                else:
+                    assert n.max() < 1.0 - margin + 1e-3   # never past the band while inactive
+            n_max = max(n_max, n.max())
+        assert activated_at is not None and activated_at >= 1.0 - margin
+        assert activated_at < 1.0 - margin + 1e-3          # on the step the band is reached
+        assert n_max < 1.0
+        reach[margin] = n_max
+    assert reach[0.02] > 1.0 - 0.05 + 0.02                   # well past the default band
+
+
 @pytest.mark.parametrize("hold", [True, False])
 def test_joint_limit_hold_slows_the_centring_only_while_above_the_funnel(hold):
     """joint_limit_hold: while the joint-limit task is active (above the absolute task) the mode's
