@@ -19,6 +19,9 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument("--scenario_file", help="scenario YAML file")
     src.add_argument("--scenario_name", help="a shipped scenario (see --list); default dual_arm_static_1")
     p.add_argument("--scenario_text", help="YAML merged on top of the scenario, e.g. '{planner: {kind: cf}}'")
+    p.add_argument("--options", metavar="NAME[,NAME]",
+                   help="shipped option sets merged on the scenario before --scenario_text, e.g. five_options "
+                        "(see --list)")
     p.add_argument("--output", default="output", help="output directory (default: ./output)")
     p.add_argument("--no-meshcat", dest="meshcat", action="store_false", help="run without Meshcat")
     p.add_argument("--no-serve", dest="serve", action="store_false",
@@ -35,13 +38,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    from pmaf_drake.scenario import load_scenario, shipped_scenarios
+    from pmaf_drake.scenario import load_scenario, overlay_text, shipped_options, shipped_scenarios
 
     if args.list:
         print("\n".join(shipped_scenarios()))
+        print("option sets (--options): " + ", ".join(shipped_options()))
         return 0
     try:
-        scenario = load_scenario(name=args.scenario_name, file=args.scenario_file, text=args.scenario_text)
+        text = overlay_text(args.options, args.scenario_text)
+        scenario = load_scenario(name=args.scenario_name, file=args.scenario_file, text=text)
     except ScenarioError as e:
         print(f"run_scenario.py: error: {e}", file=sys.stderr)
         return 2

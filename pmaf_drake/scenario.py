@@ -108,6 +108,42 @@ def shipped_scenarios() -> list[str]:
     return sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
 
 
+OPTIONS_DIR = SCENARIO_DIR / "options"
+
+
+def shipped_options() -> list[str]:
+    """Names of the shipped option sets (``--options NAME``): YAML overlays in ``scenarios/options``."""
+    return sorted(p.stem for p in OPTIONS_DIR.glob("*.yaml"))
+
+
+def deep_merge(base, top):
+    """``top`` merged on ``base`` as scenario overlays merge: mappings key by key, anything else replaced."""
+    if isinstance(base, dict) and isinstance(top, dict):
+        out = dict(base)
+        for k, v in top.items():
+            out[k] = deep_merge(base.get(k), v) if k in base else v
+        return out
+    return top
+
+
+def overlay_text(options: Optional[str] = None, text: Optional[str] = None) -> Optional[str]:
+    """One YAML overlay from the named option sets ``options`` ("a,b": merged in that order) and
+    ``text`` (a ``--scenario_text``, merged last, so it wins); None when both are empty. Unknown
+    names and malformed YAML raise :class:`ScenarioError` naming ``--options`` / ``--scenario_text``."""
+    names = [n.strip() for n in (options or "").split(",") if n.strip()]
+    if not names:
+        return text or None
+    merged: dict = {}
+    for n in names:
+        path = OPTIONS_DIR / f"{n}.yaml"
+        if not path.exists():
+            raise ScenarioError("--options", f"no shipped option set '{n}'; shipped: {', '.join(shipped_options())}")
+        merged = deep_merge(merged, _parse_yaml(path.read_text(), f"option set '{n}'"))
+    if text:
+        merged = deep_merge(merged, _parse_yaml(text, "--scenario_text"))
+    return yaml.safe_dump(merged, sort_keys=False, default_flow_style=True, width=1 << 20).strip()
+
+
 def scenario_path(name: str) -> Path:
     path = SCENARIO_DIR / f"{name}.yaml"
     if not path.exists():

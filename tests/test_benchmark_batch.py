@@ -40,6 +40,7 @@ def fake_run(scenario, mode="full", plots=True, **kwargs):
                  "path_length_m": float(1.3 + rng.random()), "tracking_error_mm": {"mean": None, "max": None},
                  "agent_switches": int(rng.integers(0, 3)), "control_point_clearance_m": float(rng.random()),
                  "initial_absolute_position": [-0.757, 0.0063, 0.6185], "duration_used": scenario.duration,
+                 "joint_limit_margin_used": scenario.controller.joint_limit_margin,
                  "failure_reason": None,
                  "timing": {"wall_time_s": time.perf_counter(), "planner_cycle_us": {"median": rng.random()}}},
         logs={"t": np.arange(50) * 0.01, "agent_costs": rng.random((50, n_a)) + 1.0,
@@ -143,6 +144,12 @@ def test_bad_scenario_is_an_error_row():
     tasks = batch.make_tasks([s], ["cfp"], run_fn=fake_run, overrides="{duration: 12.5, planner: {v_max: 0.1}}")
     row = batch.run_tasks(tasks, workers=0)[0]
     assert row["status"] == "ok" and row["duration_used"] == 12.5
+    # a named option set with a --scenario_text on top (the benchmark's --options): the text wins
+    from pmaf_drake.scenario import overlay_text
+    tasks = batch.make_tasks([s], ["cfp"], run_fn=fake_run,
+                             overrides=overlay_text("five_options", "{duration: 11.5}"))
+    row = batch.run_tasks(tasks, workers=0)[0]
+    assert row["status"] == "ok" and row["duration_used"] == 11.5 and row["joint_limit_margin_used"] == 0.02
 
 
 def test_make_tasks_validation():

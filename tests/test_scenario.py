@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from pmaf_drake.errors import ScenarioError
-from pmaf_drake.scenario import (DEFAULT_SCENARIO, load_scenario, scenario_to_yaml, shipped_scenarios,
-                                 start_absolute_position)
+from pmaf_drake import scenario as scenario_module
+from pmaf_drake.scenario import (DEFAULT_SCENARIO, load_scenario, overlay_text, scenario_to_yaml, shipped_options,
+                                 shipped_scenarios, start_absolute_position)
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER_SCENES = ["dual_arm_static_1", "dual_arm_static_2", "dual_arm_trap",
@@ -106,3 +107,56 @@ def test_cli_bad_input_exits_2_without_traceback():
     assert r.returncode == 2
     assert "obstacles[0].radii" in r.stderr
     assert "Traceback" not in r.stderr
+
+
+# --- named option sets (--options) ------------------------------------------------------------------
+
+FIVE = ("{planner: {reach_penalty: 1000, w_reach: 100, obstacle_lead_time: 0.15, gate: approaching}, "
+        "controller: {tray_acceleration_cap: 3.0, joint_limit_margin: 0.02}}")
+
+
+def test_option_sets_are_the_readme_commands():
+    assert {"four_options", "five_options"} <= set(shipped_options())
+    # the README's full-mode rows were run with these --scenario_text values
+    for name in PAPER_SCENES:
+        assert load_scenario(name=name, text=overlay_text("five_options")) == load_scenario(name=name, text=FIVE)
+    four = FIVE.replace(", joint_limit_margin: 0.02", "")
+    assert load_scenario(text=overlay_text("four_options")) == load_scenario(text=four)
+    d = load_scenario()
+    s = load_scenario(text=overlay_text("five_options"))
+    assert (s.planner.reach_penalty, s.controller.joint_limit_margin) != (d.planner.reach_penalty,
+                                                                          d.controller.joint_limit_margin)
+
+
+def test_option_sets_merge_in_order_and_scenario_text_wins():
+    s = load_scenario(text=overlay_text("five_options,four_options", "{controller: {tray_acceleration_cap: 1.5}}"))
+    assert s.controller.joint_limit_margin == 0.02          # four_options does not set it: five's stays
+    assert s.controller.tray_acceleration_cap == 1.5        # --scenario_text last
+    assert s.planner.gate == "approaching"
+    assert overlay_text(None, None) is None and overlay_text("", "{duration: 3}") == "{duration: 3}"
+    for name in shipped_options():                          # every set is valid on every shipped scene
+        for scene in shipped_scenarios():
+            load_scenario(name=scene, text=overlay_text(name))
+
+
+def test_bad_option_sets_name_the_problem(tmp_path, monkeypatch):
+    with pytest.raises(ScenarioError, match=r"--options.*no shipped option set 'nope'.*five_options"):
+        overlay_text("five_options,nope")
+    with pytest.raises(ScenarioError, match="--scenario_text"):
+        overlay_text("five_options", "{planner: [")
+    monkeypatch.setattr(scenario_module, "OPTIONS_DIR", tmp_path)
+    (tmp_path / "typo.yaml").write_text("planner: {reach_penalty: lots}\n")
+    with pytest.raises(ScenarioError, match="planner.reach_penalty"):
+        overlay_text("typo")
+
+
+def test_cli_options(tmp_path):
+    r = subprocess.run([sys.executable, str(REPO / "run_scenario.py"), "--no-meshcat", "--options", "nope"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "no shipped option set 'nope'" in r.stderr and "Traceback" not in r.stderr
+    r = subprocess.run([sys.executable, str(REPO / "run_scenario.py"), "--list"], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0 and "five_options" in r.stdout
+    r = subprocess.run([sys.executable, "-m", "pmaf_drake.benchmark", "run", "--options", "nope", "--out",
+                        str(tmp_path)], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "no shipped option set 'nope'" in r.stderr

@@ -84,6 +84,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--timeout", type=_positive_float, default=1800.0,
                    help="per-run wall-time limit in seconds (default 1800); a run past it is killed and recorded")
     r.add_argument("--scenario_text", help="YAML merged on top of every scene, e.g. '{duration: 20}'")
+    r.add_argument("--options", metavar="NAME[,NAME]",
+                   help="shipped option sets merged on every scene before --scenario_text, e.g. five_options "
+                        "(pmaf_drake/scenarios/options)")
     r.add_argument("--run_fn", default="pmaf_drake.runner:run",
                    help="module:function that runs one scenario (default pmaf_drake.runner:run)")
     r.add_argument("--cost_scene", help="scene whose CFP per-agent costs are plotted (default: the first scene)")
@@ -130,8 +133,9 @@ def cmd_generate(args) -> int:
 def cmd_run(args, argv) -> int:
     from pmaf_drake.benchmark import batch, report
     from pmaf_drake.benchmark.generator import generate_scenes, write_scenes
-    from pmaf_drake.scenario import load_scenario, scenario_to_yaml
+    from pmaf_drake.scenario import load_scenario, overlay_text, scenario_to_yaml
 
+    args.scenario_text = overlay_text(args.options, args.scenario_text)  # bad names fail before any run
     if args.ray and args.workers == 0:
         args.workers = None  # Ray: as many in flight as the cluster has CPUs
     out = Path(args.out)

@@ -128,15 +128,6 @@ def flatten_metrics(metrics: dict, prefix: str = "") -> dict:
     return out
 
 
-def _deep_merge(base, top):
-    if isinstance(base, dict) and isinstance(top, dict):
-        out = dict(base)
-        for k, v in top.items():
-            out[k] = _deep_merge(base.get(k), v) if k in base else v
-        return out
-    return top
-
-
 def merge_yaml(text: str, overrides: str) -> str:
     """``overrides`` merged on ``text`` like ``load_scenario`` merges (dicts by key, lists replaced)."""
     import yaml
@@ -150,7 +141,9 @@ def merge_yaml(text: str, overrides: str) -> str:
         raise ScenarioError("<scenario_text>", f"is not valid YAML: {e}") from None
     if not isinstance(top, dict):
         raise ScenarioError("<scenario_text>", f"must be a mapping of scenario fields, got {overrides!r}")
-    return yaml.safe_dump(_deep_merge(base, top), sort_keys=False)
+    from pmaf_drake.scenario import deep_merge
+
+    return yaml.safe_dump(deep_merge(base, top), sort_keys=False)
 
 
 def _failure_row(task: dict, status: str, reason: str, wall: Optional[float]) -> dict:
