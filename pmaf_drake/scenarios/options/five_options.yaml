@@ -1,5 +1,5 @@
 # The four options and a narrower joint-limit band: the best full-mode rows of the README
-# (seed 0: 99 % success, seed 1: 92 %, seed 2: 98 %; the defaults: 79 % on seed 0, 66 % on seed 1).
+# (seed 0: 99 % success, seed 1: 92 %, seed 2: 98 %; the defaults: 79 / 66 / 72 %).
 #   run_scenario.py --options five_options ...
 #   python -m pmaf_drake.benchmark run --options five_options ...
 # Not the default: with it dual_arm_dyn_2 loses its cup (README, "A narrower joint-limit band").

@@ -1,5 +1,6 @@
 # Four options of this package (none is the paper's method; each is described in the README):
-# with them CFP succeeds in 98 % of the 100 generated seed-0 scenes in full mode (defaults: 79 %).
+# with them CFP succeeds in 98 / 90 / 97 % of the 100 generated scenes of seeds 0 / 1 / 2 in full
+# mode (the defaults: 79 / 66 / 72 %).
 #   run_scenario.py --options four_options ...
 #   python -m pmaf_drake.benchmark run --options four_options ...
 planner:
