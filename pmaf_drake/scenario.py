@@ -134,10 +134,11 @@ def overlay_text(options: Optional[str] = None, text: Optional[str] = None) -> O
     if not names:
         return text or None
     merged: dict = {}
+    shipped = shipped_options()
     for n in names:
+        if n not in shipped:  # a name, not a path
+            raise ScenarioError("--options", f"no shipped option set '{n}'; shipped: {', '.join(shipped)}")
         path = OPTIONS_DIR / f"{n}.yaml"
-        if not path.exists():
-            raise ScenarioError("--options", f"no shipped option set '{n}'; shipped: {', '.join(shipped_options())}")
         merged = deep_merge(merged, _parse_yaml(path.read_text(), f"option set '{n}'"))
     if text:
         merged = deep_merge(merged, _parse_yaml(text, "--scenario_text"))

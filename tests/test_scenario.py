@@ -142,6 +142,8 @@ def test_option_sets_merge_in_order_and_scenario_text_wins():
 def test_bad_option_sets_name_the_problem(tmp_path, monkeypatch):
     with pytest.raises(ScenarioError, match=r"--options.*no shipped option set 'nope'.*five_options"):
         overlay_text("five_options,nope")
+    with pytest.raises(ScenarioError, match="no shipped option set '../dual_arm_dyn_1'"):
+        overlay_text("../dual_arm_dyn_1")                   # a name, not a path
     with pytest.raises(ScenarioError, match="--scenario_text"):
         overlay_text("five_options", "{planner: [")
     monkeypatch.setattr(scenario_module, "OPTIONS_DIR", tmp_path)
