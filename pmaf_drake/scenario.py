@@ -119,10 +119,7 @@ def shipped_options() -> list[str]:
 def deep_merge(base, top):
     """``top`` merged on ``base`` as scenario overlays merge: mappings key by key, anything else replaced."""
     if isinstance(base, dict) and isinstance(top, dict):
-        out = dict(base)
-        for k, v in top.items():
-            out[k] = deep_merge(base.get(k), v) if k in base else v
-        return out
+        return {**base, **{k: deep_merge(base.get(k), v) for k, v in top.items()}}
     return top
 
 
