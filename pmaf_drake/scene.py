@@ -332,7 +332,8 @@ def _shape_half_extents(shape, R: np.ndarray) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=16)
-def _carried_body_boxes(q_left: tuple, q_right: tuple) -> np.ndarray:
+def _carried_body_shapes(q_left: tuple, q_right: tuple) -> tuple:
+    from pydrake.geometry import Cylinder
     from pydrake.systems.framework import DiagramBuilder
 
     from pmaf_drake.panda_kinematics import LEFT_BASE, RIGHT_BASE, panda_kinematics
@@ -341,22 +342,37 @@ def _carried_body_boxes(q_left: tuple, q_right: tuple) -> np.ndarray:
     plant, scene_graph = add_plant(builder)
     handles = add_dual_panda_scene(plant, q_left, q_right)
     diagram = builder.Build()
-    context = diagram.CreateDefaultContext()
-    plant_context = plant.GetMyContextFromRoot(context)
+    plant_context = plant.GetMyContextFromRoot(diagram.CreateDefaultContext())
     inspector = scene_graph.model_inspector()
     p_a = 0.5 * (panda_kinematics(np.asarray(q_left), LEFT_BASE).p + panda_kinematics(np.asarray(q_right), RIGHT_BASE).p)
-    bodies = [plant.get_body(b) for inst in (handles.tray, handles.cup) for b in plant.GetBodyIndices(inst)]
-    for inst in (handles.left, handles.right):
-        bodies += [plant.GetBodyByName(name, inst) for name in CARRIED_ARM_BODIES if plant.HasBodyNamed(name, inst)]
-    boxes = []
-    for body in bodies:
+    bodies = [("tray", plant.get_body(b)) for b in plant.GetBodyIndices(handles.tray)]
+    bodies += [("cup", plant.get_body(b)) for b in plant.GetBodyIndices(handles.cup)]
+    for side, inst in (("left", handles.left), ("right", handles.right)):
+        bodies += [(f"{side}_{name}", plant.GetBodyByName(name, inst)) for name in CARRIED_ARM_BODIES
+                   if plant.HasBodyNamed(name, inst)]
+    shapes = []
+    for part, body in bodies:
         X_WB = plant.EvalBodyPoseInWorld(plant_context, body)
         for g in plant.GetCollisionGeometriesForBody(body):
             X_WG = X_WB @ inspector.GetPoseInFrame(g)
-            h = _shape_half_extents(inspector.GetShape(g), X_WG.rotation().matrix())
+            shape, R = inspector.GetShape(g), X_WG.rotation().matrix()
             c = X_WG.translation() - p_a
-            boxes.append(np.concatenate([c - h, c + h]))
-    return np.array(boxes)
+            if isinstance(shape, Cylinder) and abs(R[2, 2]) > 1.0 - 1e-9:
+                half = 0.5 * shape.length()
+                shapes.append((part, "cylinder", (c[0], c[1], shape.radius(), c[2] - half, c[2] + half)))
+            else:
+                h = _shape_half_extents(shape, R)
+                shapes.append((part, "box", tuple(np.concatenate([c - h, c + h]))))
+    return tuple(shapes)
+
+
+def carried_body_shapes(q_left, q_right) -> list:
+    """The carried body's collision geometries at the start joints, as offsets from the absolute
+    position in world axes: a list of (part, kind, params) with part 'tray', 'cup' or
+    '<left|right>_<link>', kind 'cylinder' (a vertical cylinder, params (cx, cy, radius, z_lo, z_hi))
+    or 'box' (the axis-aligned box around any other shape, params (lo(3), hi(3)))."""
+    return [(p, k, np.array(v, float)) for p, k, v in
+            _carried_body_shapes(tuple(float(v) for v in q_left), tuple(float(v) for v in q_right))]
 
 
 def carried_body_boxes(q_left, q_right) -> np.ndarray:
@@ -368,7 +384,13 @@ def carried_body_boxes(q_left, q_right) -> np.ndarray:
     assuming the carried assembly translates with the control point (the relative pose is held and
     the tray's tilt stays within its few-degree set).
     """
-    return _carried_body_boxes(tuple(float(v) for v in q_left), tuple(float(v) for v in q_right)).copy()
+    boxes = []
+    for _, kind, v in carried_body_shapes(q_left, q_right):
+        if kind == "cylinder":
+            cx, cy, r, z_lo, z_hi = v
+            v = np.array([cx - r, cy - r, z_lo, cx + r, cy + r, z_hi])
+        boxes.append(v)
+    return np.array(boxes)
 
 
 def planner_reach_map(scenario):

@@ -21,7 +21,7 @@ fills most holes the random seeds leave. Plain numpy, batched over points and se
 
 The grid depends only on the bases (fixed in this package) and the start joints; the map for the
 shipped start joints is stored in ``reach_map_default.npz`` (``python -m pmaf_drake.planning.reach``
-regenerates it), other start joints are computed once (minutes) and cached under
+regenerates it; ``--wide`` the wider map of the route check, ``reach_map_wide.npz``), other start joints are computed once (minutes) and cached under
 ``$XDG_CACHE_HOME/pmaf_drake`` (default ``~/.cache/pmaf_drake``).
 """
 from __future__ import annotations
@@ -39,13 +39,17 @@ from pmaf_drake.panda_kinematics import (LEFT_BASE, Q_MAX, Q_MIN, RIGHT_BASE, ST
                                          panda_kinematics)
 
 __all__ = ["ReachMap", "hand_targets", "best_postures", "compute_reach_map", "reach_map_for",
-           "joint_margin", "DEFAULT_GRID"]
+           "joint_margin", "DEFAULT_GRID", "WIDE_GRID"]
 
 Q_MID = 0.5 * (Q_MIN + Q_MAX)
 Q_HALF = 0.5 * (Q_MAX - Q_MIN)
 # x (from, to, step), y, z of the shipped map: the generated scenes' workspace limits and a margin.
 DEFAULT_GRID = ((-1.0, 1.0, 0.05), (-0.3, 0.3, 0.1), (0.2, 1.1, 0.05))
+# A wider grid for the route check (planning/feasibility.py), not read by the planner: beyond the
+# default grid's y and z the arms hold the tray nowhere at |y| >= 0.4 or z >= 1.15 (start yaw).
+WIDE_GRID = ((-1.1, 1.1, 0.05), (-0.5, 0.5, 0.1), (0.0, 1.3, 0.05))
 _DEFAULT_FILE = pathlib.Path(__file__).with_name("reach_map_default.npz")
+_WIDE_FILE = pathlib.Path(__file__).with_name("reach_map_wide.npz")
 _POSE_TOL = (1e-3, 1e-2)   # position (m) and rotation (rad) error for a posture to count
 
 
@@ -239,7 +243,7 @@ def reach_map_for(q_left, q_right, grid=DEFAULT_GRID, progress=None, compute: bo
     """The reach map for these start joints: the shipped one, a cached one, or (``compute``) computed
     and cached; None if there is none and ``compute`` is false."""
     key = _key(q_left, q_right, grid)
-    for path in (_DEFAULT_FILE, _cache_dir() / f"reach_{key}.npz"):
+    for path in (_DEFAULT_FILE, _WIDE_FILE, _cache_dir() / f"reach_{key}.npz"):
         if path.exists():
             rmap = _load(path)
             if rmap.key == key:
@@ -259,9 +263,12 @@ def reach_map_for(q_left, q_right, grid=DEFAULT_GRID, progress=None, compute: bo
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description="Regenerate the shipped reach map (start joints of the scenes).")
-    ap.add_argument("--out", default=str(_DEFAULT_FILE))
+    ap.add_argument("--wide", action="store_true", help="the wide grid of the route check (reach_map_wide.npz)")
+    ap.add_argument("--out", help="output file (default: the shipped file of the grid)")
     args = ap.parse_args(argv)
-    rmap = compute_reach_map(START_Q_LEFT, START_Q_RIGHT, progress=lambda s: print(s, flush=True))
+    grid = WIDE_GRID if args.wide else DEFAULT_GRID
+    args.out = args.out or str(_WIDE_FILE if args.wide else _DEFAULT_FILE)
+    rmap = compute_reach_map(START_Q_LEFT, START_Q_RIGHT, grid, progress=lambda s: print(s, flush=True))
     _save(args.out, rmap)
     v = rmap.values
     print(f"wrote {args.out}: {v.shape} points, margin < 0.1 at {np.mean(v < 0.1):.0%}, out of reach at "
