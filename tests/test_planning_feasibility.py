@@ -132,6 +132,11 @@ def test_analyse_finds_the_slot_only_when_the_body_fits():
     res = F.analyse(body, C, r, [-0.3, 0, 0.54], [0.3, 0, 0.54], box[0], box[1], 0.01,
                     margin_fn=lambda P: np.abs(P[..., 0]) - 0.05)
     assert res["connected"] and res["bottleneck_margin"] == pytest.approx(-0.05, abs=1e-9)
+    assert res["start_margin"] == pytest.approx(0.25) and res["goal_margin"] == pytest.approx(0.25)
+    # a reach map that is lowest at the start does not set the bottleneck: the way between counts
+    res = F.analyse(body, C, r, [-0.3, 0, 0.54], [0.3, 0, 0.54], box[0], box[1], 0.01,
+                    margin_fn=lambda P: np.where(np.abs(P[..., 0] + 0.3) < 1e-6, -0.5, 0.2))
+    assert res["bottleneck_margin"] == pytest.approx(0.2) and res["start_margin"] == pytest.approx(-0.5)
 
 
 def test_bad_inputs_are_named():

@@ -20,7 +20,7 @@ Model (an extension; plain numpy):
   position whatever the resolution. Its reach is the reach map's margin there.
 * The route that needs the least of the arms is the widest path over free points (6-connected) from
   the start to the goal: it maximises the smallest reach margin along the way (the start and goal
-  points themselves not counted; their margins are reported beside). Its value m* is the
+  points' cells themselves not counted; the margins at the two positions are reported beside). Its value m* is the
   report: m* >= 0, the map holds the tray along some contact-free route with every joint inside its
   range; m* < 0, every contact-free route passes where the map finds no such posture (by -m*, in
   the map's units); no value, no contact-free route at all.
@@ -223,7 +223,8 @@ def analyse(body: Body, centers, radii, start, goal, lo, hi, step: float = 0.01,
     value = np.zeros(free.shape) if margin_fn is None else margin_fn(np.stack(np.meshgrid(*axes, indexing="ij"), -1))
     cell = lambda p: tuple(int(np.clip(np.rint((p[d] - axes[d][0]) / step), 0, len(axes[d]) - 1)) for d in range(3))
     s, g = cell(np.asarray(start, float)), cell(np.asarray(goal, float))
-    ends = (float(value[s]), float(value[g]))
+    ends = (None, None) if margin_fn is None else tuple(float(margin_fn(np.asarray(p, float)[None])[0])
+                                                         for p in (start, goal))
     value[s] = value[g] = np.inf          # the bottleneck is the way between them, not the ends
     route = widest_route(free, value, s, g, axes)
     return {
@@ -231,8 +232,7 @@ def analyse(body: Body, centers, radii, start, goal, lo, hi, step: float = 0.01,
         "start_free": bool(free[s]), "goal_free": bool(free[g]),
         "connected": route.bottleneck is not None,
         "bottleneck_margin": route.bottleneck if margin_fn is not None else None,
-        "start_margin": ends[0] if margin_fn is not None else None,
-        "goal_margin": ends[1] if margin_fn is not None else None,
+        "start_margin": ends[0], "goal_margin": ends[1],
         "route": route,
         "route_exact_clearance": route_clearance(route, body, C, r) if route.bottleneck is not None else None,
     }
