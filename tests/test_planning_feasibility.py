@@ -191,3 +191,16 @@ def test_within_workspace_searches_inside_the_planner_limits():
     if inside["connected"]:
         P = inside["route"].points
         assert np.all(P <= lim[0::2] + 1e-9) and np.all(P >= lim[1::2] - 1e-9)
+
+
+def test_cli_writes_the_route_and_its_plot(tmp_path, capsys):
+    import json
+
+    route, png = tmp_path / "route.json", tmp_path / "route.png"
+    assert F.main(["--scenario_name", "dual_arm_trap", "--step", "0.03", "--route", str(route), "--plot", str(png)]) == 0
+    out = capsys.readouterr().out
+    assert "a contact-free route exists" in out and "least reach margin" in out
+    data = json.loads(route.read_text())
+    P = np.array(data["points"])
+    assert data["connected"] and P.shape[1] == 3 and len(P) > 10
+    assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"

@@ -235,6 +235,7 @@ def analyse(body: Body, centers, radii, start, goal, lo, hi, step: float = 0.01,
         "start_margin": ends[0], "goal_margin": ends[1],
         "route": route,
         "route_exact_clearance": route_clearance(route, body, C, r) if route.bottleneck is not None else None,
+        "route_margins": (margin_fn(route.points) if margin_fn is not None and len(route.points) else None),
     }
 
 
@@ -342,6 +343,7 @@ def main(argv=None) -> int:
     ap.add_argument("--within-workspace", action="store_true",
                     help="search only inside the scenario's planner.workspace_limits")
     ap.add_argument("--route", help="write the route's points (JSON) to this file")
+    ap.add_argument("--plot", help="draw the route over the scene (PNG) to this file")
     args = ap.parse_args(argv)
     try:
         scenario = load_scenario(name=None if args.scenario_file else args.scenario_name, file=args.scenario_file,
@@ -354,8 +356,12 @@ def main(argv=None) -> int:
     print(_summary(res))
     if args.route:
         route = res["route"]
-        Path(args.route).write_text(json.dumps({k: v for k, v in res.items() if k != "route"} | {
-            "points": route.points.round(4).tolist()}, indent=1))
+        keep = {k: v for k, v in res.items() if k not in ("route", "route_margins")}
+        Path(args.route).write_text(json.dumps(keep | {"points": route.points.round(4).tolist()}, indent=1))
+    if args.plot:
+        from pmaf_drake.planning.plots import plot_route
+
+        print(f"wrote {plot_route(res, scenario, args.plot)}")
     return 0
 
 

@@ -61,3 +61,46 @@ def plot_point_mass(res: dict, scenario, output_dir) -> list:
         plt.close(fig)
         files.append(f)
     return files
+
+
+def plot_route(res: dict, scenario, path) -> Path:
+    """The route check's best route (planning/feasibility.py) in side (x-z) and top (x-y) view over the
+    scene's spheres, coloured by the reach margin along it when one was read; writes ``path`` (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle
+
+    P = res["route"].points
+    margins = res.get("route_margins")
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8))
+    for (i, j, name), ax in zip(((0, 2, "x-z (side)"), (0, 1, "x-y (top)")), axes):
+        for o in scenario.obstacles:
+            c = np.asarray(o.center, float)
+            ax.add_patch(Circle((c[i], c[j]), float(o.radii[0]), fill=True, alpha=0.25, color="tab:red"))
+        if len(P):
+            if margins is not None:
+                sc = ax.scatter(P[:, i], P[:, j], c=margins, cmap="viridis", s=6, vmin=min(0.0, float(np.min(margins))))
+            else:
+                ax.plot(P[:, i], P[:, j], "g-", lw=2)
+        ax.plot(*np.asarray(scenario.goal.position, float)[[i, j]], "k*", ms=12, label="goal")
+        if len(P):
+            ax.plot(P[0, i], P[0, j], "ko", label="start")
+        ax.set_aspect("equal")
+        ax.set_title(name)
+        ax.set_xlabel("xyz"[i] + " [m]")
+        ax.set_ylabel("xyz"[j] + " [m]")
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="best", fontsize=8)
+    if len(P) and margins is not None:
+        fig.colorbar(sc, ax=list(axes), shrink=0.8, label="reach margin (0 = a joint at its limit)")
+    m = res.get("bottleneck_margin")
+    status = ("no contact-free route" if not res["connected"] else
+              f"least reach margin {m:+.3f}" if m is not None else "a contact-free route")
+    fig.suptitle(f"{scenario.name}: route of the {res['body']} body, {res['margin'] * 100:g} cm clear: {status}")
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
