@@ -204,3 +204,17 @@ def test_cli_writes_the_route_and_its_plot(tmp_path, capsys):
     P = np.array(data["points"])
     assert data["connected"] and P.shape[1] == 3 and len(P) > 10
     assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_follow_route_runs_the_controller_along_a_route():
+    from pmaf_drake.scenario import load_scenario, start_absolute_position
+
+    sc = load_scenario(name="dual_arm_static_1", text="{obstacles: [{center: [0.0, 0.0, 2.5], radii: [0.1, 0.1, 0.1]}]}")
+    p0, goal = start_absolute_position(sc), np.asarray(sc.goal.position, float)
+    pts = p0 + np.linspace(0, 1, 60)[:, None] * (goal - p0)
+    f = F.follow_route(sc, F.Route(0.0, np.zeros((60, 3), int), pts), settle_s=3.0)
+    assert f["final_error_mm"] < 15.0                       # the tray ends where the route does
+    assert f["tracking_error_mm"]["mean"] < 20.0
+    assert f["carried_clearance_m"] > 1.0 and f["min_joint_margin"] > 0.0
+    with pytest.raises(ValueError, match="two points"):
+        F.follow_route(sc, F.Route(0.0, np.zeros((1, 3), int), pts[:1]))

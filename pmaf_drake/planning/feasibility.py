@@ -38,7 +38,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Body", "Route", "sphere_distances", "free_cells", "widest_route", "route_clearance", "analyse"]
+__all__ = ["Body", "Route", "sphere_distances", "free_cells", "widest_route", "route_clearance", "analyse",
+           "check_scenario", "follow_route"]
 
 
 @dataclass
@@ -301,6 +302,43 @@ def check_scenario(scenario, body: str = "load", step: float = 0.01, margin: flo
     return res
 
 
+def follow_route(scenario, route: Route, smooth: int = 7, speed: float = 0.2, settle_s: float = 5.0) -> dict:
+    """Whether the controller follows the route: the scenario's CoSTP controller in the kinematic loop
+    (:mod:`pmaf_drake.control.kinematic_loop`, commanded joints = robot) fed the route as planner
+    references (its staircase smoothed by a moving average over ``smooth`` points, resampled every
+    ``speed`` x 10 ms), then ``settle_s`` at the goal. The route check's reach is per point (the best
+    posture there); whether the arms can pass from one posture to the next along it is what this
+    answers. Returns tracking error (mean / max, mm), the final distance to the route's end (mm), the
+    carried body's smallest clearance along the executed positions (m) and the smallest joint margin."""
+    from pmaf_drake.control.costp import CostpCore
+    from pmaf_drake.control.kinematic_loop import run_kinematic_loop
+    from pmaf_drake.planning.reach import joint_margin
+
+    P = np.asarray(route.points, float)
+    if len(P) < 2:
+        raise ValueError("follow_route needs a route of at least two points")
+    if smooth > 1:
+        pad = np.vstack([np.repeat(P[:1], smooth // 2, 0), P, np.repeat(P[-1:], smooth // 2, 0)])
+        P = np.column_stack([np.convolve(pad[:, d], np.ones(smooth) / smooth, mode="valid") for d in range(3)])
+    arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))]
+    s = np.r_[np.arange(0.0, arc[-1], speed * 0.01), arc[-1]]
+    ref = np.column_stack([np.interp(s, arc, P[:, d]) for d in range(3)])
+    core = CostpCore(scenario.controller)
+    every = max(1, int(round(0.01 / core.T)))
+    steps = len(ref) * every + int(round(settle_s / core.T))
+    _, logs = run_kinematic_loop(core, np.r_[scenario.robot.q_left, scenario.robot.q_right],
+                                 lambda i: ref[min(i // every, len(ref) - 1)], steps, d_min=0.1)
+    p = logs["absolute_position"][1]
+    q = logs["commanded_joints"][1]
+    e = np.linalg.norm(logs["tracking_error"][1], axis=1)
+    C, r = scenario_spheres(scenario)
+    return {"tracking_error_mm": {"mean": 1e3 * float(e.mean()), "max": 1e3 * float(e.max())},
+            "final_error_mm": 1e3 * float(np.linalg.norm(p[-1] - ref[-1])),
+            "carried_clearance_m": float(sphere_distances(p, scenario_body(scenario, "carried"), C, r).min()),
+            "min_joint_margin": float(min(joint_margin(q[:, :7]).min(), joint_margin(q[:, 7:]).min())),
+            "smoothed_route_clearance_m": float(sphere_distances(ref, scenario_body(scenario, "carried"), C, r).min())}
+
+
 def _summary(res: dict) -> str:
     head = (f"{res['scenario']}: body {res['body']}, step {res['step'] * 100:g} cm, clearance > "
             f"{res['margin'] * 100:g} cm{' (optimistic cells)' if res['optimistic'] else ''}"
@@ -344,6 +382,8 @@ def main(argv=None) -> int:
                     help="search only inside the scenario's planner.workspace_limits")
     ap.add_argument("--route", help="write the route's points (JSON) to this file")
     ap.add_argument("--plot", help="draw the route over the scene (PNG) to this file")
+    ap.add_argument("--follow", action="store_true",
+                    help="run the scenario's controller (kinematic loop) along the route and report how it follows")
     args = ap.parse_args(argv)
     try:
         scenario = load_scenario(name=None if args.scenario_file else args.scenario_name, file=args.scenario_file,
@@ -362,6 +402,12 @@ def main(argv=None) -> int:
         from pmaf_drake.planning.plots import plot_route
 
         print(f"wrote {plot_route(res, scenario, args.plot)}")
+    if args.follow and res["connected"]:
+        f = follow_route(scenario, res["route"])
+        print(f"followed by the controller (kinematic loop): tracking error {f['tracking_error_mm']['mean']:.1f} mean / "
+              f"{f['tracking_error_mm']['max']:.1f} max mm, {f['final_error_mm']:.1f} mm from the route's end, carried "
+              f"body clearance {f['carried_clearance_m'] * 100:+.1f} cm (smoothed route {f['smoothed_route_clearance_m'] * 100:+.1f}),"
+              f" least joint margin {f['min_joint_margin']:.3f}")
     return 0
 
 
