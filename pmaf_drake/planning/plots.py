@@ -6,6 +6,18 @@ from pathlib import Path
 import numpy as np
 
 
+def _finish_view(ax, i, j, name, goal, start=None):
+    """Goal star, start dot, equal axes, title, labels and grid of one projected view (axes i, j)."""
+    ax.plot(*np.asarray(goal, float)[[i, j]], "k*", ms=12, label="goal")
+    if start is not None:
+        ax.plot(start[i], start[j], "ko", label="start")
+    ax.set_aspect("equal")
+    ax.set_title(name)
+    ax.set_xlabel("xyz"[i] + " [m]")
+    ax.set_ylabel("xyz"[j] + " [m]")
+    ax.grid(alpha=0.3)
+
+
 def plot_point_mass(res: dict, scenario, output_dir) -> list:
     """Writes planner_path.png and planner_costs.png to output_dir; returns the file paths."""
     import matplotlib
@@ -29,13 +41,7 @@ def plot_point_mass(res: dict, scenario, output_dir) -> list:
                 ce = c + v * t[-1]
                 ax.add_patch(Ellipse((ce[i], ce[j]), 2 * r[i], 2 * r[j], fill=False, color="tab:red", ls="--"))
         ax.plot(pos[:, i], pos[:, j], "g-", lw=2, label=f"{scenario.planner.kind} executed")
-        ax.plot(*np.asarray(scenario.goal.position)[[i, j]], "k*", ms=12, label="goal")
-        ax.plot(pos[0, i], pos[0, j], "ko", label="start")
-        ax.set_aspect("equal")
-        ax.set_title(name)
-        ax.set_xlabel("xyz"[i] + " [m]")
-        ax.set_ylabel("xyz"[j] + " [m]")
-        ax.grid(alpha=0.3)
+        _finish_view(ax, i, j, name, scenario.goal.position, pos[0])
     axes[0].legend(loc="best", fontsize=8)
     fig.suptitle(f"{scenario.name} (point mass, {scenario.planner.kind}): path {res.get('path_length_m', 0):.3f} m, "
                  f"success {res.get('success')}")
@@ -84,14 +90,7 @@ def plot_route(res: dict, scenario, path) -> Path:
                 sc = ax.scatter(P[:, i], P[:, j], c=margins, cmap="viridis", s=6, vmin=min(0.0, float(np.min(margins))))
             else:
                 ax.plot(P[:, i], P[:, j], "g-", lw=2)
-        ax.plot(*np.asarray(scenario.goal.position, float)[[i, j]], "k*", ms=12, label="goal")
-        if len(P):
-            ax.plot(P[0, i], P[0, j], "ko", label="start")
-        ax.set_aspect("equal")
-        ax.set_title(name)
-        ax.set_xlabel("xyz"[i] + " [m]")
-        ax.set_ylabel("xyz"[j] + " [m]")
-        ax.grid(alpha=0.3)
+        _finish_view(ax, i, j, name, scenario.goal.position, P[0] if len(P) else None)
     axes[0].legend(loc="best", fontsize=8)
     if len(P) and margins is not None:
         fig.colorbar(sc, ax=list(axes), shrink=0.8, label="reach margin (0 = a joint at its limit)")
