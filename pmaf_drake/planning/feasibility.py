@@ -33,8 +33,8 @@ from __future__ import annotations
 
 import heapq
 import sys
-from pathlib import Path
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -74,8 +74,10 @@ class Body:
 
 
 def sphere_distances(points, body: Body, centers, radii) -> np.ndarray:
-    """(N,) smallest signed distance between the body placed at each point (N, 3) and the spheres
-    (centers (O, 3), radii (O,)): distance from a sphere's centre to the nearest shape minus its radius."""
+    """(N,) smallest clearance between the body placed at each point (N, 3) and the spheres (centers
+    (O, 3), radii (O,)): the distance from a sphere's centre to the nearest shape minus its radius.
+    Negative where they overlap (then at least that deep; not the penetration depth when a sphere's
+    centre lies inside a shape)."""
     P = np.asarray(points, float).reshape(-1, 3)
     C = np.asarray(centers, float).reshape(-1, 3)
     r = np.asarray(radii, float).reshape(-1)
