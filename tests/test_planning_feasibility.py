@@ -218,3 +218,29 @@ def test_follow_route_runs_the_controller_along_a_route():
     assert f["carried_clearance_m"] > 1.0 and f["min_joint_margin"] > 0.0
     with pytest.raises(ValueError, match="two points"):
         F.follow_route(sc, F.Route(0.0, np.zeros((1, 3), int), pts[:1]))
+
+
+def test_posture_route_carries_postures_that_hold_the_hands():
+    from pmaf_drake.panda_kinematics import LEFT_BASE, RIGHT_BASE, START_Q_LEFT, START_Q_RIGHT, panda_kinematics
+    from pmaf_drake.planning.reach import hand_targets, joint_margin
+
+    p0, _ = hand_targets(START_Q_LEFT, START_Q_RIGHT, np.zeros((1, 3)))
+    axes = F._grid_axes(np.array([-0.8, -0.05, 0.6]), np.array([0.55, 0.05, 0.75]), 0.05)
+    free = np.ones([len(a) for a in axes], bool)
+    cell = lambda p: tuple(int(np.argmin(np.abs(axes[d] - p[d]))) for d in range(3))
+    s, g = cell(p0), cell([0.5, 0.0, 0.7])
+    route, q = F.posture_route(free, axes, START_Q_LEFT, START_Q_RIGHT, s, g, min_margin=0.0)
+    assert route.bottleneck is not None and route.bottleneck >= 0.0
+    assert tuple(route.cells[0]) == s and tuple(route.cells[-1]) == g
+    assert np.all(np.abs(np.diff(route.cells, axis=0)).sum(axis=1) == 1)
+    Q = q[tuple(route.cells[1:].T)]                                        # (L, 2, 7) carried postures
+    _, arms = hand_targets(START_Q_LEFT, START_Q_RIGHT, route.points[1:])
+    for a, (base, p_t, R_t) in enumerate(arms):                            # forward kinematics, independently
+        k = panda_kinematics(Q[:, a], LEFT_BASE if a == 0 else RIGHT_BASE)
+        np.testing.assert_allclose(k.p, p_t, atol=1e-3)
+    assert np.min(np.minimum(joint_margin(Q[:, 0]), joint_margin(Q[:, 1]))) == pytest.approx(route.bottleneck)
+    # neighbouring postures stay close (continuation, not jumps between branches)
+    assert np.max(np.abs(np.diff(q[tuple(route.cells.T)], axis=0))) < 1.0
+    # a wall across the box: no route
+    free[s[0] + 5] = False
+    assert F.posture_route(free, axes, START_Q_LEFT, START_Q_RIGHT, s, g)[0].bottleneck is None

@@ -38,8 +38,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Body", "Route", "sphere_distances", "free_cells", "widest_route", "route_clearance", "analyse",
-           "check_scenario", "follow_route"]
+__all__ = ["Body", "Route", "sphere_distances", "free_cells", "widest_route", "posture_route", "route_clearance",
+           "analyse", "check_scenario", "follow_route"]
 
 
 @dataclass
@@ -195,6 +195,70 @@ def widest_route(free: np.ndarray, value: np.ndarray, start, goal, axes) -> Rout
     return Route(float(best[g]), idx, pts)
 
 
+def posture_route(free: np.ndarray, axes, q_left, q_right, start, goal, min_margin: float = 0.0,
+                  iters: int = 25) -> tuple[Route, np.ndarray]:
+    """A route over the free points along which the arms' posture is carried: breadth-first from the
+    start point (its posture the start joints), every newly reached point's posture is the inverse
+    kinematics of the hands moved there (:func:`pmaf_drake.planning.reach.hand_targets`), seeded with
+    the posture of the point it was reached from (continuation). A point is kept when both hands are
+    held (1 mm, 0.02 rad) with a joint margin >= ``min_margin``. Returns the route to the goal (its
+    bottleneck the smallest joint margin after the start; None if the search dies out) and the
+    postures (nx, ny, nz, 2, 7) (nan where none). A heuristic: each point keeps the first posture that
+    reaches it, so "no route" is not a proof."""
+    from pmaf_drake.planning.reach import continue_ik, hand_targets, joint_margin
+
+    shape = free.shape
+    n = free.size
+    P = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    q = np.full((n, 2, 7), np.nan)
+    m = np.full(n, -np.inf)
+    parent = np.full(n, -1, np.int64)
+    s = int(np.ravel_multi_index(tuple(start), shape))
+    g = int(np.ravel_multi_index(tuple(goal), shape))
+    empty = Route(None, np.zeros((0, 3), int), np.zeros((0, 3)))
+    if not (free.ravel()[s] and free.ravel()[g]):
+        return empty, q.reshape(shape + (2, 7))
+    q[s] = [q_left, q_right]
+    visited = np.zeros(n, bool)
+    visited[s] = True
+    flat_free = free.ravel()
+    frontier = np.array([s])
+    steps = np.vstack([np.eye(3, dtype=int), -np.eye(3, dtype=int)])
+    while len(frontier) and not visited[g]:
+        ijk = np.stack(np.unravel_index(frontier, shape), 1)
+        nb, par = [], []
+        for d in steps:
+            c = ijk + d
+            inside = np.all((c >= 0) & (c < shape), axis=1)
+            nb.append(np.ravel_multi_index(c[inside].T, shape))
+            par.append(frontier[inside])
+        nb, par = np.concatenate(nb), np.concatenate(par)
+        keep = flat_free[nb] & ~visited[nb]
+        nb, first = np.unique(nb[keep], return_index=True)
+        par = par[keep][first]
+        if not len(nb):
+            break
+        visited[nb] = True
+        _, arms = hand_targets(q_left, q_right, P[nb])
+        qq = np.empty((len(nb), 2, 7))
+        held = np.ones(len(nb), bool)
+        for a, (base, p_t, R_t) in enumerate(arms):
+            qq[:, a], ep, er = continue_ik(base, q[par, a], p_t, R_t, iters)
+            held &= (ep < 1e-3) & (er < 2e-2)
+        mm = np.minimum(joint_margin(qq[:, 0]), joint_margin(qq[:, 1]))
+        good = held & (mm >= min_margin)
+        q[nb[good]], m[nb[good]], parent[nb[good]] = qq[good], mm[good], par[good]
+        frontier = nb[good]
+    if not m[g] > -np.inf:
+        return empty, q.reshape(shape + (2, 7))
+    path = [g]
+    while path[-1] != s:
+        path.append(int(parent[path[-1]]))
+    path = np.array(path[::-1])
+    idx = np.array(np.unravel_index(path, shape)).T
+    return Route(float(m[path[1:]].min()), idx, P[path]), q.reshape(shape + (2, 7))
+
+
 def route_clearance(route: Route, body: Body, centers, radii, spacing: float = 0.002) -> float:
     """Smallest exact clearance of the body along the route, its segments sampled every ``spacing``
     (inf with no obstacles, nan for no route)."""
@@ -209,10 +273,12 @@ def route_clearance(route: Route, body: Body, centers, radii, spacing: float = 0
 
 
 def analyse(body: Body, centers, radii, start, goal, lo, hi, step: float = 0.01, margin_fn=None,
-            margin: float = 0.0, optimistic: bool = False) -> dict:
+            margin: float = 0.0, optimistic: bool = False, posture=None) -> dict:
     """The whole check on the box [lo, hi] with cells of side ``step``: whether start and goal cells
     are free, whether any contact-free route joins them, and the widest route's bottleneck margin
-    (reach map ``margin_fn``; without one every free cell counts 0 and only connectivity is asked)."""
+    (reach map ``margin_fn``; without one every free cell counts 0 and only connectivity is asked).
+    ``posture`` (q_left, q_right): the route of :func:`posture_route` instead, its bottleneck the
+    smallest joint margin of the postures carried along it."""
     C = np.asarray(centers, float).reshape(-1, 3)
     r = np.asarray(radii, float).reshape(-1)
     if len(r) != len(C) or np.any(~np.isfinite(C)) or np.any(~(r > 0)):
@@ -228,8 +294,12 @@ def analyse(body: Body, centers, radii, start, goal, lo, hi, step: float = 0.01,
     s, g = cell(np.asarray(start, float)), cell(np.asarray(goal, float))
     ends = (None, None) if margin_fn is None else tuple(float(margin_fn(np.asarray(p, float)[None])[0])
                                                          for p in (start, goal))
-    value[s] = value[g] = np.inf          # the bottleneck is the way between them, not the ends
-    route = widest_route(free, value, s, g, axes)
+    if posture is not None:               # (q_left, q_right): the arms' posture carried along
+        route, _ = posture_route(free, axes, posture[0], posture[1], s, g)
+        margin_fn = margin_fn or (lambda P: np.zeros(P.shape[:-1]))
+    else:
+        value[s] = value[g] = np.inf      # the bottleneck is the way between them, not the ends
+        route = widest_route(free, value, s, g, axes)
     return {
         "cells": int(free.size), "free_fraction": float(free.mean()),
         "start_free": bool(free[s]), "goal_free": bool(free[g]),
@@ -280,7 +350,7 @@ def scenario_spheres(scenario):
 
 def check_scenario(scenario, body: str = "load", step: float = 0.01, margin: float = 0.0,
                    optimistic: bool = False, box=DEFAULT_BOX, reach: bool = True,
-                   within_workspace: bool = False) -> dict:
+                   within_workspace: bool = False, posture: bool = False) -> dict:
     """:func:`analyse` for a scenario, from its start absolute position to its goal; with
     ``within_workspace`` only inside the planner's workspace limits (``planner.workspace_limits``,
     which the paper's cost penalises leaving)."""
@@ -298,9 +368,10 @@ def check_scenario(scenario, body: str = "load", step: float = 0.01, margin: flo
 
         margin_fn = reach_map_for(scenario.robot.q_left, scenario.robot.q_right, WIDE_GRID).margin
     res = analyse(scenario_body(scenario, body), C, r, start_absolute_position(scenario),
-                  scenario.goal.position, lo, hi, step, margin_fn, margin, optimistic)
+                  scenario.goal.position, lo, hi, step, margin_fn, margin, optimistic,
+                  (scenario.robot.q_left, scenario.robot.q_right) if posture else None)
     res.update(scenario=scenario.name, body=body, step=step, margin=margin, optimistic=optimistic,
-               within_workspace=within_workspace)
+               within_workspace=within_workspace, posture=posture)
     return res
 
 
@@ -349,11 +420,13 @@ def _summary(res: dict) -> str:
     if not res["start_free"] or not res["goal_free"]:
         return head + f"; the {'start' if not res['start_free'] else 'goal'} itself is not clear"
     if not res["connected"]:
-        return head + "; NO contact-free route from the start to the goal"
-    line = head + "; a contact-free route exists"
+        return head + ("; the posture carried from the start reaches the goal on no contact-free route"
+                       if res.get("posture") else "; NO contact-free route from the start to the goal")
+    line = head + ("; a contact-free route with the posture carried along" if res.get("posture")
+                   else "; a contact-free route exists")
     if res["bottleneck_margin"] is not None:
         m = res["bottleneck_margin"]
-        line += (f"; its least reach margin {m:+.3f} ("
+        line += (f"; its least {'joint' if res.get('posture') else 'reach'} margin {m:+.3f} ("
                  + ("the arms hold it within their joint ranges" if m >= 0 else "out of the arms' reach there")
                  + f"; start {res['start_margin']:+.3f}, goal {res['goal_margin']:+.3f})")
     line += f"; exact clearance along it {res['route_exact_clearance'] * 100:+.1f} cm"
@@ -384,6 +457,9 @@ def main(argv=None) -> int:
                     help="search only inside the scenario's planner.workspace_limits")
     ap.add_argument("--route", help="write the route's points (JSON) to this file")
     ap.add_argument("--plot", help="draw the route over the scene (PNG) to this file")
+    ap.add_argument("--posture", action="store_true",
+                    help="carry the arms' posture along the search (inverse kinematics continued from the start "
+                         "joints) instead of the reach map's best posture at each point")
     ap.add_argument("--follow", action="store_true",
                     help="run the scenario's controller (kinematic loop) along the route and report how it follows")
     args = ap.parse_args(argv)
@@ -391,7 +467,7 @@ def main(argv=None) -> int:
         scenario = load_scenario(name=None if args.scenario_file else args.scenario_name, file=args.scenario_file,
                                  text=overlay_text(None, args.scenario_text))
         res = check_scenario(scenario, args.body, args.step, args.margin, args.optimistic, reach=not args.no_reach,
-                             within_workspace=args.within_workspace)
+                             within_workspace=args.within_workspace, posture=args.posture)
     except (ScenarioError, ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -39,7 +39,7 @@ from pmaf_drake.panda_kinematics import (LEFT_BASE, Q_MAX, Q_MIN, RIGHT_BASE, ST
                                          panda_kinematics)
 
 __all__ = ["ReachMap", "hand_targets", "best_postures", "compute_reach_map", "reach_map_for",
-           "joint_margin", "DEFAULT_GRID", "WIDE_GRID"]
+           "joint_margin", "continue_ik", "DEFAULT_GRID", "WIDE_GRID"]
 
 Q_MID = 0.5 * (Q_MIN + Q_MAX)
 Q_HALF = 0.5 * (Q_MAX - Q_MIN)
@@ -80,6 +80,14 @@ def _ik(base, q0, p_t, R_t, iters: int, centring: float = 0.5, damping: float = 
         q = np.clip(q + np.clip(dq, -step, step), Q_MIN + 1e-4, Q_MAX - 1e-4)
     k = panda_kinematics(q, base)
     return q, np.linalg.norm(p_t - k.p, axis=-1), np.linalg.norm(_rot_err(k.R, R_t), axis=-1)
+
+
+def continue_ik(base, q_seed, p_t, R_t, iters: int = 25):
+    """Inverse kinematics from given seeds (N, 7) to hand poses p_t (N, 3), R_t (3, 3) or (N, 3, 3):
+    the map's damped least squares with joint centring, for continuation from a neighbouring posture.
+    Returns (q (N, 7), position error (N,), rotation error (N,))."""
+    q_seed = np.asarray(q_seed, float)
+    return _ik(base, q_seed, np.asarray(p_t, float), np.broadcast_to(R_t, q_seed.shape[:-1] + (3, 3)), iters)
 
 
 def score(q, pos_err, rot_err):
