@@ -482,10 +482,11 @@ def main(argv=None) -> int:
         print(f"wrote {plot_route(res, scenario, args.plot)}")
     if args.follow and res["connected"]:
         f = follow_route(scenario, res["route"])
-        print(f"followed by the controller (kinematic loop): tracking error {f['tracking_error_mm']['mean']:.1f} mean / "
-              f"{f['tracking_error_mm']['max']:.1f} max mm, {f['final_error_mm']:.1f} mm from the route's end, carried "
-              f"body clearance {f['carried_clearance_m'] * 100:+.1f} cm (smoothed route {f['smoothed_route_clearance_m'] * 100:+.1f}),"
-              f" least joint margin {f['min_joint_margin']:.3f}")
+        te = f["tracking_error_mm"]
+        print(f"followed by the controller (kinematic loop): tracking error {te['mean']:.1f} mean / "
+              f"{te['max']:.1f} max mm, {f['final_error_mm']:.1f} mm from the route's end, carried body "
+              f"clearance {f['carried_clearance_m'] * 100:+.1f} cm (smoothed route "
+              f"{f['smoothed_route_clearance_m'] * 100:+.1f}), least joint margin {f['min_joint_margin']:.3f}")
     return 0
 
 

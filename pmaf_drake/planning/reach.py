@@ -21,8 +21,9 @@ fills most holes the random seeds leave. Plain numpy, batched over points and se
 
 The grid depends only on the bases (fixed in this package) and the start joints; the map for the
 shipped start joints is stored in ``reach_map_default.npz`` (``python -m pmaf_drake.planning.reach``
-regenerates it; ``--wide`` the wider map of the route check, ``reach_map_wide.npz``), other start joints are computed once (minutes) and cached under
-``$XDG_CACHE_HOME/pmaf_drake`` (default ``~/.cache/pmaf_drake``).
+regenerates it; ``--wide`` the wider map of the route check, ``reach_map_wide.npz``), other start
+joints are computed once (minutes) and cached under ``$XDG_CACHE_HOME/pmaf_drake`` (default
+``~/.cache/pmaf_drake``).
 """
 from __future__ import annotations
 
