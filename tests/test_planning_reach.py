@@ -74,6 +74,22 @@ def test_shipped_map_matches_the_start_joints_and_its_postures():
     assert rmap.margin([[-0.1, 0.1, 0.4]])[0] < 0.1 < rmap.margin([[0.5, 0.0, 0.8]])[0]
 
 
+def test_planner_map_is_cut_from_the_wide_map():
+    wide = R.reach_map_for(START_Q_LEFT, START_Q_RIGHT, R.WIDE_GRID)
+    assert wide.key == R._key(START_Q_LEFT, START_Q_RIGHT, R.WIDE_GRID)
+    cut = R.sub_map(wide, R.DEFAULT_GRID, START_Q_LEFT, START_Q_RIGHT)
+    shipped = R.reach_map_for(START_Q_LEFT, START_Q_RIGHT)
+    assert cut.key == shipped.key
+    np.testing.assert_array_equal(cut.values, shipped.values)
+    np.testing.assert_array_equal(cut.postures, shipped.postures)
+    P = shipped.grid_points().reshape(-1, 3)[::53]
+    np.testing.assert_allclose(wide.margin(P), shipped.margin(P), atol=1e-12)   # same values on its points
+    with pytest.raises(ValueError, match="not part"):
+        R.sub_map(wide, ((-1.0, 1.0, 0.03), (-0.3, 0.3, 0.1), (0.0, 1.1, 0.05)), START_Q_LEFT, START_Q_RIGHT)
+    # below the workspace floor the map holds the arms' reach, not the floor's value copied down
+    assert not np.allclose(shipped.values[:, :, 0], shipped.values[:, :, 4])
+
+
 def _line_paths():
     # two agents, 11 points from x = -0.5 to 0.5; agent 0 starts at z = 0.9 and drops to 0.4, agent 1
     # stays at 0.9

@@ -20,10 +20,10 @@ seeds, then passes that restart every point from its grid neighbours' solutions 
 fills most holes the random seeds leave. Plain numpy, batched over points and seeds.
 
 The grid depends only on the bases (fixed in this package) and the start joints; the map for the
-shipped start joints is stored in ``reach_map_default.npz`` (``python -m pmaf_drake.planning.reach``
-regenerates it; ``--wide`` the wider map of the route check, ``reach_map_wide.npz``), other start
-joints are computed once (minutes) and cached under ``$XDG_CACHE_HOME/pmaf_drake`` (default
-``~/.cache/pmaf_drake``).
+shipped start joints is stored in ``reach_map_default.npz``, cut from the wider map of the route
+check, ``reach_map_wide.npz`` (``python -m pmaf_drake.planning.reach`` regenerates both), other
+start joints are computed once on the default grid (minutes) and cached under
+``$XDG_CACHE_HOME/pmaf_drake`` (default ``~/.cache/pmaf_drake``).
 """
 from __future__ import annotations
 
@@ -40,14 +40,19 @@ from pmaf_drake.panda_kinematics import (LEFT_BASE, Q_MAX, Q_MIN, RIGHT_BASE, ST
                                          panda_kinematics)
 
 __all__ = ["ReachMap", "hand_targets", "best_postures", "compute_reach_map", "reach_map_for",
-           "joint_margin", "continue_ik", "DEFAULT_GRID", "WIDE_GRID"]
+           "joint_margin", "continue_ik", "sub_map", "DEFAULT_GRID", "WIDE_GRID"]
 
 Q_MID = 0.5 * (Q_MIN + Q_MAX)
 Q_HALF = 0.5 * (Q_MAX - Q_MIN)
-# x (from, to, step), y, z of the shipped map: the generated scenes' workspace limits and a margin.
-DEFAULT_GRID = ((-1.0, 1.0, 0.05), (-0.3, 0.3, 0.1), (0.2, 1.1, 0.05))
-# A wider grid for the route check (planning/feasibility.py), not read by the planner: beyond the
-# default grid's y and z the arms hold the tray nowhere at |y| >= 0.4 or z >= 1.15 (start yaw).
+# x (from, to, step), y, z of the planner's map: x and y the generated scenes' workspace limits, z
+# from the table up to their upper limit. Beyond it the map reads its nearest edge point; at the
+# sides (|y| > 0.3) that overstates the reach at the start yaw, which stands in for the few degrees
+# the arms turn the tray there (docs/readme-benchmark.md, "The reach map over a wider grid"). Below
+# the workspace floor (z < 0.2) the map holds the arms' own reach (since 2026-12-21).
+DEFAULT_GRID = ((-1.0, 1.0, 0.05), (-0.3, 0.3, 0.1), (0.0, 1.1, 0.05))
+# The route check's grid (planning/feasibility.py); the planner's map is cut from it. Beyond the
+# planner's grid in y and at the top the arms hold the tray nowhere at |y| >= 0.4 or z >= 1.15
+# (start yaw).
 WIDE_GRID = ((-1.1, 1.1, 0.05), (-0.5, 0.5, 0.1), (0.0, 1.3, 0.05))
 _DEFAULT_FILE = pathlib.Path(__file__).with_name("reach_map_default.npz")
 _WIDE_FILE = pathlib.Path(__file__).with_name("reach_map_wide.npz")
@@ -270,18 +275,32 @@ def reach_map_for(q_left, q_right, grid=DEFAULT_GRID, progress=None, compute: bo
     return rmap
 
 
+def sub_map(rmap: ReachMap, grid, q_left, q_right) -> ReachMap:
+    """The part of ``rmap`` on ``grid`` (whose points must be points of rmap's grid), keyed for it."""
+    axes = _axes(grid)
+    lo = [int(round((axes[d][0] - rmap.origin[d]) / rmap.spacing[d])) for d in range(3)]
+    ok = all(abs(grid[d][2] - rmap.spacing[d]) < 1e-12 and lo[d] >= 0 and lo[d] + len(axes[d]) <= rmap.values.shape[d]
+             and abs(rmap.origin[d] + lo[d] * rmap.spacing[d] - axes[d][0]) < 1e-9 for d in range(3))
+    if not ok:
+        raise ValueError(f"grid {grid} is not part of the map's grid (origin {rmap.origin}, spacing {rmap.spacing})")
+    sl = tuple(slice(lo[d], lo[d] + len(axes[d])) for d in range(3))
+    return ReachMap(np.array([a[0] for a in axes]), rmap.spacing.copy(), rmap.values[sl].copy(),
+                    _key(q_left, q_right, grid), None if rmap.postures is None else rmap.postures[sl].copy())
+
+
 def main(argv=None):
-    ap = argparse.ArgumentParser(description="Regenerate the shipped reach map (start joints of the scenes).")
-    ap.add_argument("--wide", action="store_true", help="the wide grid of the route check (reach_map_wide.npz)")
-    ap.add_argument("--out", help="output file (default: the shipped file of the grid)")
+    ap = argparse.ArgumentParser(description="Regenerate the shipped reach maps (start joints of the scenes): the "
+                                             "wide map of the route check and, cut from it, the planner's map.")
+    ap.add_argument("--out-dir", default=str(_DEFAULT_FILE.parent))
     args = ap.parse_args(argv)
-    grid = WIDE_GRID if args.wide else DEFAULT_GRID
-    args.out = args.out or str(_WIDE_FILE if args.wide else _DEFAULT_FILE)
-    rmap = compute_reach_map(START_Q_LEFT, START_Q_RIGHT, grid, progress=lambda s: print(s, flush=True))
-    _save(args.out, rmap)
-    v = rmap.values
-    print(f"wrote {args.out}: {v.shape} points, margin < 0.1 at {np.mean(v < 0.1):.0%}, out of reach at "
-          f"{np.mean(v < 0):.0%}")
+    wide = compute_reach_map(START_Q_LEFT, START_Q_RIGHT, WIDE_GRID, progress=lambda s: print(s, flush=True))
+    default = sub_map(wide, DEFAULT_GRID, START_Q_LEFT, START_Q_RIGHT)
+    for rmap, name in ((wide, _WIDE_FILE.name), (default, _DEFAULT_FILE.name)):
+        out = pathlib.Path(args.out_dir) / name
+        _save(out, rmap)
+        v = rmap.values
+        print(f"wrote {out}: {v.shape} points, margin < 0.1 at {np.mean(v < 0.1):.0%}, out of reach at "
+              f"{np.mean(v < 0):.0%}")
 
 
 if __name__ == "__main__":
