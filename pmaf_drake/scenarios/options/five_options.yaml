@@ -1,8 +1,9 @@
 # The four options and a narrower joint-limit band: the best full-mode rows of the README
-# (seed 0: 99 % success, seed 1: 92 %, seed 2: 98 %; the defaults: 79 / 66 / 72 %).
+# (seed 0: 98 % success, seed 1: 92 %, seed 2: 99 %; the defaults: 79 / 66 / 72 %); all six shipped
+# scenes end at the goal with the cup kept (README, "The planner's reach map down to the table").
 #   run_scenario.py --options five_options ...
 #   python -m pmaf_drake.benchmark run --options five_options ...
-# Not the default: with it dual_arm_dyn_2 loses its cup (README, "A narrower joint-limit band").
+# Not the default: none of it is the paper's method, and it is short of 97 % on seed 1.
 planner:
   reach_penalty: 1000.0
   w_reach: 100.0
