@@ -240,3 +240,14 @@ def test_cli_bad_input(tmp_path):
     r = subprocess.run([sys.executable, "-m", "pmaf_drake.benchmark", "run", "--n", "0", "--out", str(tmp_path)],
                        cwd=REPO, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "no scenes" in r.stderr
+
+
+def test_merge_yaml_checks_the_overrides_like_a_scenario_text():
+    from pmaf_drake.benchmark.batch import merge_yaml
+    from pmaf_drake.errors import ScenarioError
+
+    assert "w_reach: 1.0" in merge_yaml("name: x\nplanner: {kind: cfp}", "{planner: {w_reach: 1.0}}")
+    with pytest.raises(ScenarioError, match="planner.k_attr"):
+        merge_yaml("name: x", "{planner: {k_attr: abc}}")
+    with pytest.raises(ScenarioError, match="not valid YAML"):
+        merge_yaml("name: x", "{planner: [1")

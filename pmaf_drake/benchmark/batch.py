@@ -129,21 +129,14 @@ def flatten_metrics(metrics: dict, prefix: str = "") -> dict:
 
 
 def merge_yaml(text: str, overrides: str) -> str:
-    """``overrides`` merged on ``text`` like ``load_scenario`` merges (dicts by key, lists replaced)."""
+    """``overrides`` merged on ``text`` like ``load_scenario`` merges (dicts by key, lists replaced);
+    the overrides are parsed and type-checked as a ``--scenario_text`` is (``scenario._parse_yaml``)."""
     import yaml
 
-    from pmaf_drake.errors import ScenarioError
+    from pmaf_drake.scenario import _parse_yaml, deep_merge
 
     base = yaml.safe_load(text) or {}
-    try:
-        top = yaml.safe_load(overrides) or {}
-    except yaml.YAMLError as e:
-        raise ScenarioError("<scenario_text>", f"is not valid YAML: {e}") from None
-    if not isinstance(top, dict):
-        raise ScenarioError("<scenario_text>", f"must be a mapping of scenario fields, got {overrides!r}")
-    from pmaf_drake.scenario import deep_merge
-
-    return yaml.safe_dump(deep_merge(base, top), sort_keys=False)
+    return yaml.safe_dump(deep_merge(base, _parse_yaml(overrides, "--scenario_text")), sort_keys=False)
 
 
 def _failure_row(task: dict, status: str, reason: str, wall: Optional[float]) -> dict:
