@@ -188,9 +188,9 @@ def test_within_workspace_searches_inside_the_planner_limits():
     inside = F.check_scenario(sc, "load", step=0.02, reach=False, within_workspace=True)
     assert inside["cells"] < wide["cells"]
     lim = np.asarray(sc.planner.workspace_limits)
-    if inside["connected"]:
-        P = inside["route"].points
-        assert np.all(P <= lim[0::2] + 1e-9) and np.all(P >= lim[1::2] - 1e-9)
+    assert inside["connected"]                                          # over the spheres, inside y +-0.1
+    P = inside["route"].points
+    assert np.all(P <= lim[0::2] + 1e-9) and np.all(P >= lim[1::2] - 1e-9)
 
 
 def test_cli_writes_the_route_and_its_plot(tmp_path, capsys):

@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Body", "Route", "sphere_distances", "free_cells", "widest_route", "posture_route", "route_clearance",
+__all__ = ["Body", "Route", "sphere_distances", "grid_points", "free_cells", "widest_route", "posture_route", "route_clearance",
            "analyse", "check_scenario", "follow_route"]
 
 
@@ -99,13 +99,19 @@ def _grid_axes(lo, hi, h):
     return [lo[i] + h * np.arange(int(np.floor((hi[i] - lo[i]) / h + 1e-9)) + 1) for i in range(3)]
 
 
+def grid_points(axes) -> np.ndarray:
+    """(nx, ny, nz, 3) the points of the grid with these axes."""
+    return np.stack(np.meshgrid(*axes, indexing="ij"), -1)
+
+
 def free_cells(axes, body: Body, centers, radii, margin: float = 0.0, optimistic: bool = False,
-               chunk: int = 20000) -> np.ndarray:
+               chunk: int = 20000, points=None) -> np.ndarray:
     """Boolean grid (nx, ny, nz): the grid points at which the body is clear of every sphere by
-    ``margin``; ``optimistic``: the cells (side h = the axes' step) in which some position may be."""
+    ``margin``; ``optimistic``: the cells (side h = the axes' step) in which some position may be.
+    ``points``: :func:`grid_points` of the axes, if already built."""
     h = float(axes[0][1] - axes[0][0]) if len(axes[0]) > 1 else 0.0
     small = body.shrunk(h) if optimistic else body
-    G = np.stack(np.meshgrid(*axes, indexing="ij"), -1)
+    G = grid_points(axes) if points is None else points
     P = G.reshape(-1, 3)
     ok = np.empty(len(P), bool)
     for s in range(0, len(P), chunk):
@@ -196,7 +202,7 @@ def widest_route(free: np.ndarray, value: np.ndarray, start, goal, axes) -> Rout
 
 
 def posture_route(free: np.ndarray, axes, q_left, q_right, start, goal, min_margin: float = 0.0,
-                  iters: int = 25) -> tuple[Route, np.ndarray]:
+                  iters: int = 25, points=None) -> tuple[Route, np.ndarray]:
     """A route over the free points along which the arms' posture is carried: breadth-first from the
     start point (its posture the start joints), every newly reached point's posture is the inverse
     kinematics of the hands moved there (:func:`pmaf_drake.planning.reach.hand_targets`), seeded with
@@ -209,7 +215,7 @@ def posture_route(free: np.ndarray, axes, q_left, q_right, start, goal, min_marg
 
     shape = free.shape
     n = free.size
-    P = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    P = (grid_points(axes) if points is None else points).reshape(-1, 3)
     q = np.full((n, 2, 7), np.nan)
     m = np.full(n, -np.inf)
     parent = np.full(n, -1, np.int64)
@@ -288,14 +294,15 @@ def analyse(body: Body, centers, radii, start, goal, lo, hi, step: float = 0.01,
     axes = _grid_axes(np.asarray(lo, float), np.asarray(hi, float), step)
     if min(len(a) for a in axes) < 2:
         raise ValueError(f"the box {lo}..{hi} holds fewer than two cells of {step} m along an axis")
-    free = free_cells(axes, body, C, r, margin, optimistic)
-    value = np.zeros(free.shape) if margin_fn is None else margin_fn(np.stack(np.meshgrid(*axes, indexing="ij"), -1))
+    G = grid_points(axes)
+    free = free_cells(axes, body, C, r, margin, optimistic, points=G)
+    value = np.zeros(free.shape) if margin_fn is None else margin_fn(G)
     cell = lambda p: tuple(int(np.clip(np.rint((p[d] - axes[d][0]) / step), 0, len(axes[d]) - 1)) for d in range(3))
     s, g = cell(np.asarray(start, float)), cell(np.asarray(goal, float))
     ends = (None, None) if margin_fn is None else tuple(float(margin_fn(np.asarray(p, float)[None])[0])
                                                          for p in (start, goal))
     if posture is not None:               # (q_left, q_right): the arms' posture carried along
-        route, _ = posture_route(free, axes, posture[0], posture[1], s, g)
+        route, _ = posture_route(free, axes, posture[0], posture[1], s, g, points=G)
         margin_fn = margin_fn or (lambda P: np.zeros(P.shape[:-1]))
     else:
         value[s] = value[g] = np.inf      # the bottleneck is the way between them, not the ends
