@@ -283,6 +283,9 @@ def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> 
         S = ctrl.core.layout
         m["max_joint_acceleration_ratio"] = float(xc[S.qdd_peak])
         m["joint_acceleration_over_limit_s"] = float(xc[S.qdd_over]) * ctrl.period
+        guard = ctrl.guard_record(ctrl.GetMyContextFromRoot(context))
+        if guard is not None:
+            m["clearance_guard"] = guard
 
     m["success"] = bool(m["reached_goal"] and (m["control_point_clearance_m"] is None
                                                or m["control_point_clearance_m"] >= 0.0)

@@ -407,3 +407,86 @@ def planner_body_boxes(scenario) -> Optional[np.ndarray]:
     if scenario.planner.body != "carried":
         return None
     return carried_body_boxes(scenario.robot.q_left, scenario.robot.q_right)
+
+
+#: Kinematic frame (of `control.kinematics.DualArmKinematics`) that each arm body is rigid with:
+#: k = 0 the base, 1..6 link k, 7 the end-effector frame (link 7 and everything beyond it).
+_ARM_BODY_FRAME = {"panda_link0": 0, "panda_link1": 1, "panda_link2": 2, "panda_link3": 3,
+                   "panda_link4": 4, "panda_link5": 5, "panda_link6": 6}
+
+
+@functools.lru_cache(maxsize=16)
+def _robot_collision_primitives(q_left: tuple, q_right: tuple):
+    from pydrake.geometry import Box, Capsule, Cylinder, Sphere
+    from pydrake.systems.framework import DiagramBuilder
+
+    from pmaf_drake.control.clearance import BOX, CAPSULE, CYLINDER, SPHERE
+    from pmaf_drake.control.kinematics import DualArmKinematics
+    from pmaf_drake.systems.monitors import geometry_body_names, plant_proximity_geometries
+
+    builder = DiagramBuilder()
+    plant, scene_graph = add_plant(builder)
+    handles = add_dual_panda_scene(plant, q_left, q_right)
+    diagram = builder.Build()
+    plant_context = plant.GetMyContextFromRoot(diagram.CreateDefaultContext())
+    inspector = scene_graph.model_inspector()
+    kin = DualArmKinematics()
+    kin.evaluate(np.concatenate([q_left, q_right]))
+    Tk = kin._T
+    frames_W = [Tk[k][4 * a:4 * a + 4, 4 * a:4 * a + 4].copy() for a in range(2) for k in range(8)]
+    geoms = plant_proximity_geometries(plant, inspector, [handles.left, handles.right, handles.tray, handles.cup])
+    names = geometry_body_names(plant, inspector, geoms)
+    arm_of = {int(handles.left): 0, int(handles.right): 1}
+    frame, kind, X, size = [], [], [], []
+    for g, name in zip(geoms, names):
+        body = plant.GetBodyFromFrameId(inspector.GetFrameId(g))
+        inst = int(body.model_instance())
+        if inst in arm_of:
+            f = 8 * arm_of[inst] + _ARM_BODY_FRAME.get(body.name(), 7)
+        else:  # tray, cup: held by the right hand
+            f = 8 + 7
+        X_WG = (plant.EvalBodyPoseInWorld(plant_context, body) @ inspector.GetPoseInFrame(g)).GetAsMatrix4()
+        X.append(np.linalg.solve(frames_W[f], X_WG))
+        shape = inspector.GetShape(g)
+        if isinstance(shape, Sphere):
+            kind.append(SPHERE)
+            size.append((shape.radius(), 0.0, 0.0))
+        elif isinstance(shape, Capsule):
+            kind.append(CAPSULE)
+            size.append((shape.radius(), 0.5 * shape.length(), 0.0))
+        elif isinstance(shape, Cylinder):
+            kind.append(CYLINDER)
+            size.append((shape.radius(), 0.5 * shape.length(), 0.0))
+        elif isinstance(shape, Box):
+            kind.append(BOX)
+            size.append((0.5 * shape.width(), 0.5 * shape.depth(), 0.5 * shape.height()))
+        else:
+            raise ValueError(f"clearance guard: collision shape {type(shape).__name__} of {name} is not supported")
+        frame.append(f)
+    return np.array(frame), np.array(kind), np.array(X), np.array(size), tuple(names)
+
+
+def robot_collision_primitives(q_left, q_right, control_sphere_radius: Optional[float] = None):
+    """Every collision geometry of both arms, the tray and the cup as
+    :class:`pmaf_drake.control.clearance.Primitives` in the frames of `DualArmKinematics` (read from
+    the model at the start joints; the tray and the cup attached to the right end-effector). With
+    ``control_sphere_radius`` also the paper's control sphere B_r (§III), a ball about the absolute
+    position (the hands' midpoint), named ``control_sphere``."""
+    from pmaf_drake.control.clearance import SPHERE, Primitives
+    from pmaf_drake.control.kinematics import DualArmKinematics
+
+    frame, kind, X, size, names = _robot_collision_primitives(
+        tuple(float(v) for v in q_left), tuple(float(v) for v in q_right))
+    frame, kind, X, size, names = frame.copy(), kind.copy(), X.copy(), size.copy(), list(names)
+    if control_sphere_radius is not None:
+        kin = DualArmKinematics()
+        kin.evaluate(np.concatenate([np.asarray(q_left, float), np.asarray(q_right, float)]))
+        F = kin._T[7][4:, 4:]  # the right end-effector frame
+        Xc = np.eye(4)
+        Xc[:3, 3] = 0.5 * (kin.p[0] + kin.p[1])
+        frame = np.r_[frame, 15]
+        kind = np.r_[kind, SPHERE]
+        X = np.concatenate([X, np.linalg.solve(F, Xc)[None]])
+        size = np.vstack([size, [float(control_sphere_radius), 0.0, 0.0]])
+        names.append("control_sphere")
+    return Primitives(frame, kind, X, size, names)

@@ -189,6 +189,8 @@ def build_station(scenario: Scenario, meshcat=None, kinematic: bool = False) -> 
             obstacle_forecast=obstacles.obstacles_at if perception.source == "ground_truth" else None))
         controller = builder.AddNamedSystem("controller", CostpController(scenario))
         builder.Connect(obstacle_estimate_port, planner.GetInputPort("obstacles"))
+        if controller.HasInputPort("obstacles"):  # the clearance guard (controller.clearance_guard)
+            builder.Connect(obstacle_estimate_port, controller.GetInputPort("obstacles"))
         for name in ("absolute_position", "absolute_jacobian", "joint_positions"):
             builder.Connect(controller.GetOutputPort(name), planner.GetInputPort(name))
         if scenario.landing is not None:

@@ -172,6 +172,25 @@ class ControllerConfig:
     yaw_above_centring: bool = False
     yaw_damping: float = 0.01
 
+    # --- whole-body clearance guard (extension; off = the paper, which guards only the control
+    # point's 5 cm ball) --- control/clearance.py: after the task-priority step the smallest change
+    # of q̇ that keeps the relative pose and the tray's tilt rates makes every pair of (collision
+    # shape of the arms, tray or cup; obstacle) within `clearance_activation` of contact obey
+    # ḋ >= -clearance_gain (d - clearance_distance), and keeps the joints inside their limits.
+    # Needs the controller's `obstacles` input (the station connects the planner's obstacles).
+    clearance_guard: bool = False
+    # also guard the paper's control sphere (the planner's agent_radius about the absolute
+    # position), the ball of the authors' success criterion
+    clearance_control_sphere: bool = True
+    clearance_distance: float = 0.01  # m, the clearance kept (d_s)
+    # m, pairs closer than this are checked (beyond d_s + v/γ for the fastest approach v: a pair
+    # binds from d_s + v/γ on)
+    clearance_activation: float = 0.12
+    # 1/s (γ): a pair may approach at γ (d - d_s). 5 1/s let an obstacle rising at 0.1 m/s
+    # (dual_arm_dyn_2) bind 2 cm before the clearance and the sudden escape shook the cup off; 2 1/s
+    # starts the escape 5 cm out.
+    clearance_gain: float = 2.0
+
     # --- prioritised resolution ---
     # "recursive": each task is resolved in the nullspace of the augmented Jacobian of the tasks
     # above and compensates what they already do (exact for feasible tasks);
@@ -233,6 +252,18 @@ class ControllerConfig:
                 and not isinstance(self.joint_limit_hold_centring, bool)
                 and 0.0 <= self.joint_limit_hold_centring <= 1.0):
             err("joint_limit_hold_centring", f"must be a fraction in [0, 1], got {self.joint_limit_hold_centring!r}")
+        for name in ("clearance_guard", "clearance_control_sphere"):
+            if not isinstance(getattr(self, name), bool):
+                err(name, f"must be true or false, got {getattr(self, name)!r}")
+        for name in ("clearance_distance", "clearance_activation", "clearance_gain"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                err(name, f"must be a finite number >= 0, got {v!r}")
+        if self.clearance_gain <= 0:
+            err("clearance_gain", f"must be > 0, got {self.clearance_gain}")
+        if self.clearance_activation <= self.clearance_distance:
+            err("clearance_activation", f"must exceed clearance_distance ({self.clearance_distance}), "
+                f"got {self.clearance_activation}")
         for name in ("max_tray_acceleration", "tray_acceleration_cap"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:

@@ -157,11 +157,15 @@ class CostpCore:
     """The CoSTP controller of the paper (numerical core, no Drake).
 
     Parameters: a validated :class:`ControllerConfig`; optional per-arm joint limits (7 or 14) and a
-    kinematics object (default: the two Pandas of docs/architecture.md).
+    kinematics object (default: the two Pandas of docs/architecture.md); with
+    ``config.clearance_guard`` the robots' collision ``primitives``
+    (:class:`pmaf_drake.control.clearance.Primitives`, e.g. from
+    `pmaf_drake.scene.robot_collision_primitives`), applied by :meth:`apply_guard`.
     """
 
     def __init__(self, config: ControllerConfig | None = None, q_min=None, q_max=None,
-                 kinematics: DualArmKinematics | None = None, v_max: float | None = None):
+                 kinematics: DualArmKinematics | None = None, v_max: float | None = None,
+                 primitives=None):
         cfg = config or ControllerConfig()
         cfg.validate("controller")
         self.cfg = cfg
@@ -227,6 +231,17 @@ class CostpCore:
         self._kin_out = DualArmKinematics(kin_bases(self.kin)[0], kin_bases(self.kin)[1])
         self._last = {}  # last step's task quantities (scratch, not state; see `last`)
         self._snap = None
+        # --- whole-body clearance guard (extension, control/clearance.py; applied after the step) ---
+        self.guard = None
+        if cfg.clearance_guard:
+            if primitives is None:
+                raise ValueError("controller.clearance_guard needs the robots' collision primitives "
+                                 "(pmaf_drake.scene.robot_collision_primitives)")
+            from pmaf_drake.control.clearance import ClearanceGuard
+
+            self.guard = ClearanceGuard(primitives, cfg.clearance_distance, cfg.clearance_activation,
+                                        cfg.clearance_gain, kinematics=DualArmKinematics(*kin_bases(self.kin)),
+                                        max_speed=cfg.max_joint_speed)
         # --- backend: the compiled step (control/kernel.py) or this module's numpy step ---
         from pmaf_drake.control import kernel as _kn
         why = _kn.kernel_supports(cfg)
@@ -810,6 +825,25 @@ class CostpCore:
         x[S.J_abs] = (0.5 * ko.Jv).reshape(-1)
         self._last = L
         return x[S.qd]
+
+    def apply_guard(self, x: np.ndarray, q_before: np.ndarray, obstacles) -> int:
+        """The clearance guard after a :meth:`step` from joints ``q_before``: replaces the step's
+        q̇ by the guard's and integrates again from ``q_before`` (clamped like the step). Returns the
+        number of obstacle pairs whose condition bound (0: the state is unchanged)."""
+        S = self.layout
+        qd, n_bound = self.guard.filter(q_before, x[S.qd], obstacles, self.q_min, self.q_max, self.T)
+        if n_bound == 0:
+            return 0
+        q_new = q_before + qd * self.T
+        if self.cfg.clamp_joints:
+            q_new = np.minimum(np.maximum(q_new, self.q_min), self.q_max)
+        x[S.q] = q_new
+        x[S.qd] = (q_new - q_before) * self._invT
+        ko = self._kin_out
+        ko.evaluate(q_new)
+        x[S.p_abs] = 0.5 * (ko.p[0] + ko.p[1])
+        x[S.J_abs] = (0.5 * ko.Jv).reshape(-1)
+        return n_bound
 
     @property
     def last(self) -> dict:

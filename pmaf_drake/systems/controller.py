@@ -93,14 +93,27 @@ class CostpController(LeafSystem):
             cfg = scenario_or_config.controller
             planner = getattr(scenario_or_config, "planner", None)
             v_max = getattr(planner, "v_max", None)
-        self.core = CostpCore(cfg, q_min=q_min, q_max=q_max, v_max=v_max)
+        primitives = None
+        n_obstacles = 0
+        if cfg.clearance_guard:
+            from pmaf_drake.control.kinematics import Q_START
+            from pmaf_drake.scene import robot_collision_primitives
+
+            robot = getattr(scenario_or_config, "robot", None)
+            ql, qr = (robot.q_left, robot.q_right) if robot is not None else (Q_START[:7], Q_START[7:])
+            planner_cfg = getattr(scenario_or_config, "planner", None)
+            r_c = (getattr(planner_cfg, "agent_radius", 0.05) if cfg.clearance_control_sphere else None)
+            primitives = robot_collision_primitives(ql, qr, control_sphere_radius=r_c)
+            n_obstacles = len(getattr(scenario_or_config, "obstacles", None) or [])
+        self.core = CostpCore(cfg, q_min=q_min, q_max=q_max, v_max=v_max, primitives=primitives)
         # the landing variant: same state layout, no tilt task, no joint-limit centring and no yaw
         # task (the admittance, or the orientation hold of the direct mode, owns all three rotations
         # in the nullspace of [J_rel; J_abs])
         landing_cfg = dataclasses.replace(
             cfg, priority_order=["relative_pose", "absolute_funnel"], inactive_order=["absolute_funnel"],
             fixed_order=["relative_pose", "absolute_funnel"], yaw_gain=0.0)
-        self.landing_core = CostpCore(landing_cfg, q_min=q_min, q_max=q_max, v_max=v_max)
+        self.landing_core = CostpCore(landing_cfg, q_min=q_min, q_max=q_max, v_max=v_max,
+                                      primitives=primitives)
         assert self.landing_core.layout.size == self.core.layout.size
         self.config = cfg
         self.period = cfg.control_period
@@ -129,6 +142,12 @@ class CostpController(LeafSystem):
         self.hold_orientation_gain = 5.0  # 1/s, orientation hold while direct with the tilt task on
         # second state group: [left-hand rotation held while direct (9), 1 once set]
         self._hold_index = self.DeclareDiscreteState(np.zeros(10))
+        self._obstacles = None
+        if cfg.clearance_guard:
+            # the clearance guard's obstacles (10 per obstacle, the planner's format) and its record:
+            # [steps in which it bound, smallest guarded distance seen (m)]
+            self._obstacles = self.DeclareVectorInputPort("obstacles", 10 * n_obstacles)
+            self._guard_index = self.DeclareDiscreteState(np.array([0.0, 10.0]))
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         ticket = {self.xd_ticket()}
@@ -187,6 +206,7 @@ class CostpController(LeafSystem):
         if d_min != d_min:
             raise SensorError(f"CostpController: d_min input is NaN at t={context.get_time():.3f}")
         direct = self._direct.HasValue(context) and self._direct.Eval(context)[0] > 0.5
+        q_before = xn[self._S.q].copy() if self._obstacles is not None else None
         if direct:
             # landing: SLAC's reference is tracked as it is (its motions are slow and
             # acceleration-limited; the queue and speed ramp of Eqs. 54-55 would add lag to its
@@ -223,8 +243,36 @@ class CostpController(LeafSystem):
         else:
             hold[9] = 0.0
             self.core.step_xyz(xn, rx, ry, rz, d_min)
+        if q_before is not None:
+            self._guard(context, discrete_state, xn, q_before, self.landing_core if (direct or tilt_off) else self.core)
         if self.step_times is not None:
             self.step_times.append(time.perf_counter() - t0)
+
+    def _guard(self, context, discrete_state, xn, q_before, core) -> None:
+        obstacles = self._obstacles.Eval(context)
+        m = np.asarray(obstacles).reshape(-1, 10)
+        valid = m[:, 9] > 0.5
+        if not np.all(np.isfinite(m[valid])):
+            raise SensorError(f"CostpController: obstacles input has NaN/inf for valid obstacle(s) "
+                              f"{np.flatnonzero(valid & ~np.all(np.isfinite(m), axis=1)).tolist()} "
+                              f"at t={context.get_time():.3f}")
+        rec = discrete_state.get_mutable_vector(self._guard_index).get_mutable_value()
+        rec[:] = context.get_discrete_state(self._guard_index).get_value()
+        if core.apply_guard(xn, q_before, m):
+            rec[0] += 1.0
+        d = core.guard.last["d_min"]
+        if d < rec[1]:
+            rec[1] = d
+
+    def guard_record(self, context) -> Optional[dict]:
+        """The clearance guard's record in ``context`` (None when the guard is off): steps in which
+        it bound and the smallest distance between a guarded shape and an obstacle it saw (m; 10 =
+        none came within its activation distance's bounding test)."""
+        if self._obstacles is None:
+            return None
+        rec = context.get_discrete_state(self._guard_index).get_value()
+        return {"bound_steps": int(rec[0]), "bound_s": float(rec[0]) * self.period,
+                "min_distance_m": float(rec[1])}
 
     def admittance_joint_velocity(self, x, omega) -> np.ndarray:
         """q̇ = (J_ω N)# ω: the absolute angular velocity ω (3, world) in the nullspace N of
