@@ -291,3 +291,41 @@ def test_controller_system_guard_port_and_errors():
     port.FixValue(ctx, obs.reshape(-1))
     with pytest.raises(SensorError, match="obstacles input"):
         ctrl.EvalUniquePeriodicDiscreteUpdate(ctx)
+
+
+def test_compiled_filter_equals_numpy(primitives):
+    """The compiled filter (clearance_kernel.py) against the numpy reference on random joints and
+    obstacles about the robot, approaching and receding, some at joint limits."""
+    from pmaf_drake.control.kernel import HAVE_NUMBA
+
+    if not HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    ref = cl.ClearanceGuard(primitives, backend="numpy")
+    fast = cl.ClearanceGuard(primitives, backend="numba")
+    assert fast.backend == "numba"
+    rng = np.random.default_rng(7)
+    bound = 0
+    for trial in range(60):
+        q = Q_START + rng.normal(scale=0.15, size=14)
+        q = np.clip(q, QMIN + 1e-3, QMAX - 1e-3)
+        qd = rng.normal(scale=0.3, size=14)
+        XW = ref.world_poses(q)
+        obs = []
+        for _ in range(rng.integers(1, 4)):
+            i = rng.integers(len(primitives.names))
+            c = XW[i, :3, 3] + rng.normal(scale=0.12, size=3)
+            obs.append(_obstacle(c, rng.uniform(0.03, 0.12), rng.normal(scale=0.1, size=3)))
+        obs.append(np.r_[np.zeros(9), 0.0])  # an absent obstacle
+        qmax = QMAX.copy()
+        if trial % 3 == 0:
+            j = rng.integers(14)
+            qmax[j] = q[j] + 1e-4  # a joint 0.1 mrad below its upper limit
+        a, na = ref.filter(q, qd, np.array(obs), QMIN, qmax, 0.001)
+        b, nb = fast.filter(q, qd, np.array(obs), QMIN, qmax, 0.001)
+        assert na == nb
+        assert np.allclose(a, b, atol=1e-7, rtol=0), (trial, np.abs(a - b).max())
+        for key in ("pairs", "primitive", "obstacle"):
+            assert ref.last[key] == fast.last[key]
+        assert ref.last["d_min"] == pytest.approx(fast.last["d_min"], abs=1e-12)
+        bound += na > 0
+    assert bound >= 15  # the comparison covers the corrected case, not only the far one

@@ -126,6 +126,10 @@ def test_option_sets_are_the_readme_commands():
     s = load_scenario(text=overlay_text("five_options"))
     assert (s.planner.reach_penalty, s.controller.joint_limit_margin) != (d.planner.reach_penalty,
                                                                           d.controller.joint_limit_margin)
+    for name in PAPER_SCENES:  # the clearance guard's rows: --scenario_text '{controller: {clearance_guard: true}}'
+        assert load_scenario(name=name, text=overlay_text("clearance_guard")) == load_scenario(
+            name=name, text="{controller: {clearance_guard: true}}")
+    assert not d.controller.clearance_guard
 
 
 def test_option_sets_merge_in_order_and_scenario_text_wins():

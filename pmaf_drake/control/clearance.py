@@ -188,7 +188,7 @@ class ClearanceGuard:
 
     def __init__(self, primitives: Primitives, clearance: float = 0.01, activation: float = 0.12,
                  gain: float = 2.0, kinematics: DualArmKinematics | None = None, joint_row_speed: float = 2.0,
-                 max_speed: float = 2.0):
+                 max_speed: float = 2.0, backend: str = "auto"):
         if not (clearance >= 0 and activation > clearance and gain > 0):
             raise ValueError("ClearanceGuard: need 0 <= clearance < activation and gain > 0")
         self.prim = primitives
@@ -206,6 +206,29 @@ class ClearanceGuard:
         cols = np.arange(14)
         self._mask = ((cols[None, :] // 7) == arm[:, None]) & ((cols[None, :] % 7) < k[:, None])
         self._frame_blocks = np.zeros((16, 4, 4))
+        # backend: 'auto' = the compiled filter (clearance_kernel.py) when numba is installed
+        from pmaf_drake.control import kernel as _kn
+
+        if backend not in ("auto", "numpy", "numba"):
+            raise ValueError(f"ClearanceGuard: backend must be 'auto', 'numpy' or 'numba', got {backend!r}")
+        if backend == "numba" and not _kn.HAVE_NUMBA:
+            raise ValueError("ClearanceGuard: backend 'numba' requested but numba is not installed")
+        self.backend = "numba" if backend != "numpy" and _kn.HAVE_NUMBA else "numpy"
+        if self.backend == "numba":
+            from pmaf_drake.control.kinematics import DH_A, DH_ALPHA, DH_D
+
+            self._M = np.stack([np.array([[1.0, 0.0, 0.0, a], [0.0, math.cos(al), -math.sin(al), 0.0],
+                                          [0.0, math.sin(al), math.cos(al), 0.0], [0.0, 0.0, 0.0, 1.0]])
+                                for al, a in zip(DH_ALPHA, DH_A)])
+            self._D = np.array(DH_D, float)
+            T0 = self.kin._T[0]
+            self._bases = np.stack([T0[:4, :4], T0[4:, 4:]]).copy()
+            self._out = np.empty(14)
+            self._report = np.empty(6)
+            self._frame_i = np.ascontiguousarray(primitives.frame.astype(np.int64))
+            self._kind_i = np.ascontiguousarray(primitives.kind.astype(np.int64))
+            self._Xl = np.ascontiguousarray(primitives.X)
+            self._size = np.ascontiguousarray(primitives.size)
         self.last = {"pairs": 0, "bound": 0, "d_min": math.inf, "primitive": -1, "obstacle": -1,
                      "correction": 0.0}
 
@@ -251,6 +274,21 @@ class ClearanceGuard:
         # n · (z × r) = z · (r × n)
         return rows * self._mask[prim_idx]
 
+    def _filter_compiled(self, q, qd, ob, q_min, q_max, T):
+        from pmaf_drake.control.clearance_kernel import filter_kernel
+
+        rep = self._report
+        nb = filter_kernel(np.ascontiguousarray(q, float), np.ascontiguousarray(qd), np.ascontiguousarray(ob),
+                           np.ascontiguousarray(q_min, float), np.ascontiguousarray(q_max, float), float(T),
+                           self._M, self._D, self._bases, self._frame_i, self._kind_i, self._Xl, self._size,
+                           self._bound_r, self.clearance, self.activation, self.gain, self.joint_row_speed,
+                           self.max_speed, self._out, rep)
+        self.last = {"pairs": int(rep[0]), "bound": int(nb), "d_min": float(rep[1]), "primitive": int(rep[2]),
+                     "obstacle": int(rep[3]), "correction": float(rep[4])}
+        if nb:
+            self.last["feasible"] = bool(rep[5] > 0.5)
+        return self._out.copy(), int(nb)
+
     # --------------------------------------------------------------------------------------
     def filter(self, q, qd, obstacles, q_min, q_max, T, equality_rows="held"):
         """Corrected joint velocity for commanded joints q (14) and the stack's q̇ (14).
@@ -261,6 +299,8 @@ class ClearanceGuard:
         qd = np.asarray(qd, float)
         ob = np.asarray(obstacles, float).reshape(-1, 10)
         ob = ob[ob[:, 9] > 0.5]
+        if self.backend == "numba" and equality_rows == "held":
+            return self._filter_compiled(q, qd, ob, q_min, q_max, T)
         self.last = {"pairs": 0, "bound": 0, "d_min": math.inf, "primitive": -1, "obstacle": -1,
                      "correction": 0.0}
         if ob.shape[0] == 0:
