@@ -41,6 +41,20 @@ def test_full_loop_succeeds(name, tmp_path):
     assert tm["cpu_real_time_factor"] == pytest.approx(tm["sim_time_s"] / tm["cpu_time_s"])
 
 
+def test_clearance_guard_keeps_the_whole_body_clear(tmp_path):
+    """dual_arm_trap touches an obstacle with the defaults (the tray, README's shipped-scene table);
+    with the clearance guard nothing does and the tray still reaches the goal with the cup."""
+    sc = load_scenario(name="dual_arm_trap", text="{controller: {clearance_guard: true}}")
+    m = run(sc, mode="full", output_dir=tmp_path, plots=False).metrics
+    assert m["collision"] is False and m["contacts"] == {}
+    assert m["min_clearance_m"] > 0.005                   # SceneGraph's distance, not the guard's own
+    g = m["clearance_guard"]
+    assert g["bound_s"] > 0.5                             # it did act
+    assert g["min_distance_m"] == pytest.approx(m["min_clearance_m"], abs=0.005)
+    assert m["success"] and m["tray_at_goal"] and m["cup_on_tray"] and m["tray_held"]
+    assert not m["joint_limit_violation"]
+
+
 def test_hold_still_scene_is_stable(tmp_path):
     """Planner 'none': the arms hold the start pose; nothing drifts, the tray and cup stay put."""
     r = subprocess.run([sys.executable, str(REPO / "run_scenario.py"), "--no-meshcat", "--no-plots",
