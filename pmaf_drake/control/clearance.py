@@ -278,16 +278,38 @@ class ClearanceGuard:
         from pmaf_drake.control.clearance_kernel import filter_kernel
 
         rep = self._report
-        nb = filter_kernel(np.ascontiguousarray(q, float), np.ascontiguousarray(qd), np.ascontiguousarray(ob),
-                           np.ascontiguousarray(q_min, float), np.ascontiguousarray(q_max, float), float(T),
+        c = np.ascontiguousarray
+        nb = filter_kernel(c(q, float), c(qd), c(ob), c(q_min, float), c(q_max, float), float(T),
                            self._M, self._D, self._bases, self._frame_i, self._kind_i, self._Xl, self._size,
                            self._bound_r, self.clearance, self.activation, self.gain, self.joint_row_speed,
                            self.max_speed, self._out, rep)
-        self.last = {"pairs": int(rep[0]), "bound": int(nb), "d_min": float(rep[1]), "primitive": int(rep[2]),
-                     "obstacle": int(rep[3]), "correction": float(rep[4])}
-        if nb:
-            self.last["feasible"] = bool(rep[5] > 0.5)
+        self._last = None  # built from the report when read (see `last`)
+        self._last_nb = nb
         return self._out.copy(), int(nb)
+
+    @property
+    def last(self) -> dict:
+        """The last call's report: pairs checked, pairs bound, the smallest distance seen, its
+        primitive and obstacle (indices), the largest joint-velocity correction and (when any pair
+        bound) whether every condition could be met."""
+        if self._last is None:
+            rep, nb = self._report, self._last_nb
+            self._last = {"pairs": int(rep[0]), "bound": int(nb), "d_min": float(rep[1]),
+                          "primitive": int(rep[2]), "obstacle": int(rep[3]), "correction": float(rep[4])}
+            if nb:
+                self._last["feasible"] = bool(rep[5] > 0.5)
+        return self._last
+
+    @last.setter
+    def last(self, value: dict) -> None:
+        self._last = value
+
+    @property
+    def last_d_min(self) -> float:
+        """``last["d_min"]`` without building the report (the 1 kHz record reads it every step)."""
+        if self._last is None:
+            return float(self._report[1])
+        return self._last["d_min"]
 
     # --------------------------------------------------------------------------------------
     def filter(self, q, qd, obstacles, q_min, q_max, T, equality_rows="held"):
@@ -298,9 +320,10 @@ class ClearanceGuard:
         relative pose and the tray tilt), or None for none. Returns (q̇', n_bound)."""
         qd = np.asarray(qd, float)
         ob = np.asarray(obstacles, float).reshape(-1, 10)
-        ob = ob[ob[:, 9] > 0.5]
-        if self.backend == "numba" and equality_rows == "held":
+        if self.backend == "numba" and isinstance(equality_rows, str):
             return self._filter_compiled(q, qd, ob, q_min, q_max, T)
+        keep = np.flatnonzero(ob[:, 9] > 0.5)
+        ob = ob[keep]
         self.last = {"pairs": 0, "bound": 0, "d_min": math.inf, "primitive": -1, "obstacle": -1,
                      "correction": 0.0}
         if ob.shape[0] == 0:
@@ -316,7 +339,7 @@ class ClearanceGuard:
         d, p, n = closest_points(self.prim.kind[pi], XW[pi], self.prim.size[pi], C[oj])
         d = d - rad[oj]
         k = int(np.argmin(d))
-        self.last.update(d_min=float(d[k]), primitive=int(pi[k]), obstacle=int(oj[k]))
+        self.last.update(d_min=float(d[k]), primitive=int(pi[k]), obstacle=int(keep[oj[k]]))
         near = d < self.activation
         if not near.any():
             return qd.copy(), 0

@@ -129,7 +129,8 @@ def _closest(kind, X, size, c, out_p, out_n):
 @_njit
 def filter_kernel(q, qd, ob, q_min, q_max, T, M, D, bases, frame, kind, Xl, size, bound_r,
                   clearance, activation, gain, joint_row_speed, max_speed, out_qd, report):
-    """The guard's filter; ``ob`` (M, 10) the valid obstacles. Returns the number of bound pairs;
+    """The guard's filter; ``ob`` (M, 10) the obstacles (rows with valid <= 0.5 skipped; ``report[3]``
+    indexes all rows). Returns the number of bound pairs;
     out_qd the corrected q̇; report [pairs, d_min, primitive, obstacle, correction, feasible]."""
     P = frame.shape[0]
     nob = ob.shape[0]
@@ -141,7 +142,11 @@ def filter_kernel(q, qd, ob, q_min, q_max, T, M, D, bases, frame, kind, Xl, size
     report[3] = -1.0
     report[4] = 0.0
     report[5] = 1.0
-    if nob == 0:
+    nvalid = 0
+    for j in range(nob):
+        if ob[j, 9] > 0.5:
+            nvalid += 1
+    if nvalid == 0:
         return 0
     F = np.empty((16, 4, 4))
     z = np.empty((14, 3))
@@ -167,6 +172,8 @@ def filter_kernel(q, qd, ob, q_min, q_max, T, M, D, bases, frame, kind, Xl, size
     c = np.empty(3)
     dmin = math.inf
     for j in range(nob):
+        if not ob[j, 9] > 0.5:  # absent
+            continue
         rad = max(ob[j, 3], max(ob[j, 4], ob[j, 5]))
         c[0], c[1], c[2] = ob[j, 0], ob[j, 1], ob[j, 2]
         for i in range(P):

@@ -249,10 +249,9 @@ class CostpController(LeafSystem):
             self.step_times.append(time.perf_counter() - t0)
 
     def _guard(self, context, discrete_state, xn, q_before, core) -> None:
-        obstacles = self._obstacles.Eval(context)
-        m = np.asarray(obstacles).reshape(-1, 10)
-        valid = m[:, 9] > 0.5
-        if not np.all(np.isfinite(m[valid])):
+        m = self._obstacles.Eval(context).reshape(-1, 10)
+        if not math.isfinite(float(m.sum())) and not np.all(np.isfinite(m[m[:, 9] > 0.5])):
+            valid = m[:, 9] > 0.5
             raise SensorError(f"CostpController: obstacles input has NaN/inf for valid obstacle(s) "
                               f"{np.flatnonzero(valid & ~np.all(np.isfinite(m), axis=1)).tolist()} "
                               f"at t={context.get_time():.3f}")
@@ -260,7 +259,7 @@ class CostpController(LeafSystem):
         rec[:] = context.get_discrete_state(self._guard_index).get_value()
         if core.apply_guard(xn, q_before, m):
             rec[0] += 1.0
-        d = core.guard.last["d_min"]
+        d = core.guard.last_d_min
         if d < rec[1]:
             rec[1] = d
 
