@@ -329,3 +329,42 @@ def test_compiled_filter_equals_numpy(primitives):
         assert ref.last["d_min"] == pytest.approx(fast.last["d_min"], abs=1e-12)
         bound += na > 0
     assert bound >= 15  # the comparison covers the corrected case, not only the far one
+
+
+@pytest.mark.parametrize("reset", [False, True])
+def test_apply_guard_integrates_again_and_optionally_resets_the_tray_velocity(primitives, reset):
+    from pmaf_drake.control.config import ControllerConfig
+    from pmaf_drake.control.costp import CostpCore
+
+    cfg = ControllerConfig(clearance_guard=True, guard_resets_tray_velocity=reset)
+    core = CostpCore(cfg, primitives=primitives)
+    x = core.new_state()
+    core.initialize(x, Q_START)
+    S = core.layout
+    pa = _start_absolute()
+    for _ in range(50):  # let the reference pull the tray upwards at speed
+        core.step(x, pa + np.array([0.0, 0.0, 0.3]), 0.05)
+    q_before = x[S.q].copy()
+    core.step(x, pa + np.array([0.0, 0.0, 0.3]), 0.05)
+    v_task = x[S.v_abs_prev].copy()
+    qd_stack = x[S.qd].copy()
+    # an obstacle above the cup falling at 5 cm/s, 2 cm beyond the clearance (allowed approach
+    # 4 cm/s): the guard must move the tray down, against the reference
+    guard = core.guard
+    top = np.array([_obstacle(pa + [0.0, 0.0, 0.3], 0.05, (0.0, 0.0, -0.05))])
+    top[0, 2] -= guard.distances(q_before, top[:, :3], top[:, 3]).min() - 0.03
+    n = core.apply_guard(x, q_before, top)
+    assert n >= 1
+    assert not np.allclose(x[S.qd], qd_stack)
+    assert np.allclose(x[S.q], q_before + x[S.qd] * core.T)   # integrated again from q_before
+    from pmaf_drake.control.kinematics import DualArmKinematics
+
+    k = DualArmKinematics()
+    k.evaluate(x[S.q])
+    assert np.allclose(x[S.p_abs], 0.5 * (k.p[0] + k.p[1]))   # outputs follow the new joints
+    v_real = 0.5 * (k.Jv @ x[S.qd])
+    if reset:
+        assert np.allclose(x[S.v_abs_prev], v_real)
+    else:
+        assert np.array_equal(x[S.v_abs_prev], v_task)
+    assert v_real[2] < min(v_task[2], 0.0)  # the guard moved the tray down, away from the obstacle

@@ -190,6 +190,12 @@ class ControllerConfig:
     # (dual_arm_dyn_2) bind 2 cm before the clearance and the sudden escape shook the cup off; 2 1/s
     # starts the escape 5 cm out.
     clearance_gain: float = 2.0
+    # After a step the guard changed, the absolute task's tray-velocity rate limit
+    # (max_tray_acceleration) continues from the tray velocity the guard let through, so that the
+    # task's correction ramps up when the guard lets go instead of jumping to what it accumulated.
+    # Off: on the shipped scenes it cuts the commanded joint accelerations from 85-227 to 6-10 times
+    # the Panda's limits in five of six, but dyn 2 then ends short and dyn 3 loses its cup (README).
+    guard_resets_tray_velocity: bool = False
 
     # --- prioritised resolution ---
     # "recursive": each task is resolved in the nullspace of the augmented Jacobian of the tasks
@@ -252,7 +258,7 @@ class ControllerConfig:
                 and not isinstance(self.joint_limit_hold_centring, bool)
                 and 0.0 <= self.joint_limit_hold_centring <= 1.0):
             err("joint_limit_hold_centring", f"must be a fraction in [0, 1], got {self.joint_limit_hold_centring!r}")
-        for name in ("clearance_guard", "clearance_control_sphere"):
+        for name in ("clearance_guard", "clearance_control_sphere", "guard_resets_tray_velocity"):
             if not isinstance(getattr(self, name), bool):
                 err(name, f"must be true or false, got {getattr(self, name)!r}")
         for name in ("clearance_distance", "clearance_activation", "clearance_gain"):

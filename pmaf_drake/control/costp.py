@@ -843,6 +843,11 @@ class CostpCore:
         ko.evaluate(q_new)
         x[S.p_abs] = 0.5 * (ko.p[0] + ko.p[1])
         x[S.J_abs] = (0.5 * ko.Jv).reshape(-1)
+        if self.cfg.guard_resets_tray_velocity:
+            # the absolute task's rate limit (max_tray_acceleration) continues from the tray velocity
+            # the guard let through, not from the one the task asked for: when the guard lets go,
+            # the task's correction then ramps up instead of jumping to what it had accumulated
+            x[S.v_abs_prev] = 0.5 * (ko.Jv @ x[S.qd])
         return n_bound
 
     @property
