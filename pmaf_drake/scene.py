@@ -331,19 +331,27 @@ def _shape_half_extents(shape, R: np.ndarray) -> np.ndarray:
     raise ValueError(f"carried body: unsupported collision shape {type(shape).__name__}")
 
 
-@functools.lru_cache(maxsize=16)
-def _carried_body_shapes(q_left: tuple, q_right: tuple) -> tuple:
-    from pydrake.geometry import Cylinder
+def _start_scene(q_left, q_right):
+    """(plant, handles, plant context, SceneGraph inspector, diagram) of the scene at the start
+    joints: a throwaway diagram for reading the models' geometry (the caller keeps the diagram
+    while it uses the context)."""
     from pydrake.systems.framework import DiagramBuilder
-
-    from pmaf_drake.panda_kinematics import LEFT_BASE, RIGHT_BASE, panda_kinematics
 
     builder = DiagramBuilder()
     plant, scene_graph = add_plant(builder)
     handles = add_dual_panda_scene(plant, q_left, q_right)
     diagram = builder.Build()
     plant_context = plant.GetMyContextFromRoot(diagram.CreateDefaultContext())
-    inspector = scene_graph.model_inspector()
+    return plant, handles, plant_context, scene_graph.model_inspector(), diagram
+
+
+@functools.lru_cache(maxsize=16)
+def _carried_body_shapes(q_left: tuple, q_right: tuple) -> tuple:
+    from pydrake.geometry import Cylinder
+
+    from pmaf_drake.panda_kinematics import LEFT_BASE, RIGHT_BASE, panda_kinematics
+
+    plant, handles, plant_context, inspector, _diagram = _start_scene(q_left, q_right)
     p_a = 0.5 * (panda_kinematics(np.asarray(q_left), LEFT_BASE).p + panda_kinematics(np.asarray(q_right), RIGHT_BASE).p)
     bodies = [("tray", plant.get_body(b)) for b in plant.GetBodyIndices(handles.tray)]
     bodies += [("cup", plant.get_body(b)) for b in plant.GetBodyIndices(handles.cup)]
@@ -418,18 +426,12 @@ _ARM_BODY_FRAME = {"panda_link0": 0, "panda_link1": 1, "panda_link2": 2, "panda_
 @functools.lru_cache(maxsize=16)
 def _robot_collision_primitives(q_left: tuple, q_right: tuple):
     from pydrake.geometry import Box, Capsule, Cylinder, Sphere
-    from pydrake.systems.framework import DiagramBuilder
 
     from pmaf_drake.control.clearance import BOX, CAPSULE, CYLINDER, SPHERE
     from pmaf_drake.control.kinematics import DualArmKinematics
     from pmaf_drake.systems.monitors import geometry_body_names, plant_proximity_geometries
 
-    builder = DiagramBuilder()
-    plant, scene_graph = add_plant(builder)
-    handles = add_dual_panda_scene(plant, q_left, q_right)
-    diagram = builder.Build()
-    plant_context = plant.GetMyContextFromRoot(diagram.CreateDefaultContext())
-    inspector = scene_graph.model_inspector()
+    plant, handles, plant_context, inspector, _diagram = _start_scene(q_left, q_right)
     kin = DualArmKinematics()
     kin.evaluate(np.concatenate([q_left, q_right]))
     Tk = kin._T

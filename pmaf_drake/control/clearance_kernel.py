@@ -14,40 +14,9 @@ import math
 
 import numpy as np
 
-from pmaf_drake.control.kernel import _inv, _njit
+from pmaf_drake.control.kernel import _frames, _inv, _mm, _mmt, _mtm, _mtv, _mv, _njit, fk, relative_rows
 
 SPHERE, CAPSULE, BOX, CYLINDER = range(4)
-
-
-@_njit
-def _frames(q, M, D, bases, F, z, o):
-    """F (16,4,4): frame 8*arm + k in world (k = 0 base, 1..7 after link k); z, o (14,3): joint
-    axes and a point on each axis."""
-    B = np.empty((4, 4))
-    for arm in range(2):
-        f0 = 8 * arm
-        for r in range(4):
-            for c in range(4):
-                F[f0, r, c] = bases[arm, r, c]
-        for i in range(7):
-            qi = q[7 * arm + i]
-            cq = math.cos(qi)
-            sq = math.sin(qi)
-            for r in range(4):
-                m0 = M[i, r, 0]
-                m1 = M[i, r, 1]
-                m2 = M[i, r, 2]
-                B[r, 0] = cq * m0 + sq * m1
-                B[r, 1] = cq * m1 - sq * m0
-                B[r, 2] = m2
-                B[r, 3] = D[i] * m2 + M[i, r, 3]
-            for r in range(4):
-                for c in range(4):
-                    F[f0 + i + 1, r, c] = (F[f0 + i, r, 0] * B[0, c] + F[f0 + i, r, 1] * B[1, c]
-                                           + F[f0 + i, r, 2] * B[2, c] + F[f0 + i, r, 3] * B[3, c])
-            for r in range(3):
-                z[7 * arm + i, r] = F[f0 + i + 1, r, 2]
-                o[7 * arm + i, r] = F[f0 + i + 1, r, 3]
 
 
 @_njit
@@ -245,73 +214,22 @@ def filter_kernel(q, qd, ob, q_min, q_max, T, M, D, bases, frame, kind, Xl, size
         h[k] = b[k] - s
     # held rows E (8, 14): relative pose (world axes) and the tray's tilt rates
     pe = np.empty((2, 3))
+    Re = np.empty((2, 3, 3))
     Jv = np.empty((3, 14))
     Jw = np.empty((3, 14))
-    for arm in range(2):
-        f7 = 8 * arm + 7
-        for r in range(3):
-            pe[arm, r] = F[f7, r, 3]
-        for jj in range(7):
-            col = 7 * arm + jj
-            d0 = pe[arm, 0] - o[col, 0]
-            d1 = pe[arm, 1] - o[col, 1]
-            d2 = pe[arm, 2] - o[col, 2]
-            Jv[0, col] = z[col, 1] * d2 - z[col, 2] * d1
-            Jv[1, col] = z[col, 2] * d0 - z[col, 0] * d2
-            Jv[2, col] = z[col, 0] * d1 - z[col, 1] * d0
-            Jw[0, col] = z[col, 0]
-            Jw[1, col] = z[col, 1]
-            Jw[2, col] = z[col, 2]
-    dd0 = pe[0, 0] - pe[1, 0]
-    dd1 = pe[0, 1] - pe[1, 1]
-    dd2 = pe[0, 2] - pe[1, 2]
+    fk(q, M, D, bases, pe, Re, Jv, Jw)
     E = np.empty((8, 14))
+    relative_rows(pe, Jv, Jw, E)
     for col in range(14):
-        if col < 7:
-            for r in range(3):
-                E[r, col] = Jv[r, col]
-                E[3 + r, col] = Jw[r, col]
-        else:
-            w0, w1, w2 = Jw[0, col], Jw[1, col], Jw[2, col]
-            # [d]x w - Jv  and  -w
-            E[0, col] = (-dd2 * w1 + dd1 * w2) - Jv[0, col]
-            E[1, col] = (dd2 * w0 - dd0 * w2) - Jv[1, col]
-            E[2, col] = (-dd1 * w0 + dd0 * w1) - Jv[2, col]
-            E[3, col] = -w0
-            E[4, col] = -w1
-            E[5, col] = -w2
         E[6, col] = 0.5 * Jw[0, col]
         E[7, col] = 0.5 * Jw[1, col]
-    G8 = np.empty((8, 8))
+    G8 = _mmt(E, E)
     for r in range(8):
-        for s_ in range(8):
-            acc = 0.0
-            for col in range(14):
-                acc += E[r, col] * E[s_, col]
-            G8[r, s_] = acc + (1e-12 if r == s_ else 0.0)
-    G8i = _inv(G8)
-    # P = I - Eᵀ G8⁻¹ E
-    W = np.empty((8, 14))
-    for r in range(8):
-        for col in range(14):
-            acc = 0.0
-            for s_ in range(8):
-                acc += G8i[r, s_] * E[s_, col]
-            W[r, col] = acc
-    Pm = np.empty((14, 14))
+        G8[r, r] += 1e-12
+    Pm = -_mtm(E, _mm(_inv(G8), E))  # P = I - Eᵀ (EEᵀ)⁻¹ E
     for a in range(14):
-        for bb in range(14):
-            acc = 0.0
-            for r in range(8):
-                acc += E[r, a] * W[r, bb]
-            Pm[a, bb] = (1.0 if a == bb else 0.0) - acc
-    Gt = np.empty((m, 14))  # A P
-    for k in range(m):
-        for bb in range(14):
-            acc = 0.0
-            for a in range(14):
-                acc += A[k, a] * Pm[a, bb]
-            Gt[k, bb] = acc
+        Pm[a, a] += 1.0
+    Gt = _mm(A[:m], Pm)  # A P
     dq = np.zeros(14)
     ok = _min_norm(Gt, h, dq)
     # the speed cap
@@ -382,33 +300,25 @@ def _min_norm(G, h, w):
             if active[i]:
                 idx[t] = i
                 t += 1
-        Gm = np.empty((na, na))
+        Ga = np.empty((na, n))
         for a in range(na):
-            for bb in range(na):
-                acc = 0.0
-                for col in range(n):
-                    acc += G[idx[a], col] * G[idx[bb], col]
-                Gm[a, bb] = acc + (damping if a == bb else 0.0)
+            Ga[a] = G[idx[a]]
+        Gm = _mmt(Ga, Ga)
+        for a in range(na):
+            Gm[a, a] += damping
         Gi = _inv(Gm)
-        lam = np.empty(na)
-        lmin = math.inf
-        amin = 0
+        ha = np.empty(na)
         for a in range(na):
-            acc = 0.0
-            for bb in range(na):
-                acc += Gi[a, bb] * h[idx[bb]]
-            lam[a] = acc
-            if acc < lmin:
-                lmin = acc
-                amin = a
+            ha[a] = h[idx[a]]
+        lam = _mv(Gi, ha)
+        amin = int(np.argmin(lam))
+        lmin = lam[amin]
         if lmin < -tol and na > 1:
             active[idx[amin]] = False
             continue
+        wn = _mtv(Ga, np.maximum(lam, 0.0))
         for col in range(n):
-            acc = 0.0
-            for a in range(na):
-                acc += G[idx[a], col] * max(lam[a], 0.0)
-            w[col] = acc
+            w[col] = wn[col]
         vmax = -math.inf
         jv = -1
         for i in range(m):

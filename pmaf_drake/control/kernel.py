@@ -296,18 +296,15 @@ def _project_out_rows(P, rows, rtol):
 # ----------------------------------------------------------------------------------------------
 
 @_njit
-def fk(q, M, D, bases, p, R, Jv, Jw):
-    """Both arms: end-effector positions p (2,3), rotations R (2,3,3), geometric Jacobians Jv, Jw
-    (3,14; arm 0 in columns 0-6). M (7,4,4) = Rx(alpha) Tx(a) per link, D (7) the d offsets."""
-    T = np.empty((4, 4))
-    Tn = np.empty((4, 4))
+def _frames(q, M, D, bases, F, z, o):
+    """F (16,4,4): frame 8*arm + k in world (k = 0 base, 1..7 after link k); z, o (14,3): joint
+    axes and a point on each axis."""
     B = np.empty((4, 4))
-    z = np.empty((7, 3))
-    o = np.empty((7, 3))
     for arm in range(2):
+        f0 = 8 * arm
         for r in range(4):
             for c in range(4):
-                T[r, c] = bases[arm, r, c]
+                F[f0, r, c] = bases[arm, r, c]
         for i in range(7):
             qi = q[7 * arm + i]
             cq = math.cos(qi)
@@ -322,28 +319,61 @@ def fk(q, M, D, bases, p, R, Jv, Jw):
                 B[r, 3] = D[i] * m2 + M[i, r, 3]
             for r in range(4):
                 for c in range(4):
-                    Tn[r, c] = T[r, 0] * B[0, c] + T[r, 1] * B[1, c] + T[r, 2] * B[2, c] + T[r, 3] * B[3, c]
-            for r in range(4):
-                for c in range(4):
-                    T[r, c] = Tn[r, c]
+                    F[f0 + i + 1, r, c] = (F[f0 + i, r, 0] * B[0, c] + F[f0 + i, r, 1] * B[1, c]
+                                           + F[f0 + i, r, 2] * B[2, c] + F[f0 + i, r, 3] * B[3, c])
             for r in range(3):
-                z[i, r] = T[r, 2]
-                o[i, r] = T[r, 3]
+                z[7 * arm + i, r] = F[f0 + i + 1, r, 2]
+                o[7 * arm + i, r] = F[f0 + i + 1, r, 3]
+
+
+@_njit
+def fk(q, M, D, bases, p, R, Jv, Jw):
+    """Both arms: end-effector positions p (2,3), rotations R (2,3,3), geometric Jacobians Jv, Jw
+    (3,14; arm 0 in columns 0-6). M (7,4,4) = Rx(alpha) Tx(a) per link, D (7) the d offsets."""
+    F = np.empty((16, 4, 4))
+    z = np.empty((14, 3))
+    o = np.empty((14, 3))
+    _frames(q, M, D, bases, F, z, o)
+    for arm in range(2):
+        f7 = 8 * arm + 7
         for r in range(3):
-            p[arm, r] = T[r, 3]
+            p[arm, r] = F[f7, r, 3]
             for c in range(3):
-                R[arm, r, c] = T[r, c]
+                R[arm, r, c] = F[f7, r, c]
         for i in range(7):
-            d0 = T[0, 3] - o[i, 0] + D[i] * z[i, 0]
-            d1 = T[1, 3] - o[i, 1] + D[i] * z[i, 1]
-            d2 = T[2, 3] - o[i, 2] + D[i] * z[i, 2]
             col = 7 * arm + i
-            Jv[0, col] = z[i, 1] * d2 - z[i, 2] * d1
-            Jv[1, col] = z[i, 2] * d0 - z[i, 0] * d2
-            Jv[2, col] = z[i, 0] * d1 - z[i, 1] * d0
-            Jw[0, col] = z[i, 0]
-            Jw[1, col] = z[i, 1]
-            Jw[2, col] = z[i, 2]
+            d0 = F[f7, 0, 3] - o[col, 0] + D[i] * z[col, 0]
+            d1 = F[f7, 1, 3] - o[col, 1] + D[i] * z[col, 1]
+            d2 = F[f7, 2, 3] - o[col, 2] + D[i] * z[col, 2]
+            Jv[0, col] = z[col, 1] * d2 - z[col, 2] * d1
+            Jv[1, col] = z[col, 2] * d0 - z[col, 0] * d2
+            Jv[2, col] = z[col, 0] * d1 - z[col, 1] * d0
+            Jw[0, col] = z[col, 0]
+            Jw[1, col] = z[col, 1]
+            Jw[2, col] = z[col, 2]
+
+
+@_njit
+def relative_rows(p, Jv, Jw, J):
+    """The relative pose's Jacobian in world axes (as CostpCore._relative_block) into J[:6]."""
+    d0 = p[0, 0] - p[1, 0]
+    d1 = p[0, 1] - p[1, 1]
+    d2 = p[0, 2] - p[1, 2]
+    for c in range(14):
+        J[0, c] = Jv[0, c]
+        J[1, c] = Jv[1, c]
+        J[2, c] = Jv[2, c]
+        J[3, c] = Jw[0, c]
+        J[4, c] = Jw[1, c]
+        J[5, c] = Jw[2, c]
+    for c in range(7, 14):
+        w0, w1, w2 = Jw[0, c], Jw[1, c], Jw[2, c]
+        J[0, c] = (-d2 * w1 + d1 * w2) - Jv[0, c]
+        J[1, c] = (d2 * w0 - d0 * w2) - Jv[1, c]
+        J[2, c] = (-d1 * w0 + d0 * w1) - Jv[2, c]
+        J[3, c] = -w0
+        J[4, c] = -w1
+        J[5, c] = -w2
 
 
 @_njit
@@ -691,24 +721,10 @@ def costp_step(x, tx, ty, tz, d_min, fp, ip, off, M, D, bases, lims, snap):
     fk(q, M, D, bases, p, R, Jv, Jw)
     # --- relative pose block (world axes) ---
     J = np.empty((6, 14))
+    relative_rows(p, Jv, Jw, J)
     d0 = p[0, 0] - p[1, 0]
     d1 = p[0, 1] - p[1, 1]
     d2 = p[0, 2] - p[1, 2]
-    for c in range(14):
-        J[0, c] = Jv[0, c]
-        J[1, c] = Jv[1, c]
-        J[2, c] = Jv[2, c]
-        J[3, c] = Jw[0, c]
-        J[4, c] = Jw[1, c]
-        J[5, c] = Jw[2, c]
-    for c in range(7, 14):
-        w0, w1, w2 = Jw[0, c], Jw[1, c], Jw[2, c]
-        J[0, c] = (-d2 * w1 + d1 * w2) - Jv[0, c]
-        J[1, c] = (d2 * w0 - d0 * w2) - Jv[1, c]
-        J[2, c] = (-d1 * w0 + d0 * w1) - Jv[2, c]
-        J[3, c] = -w0
-        J[4, c] = -w1
-        J[5, c] = -w2
     e = np.empty(6)
     opr = off[O_PREL0]
     orr = off[O_RREL0]
