@@ -285,6 +285,10 @@ def test_controller_system_guard_port_and_errors():
     ctx.SetDiscreteState(ctrl.EvalUniquePeriodicDiscreteUpdate(ctx))  # one 1 ms step
     rec = ctrl.guard_record(ctx)
     assert rec["bound_steps"] == 1 and 0.0 < rec["min_distance_m"] < 0.12
+    stack = ctrl.GetOutputPort("task_stack").Eval(ctx)
+    assert stack[0]["name"] == "relative_pose"
+    assert stack[1] == {"name": "clearance_guard", "error": pytest.approx(rec["min_distance_m"]),
+                        "activation": 1.0, "active": True}
     q_cmd = ctrl.GetOutputPort("joint_positions").Eval(ctx)
     assert np.linalg.norm(q_cmd - Q_START) > 0  # the guard moved the arms away
     obs[0, 0] = math.nan

@@ -47,6 +47,7 @@ Output ports (all from the state only, except ``tracking_error``)
   absolute_jacobian (42)      its 3x14 Jacobian, row-major
   joint_positions (14)        commanded joints [left, right]
   task_stack (abstract)       list of {"name", "error", "activation", "active"} in priority order
+                              (with the clearance guard: "clearance_guard" second)
   tracking_error (3)          filtered reference minus the *measured* absolute position
   task_activations (19)       logging vector, layout `pmaf_drake.control.costp.ACTIVATION_SIZE`
 """
@@ -145,9 +146,10 @@ class CostpController(LeafSystem):
         self._obstacles = None
         if cfg.clearance_guard:
             # the clearance guard's obstacles (10 per obstacle, the planner's format) and its record:
-            # [steps in which it bound, smallest guarded distance seen (m)]
+            # [steps in which it bound, smallest guarded distance seen (m), 1 if it bound in the
+            # last step, the smallest guarded distance of the last step (m)]
             self._obstacles = self.DeclareVectorInputPort("obstacles", 10 * n_obstacles)
-            self._guard_index = self.DeclareDiscreteState(np.array([0.0, 10.0]))
+            self._guard_index = self.DeclareDiscreteState(np.array([0.0, 10.0, 0.0, 10.0]))
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         ticket = {self.xd_ticket()}
@@ -257,9 +259,11 @@ class CostpController(LeafSystem):
                               f"at t={context.get_time():.3f}")
         rec = discrete_state.get_mutable_vector(self._guard_index).get_mutable_value()
         rec[:] = context.get_discrete_state(self._guard_index).get_value()
-        if core.apply_guard(xn, q_before, m):
-            rec[0] += 1.0
+        bound = core.apply_guard(xn, q_before, m) > 0
+        rec[0] += bound
+        rec[2] = float(bound)
         d = core.guard.last_d_min
+        rec[3] = min(d, 10.0)
         if d < rec[1]:
             rec[1] = d
 
@@ -326,7 +330,14 @@ class CostpController(LeafSystem):
         output.SetFromVector(self._x(context)[self._S.q])
 
     def _calc_stack(self, context, output):
-        output.set_value(self.core.task_stack(self._x(context)))
+        stack = self.core.task_stack(self._x(context))
+        if self._obstacles is not None:
+            # the clearance guard, below the relative pose and the tilt (error: the smallest
+            # guarded distance of the last step, m; active while it changed the command)
+            rec = context.get_discrete_state(self._guard_index).get_value()
+            stack.insert(1, {"name": "clearance_guard", "error": float(rec[3]), "activation": float(rec[2]),
+                             "active": bool(rec[2] > 0.5)})
+        output.set_value(stack)
 
     def _calc_tracking_error(self, context, output):
         x = self._x(context)
