@@ -215,14 +215,7 @@ class ClearanceGuard:
             raise ValueError("ClearanceGuard: backend 'numba' requested but numba is not installed")
         self.backend = "numba" if backend != "numpy" and _kn.HAVE_NUMBA else "numpy"
         if self.backend == "numba":
-            from pmaf_drake.control.kinematics import DH_A, DH_ALPHA, DH_D
-
-            self._M = np.stack([np.array([[1.0, 0.0, 0.0, a], [0.0, math.cos(al), -math.sin(al), 0.0],
-                                          [0.0, math.sin(al), math.cos(al), 0.0], [0.0, 0.0, 0.0, 1.0]])
-                                for al, a in zip(DH_ALPHA, DH_A)])
-            self._D = np.array(DH_D, float)
-            T0 = self.kin._T[0]
-            self._bases = np.stack([T0[:4, :4], T0[4:, 4:]]).copy()
+            self._M, self._D, self._bases = _kn.chain_params(self.kin)
             self._out = np.empty(14)
             self._report = np.empty(6)
             self._frame_i = np.ascontiguousarray(primitives.frame.astype(np.int64))

@@ -1127,7 +1127,6 @@ def kernel_supports(cfg) -> str:
 
 def pack_params(core):
     """(fp, ip, off, M, D, bases, lims) of a CostpCore for :func:`costp_step`."""
-    from pmaf_drake.control.kinematics import DH_A, DH_ALPHA, DH_D
 
     cfg, S = core.cfg, core.layout
     fp = np.zeros(N_FP)
@@ -1201,9 +1200,18 @@ def pack_params(core):
     off[O_QDDOV] = S.qdd_over
     assert S.ref.buffer.start == S.ref.lg.start + 31 and S.ref.started == S.ref.lg.start + 30
     kin = core.kin
+    M, D, bases = chain_params(kin)
+    lims = np.stack([core.q_min, core.q_max, core.q_mid, core.half_range, core.dqd_panda]).astype(float)
+    return fp, ip, off, M, D, bases, np.ascontiguousarray(lims)
+
+
+def chain_params(kin):
+    """(M (7,4,4) = Rx(alpha) Tx(a) per link, D (7) the d offsets, bases (2,4,4)) of a
+    DualArmKinematics, for the compiled kinematics (`fk`, `_frames`)."""
+    from pmaf_drake.control.kinematics import DH_A, DH_ALPHA, DH_D
+
     M = np.stack([np.array([[1.0, 0.0, 0.0, a], [0.0, math.cos(al), -math.sin(al), 0.0],
                             [0.0, math.sin(al), math.cos(al), 0.0], [0.0, 0.0, 0.0, 1.0]])
                   for al, a in zip(DH_ALPHA, DH_A)])
     bases = np.stack([kin._T[0, :4, :4], kin._T[0, 4:, 4:]]).copy()
-    lims = np.stack([core.q_min, core.q_max, core.q_mid, core.half_range, core.dqd_panda]).astype(float)
-    return fp, ip, off, M, np.array(DH_D, float), bases, np.ascontiguousarray(lims)
+    return M, np.array(DH_D, float), bases
