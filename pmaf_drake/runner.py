@@ -22,6 +22,37 @@ SETTLE_AFTER_GOAL_S = 1.0
 MODES = ("full", "kinematic", "point_mass")
 
 
+class TrayWait:
+    """The stop rule of ``simulation.wait_for_tray``, once the planner's point reached the goal:
+    stop when the tray (the controller's absolute position) has been within ``radius`` of the goal
+    for SETTLE_AFTER_GOAL_S, or when it has moved less than ``stall_distance`` over ``stall_time``
+    (stuck). ``update(t, p)`` returns the reason to stop, or '' to go on. The duration still ends
+    every run."""
+
+    def __init__(self, goal, radius: float, stall_distance: float = 0.01, stall_time: float = 2.0):
+        self.goal = np.asarray(goal, float)
+        self.radius = float(radius)
+        self.stall_distance = float(stall_distance)
+        self.stall_time = float(stall_time)
+        self.t_in = None
+        self.anchor = None  # (t, p) where the tray was when it last moved stall_distance
+
+    def update(self, t: float, p) -> str:
+        p = np.asarray(p, float)
+        if np.linalg.norm(p - self.goal) <= self.radius:
+            if self.t_in is None:
+                self.t_in = t
+            if t - self.t_in >= SETTLE_AFTER_GOAL_S:
+                return "goal reached, the tray at the goal and settled"
+        else:
+            self.t_in = None
+        if self.anchor is None or np.linalg.norm(p - self.anchor[1]) > self.stall_distance:
+            self.anchor = (t, p.copy())
+        elif t - self.anchor[0] >= self.stall_time and self.t_in is None:
+            return "goal reached, the tray stopped short"
+        return ""
+
+
 @dataclass
 class RunResult:
     metrics: dict
@@ -90,6 +121,13 @@ def _run_full(scenario, meshcat, output_dir, graphviz_file, plots, kinematic: bo
         planner_context = planner.GetMyContextFromRoot(context)
         reached_port = planner.GetOutputPort("reached")
 
+    wait_for_tray = bool(scenario.simulation.wait_for_tray) and planner is not None
+    if wait_for_tray:
+        controller = station.systems["controller"]
+        controller_context = controller.GetMyContextFromRoot(context)
+        abs_port = controller.GetOutputPort("absolute_position")
+        tray_wait = TrayWait(scenario.goal.position, scenario.goal.tolerance + M.TRAY_AT_GOAL_MARGIN)
+
     slac = station.systems.get("slac")
     if slac is not None:
         from pmaf_drake.slac import landing as L
@@ -114,6 +152,10 @@ def _run_full(scenario, meshcat, output_dir, graphviz_file, plots, kinematic: bo
         if state["t_reached"] is None:
             if reached_port.Eval(planner_context)[0] > 0.5:
                 state["t_reached"] = t
+        elif wait_for_tray:
+            why = tray_wait.update(t, abs_port.Eval(controller_context))
+            if why:
+                return EventStatus.ReachedTermination(diagram, why)
         elif t - state["t_reached"] >= SETTLE_AFTER_GOAL_S:
             return EventStatus.ReachedTermination(diagram, "goal reached and settled")
         return EventStatus.Succeeded()

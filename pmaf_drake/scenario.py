@@ -79,6 +79,11 @@ class SimulationConfig:
     publish_period: float = 0.02
     # Rate of the gravity feed-forward (a zero-order hold on the plant state); 0 = every plant step.
     gravity_feedforward_rate_hz: float = 100.0
+    # When to stop once the planner's point reached the goal. false (the authors' simulation): 1 s
+    # later, wherever the tray is. true (an extension): when the tray has been at the goal for 1 s
+    # (within the tolerance of tray_at_goal), or has moved less than 1 cm in 2 s, or at `duration`.
+    # A tray that lags the plan (held back by the clearance guard, say) then gets to finish its path.
+    wait_for_tray: bool = False
 
 
 @dataclass
@@ -303,6 +308,8 @@ def validate_scenario(s: Scenario) -> None:
     if s.simulation.contact_model not in ("hydroelastic_with_fallback", "point"):
         raise ScenarioError("simulation.contact_model",
                             f"must be hydroelastic_with_fallback or point, got '{s.simulation.contact_model}'")
+    if not isinstance(s.simulation.wait_for_tray, bool):
+        raise ScenarioError("simulation.wait_for_tray", f"must be true or false, got {s.simulation.wait_for_tray!r}")
     if s.simulation.cup_contact not in ("feet", "hydroelastic"):
         raise ScenarioError("simulation.cup_contact",
                             f"must be feet or hydroelastic, got '{s.simulation.cup_contact}'")

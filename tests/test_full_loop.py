@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from pmaf_drake.runner import run
@@ -102,3 +103,37 @@ def test_a_generated_scene_keeps_its_cup_with_the_damped_absolute_projector(tmp_
     m = run(sc, mode="full", plots=False).metrics
     assert m["cup_on_tray"] and m["max_cup_shift_mm"] < 5.0, m["max_cup_shift_mm"]
     assert m["success"] and m["tray_at_goal"], m["failure_reason"]
+
+
+def test_tray_wait_stop_rule():
+    """simulation.wait_for_tray's rule: stop 1 s after the tray arrived, or once it stalled 2 s."""
+    from pmaf_drake.runner import TrayWait
+
+    goal = np.array([0.5, 0.0, 0.8])
+    w = TrayWait(goal, radius=0.02)
+    t, p = 0.0, goal + [0.4, 0.0, 0.0]
+    stops = []
+    while t < 10.0 and not stops:  # moving towards the goal at 0.1 m/s: never stalls
+        p = np.maximum(p - [1e-4, 0.0, 0.0], goal)
+        t += 1e-3
+        why = w.update(t, p)
+        if why:
+            stops.append((t, why))
+    assert stops and "at the goal" in stops[0][1]
+    assert stops[0][0] == pytest.approx((0.4 - 0.02) / 0.1 + 1.0, abs=0.01)
+    w = TrayWait(goal, radius=0.02)
+    p = goal + [0.3, 0.0, 0.0]
+    out = [w.update(k * 1e-3, p + [0.0, 0.001 * np.sin(k * 1e-3), 0.0]) for k in range(1, 2500)]
+    first = next(i for i, why in enumerate(out) if why)
+    assert "stopped short" in out[first] and (first + 1) * 1e-3 == pytest.approx(2.0, abs=0.01)
+
+
+def test_wait_for_tray_lets_a_held_back_tray_finish(tmp_path):
+    """dual_arm_static_1 with the clearance guard: the tray is held in front of the passage it
+    cannot pass, so with wait_for_tray the run stops when it stalls, not 1 s after the plan."""
+    sc = load_scenario(name="dual_arm_static_1",
+                       text="{controller: {clearance_guard: true}, simulation: {wait_for_tray: true}}")
+    m = run(sc, mode="full", output_dir=tmp_path, plots=False).metrics
+    assert m["reached_goal"] and not m["tray_at_goal"] and m["collision"] is False
+    # it waited for the stall (2 s), not the default 1 s settle
+    assert m["timing"]["sim_time_s"] == pytest.approx(m["time_to_goal_s"] + 2.0, abs=0.05)
