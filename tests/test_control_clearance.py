@@ -265,10 +265,15 @@ def test_controller_system_guard_port_and_errors():
         load_scenario(name="dual_arm_dyn_1", text="{controller: {clearance_guard: true, clearance_activation: 0.005}}")
     with pytest.raises(ScenarioError, match="clearance_gain"):
         load_scenario(name="dual_arm_dyn_1", text="{controller: {clearance_gain: 0}}")
+    from pmaf_drake.control.config import ControllerConfig
+
+    with pytest.raises(ValueError, match="needs a Scenario"):  # no obstacle count to size its port
+        CostpController(ControllerConfig(clearance_guard=True))
     plain = CostpController(load_scenario(name="dual_arm_dyn_1"))
     assert not plain.HasInputPort("obstacles")
     sc = load_scenario(name="dual_arm_dyn_1", text="{controller: {clearance_guard: true}}")
     ctrl = CostpController(sc)
+    assert ctrl.landing_core.guard is ctrl.core.guard
     port = ctrl.GetInputPort("obstacles")
     assert port.size() == 10 * len(sc.obstacles)
     ctx = ctrl.CreateDefaultContext()

@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from pmaf_drake.control.kernel import _frames, _inv, _mm, _mmt, _mtm, _mtv, _mv, _njit, fk, relative_rows
+from pmaf_drake.control.kernel import _frames, _inv, _mm, _mmt, _mtm, _mtv, _mv, _njit, ee_from_frames, relative_rows
 
 SPHERE, CAPSULE, BOX, CYLINDER = range(4)
 
@@ -217,7 +217,7 @@ def filter_kernel(q, qd, ob, q_min, q_max, T, M, D, bases, frame, kind, Xl, size
     Re = np.empty((2, 3, 3))
     Jv = np.empty((3, 14))
     Jw = np.empty((3, 14))
-    fk(q, M, D, bases, pe, Re, Jv, Jw)
+    ee_from_frames(F, z, o, D, pe, Re, Jv, Jw)  # the frames of this step, not computed again
     E = np.empty((8, 14))
     relative_rows(pe, Jv, Jw, E)
     for col in range(14):

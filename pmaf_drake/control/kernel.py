@@ -334,6 +334,12 @@ def fk(q, M, D, bases, p, R, Jv, Jw):
     z = np.empty((14, 3))
     o = np.empty((14, 3))
     _frames(q, M, D, bases, F, z, o)
+    ee_from_frames(F, z, o, D, p, R, Jv, Jw)
+
+
+@_njit
+def ee_from_frames(F, z, o, D, p, R, Jv, Jw):
+    """fk's outputs from the frames, joint axes and axis points of `_frames`."""
     for arm in range(2):
         f7 = 8 * arm + 7
         for r in range(3):

@@ -97,15 +97,18 @@ class CostpController(LeafSystem):
         primitives = None
         n_obstacles = 0
         if cfg.clearance_guard:
-            from pmaf_drake.control.kinematics import Q_START
             from pmaf_drake.scene import robot_collision_primitives
 
-            robot = getattr(scenario_or_config, "robot", None)
-            ql, qr = (robot.q_left, robot.q_right) if robot is not None else (Q_START[:7], Q_START[7:])
-            planner_cfg = getattr(scenario_or_config, "planner", None)
-            r_c = (getattr(planner_cfg, "agent_radius", 0.05) if cfg.clearance_control_sphere else None)
-            primitives = robot_collision_primitives(ql, qr, control_sphere_radius=r_c)
-            n_obstacles = len(getattr(scenario_or_config, "obstacles", None) or [])
+            if not hasattr(scenario_or_config, "obstacles"):
+                # the obstacle port's size, the start joints and the control sphere's radius come
+                # from the scenario: nothing to guess them from
+                raise ValueError("CostpController: controller.clearance_guard needs a Scenario "
+                                 "(obstacles, robot start joints, planner.agent_radius), not a bare "
+                                 "ControllerConfig")
+            sc = scenario_or_config
+            r_c = sc.planner.agent_radius if cfg.clearance_control_sphere else None
+            primitives = robot_collision_primitives(sc.robot.q_left, sc.robot.q_right, control_sphere_radius=r_c)
+            n_obstacles = len(sc.obstacles or [])
         self.core = CostpCore(cfg, q_min=q_min, q_max=q_max, v_max=v_max, primitives=primitives)
         # the landing variant: same state layout, no tilt task, no joint-limit centring and no yaw
         # task (the admittance, or the orientation hold of the direct mode, owns all three rotations
@@ -113,8 +116,9 @@ class CostpController(LeafSystem):
         landing_cfg = dataclasses.replace(
             cfg, priority_order=["relative_pose", "absolute_funnel"], inactive_order=["absolute_funnel"],
             fixed_order=["relative_pose", "absolute_funnel"], yaw_gain=0.0)
-        self.landing_core = CostpCore(landing_cfg, q_min=q_min, q_max=q_max, v_max=v_max,
-                                      primitives=primitives)
+        self.landing_core = CostpCore(dataclasses.replace(landing_cfg, clearance_guard=False),
+                                      q_min=q_min, q_max=q_max, v_max=v_max)
+        self.landing_core.guard = self.core.guard  # one guard (scratch only) for both cores
         assert self.landing_core.layout.size == self.core.layout.size
         self.config = cfg
         self.period = cfg.control_period
