@@ -377,3 +377,12 @@ def test_apply_guard_integrates_again_and_optionally_resets_the_tray_velocity(pr
     else:
         assert np.array_equal(x[S.v_abs_prev], v_task)
     assert v_real[2] < min(v_task[2], 0.0)  # the guard moved the tray down, away from the obstacle
+
+
+def test_guard_speed_benchmark_runs_its_two_cases():
+    """The benchmark's cases are what it says: nothing bound far away, the barrier bound near."""
+    from pmaf_drake.benchmark.guard_speed import bench
+
+    out = bench(calls=3)
+    assert out["far/numpy"]["bound_pairs"] == 0 and out["near/numpy"]["bound_pairs"] >= 1
+    assert all(v["median"] > 0 for v in out.values())
