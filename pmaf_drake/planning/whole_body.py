@@ -1,0 +1,369 @@
+"""Can the arms carry the tray along a route without anything touching an obstacle? A Drake check.
+
+:mod:`pmaf_drake.planning.feasibility` finds routes for the carried load (the tray, the cup and the
+hands) over a grid, with the reach map's best posture at each point. It ignores the arms' other links
+and whether the arms can pass from one posture to the next. This module asks that of the whole robot,
+with Drake's own kinematics and collision geometry (the model files the simulation uses):
+
+* a continuous ``MultibodyPlant`` with both Pandas, the tray welded to the left hand at the start
+  grasp and the cup welded on the tray (what the weld constraints and friction hold in the
+  simulation), and the scene's obstacles as anchored spheres or ellipsoids;
+* collisions among the robot, the tray, the cup and the table are filtered: only robot-obstacle pairs
+  count;
+* at each route point one inverse-kinematics problem (``InverseKinematics``, SNOPT): the right hand
+  at the start grasp relative to the left (the relative pose), the tray's normal within ``tilt_deg``
+  of vertical, the tray's centre at the point, every joint inside its limits, every robot-obstacle
+  pair at least ``margin`` apart (``MinimumDistanceLowerBoundConstraint``), each joint within
+  ``joint_step`` of the previous point's posture, and the least change of posture as the cost. The
+  tray's turn about the vertical is free.
+
+:func:`follow_route` continues the posture along the route from the start joints (or any posture) and
+stops where no such posture exists; :func:`stop_reason` then says why: with the clearance constraint
+dropped, either the inverse kinematics still fails (the joints' ranges: the binding joints are named)
+or it succeeds with less than ``margin`` of clearance (the obstacles; the closest pair is named).
+Like any local continuation it is a search, not a proof: a stop means that this posture cannot be
+carried on along this route. :func:`random_postures` gives other postures at the start point to
+try from.
+
+Command line::
+
+    python -m pmaf_drake.planning.whole_body --scenario_name dual_arm_static_1 --margin 0.01 [--restarts 20]
+
+It first finds the carried-body route of :mod:`pmaf_drake.planning.feasibility` (``--body carried``)
+unless ``--route FILE`` (that module's ``--route`` JSON) is given.
+"""
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from typing import Optional, Sequence
+
+import numpy as np
+
+__all__ = ["CarryModel", "FollowResult", "build_carry_model", "densify", "follow_route", "stop_reason",
+           "random_postures", "main"]
+
+TILT_DEG = 5.0
+"""The controller's tilt bound (``controller.tilt_max_deg`` default)."""
+
+
+@dataclass
+class CarryModel:
+    """The diagram and the handles :func:`solve_posture` needs (built by :func:`build_carry_model`)."""
+    diagram: object
+    plant: object
+    scene_graph: object
+    left_ee: object
+    right_ee: object
+    tray_frame: object
+    X_left_right: object          # RigidTransform: the right hand's pose in the left hand's frame
+    q_start: np.ndarray           # (14,) the scenario's start joints, left then right
+    joint_names: tuple
+    context: object = field(default=None, repr=False)
+
+    def __post_init__(self):
+        self.context = self.diagram.CreateDefaultContext()
+
+    @property
+    def lower(self) -> np.ndarray:
+        return self.plant.GetPositionLowerLimits()
+
+    @property
+    def upper(self) -> np.ndarray:
+        return self.plant.GetPositionUpperLimits()
+
+    def tray_position(self, q) -> np.ndarray:
+        ctx = self.plant.GetMyMutableContextFromRoot(self.context)
+        self.plant.SetPositions(ctx, np.asarray(q, float))
+        return self.tray_frame.CalcPoseInWorld(ctx).translation().copy()
+
+    def closest(self, q, cutoff: float = 0.5) -> tuple[float, str, str]:
+        """(distance, robot geometry, obstacle) of the closest robot-obstacle pair within ``cutoff``
+        (``(cutoff, "", "")`` if none)."""
+        ctx = self.plant.GetMyMutableContextFromRoot(self.context)
+        self.plant.SetPositions(ctx, np.asarray(q, float))
+        query = self.scene_graph.get_query_output_port().Eval(self.scene_graph.GetMyContextFromRoot(self.context))
+        inspector = query.inspector()
+        best = (cutoff, "", "")
+        for r in query.ComputeSignedDistancePairwiseClosestPoints(cutoff):
+            if r.distance < best[0]:
+                names = [self._name(inspector, g) for g in (r.id_A, r.id_B)]
+                best = (float(r.distance), *sorted(names, key=lambda n: n.startswith("obstacle")))
+        return best
+
+    def _name(self, inspector, geometry_id) -> str:
+        """``model/body`` of a robot geometry (as metrics.json names bodies), the obstacle's name else."""
+        body = self.plant.GetBodyFromFrameId(inspector.GetFrameId(geometry_id))
+        if body is None or body.index() == self.plant.world_body().index():
+            return inspector.GetName(geometry_id)
+        return f"{self.plant.GetModelInstanceName(body.model_instance())}/{body.name()}"
+
+
+def _obstacle_shapes(scenario):
+    from pydrake.geometry import Ellipsoid, Sphere
+
+    shapes = []
+    for i, o in enumerate(scenario.obstacles or []):
+        if np.any(np.asarray(o.velocity, float) != 0.0) or o.start_time > 0.0:
+            raise ValueError(f"obstacles[{i}]: moves or appears later (velocity {o.velocity}, start_time "
+                             f"{o.start_time}); the whole-body check is for static scenes")
+        r = np.asarray(o.radii, float)
+        shapes.append((np.asarray(o.center, float), Sphere(r[0]) if np.allclose(r, r[0]) else Ellipsoid(*r)))
+    return shapes
+
+
+def build_carry_model(scenario) -> CarryModel:
+    """The carrying robot and the static obstacles of ``scenario`` (see the module's text)."""
+    from pydrake.geometry import CollisionFilterDeclaration, GeometrySet, ProximityProperties
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+    from pydrake.systems.framework import DiagramBuilder
+
+    from pmaf_drake import scene as S
+
+    shapes = _obstacle_shapes(scenario)
+    q_left = np.asarray(scenario.robot.q_left, float)
+    q_right = np.asarray(scenario.robot.q_right, float)
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+    parser = S.configure_parser(Parser(plant))
+    parser.AddModels(url=S.DIRECTIVES_URL)
+    parser.AddModels(url=S.CUP_URLS["feet"])
+    inst = plant.GetModelInstanceByName
+    models = [inst(n) for n in ("left_panda", "right_panda", "tray", "cup", "table")]
+    left, right = models[0], models[1]
+    X_W_l, X_W_r = S.ee_poses_at(q_left, q_right)
+    X_W_tray = S.tray_pose_between(X_W_l, X_W_r)
+    left_ee, right_ee = plant.GetFrameByName(S.EE_FRAME, left), plant.GetFrameByName(S.EE_FRAME, right)
+    tray = plant.GetBodyByName("tray", models[2])
+    cup = plant.GetBodyByName("cup", models[3])
+    plant.WeldFrames(left_ee, tray.body_frame(), X_W_l.inverse() @ X_W_tray)
+    plant.WeldFrames(tray.body_frame(), cup.body_frame(), RigidTransform([0.0, 0.0, S.TRAY_THICKNESS / 2]))
+    for i, (center, shape) in enumerate(shapes):
+        plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform(center), shape, f"obstacle_{i}",
+                                        ProximityProperties())
+    plant.Finalize()
+    for arm, q in ((left, q_left), (right, q_right)):
+        plant.SetDefaultPositions(arm, q)
+    robot = GeometrySet()
+    for m in models:
+        for b in plant.GetBodyIndices(m):
+            robot.Add(plant.GetBodyFrameIdOrThrow(b))
+    # The model's filters (before Build) go into every context made from the diagram.
+    scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeWithin(robot))
+    diagram = builder.Build()
+    names = tuple(f"{arm} joint {k}" for arm in ("left", "right") for k in range(1, 8))
+    model = CarryModel(diagram, plant, scene_graph, left_ee, right_ee, tray.body_frame(), X_W_l.inverse() @ X_W_r,
+                       np.concatenate([q_left, q_right]), names)
+    return model
+
+
+def solve_posture(model: CarryModel, point, q_guess, q_prev=None, joint_step: Optional[float] = 0.3,
+                  margin: Optional[float] = 0.01, tilt_deg: float = TILT_DEG) -> tuple[bool, np.ndarray]:
+    """One inverse-kinematics problem (module text): the tray's centre at ``point``, the posture
+    nearest ``q_prev`` (``q_guess`` if None) within ``joint_step`` of it (None: unbounded), every
+    robot-obstacle pair ``margin`` apart (None: no clearance constraint). Returns (success, q)."""
+    from pydrake.math import RotationMatrix
+    from pydrake.multibody.inverse_kinematics import InverseKinematics
+    from pydrake.solvers import Solve
+
+    diagram_ctx = model.diagram.CreateDefaultContext()
+    ctx = model.plant.GetMyMutableContextFromRoot(diagram_ctx)
+    ik = InverseKinematics(model.plant, ctx, with_joint_limits=True)
+    q = ik.q()
+    p_rel = model.X_left_right.translation()
+    ik.AddPositionConstraint(model.right_ee, np.zeros(3), model.left_ee, p_rel, p_rel)
+    ik.AddOrientationConstraint(model.left_ee, model.X_left_right.rotation(), model.right_ee, RotationMatrix(), 0.0)
+    ik.AddAngleBetweenVectorsConstraint(model.plant.world_frame(), [0.0, 0.0, 1.0], model.tray_frame,
+                                        [0.0, 0.0, 1.0], 0.0, np.radians(tilt_deg))
+    p = np.asarray(point, float)
+    ik.AddPositionConstraint(model.tray_frame, np.zeros(3), model.plant.world_frame(), p, p)
+    if margin is not None:
+        ik.AddMinimumDistanceLowerBoundConstraint(margin, max(0.05, margin + 0.04))
+    prog = ik.get_mutable_prog()
+    ref = np.asarray(q_guess if q_prev is None else q_prev, float)
+    prog.AddQuadraticErrorCost(np.eye(ref.size), ref, q)
+    if joint_step is not None and q_prev is not None:
+        prog.AddBoundingBoxConstraint(ref - joint_step, ref + joint_step, q)
+    prog.SetInitialGuess(q, np.asarray(q_guess, float))
+    result = Solve(prog)
+    return bool(result.is_success()), result.GetSolution(q)
+
+
+def _step(model: CarryModel, point, q, joint_step, margin):
+    """The next posture, robust to the solver's local failures: with the clearance constraint, else
+    without it and accepted if clear enough, else again with it from that posture."""
+    ok, q1 = solve_posture(model, point, q, q, joint_step, margin)
+    if ok:
+        return True, q1
+    ok, q2 = solve_posture(model, point, q, q, joint_step, None)
+    if not ok:
+        return False, q
+    if model.closest(q2)[0] >= margin:
+        return True, q2
+    ok, q3 = solve_posture(model, point, q2, q, joint_step, margin)
+    return ok, (q3 if ok else q)
+
+
+def densify(points, spacing: float = 0.02) -> np.ndarray:
+    """The polyline through ``points`` (N, 3) resampled so that consecutive points are at most
+    ``spacing`` apart: points closer than ``spacing`` to the last one kept are dropped (the first and
+    the last always kept), then every segment is split evenly."""
+    P = np.asarray(points, float).reshape(-1, 3)
+    if not np.all(np.isfinite(P)):
+        raise ValueError("route points must be finite")
+    if not spacing > 0:
+        raise ValueError(f"spacing must be > 0, got {spacing}")
+    keep = [P[0]]
+    for p in P[1:-1]:
+        if np.linalg.norm(p - keep[-1]) >= spacing:
+            keep.append(p)
+    if len(P) > 1:
+        keep.append(P[-1])
+    P = np.array(keep)
+    out = [P[0]]
+    for a, b in zip(P[:-1], P[1:]):
+        n = max(1, int(np.ceil(np.linalg.norm(b - a) / spacing - 1e-9)))
+        out.extend(a + (b - a) * (k + 1) / n for k in range(n))
+    return np.array(out)
+
+
+@dataclass
+class FollowResult:
+    points: np.ndarray            # (N, 3) the route followed
+    postures: np.ndarray          # (M, 14) postures at points[0..M-1]
+    min_clearance: float          # smallest robot-obstacle distance over the postures
+    reason: str = ""              # why it stopped ("" when it reached the end)
+
+    @property
+    def reached(self) -> int:
+        """Index of the last point reached."""
+        return len(self.postures) - 1
+
+    @property
+    def complete(self) -> bool:
+        return len(self.postures) == len(self.points)
+
+
+def stop_reason(model: CarryModel, point, q, joint_step: float = 0.3, margin: float = 0.01) -> str:
+    """Why no posture continues ``q`` to ``point`` (see the module's text)."""
+    ok, q_free = solve_posture(model, point, q, q, joint_step, None)
+    if not ok:
+        ok, q_free = solve_posture(model, point, q, None, None, None)
+        if not ok:
+            return ("no posture found there even touching (within the joints' ranges, from the last one as "
+                    "the initial guess): out of the arms' reach, or in another of their postures")
+        return ("the joints' ranges: no posture near the last one holds the tray there, even touching "
+                f"(one does, {np.abs(q_free - q).max():.2f} rad away)")
+    lo, hi = model.lower, model.upper
+    room = np.minimum(q_free - lo, hi - q_free)
+    d, a, b = model.closest(q_free)
+    if d >= margin:
+        return "solver"
+    tight = [model.joint_names[i] for i in np.flatnonzero(room < 1e-3)]
+    return (f"clearance: without it the nearest posture leaves {d * 100:.1f} cm between {a} and {b}"
+            + (f" (at their limits: {', '.join(tight)})" if tight else ""))
+
+
+def follow_route(model: CarryModel, points, q0=None, joint_step: float = 0.3, margin: float = 0.01,
+                 explain: bool = True) -> FollowResult:
+    """Continue the posture ``q0`` (default: the start joints; the tray must be at ``points[0]``)
+    along ``points`` (already dense: see :func:`densify`); stops at the first point without a
+    posture (module text)."""
+    P = np.asarray(points, float).reshape(-1, 3)
+    if not margin >= 0:
+        raise ValueError(f"margin must be >= 0, got {margin}")
+    q = np.asarray(model.q_start if q0 is None else q0, float)
+    if np.linalg.norm(model.tray_position(q) - P[0]) > 1e-3:
+        raise ValueError(f"the route starts at {np.round(P[0], 4).tolist()}, the tray at "
+                         f"{np.round(model.tray_position(q), 4).tolist()}")
+    postures = [q]
+    reason = ""
+    for p in P[1:]:
+        ok, qn = _step(model, p, q, joint_step, margin)
+        if not ok:
+            reason = stop_reason(model, p, q, joint_step, margin) if explain else "no posture"
+            break
+        q = qn
+        postures.append(q)
+    Q = np.array(postures)
+    return FollowResult(P, Q, min(model.closest(x)[0] for x in Q), reason)
+
+
+def random_postures(model: CarryModel, point, n: int, seed: int = 0, margin: float = 0.01) -> list:
+    """Postures holding the tray at ``point`` from ``n`` uniform random initial guesses (the ones the
+    solver found, duplicates within 0.05 rad dropped)."""
+    rng = np.random.default_rng(seed)
+    found = []
+    for _ in range(n):
+        ok, q = solve_posture(model, point, rng.uniform(model.lower, model.upper), None, None, margin)
+        if ok and all(np.abs(q - f).max() > 0.05 for f in found):
+            found.append(q)
+    return found
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    import argparse
+    import json
+
+    from pmaf_drake.errors import ScenarioError
+    from pmaf_drake.planning.feasibility import check_scenario
+    from pmaf_drake.scenario import load_scenario, overlay_text, start_absolute_position
+
+    ap = argparse.ArgumentParser(description="Can the arms carry the tray along the carried-body route of a static "
+                                             "scene with nothing of the robot, tray or cup touching an obstacle?")
+    g = ap.add_mutually_exclusive_group()
+    g.add_argument("--scenario_file")
+    g.add_argument("--scenario_name", default="dual_arm_static_1")
+    ap.add_argument("--scenario_text", help="YAML merged on top of the scenario")
+    ap.add_argument("--margin", type=float, default=0.01, help="clearance required in m (default 0.01)")
+    ap.add_argument("--route", help="the route (JSON with 'points', as feasibility --route writes); default: "
+                                    "found by feasibility with --body carried at the same margin")
+    ap.add_argument("--spacing", type=float, default=0.02, help="route resampling in m (default 0.02)")
+    ap.add_argument("--joint-step", type=float, default=0.3, help="largest joint change between points, rad")
+    ap.add_argument("--restarts", type=int, default=0, help="also follow from N random postures at the start")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    try:
+        scenario = load_scenario(name=None if args.scenario_file else args.scenario_name, file=args.scenario_file,
+                                 text=overlay_text(None, args.scenario_text))
+        if not args.margin >= 0:
+            raise ValueError(f"--margin must be >= 0, got {args.margin}")
+        if args.route:
+            pts = np.asarray(json.loads(open(args.route).read())["points"], float)
+        else:
+            res = check_scenario(scenario, "carried", 0.01, args.margin)
+            if not res["connected"]:
+                print(f"{scenario.name}: no contact-free route for the carried body at {args.margin} m")
+                return 0
+            pts = res["route"].points
+        pts = np.vstack([start_absolute_position(scenario), pts[1:-1], scenario.goal.position])
+        pts = densify(pts, args.spacing)
+        model = build_carry_model(scenario)
+    except (ScenarioError, ValueError, FileNotFoundError, KeyError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+    def report(label, r):
+        end = np.round(r.points[r.reached], 3).tolist()
+        verdict = ("reaches the goal" if r.complete else
+                   f"stops after {r.reached} of {len(r.points) - 1} steps at {end} "
+                   f"(next {np.round(r.points[r.reached + 1], 3).tolist()}): {r.reason}")
+        print(f"{label}: {verdict}; least clearance {r.min_clearance * 100:.1f} cm", flush=True)
+        return r.complete
+
+    print(f"{scenario.name}: route of {len(pts) - 1} steps of <= {args.spacing} m, clearance >= {args.margin} m, "
+          f"tilt <= {TILT_DEG} deg, joint steps <= {args.joint_step} rad", flush=True)
+    found = report("from the start joints", follow_route(model, pts, None, args.joint_step, args.margin))
+    if args.restarts:
+        starts = random_postures(model, pts[0], args.restarts, args.seed, args.margin)
+        print(f"{len(starts)} other postures hold the tray at the start ({args.restarts} random guesses)")
+        for k, q in enumerate(starts):
+            found |= report(f"posture {k}", follow_route(model, pts, q, args.joint_step, args.margin))
+    print("a contact-free carry along the route was found" if found else "no contact-free carry along the route found")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,99 @@
+"""The whole-body carry check (planning/whole_body.py): its model against hand-worked geometry of the
+model files, its inverse kinematics against the forward kinematics of another plant, its route
+following against an obstacle placed on the route, and its refusals."""
+import numpy as np
+import pytest
+
+from pmaf_drake import scene as S
+from pmaf_drake.planning import whole_body as wb
+from pmaf_drake.scenario import load_scenario, start_absolute_position
+
+CUP_TOP = S.TRAY_THICKNESS / 2 + 0.004 + 0.086   # tray centre -> cup top: half the plate, the cup body's base, its length
+CUP_RADIUS = 0.035                               # models/cup.sdf
+
+
+def _scenario(obstacles):
+    text = "{obstacles: [" + ", ".join(
+        f"{{center: {list(map(float, c))}, radii: [{r}, {r}, {r}]}}" for c, r in obstacles) + "]}"
+    return load_scenario(name="dual_arm_static_1", text=text)
+
+
+def test_model_starts_at_the_start_and_measures_the_cup():
+    p0 = start_absolute_position(load_scenario(name="dual_arm_static_1"))
+    gap, r = 0.04, 0.05
+    model = wb.build_carry_model(_scenario([(p0 + [0.0, 0.0, CUP_TOP + gap + r], r)]))
+    # The tray's centre at the start joints is the absolute position of our own kinematics.
+    np.testing.assert_allclose(model.tray_position(model.q_start), p0, atol=1e-6)
+    d, body, obstacle = model.closest(model.q_start)
+    assert obstacle == "obstacle_0" and body == "cup/cup"
+    assert d == pytest.approx(gap, abs=1e-6)
+
+
+def test_solve_posture_holds_the_grasp_tilt_and_target():
+    model = wb.build_carry_model(_scenario([]))
+    target = model.tray_position(model.q_start) + [0.01, 0.01, -0.01]
+    ok, q = wb.solve_posture(model, target, model.q_start, model.q_start, joint_step=0.3, margin=0.01)
+    assert ok
+    X_l, X_r = S.ee_poses_at(q[:7], q[7:])                     # another plant's forward kinematics
+    X_l0, X_r0 = S.ee_poses_at(model.q_start[:7], model.q_start[7:])
+    rel, rel0 = X_l.inverse() @ X_r, X_l0.inverse() @ X_r0
+    np.testing.assert_allclose(rel.GetAsMatrix4(), rel0.GetAsMatrix4(), atol=1e-5)
+    # The tray's centre is the hands' midpoint and its normal is the start normal carried by the left hand.
+    np.testing.assert_allclose((X_l.translation() + X_r.translation()) / 2, target, atol=1e-5)
+    R_l_tray = X_l0.rotation().inverse() @ S.tray_pose_between(X_l0, X_r0).rotation()
+    normal = (X_l.rotation() @ R_l_tray).matrix()[:, 2]
+    assert np.degrees(np.arccos(min(1.0, normal[2]))) <= wb.TILT_DEG + 1e-4
+    assert np.abs(q - model.q_start).max() <= 0.3 + 1e-6
+    assert np.all(q >= model.lower - 1e-9) and np.all(q <= model.upper + 1e-9)
+
+
+def test_follow_route_stops_where_the_cup_would_come_too_close():
+    p0 = start_absolute_position(load_scenario(name="dual_arm_static_1"))
+    ahead, r, margin = 0.25, 0.04, 0.01
+    # A ball at the cup's mid-height, 25 cm ahead: the plate passes 2.2 cm under it, the cup cannot.
+    model = wb.build_carry_model(_scenario([(p0 + [ahead, 0.0, 0.07], r)]))
+    route = wb.densify([p0, p0 + [0.3, 0.0, 0.0]], 0.02)
+    res = wb.follow_route(model, route, margin=margin)
+    assert not res.complete
+    assert res.reason.startswith("clearance") and "cup/cup" in res.reason and "obstacle_0" in res.reason
+    assert res.min_clearance >= margin - 1e-4
+    # Hand-worked: the cup keeps the margin while ahead - x - radius - r >= margin, i.e. x <= 0.165;
+    # the 5 deg tilt lets its upper half lean back by at most 0.07 sin(5 deg) = 6 mm.
+    x_stop = res.points[res.reached][0] - p0[0]
+    limit = ahead - CUP_RADIUS - r - margin
+    assert limit - 0.02 - 1e-6 <= x_stop <= limit + 0.07 * np.sin(np.radians(5)) + 1e-6
+
+
+def test_follow_route_reaches_the_end_in_free_space():
+    model = wb.build_carry_model(_scenario([]))
+    p0 = model.tray_position(model.q_start)
+    res = wb.follow_route(model, wb.densify([p0, p0 + [0.1, 0.0, 0.05]], 0.02))
+    assert res.complete and res.reason == ""
+    np.testing.assert_allclose(model.tray_position(res.postures[-1]), p0 + [0.1, 0.0, 0.05], atol=1e-5)
+    assert np.abs(np.diff(res.postures, axis=0)).max() <= 0.3 + 1e-6
+
+
+def test_densify():
+    P = wb.densify([[0, 0, 0], [0.001, 0, 0], [0.1, 0, 0], [0.1, 0.05, 0]], 0.02)
+    np.testing.assert_allclose(P[0], 0) and np.testing.assert_allclose(P[-1], [0.1, 0.05, 0])
+    steps = np.linalg.norm(np.diff(P, axis=0), axis=1)
+    assert steps.max() <= 0.02 + 1e-12 and steps.min() > 0.01     # the 1 mm point was dropped
+    with pytest.raises(ValueError, match="spacing"):
+        wb.densify([[0, 0, 0], [1, 0, 0]], 0.0)
+    with pytest.raises(ValueError, match="finite"):
+        wb.densify([[0, 0, 0], [np.nan, 0, 0]])
+
+
+def test_refusals():
+    with pytest.raises(ValueError, match=r"obstacles\[0\]: moves"):
+        wb.build_carry_model(load_scenario(name="dual_arm_dyn_1"))
+    model = wb.build_carry_model(_scenario([]))
+    with pytest.raises(ValueError, match="the route starts at"):
+        wb.follow_route(model, [[0.0, 0.0, 0.5], [0.1, 0.0, 0.5]])
+    with pytest.raises(ValueError, match="margin"):
+        wb.follow_route(model, [model.tray_position(model.q_start)], margin=-0.01)
+
+
+def test_cli_refuses_a_negative_margin(capsys):
+    assert wb.main(["--scenario_name", "dual_arm_static_1", "--margin", "-1"]) == 2
+    assert "--margin must be >= 0" in capsys.readouterr().err
