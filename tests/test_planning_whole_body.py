@@ -37,9 +37,10 @@ def test_solve_posture_holds_the_grasp_tilt_and_target():
     X_l, X_r = S.ee_poses_at(q[:7], q[7:])                     # another plant's forward kinematics
     X_l0, X_r0 = S.ee_poses_at(model.q_start[:7], model.q_start[7:])
     rel, rel0 = X_l.inverse() @ X_r, X_l0.inverse() @ X_r0
-    np.testing.assert_allclose(rel.GetAsMatrix4(), rel0.GetAsMatrix4(), atol=1e-5)
+    np.testing.assert_allclose(rel.translation(), rel0.translation(), atol=wb.GRASP_TOLERANCE[0] + 1e-7)
+    assert (rel0.rotation().inverse() @ rel.rotation()).ToAngleAxis().angle() <= 1.01 * wb.GRASP_TOLERANCE[1]   # SNOPT feasibility tolerance
     # The tray's centre is the hands' midpoint and its normal is the start normal carried by the left hand.
-    np.testing.assert_allclose((X_l.translation() + X_r.translation()) / 2, target, atol=1e-5)
+    np.testing.assert_allclose((X_l.translation() + X_r.translation()) / 2, target, atol=1e-4)
     R_l_tray = X_l0.rotation().inverse() @ S.tray_pose_between(X_l0, X_r0).rotation()
     normal = (X_l.rotation() @ R_l_tray).matrix()[:, 2]
     assert np.degrees(np.arccos(min(1.0, normal[2]))) <= wb.TILT_DEG + 1e-4
@@ -97,3 +98,27 @@ def test_refusals():
 def test_cli_refuses_a_negative_margin(capsys):
     assert wb.main(["--scenario_name", "dual_arm_static_1", "--margin", "-1"]) == 2
     assert "--margin must be >= 0" in capsys.readouterr().err
+
+
+def test_cli_waypoints(capsys):
+    assert wb.main(["--scenario_name", "dual_arm_static_1", "--waypoints", "[[1, 2]]"]) == 2
+    assert "--waypoints: expected a list of [x, y, z] points" in capsys.readouterr().err
+    # A route in free space (the scene's obstacles moved far away) that ends at the goal.
+    text = "{obstacles: [{center: [0, 0, 3], radii: [0.1, 0.1, 0.1]}], goal: {position: [-0.7, 0.0, 0.6]}}"
+    assert wb.main(["--scenario_name", "dual_arm_static_1", "--scenario_text", text,
+                    "--waypoints", "[[-0.74, 0.0, 0.61]]"]) == 0
+    out = capsys.readouterr().out
+    assert "from the start joints: reaches the goal" in out and "a contact-free carry along the route was found" in out
+
+
+def test_follow_route_stops_at_the_arms_reach():
+    model = wb.build_carry_model(_scenario([]))
+    p0 = model.tray_position(model.q_start)
+    # (From the start itself the tray cannot rise: it sits at the top of the reach there.)
+    res = wb.follow_route(model, wb.densify([p0, p0 + [0.3, 0.0, 0.0], p0 + [0.3, 0.0, 1.0]], 0.02))
+    assert not res.complete
+    assert res.reason.startswith(("no posture found there even touching", "the joints' ranges"))
+    # Hand-worked bound: a hand 0.57 m beside its shoulder (z 0.403) reaches at most
+    # 0.316 + 0.384 + 0.088 + 0.107 + 0.1034 + the links' offsets (< 1.08 m) from it.
+    z_stop = res.points[res.reached][2]
+    assert res.reached > 15 and p0[2] < z_stop < 0.403 + np.sqrt(1.08 ** 2 - 0.57 ** 2)

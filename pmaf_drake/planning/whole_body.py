@@ -46,6 +46,9 @@ __all__ = ["CarryModel", "FollowResult", "build_carry_model", "densify", "follow
 TILT_DEG = 5.0
 """The controller's tilt bound (``controller.tilt_max_deg`` default)."""
 
+GRASP_TOLERANCE = (1e-4, 1e-3)
+"""How exactly the right hand keeps its start pose in the left hand's frame: m per axis, rad."""
+
 
 @dataclass
 class CarryModel:
@@ -173,8 +176,12 @@ def solve_posture(model: CarryModel, point, q_guess, q_prev=None, joint_step: Op
     ik = InverseKinematics(model.plant, ctx, with_joint_limits=True)
     q = ik.q()
     p_rel = model.X_left_right.translation()
-    ik.AddPositionConstraint(model.right_ee, np.zeros(3), model.left_ee, p_rel, p_rel)
-    ik.AddOrientationConstraint(model.left_ee, model.X_left_right.rotation(), model.right_ee, RotationMatrix(), 0.0)
+    ik.AddPositionConstraint(model.right_ee, np.zeros(3), model.left_ee, p_rel - GRASP_TOLERANCE[0],
+                             p_rel + GRASP_TOLERANCE[0])
+    # An exact orientation (bound 0) is a degenerate maximum of trace(R) that SNOPT reports infeasible
+    # at 1e-5 off; GRASP_TOLERANCE keeps the grasp within 0.06 deg and 0.1 mm.
+    ik.AddOrientationConstraint(model.left_ee, model.X_left_right.rotation(), model.right_ee, RotationMatrix(),
+                                GRASP_TOLERANCE[1])
     ik.AddAngleBetweenVectorsConstraint(model.plant.world_frame(), [0.0, 0.0, 1.0], model.tray_frame,
                                         [0.0, 0.0, 1.0], 0.0, np.radians(tilt_deg))
     p = np.asarray(point, float)
@@ -248,22 +255,25 @@ class FollowResult:
 
 def stop_reason(model: CarryModel, point, q, joint_step: float = 0.3, margin: float = 0.01) -> str:
     """Why no posture continues ``q`` to ``point`` (see the module's text)."""
+    lo, hi = model.lower, model.upper
+
+    def at_limits(x, tol=1e-3):
+        tight = [model.joint_names[i] for i in np.flatnonzero(np.minimum(x - lo, hi - x) < tol)]
+        return f" ({', '.join(tight)} at {'its' if len(tight) == 1 else 'their'} limits)" if tight else ""
+
     ok, q_free = solve_posture(model, point, q, q, joint_step, None)
     if not ok:
         ok, q_free = solve_posture(model, point, q, None, None, None)
         if not ok:
             return ("no posture found there even touching (within the joints' ranges, from the last one as "
-                    "the initial guess): out of the arms' reach, or in another of their postures")
+                    "the initial guess): out of the arms' reach, or in another of their postures; the last "
+                    "posture" + (at_limits(q, 0.01) or " has every joint 0.01 rad inside its range"))
         return ("the joints' ranges: no posture near the last one holds the tray there, even touching "
                 f"(one does, {np.abs(q_free - q).max():.2f} rad away)")
-    lo, hi = model.lower, model.upper
-    room = np.minimum(q_free - lo, hi - q_free)
     d, a, b = model.closest(q_free)
     if d >= margin:
         return "solver"
-    tight = [model.joint_names[i] for i in np.flatnonzero(room < 1e-3)]
-    return (f"clearance: without it the nearest posture leaves {d * 100:.1f} cm between {a} and {b}"
-            + (f" (at their limits: {', '.join(tight)})" if tight else ""))
+    return f"clearance: without it the nearest posture leaves {d * 100:.1f} cm between {a} and {b}" + at_limits(q_free)
 
 
 def follow_route(model: CarryModel, points, q0=None, joint_step: float = 0.3, margin: float = 0.01,
@@ -320,6 +330,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     ap.add_argument("--margin", type=float, default=0.01, help="clearance required in m (default 0.01)")
     ap.add_argument("--route", help="the route (JSON with 'points', as feasibility --route writes); default: "
                                     "found by feasibility with --body carried at the same margin")
+    ap.add_argument("--waypoints", help="the route as a YAML list of points between the start and the goal, "
+                                        "e.g. '[[-0.6, 0, 0.385], [-0.35, 0, 0.385]]' (instead of --route)")
     ap.add_argument("--spacing", type=float, default=0.02, help="route resampling in m (default 0.02)")
     ap.add_argument("--joint-step", type=float, default=0.3, help="largest joint change between points, rad")
     ap.add_argument("--restarts", type=int, default=0, help="also follow from N random postures at the start")
@@ -330,7 +342,17 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                                  text=overlay_text(None, args.scenario_text))
         if not args.margin >= 0:
             raise ValueError(f"--margin must be >= 0, got {args.margin}")
-        if args.route:
+        if args.route and args.waypoints:
+            raise ValueError("--route and --waypoints: give one of them")
+        if args.waypoints:
+            from pydrake.common.yaml import yaml_load
+
+            try:
+                way = np.asarray(yaml_load(data=args.waypoints), float).reshape(-1, 3)
+            except (RuntimeError, TypeError, ValueError) as exc:
+                raise ValueError(f"--waypoints: expected a list of [x, y, z] points, got {args.waypoints!r}") from exc
+            pts = np.vstack([start_absolute_position(scenario), way, scenario.goal.position])
+        elif args.route:
             pts = np.asarray(json.loads(open(args.route).read())["points"], float)
         else:
             res = check_scenario(scenario, "carried", 0.01, args.margin)
