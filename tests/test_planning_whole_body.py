@@ -122,3 +122,23 @@ def test_follow_route_stops_at_the_arms_reach():
     # 0.316 + 0.384 + 0.088 + 0.107 + 0.1034 + the links' offsets (< 1.08 m) from it.
     z_stop = res.points[res.reached][2]
     assert res.reached > 15 and p0[2] < z_stop < 0.403 + np.sqrt(1.08 ** 2 - 0.57 ** 2)
+
+
+def test_explore_goes_around_an_obstacle():
+    # A ball on the straight line 20 cm ahead; the goal 35 cm ahead. The tree must leave the line.
+    p0 = start_absolute_position(load_scenario(name="dual_arm_static_1"))
+    ball = p0 + [0.2, 0.0, 0.05]
+    goal = p0 + [0.35, 0.0, -0.05]
+    model = wb.build_carry_model(_scenario([(ball, 0.06)]))
+    straight = wb.follow_route(model, wb.densify([p0, goal], 0.02))
+    assert not straight.complete and straight.reason.startswith("clearance")
+    box = (p0 + [-0.05, -0.15, -0.25], p0 + [0.45, 0.15, 0.05])
+    res = wb.explore(model, goal, box, attempts=600, seed=1, goal_tolerance=0.02)
+    assert res.found
+    P, Q = res.path()
+    assert np.linalg.norm(P[0] - p0) < 1e-6 and np.linalg.norm(P[-1] - goal) <= 0.02
+    assert np.all(np.linalg.norm(np.diff(P, axis=0), axis=1) <= 0.02 + 1e-9)
+    assert np.abs(np.diff(Q, axis=0)).max() <= 0.3 + 1e-6
+    for q, p in zip(Q, P):                               # every node's posture holds its point, clear
+        np.testing.assert_allclose(model.tray_position(q), p, atol=1e-4)
+        assert model.closest(q)[0] >= 0.01 - 1e-4

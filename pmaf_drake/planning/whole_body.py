@@ -28,20 +28,23 @@ try from.
 Command line::
 
     python -m pmaf_drake.planning.whole_body --scenario_name dual_arm_static_1 --margin 0.01 [--restarts 20]
+        [--explore 6000] [--save carry.json]
 
-It first finds the carried-body route of :mod:`pmaf_drake.planning.feasibility` (``--body carried``)
-unless ``--route FILE`` (that module's ``--route`` JSON) is given.
+It follows the carried-body route of :mod:`pmaf_drake.planning.feasibility` (``--body carried``;
+``--route FILE``, that module's ``--route`` JSON, or ``--waypoints``), and with ``--explore`` grows
+the tree of :func:`explore` as well.
 """
 from __future__ import annotations
 
 import sys
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Optional, Sequence
 
 import numpy as np
 
-__all__ = ["CarryModel", "FollowResult", "build_carry_model", "densify", "follow_route", "stop_reason",
-           "random_postures", "main"]
+__all__ = ["CarryModel", "FollowResult", "ExploreResult", "build_carry_model", "densify", "follow_route",
+           "stop_reason", "explore", "random_postures", "main"]
 
 TILT_DEG = 5.0
 """The controller's tilt bound (``controller.tilt_max_deg`` default)."""
@@ -259,21 +262,23 @@ def stop_reason(model: CarryModel, point, q, joint_step: float = 0.3, margin: fl
 
     def at_limits(x, tol=1e-3):
         tight = [model.joint_names[i] for i in np.flatnonzero(np.minimum(x - lo, hi - x) < tol)]
-        return f" ({', '.join(tight)} at {'its' if len(tight) == 1 else 'their'} limits)" if tight else ""
+        return f"{', '.join(tight)} at {'its limit' if len(tight) == 1 else 'their limits'}" if tight else ""
 
     ok, q_free = solve_posture(model, point, q, q, joint_step, None)
     if not ok:
         ok, q_free = solve_posture(model, point, q, None, None, None)
         if not ok:
             return ("no posture found there even touching (within the joints' ranges, from the last one as "
-                    "the initial guess): out of the arms' reach, or in another of their postures; the last "
-                    "posture" + (at_limits(q, 0.01) or " has every joint 0.01 rad inside its range"))
+                    "the initial guess): out of the arms' reach, or in another of their postures; in the last "
+                    "posture " + (at_limits(q, 0.01) or "every joint is 0.01 rad inside its range"))
         return ("the joints' ranges: no posture near the last one holds the tray there, even touching "
                 f"(one does, {np.abs(q_free - q).max():.2f} rad away)")
     d, a, b = model.closest(q_free)
     if d >= margin:
         return "solver"
-    return f"clearance: without it the nearest posture leaves {d * 100:.1f} cm between {a} and {b}" + at_limits(q_free)
+    tight = at_limits(q_free)
+    return (f"clearance: without it the nearest posture leaves {d * 100:.1f} cm between {a} and {b}"
+            + (f" ({tight})" if tight else ""))
 
 
 def follow_route(model: CarryModel, points, q0=None, joint_step: float = 0.3, margin: float = 0.01,
@@ -299,6 +304,75 @@ def follow_route(model: CarryModel, points, q0=None, joint_step: float = 0.3, ma
         postures.append(q)
     Q = np.array(postures)
     return FollowResult(P, Q, min(model.closest(x)[0] for x in Q), reason)
+
+
+@dataclass
+class ExploreResult:
+    points: np.ndarray            # (N, 3) tray positions of the tree's nodes
+    postures: np.ndarray          # (N, 14) their postures
+    parent: np.ndarray            # (N,) index of each node's parent (-1 for the root)
+    goal_node: int                # the node at the goal, -1 if none was reached
+    attempts: int                 # extensions tried
+
+    @property
+    def found(self) -> bool:
+        return self.goal_node >= 0
+
+    def closest_to(self, goal) -> tuple[int, float]:
+        d = np.linalg.norm(self.points - np.asarray(goal, float), axis=1)
+        return int(np.argmin(d)), float(d.min())
+
+    def path(self, node: Optional[int] = None) -> tuple[np.ndarray, np.ndarray]:
+        """(points, postures) from the root to ``node`` (default: the goal node)."""
+        k = self.goal_node if node is None else node
+        if k < 0:
+            raise ValueError("no goal node: the tree did not reach the goal")
+        idx = []
+        while k >= 0:
+            idx.append(k)
+            k = int(self.parent[k])
+        idx = idx[::-1]
+        return self.points[idx], self.postures[idx]
+
+
+def explore(model: CarryModel, goal, box, attempts: int = 2000, seed: int = 0, step: float = 0.02,
+            goal_bias: float = 0.2, joint_step: float = 0.3, margin: float = 0.01,
+            goal_tolerance: float = 0.02, q0=None) -> ExploreResult:
+    """A tree of tray positions, each with a posture carried from its parent's (RRT in the tray's
+    position, the posture continued by :func:`solve_posture` as in :func:`follow_route`): each
+    attempt draws a target (the goal with probability ``goal_bias``, else uniform in ``box`` = (lo,
+    hi)), steps ``step`` from the nearest node toward it and keeps the new node if a posture holds
+    the tray there with ``margin`` of clearance; it stops at the first node within ``goal_tolerance``
+    of the goal (default 2 cm: ``tray_at_goal``'s goal tolerance + 1 cm). It explores routes where
+    :func:`follow_route` follows one; a node keeps the first posture that reached it, so an empty
+    result is not a proof."""
+    rng = np.random.default_rng(seed)
+    lo, hi = (np.asarray(b, float) for b in box)
+    goal = np.asarray(goal, float)
+    q = np.asarray(model.q_start if q0 is None else q0, float)
+    P, Q, parent = [model.tray_position(q)], [q], [-1]
+    goal_node = -1
+    for _ in range(attempts):
+        target = goal if rng.random() < goal_bias else rng.uniform(lo, hi)
+        A = np.asarray(P)
+        k = int(np.argmin(np.linalg.norm(A - target, axis=1)))
+        d = target - A[k]
+        n = np.linalg.norm(d)
+        if n < 1e-9:
+            continue
+        new = target if n <= step else A[k] + d * (step / n)
+        if target is not goal and np.linalg.norm(A - new, axis=1).min() < 0.25 * step:
+            continue                                    # already covered
+        ok, qn = _step(model, new, Q[k], joint_step, margin)
+        if not ok:
+            continue
+        P.append(new)
+        Q.append(qn)
+        parent.append(k)
+        if np.linalg.norm(new - goal) <= goal_tolerance:
+            goal_node = len(P) - 1
+            break
+    return ExploreResult(np.asarray(P), np.asarray(Q), np.asarray(parent), goal_node, _ + 1 if attempts else 0)
 
 
 def random_postures(model: CarryModel, point, n: int, seed: int = 0, margin: float = 0.01) -> list:
@@ -335,6 +409,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     ap.add_argument("--spacing", type=float, default=0.02, help="route resampling in m (default 0.02)")
     ap.add_argument("--joint-step", type=float, default=0.3, help="largest joint change between points, rad")
     ap.add_argument("--restarts", type=int, default=0, help="also follow from N random postures at the start")
+    ap.add_argument("--explore", type=int, default=0, metavar="N",
+                    help="also grow a tree of tray positions with carried postures from the start joints "
+                         "(N extension attempts; explore())")
+    ap.add_argument("--box", default="[[-1.0, -0.4, 0.15], [0.8, 0.4, 1.2]]",
+                    help="the tree's sampling box [[x, y, z] low, [x, y, z] high] in m")
+    ap.add_argument("--save", help="write the carry found (tray points and postures, JSON) to this file")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     try:
@@ -362,6 +442,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             pts = res["route"].points
         pts = np.vstack([start_absolute_position(scenario), pts[1:-1], scenario.goal.position])
         pts = densify(pts, args.spacing)
+        from pydrake.common.yaml import yaml_load
+
+        try:
+            box = np.asarray(yaml_load(data=args.box), float).reshape(2, 3)
+        except (RuntimeError, TypeError, ValueError) as exc:
+            raise ValueError(f"--box: expected [[x, y, z], [x, y, z]], got {args.box!r}") from exc
+        if not np.all(box[1] > box[0]):
+            raise ValueError(f"--box: the high corner must exceed the low one, got {box.tolist()}")
         model = build_carry_model(scenario)
     except (ScenarioError, ValueError, FileNotFoundError, KeyError) as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -377,13 +465,34 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
     print(f"{scenario.name}: route of {len(pts) - 1} steps of <= {args.spacing} m, clearance >= {args.margin} m, "
           f"tilt <= {TILT_DEG} deg, joint steps <= {args.joint_step} rad", flush=True)
-    found = report("from the start joints", follow_route(model, pts, None, args.joint_step, args.margin))
+    carry = None
+    r = follow_route(model, pts, None, args.joint_step, args.margin)
+    if report("from the start joints", r):
+        carry = (r.points, r.postures)
     if args.restarts:
         starts = random_postures(model, pts[0], args.restarts, args.seed, args.margin)
         print(f"{len(starts)} other postures hold the tray at the start ({args.restarts} random guesses)")
         for k, q in enumerate(starts):
-            found |= report(f"posture {k}", follow_route(model, pts, q, args.joint_step, args.margin))
-    print("a contact-free carry along the route was found" if found else "no contact-free carry along the route found")
+            r = follow_route(model, pts, q, args.joint_step, args.margin)
+            if report(f"posture {k}", r) and carry is None:
+                carry = (r.points, r.postures)
+    print("a contact-free carry along the route was found" if carry else "no contact-free carry along the route found")
+    if args.explore:
+        tol = scenario.goal.tolerance + 0.01
+        t = explore(model, scenario.goal.position, box, args.explore, args.seed, args.spacing, joint_step=args.joint_step,
+                    margin=args.margin, goal_tolerance=tol)
+        k, d = t.closest_to(scenario.goal.position)
+        print(f"tree from the start joints ({t.attempts} attempts, {len(t.points)} nodes, box {box.tolist()}): "
+              + (f"reaches the goal (within {tol * 100:.0f} cm) after {len(t.path()[0]) - 1} steps" if t.found else
+                 f"does not reach the goal; its closest node {np.round(t.points[k], 3).tolist()} is {d * 100:.1f} cm "
+                 "from it"), flush=True)
+        if t.found and carry is None:
+            carry = t.path()
+    if args.save and carry is not None:
+        Path(args.save).write_text(json.dumps({"scenario": scenario.name, "margin": args.margin,
+                                               "points": np.round(carry[0], 5).tolist(),
+                                               "postures": np.round(carry[1], 6).tolist()}))
+        print(f"wrote {args.save}")
     return 0
 
 
