@@ -44,6 +44,11 @@ def test_solve_posture_holds_the_grasp_tilt_and_target():
     R_l_tray = X_l0.rotation().inverse() @ S.tray_pose_between(X_l0, X_r0).rotation()
     normal = (X_l.rotation() @ R_l_tray).matrix()[:, 2]
     assert np.degrees(np.arccos(min(1.0, normal[2]))) <= wb.TILT_DEG + 1e-4
+    # The long axis (left hand -> right hand, horizontal) within the yaw bound of its start direction.
+    axis, axis0 = X_r.translation() - X_l.translation(), X_r0.translation() - X_l0.translation()
+    axis[2] = axis0[2] = 0.0
+    cos = axis @ axis0 / np.linalg.norm(axis) / np.linalg.norm(axis0)
+    assert np.degrees(np.arccos(min(1.0, cos))) <= wb.YAW_DEG + 1e-3
     assert np.abs(q - model.q_start).max() <= 0.3 + 1e-6
     assert np.all(q >= model.lower - 1e-9) and np.all(q <= model.upper + 1e-9)
 

@@ -186,7 +186,7 @@ class ClearanceGuard:
     number of pairs whose condition bound; ``last`` holds the last call's closest pair for reports.
     """
 
-    def __init__(self, primitives: Primitives, clearance: float = 0.01, activation: float = 0.12,
+    def __init__(self, primitives: Primitives, clearance: float = 0.01, activation: float = 0.25,
                  gain: float = 2.0, kinematics: DualArmKinematics | None = None, joint_row_speed: float = 2.0,
                  max_speed: float = 2.0, backend: str = "auto"):
         if not (clearance >= 0 and activation > clearance and gain > 0):

@@ -183,9 +183,11 @@ class ControllerConfig:
     # position), the ball of the authors' success criterion
     clearance_control_sphere: bool = True
     clearance_distance: float = 0.01  # m, the clearance kept (d_s)
-    # m, pairs closer than this are checked (beyond d_s + v/γ for the fastest approach v: a pair
-    # binds from d_s + v/γ on)
-    clearance_activation: float = 0.12
+    # m, pairs closer than this are checked. A pair binds from d_s + v/γ on (v its approach speed),
+    # so beyond that for the fastest approach: the tray's 0.2 m/s plus an obstacle's 0.15 m/s bind
+    # from 0.185 m. At 0.12 a faster pair entered already binding and the escape jumped (generated
+    # scenes, five options, seeds 0 / 1: success 92 / 91 -> 92 / 94 %, cups lost 6 / 7 -> 5 / 4).
+    clearance_activation: float = 0.25
     # 1/s (γ): a pair may approach at γ (d - d_s). 5 1/s let an obstacle rising at 0.1 m/s
     # (dual_arm_dyn_2) bind 2 cm before the clearance and the sudden escape shook the cup off; 2 1/s
     # starts the escape 5 cm out.

@@ -49,6 +49,10 @@ __all__ = ["CarryModel", "FollowResult", "ExploreResult", "build_carry_model", "
 TILT_DEG = 5.0
 """The controller's tilt bound (``controller.tilt_max_deg`` default)."""
 
+YAW_DEG = 3.0
+"""How far the tray may turn about the vertical from its start direction: the controller's yaw task
+(``controller.yaw_gain``) holds it there (within 1-3 deg on the shipped scenes)."""
+
 GRASP_TOLERANCE = (1e-4, 1e-3)
 """How exactly the right hand keeps its start pose in the left hand's frame: m per axis, rad."""
 
@@ -65,6 +69,8 @@ class CarryModel:
     X_left_right: object          # RigidTransform: the right hand's pose in the left hand's frame
     q_start: np.ndarray           # (14,) the scenario's start joints, left then right
     joint_names: tuple
+    tray_x0: np.ndarray           # (3,) the tray's long axis (left hand -> right hand) at the start
+    yaw_deg: Optional[float] = None  # see solve_posture; set by build_carry_model
     context: object = field(default=None, repr=False)
 
     def __post_init__(self):
@@ -118,8 +124,9 @@ def _obstacle_shapes(scenario):
     return shapes
 
 
-def build_carry_model(scenario) -> CarryModel:
-    """The carrying robot and the static obstacles of ``scenario`` (see the module's text)."""
+def build_carry_model(scenario, yaw_deg: Optional[float] = YAW_DEG) -> CarryModel:
+    """The carrying robot and the static obstacles of ``scenario`` (see the module's text); every
+    posture problem on it holds the tray's yaw within ``yaw_deg`` of the start (None: free)."""
     from pydrake.geometry import CollisionFilterDeclaration, GeometrySet, ProximityProperties
     from pydrake.math import RigidTransform
     from pydrake.multibody.parsing import Parser
@@ -161,15 +168,19 @@ def build_carry_model(scenario) -> CarryModel:
     diagram = builder.Build()
     names = tuple(f"{arm} joint {k}" for arm in ("left", "right") for k in range(1, 8))
     model = CarryModel(diagram, plant, scene_graph, left_ee, right_ee, tray.body_frame(), X_W_l.inverse() @ X_W_r,
-                       np.concatenate([q_left, q_right]), names)
+                       np.concatenate([q_left, q_right]), names, X_W_tray.rotation().matrix()[:, 0].copy(), yaw_deg)
     return model
 
 
 def solve_posture(model: CarryModel, point, q_guess, q_prev=None, joint_step: Optional[float] = 0.3,
-                  margin: Optional[float] = 0.01, tilt_deg: float = TILT_DEG) -> tuple[bool, np.ndarray]:
+                  margin: Optional[float] = 0.01, tilt_deg: float = TILT_DEG,
+                  yaw_deg="model") -> tuple[bool, np.ndarray]:
     """One inverse-kinematics problem (module text): the tray's centre at ``point``, the posture
     nearest ``q_prev`` (``q_guess`` if None) within ``joint_step`` of it (None: unbounded), every
-    robot-obstacle pair ``margin`` apart (None: no clearance constraint). Returns (success, q)."""
+    robot-obstacle pair ``margin`` apart (None: no clearance constraint), and with ``yaw_deg`` the
+    tray's long axis (the line between the hands) within ``yaw_deg`` of its start direction (as the
+    controller's yaw task holds it; None: the turn about the vertical free; default: the model's
+    ``yaw_deg``). Returns (success, q)."""
     from pydrake.math import RotationMatrix
     from pydrake.multibody.inverse_kinematics import InverseKinematics
     from pydrake.solvers import Solve
@@ -187,6 +198,11 @@ def solve_posture(model: CarryModel, point, q_guess, q_prev=None, joint_step: Op
                                 GRASP_TOLERANCE[1])
     ik.AddAngleBetweenVectorsConstraint(model.plant.world_frame(), [0.0, 0.0, 1.0], model.tray_frame,
                                         [0.0, 0.0, 1.0], 0.0, np.radians(tilt_deg))
+    if isinstance(yaw_deg, str):
+        yaw_deg = model.yaw_deg
+    if yaw_deg is not None:
+        ik.AddAngleBetweenVectorsConstraint(model.plant.world_frame(), model.tray_x0, model.tray_frame,
+                                            [1.0, 0.0, 0.0], 0.0, np.radians(yaw_deg))
     p = np.asarray(point, float)
     ik.AddPositionConstraint(model.tray_frame, np.zeros(3), model.plant.world_frame(), p, p)
     if margin is not None:
@@ -407,6 +423,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     ap.add_argument("--waypoints", help="the route as a YAML list of points between the start and the goal, "
                                         "e.g. '[[-0.6, 0, 0.385], [-0.35, 0, 0.385]]' (instead of --route)")
     ap.add_argument("--spacing", type=float, default=0.02, help="route resampling in m (default 0.02)")
+    ap.add_argument("--yaw-deg", type=float, default=YAW_DEG,
+                    help=f"how far the tray may turn about the vertical from its start (default {YAW_DEG}; "
+                         "negative: free)")
     ap.add_argument("--joint-step", type=float, default=0.3, help="largest joint change between points, rad")
     ap.add_argument("--restarts", type=int, default=0, help="also follow from N random postures at the start")
     ap.add_argument("--explore", type=int, default=0, metavar="N",
@@ -450,7 +469,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             raise ValueError(f"--box: expected [[x, y, z], [x, y, z]], got {args.box!r}") from exc
         if not np.all(box[1] > box[0]):
             raise ValueError(f"--box: the high corner must exceed the low one, got {box.tolist()}")
-        model = build_carry_model(scenario)
+        model = build_carry_model(scenario, None if args.yaw_deg < 0 else args.yaw_deg)
     except (ScenarioError, ValueError, FileNotFoundError, KeyError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -463,8 +482,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f"{label}: {verdict}; least clearance {r.min_clearance * 100:.1f} cm", flush=True)
         return r.complete
 
+    yaw = "free" if model.yaw_deg is None else f"<= {model.yaw_deg:g} deg"
     print(f"{scenario.name}: route of {len(pts) - 1} steps of <= {args.spacing} m, clearance >= {args.margin} m, "
-          f"tilt <= {TILT_DEG} deg, joint steps <= {args.joint_step} rad", flush=True)
+          f"tilt <= {TILT_DEG:g} deg, yaw {yaw}, joint steps <= {args.joint_step} rad", flush=True)
     carry = None
     r = follow_route(model, pts, None, args.joint_step, args.margin)
     if report("from the start joints", r):
