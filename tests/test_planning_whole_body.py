@@ -147,3 +147,18 @@ def test_explore_goes_around_an_obstacle():
     for q, p in zip(Q, P):                               # every node's posture holds its point, clear
         np.testing.assert_allclose(model.tray_position(q), p, atol=1e-4)
         assert model.closest(q)[0] >= 0.01 - 1e-4
+
+
+def test_follow_with_controller_on_a_free_line():
+    # The controller along a 10 cm line in free space (forward and 5 cm down): it tracks it and ends at
+    # its end. A ball 30 cm above the cup at the end is nearest at the start, where the cup's top rim
+    # is 0.1 - 0.035 m behind and 0.3 m below its centre (hand-worked).
+    p0 = start_absolute_position(load_scenario(name="dual_arm_static_1"))
+    end = p0 + [0.1, 0.0, -0.05]
+    sc = _scenario([(end + [0.0, 0.0, CUP_TOP + 0.3 + 0.05], 0.05)])
+    model = wb.build_carry_model(sc)
+    f = wb.follow_with_controller(model, sc, [p0, end], speed=0.1, settle_s=1.0)
+    assert f["tracking_error_mm"]["max"] < 20.0 and f["final_error_mm"] < 2.0
+    assert f["closest"] == ("cup/cup", "obstacle_0")
+    assert f["min_clearance_m"] == pytest.approx(np.hypot(0.1 - CUP_RADIUS, 0.3) - 0.05, abs=0.003)
+    np.testing.assert_allclose(f["closest_at"], p0, atol=0.005)

@@ -28,7 +28,7 @@ try from.
 Command line::
 
     python -m pmaf_drake.planning.whole_body --scenario_name dual_arm_static_1 --margin 0.01 [--restarts 20]
-        [--explore 6000] [--save carry.json]
+        [--explore 6000] [--save carry.json] [--follow]
 
 It follows the carried-body route of :mod:`pmaf_drake.planning.feasibility` (``--body carried``;
 ``--route FILE``, that module's ``--route`` JSON, or ``--waypoints``), and with ``--explore`` grows
@@ -44,7 +44,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 __all__ = ["CarryModel", "FollowResult", "ExploreResult", "build_carry_model", "densify", "follow_route",
-           "stop_reason", "explore", "random_postures", "main"]
+           "stop_reason", "explore", "follow_with_controller", "random_postures", "main"]
 
 TILT_DEG = 5.0
 """The controller's tilt bound (``controller.tilt_max_deg`` default)."""
@@ -391,6 +391,32 @@ def explore(model: CarryModel, goal, box, attempts: int = 2000, seed: int = 0, s
     return ExploreResult(np.asarray(P), np.asarray(Q), np.asarray(parent), goal_node, _ + 1 if attempts else 0)
 
 
+def follow_with_controller(model: CarryModel, scenario, points, speed: float = 0.1, settle_s: float = 3.0) -> dict:
+    """The scenario's CoSTP controller in the kinematic loop (:mod:`pmaf_drake.control.kinematic_loop`,
+    the commanded joints are the robot) fed ``points`` as its reference at ``speed`` m/s, then
+    ``settle_s`` at the last point; the executed postures measured with this model. Returns tracking
+    error (mean / max, mm), the final distance to the last point (mm) and the closest robot-obstacle
+    pair over the run (every 50 ms)."""
+    from pmaf_drake.control.costp import CostpCore
+    from pmaf_drake.control.kinematic_loop import run_kinematic_loop
+
+    P = np.asarray(points, float).reshape(-1, 3)
+    arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))]
+    s = np.r_[np.arange(0.0, arc[-1], speed * 0.01), arc[-1]]
+    ref = np.column_stack([np.interp(s, arc, P[:, d]) for d in range(3)])
+    core = CostpCore(scenario.controller)
+    every = max(1, int(round(0.01 / core.T)))
+    steps = len(ref) * every + int(round(settle_s / core.T))
+    _, logs = run_kinematic_loop(core, model.q_start, lambda i: ref[min(i // every, len(ref) - 1)], steps, d_min=0.1)
+    p, q = logs["absolute_position"][1], logs["commanded_joints"][1]
+    e = np.linalg.norm(logs["tracking_error"][1], axis=1)
+    near = [(*model.closest(x), i) for i, x in enumerate(q) if i % 5 == 0]
+    d, a, b, i = min(near)
+    return {"tracking_error_mm": {"mean": 1e3 * float(e.mean()), "max": 1e3 * float(e.max())},
+            "final_error_mm": 1e3 * float(np.linalg.norm(p[-1] - P[-1])),
+            "min_clearance_m": d, "closest": (a, b), "closest_at": p[i].tolist()}
+
+
 def random_postures(model: CarryModel, point, n: int, seed: int = 0, margin: float = 0.01) -> list:
     """Postures holding the tray at ``point`` from ``n`` uniform random initial guesses (the ones the
     solver found, duplicates within 0.05 rad dropped)."""
@@ -434,6 +460,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     ap.add_argument("--box", default="[[-1.0, -0.4, 0.15], [0.8, 0.4, 1.2]]",
                     help="the tree's sampling box [[x, y, z] low, [x, y, z] high] in m")
     ap.add_argument("--save", help="write the carry found (tray points and postures, JSON) to this file")
+    ap.add_argument("--follow", action="store_true",
+                    help="run the scenario's controller (kinematic loop, 0.1 m/s) along the carry found and "
+                         "measure the robot's clearance")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     try:
@@ -508,6 +537,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                  "from it"), flush=True)
         if t.found and carry is None:
             carry = t.path()
+    if args.follow and carry is not None:
+        f = follow_with_controller(model, scenario, np.vstack([carry[0], scenario.goal.position]))
+        te = f["tracking_error_mm"]
+        print(f"followed by the controller (kinematic loop): tracking error {te['mean']:.1f} mean / {te['max']:.1f} max "
+              f"mm, {f['final_error_mm']:.1f} mm from the goal; least clearance {f['min_clearance_m'] * 100:+.1f} cm "
+              f"({f['closest'][0]} and {f['closest'][1]} at {np.round(f['closest_at'], 3).tolist()})")
     if args.save and carry is not None:
         Path(args.save).write_text(json.dumps({"scenario": scenario.name, "margin": args.margin,
                                                "points": np.round(carry[0], 5).tolist(),
