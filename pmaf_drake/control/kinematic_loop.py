@@ -53,6 +53,21 @@ def run_kinematic_loop(core: CostpCore, q0, targets: Callable[[int], np.ndarray]
     return x, logs
 
 
+def run_along_path(config, q0, points, speed: float = 0.2, settle_s: float = 5.0):
+    """A :class:`CostpCore` of ``config`` from joints ``q0`` fed the polyline ``points`` (N, 3) as
+    planner references: resampled every ``speed`` x 10 ms (one planner period), then held
+    ``settle_s`` at its end. Returns (the references (M, 3), the logs of :func:`run_kinematic_loop`)."""
+    P = np.asarray(points, float).reshape(-1, 3)
+    arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))]
+    s = np.r_[np.arange(0.0, arc[-1], speed * 0.01), arc[-1]]
+    ref = np.column_stack([np.interp(s, arc, P[:, d]) for d in range(3)])
+    core = CostpCore(config)
+    every = max(1, int(round(0.01 / core.T)))
+    steps = len(ref) * every + int(round(settle_s / core.T))
+    _, logs = run_kinematic_loop(core, np.asarray(q0, float), lambda i: ref[min(i // every, len(ref) - 1)], steps,
+                                 d_min=0.1)
+    return ref, logs
+
 def straight_line_metrics(config=None, goal=(0.5, 0.0, 0.7), duration: float = 9.5) -> dict:
     """Worst-case numbers of the kinematic loop on the straight line from the start pose."""
     import math

@@ -390,8 +390,7 @@ def follow_route(scenario, route: Route, smooth: int = 7, speed: float = 0.2, se
     posture there); whether the arms can pass from one posture to the next along it is what this
     answers. Returns tracking error (mean / max, mm), the final distance to the route's end (mm), the
     carried body's smallest clearance along the executed positions (m) and the smallest joint margin."""
-    from pmaf_drake.control.costp import CostpCore
-    from pmaf_drake.control.kinematic_loop import run_kinematic_loop
+    from pmaf_drake.control.kinematic_loop import run_along_path
     from pmaf_drake.planning.reach import joint_margin
 
     P = np.asarray(route.points, float)
@@ -400,14 +399,8 @@ def follow_route(scenario, route: Route, smooth: int = 7, speed: float = 0.2, se
     if smooth > 1:
         pad = np.vstack([np.repeat(P[:1], smooth // 2, 0), P, np.repeat(P[-1:], smooth // 2, 0)])
         P = np.column_stack([np.convolve(pad[:, d], np.ones(smooth) / smooth, mode="valid") for d in range(3)])
-    arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))]
-    s = np.r_[np.arange(0.0, arc[-1], speed * 0.01), arc[-1]]
-    ref = np.column_stack([np.interp(s, arc, P[:, d]) for d in range(3)])
-    core = CostpCore(scenario.controller)
-    every = max(1, int(round(0.01 / core.T)))
-    steps = len(ref) * every + int(round(settle_s / core.T))
-    _, logs = run_kinematic_loop(core, np.r_[scenario.robot.q_left, scenario.robot.q_right],
-                                 lambda i: ref[min(i // every, len(ref) - 1)], steps, d_min=0.1)
+    ref, logs = run_along_path(scenario.controller, np.r_[scenario.robot.q_left, scenario.robot.q_right], P, speed,
+                               settle_s)
     p = logs["absolute_position"][1]
     q = logs["commanded_joints"][1]
     e = np.linalg.norm(logs["tracking_error"][1], axis=1)

@@ -397,17 +397,10 @@ def follow_with_controller(model: CarryModel, scenario, points, speed: float = 0
     ``settle_s`` at the last point; the executed postures measured with this model. Returns tracking
     error (mean / max, mm), the final distance to the last point (mm) and the closest robot-obstacle
     pair over the run (every 50 ms)."""
-    from pmaf_drake.control.costp import CostpCore
-    from pmaf_drake.control.kinematic_loop import run_kinematic_loop
+    from pmaf_drake.control.kinematic_loop import run_along_path
 
     P = np.asarray(points, float).reshape(-1, 3)
-    arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))]
-    s = np.r_[np.arange(0.0, arc[-1], speed * 0.01), arc[-1]]
-    ref = np.column_stack([np.interp(s, arc, P[:, d]) for d in range(3)])
-    core = CostpCore(scenario.controller)
-    every = max(1, int(round(0.01 / core.T)))
-    steps = len(ref) * every + int(round(settle_s / core.T))
-    _, logs = run_kinematic_loop(core, model.q_start, lambda i: ref[min(i // every, len(ref) - 1)], steps, d_min=0.1)
+    _, logs = run_along_path(scenario.controller, model.q_start, P, speed, settle_s)
     p, q = logs["absolute_position"][1], logs["commanded_joints"][1]
     e = np.linalg.norm(logs["tracking_error"][1], axis=1)
     near = [(*model.closest(x), i) for i, x in enumerate(q) if i % 5 == 0]
