@@ -15,7 +15,8 @@ with Drake's own kinematics and collision geometry (the model files the simulati
   of vertical, the tray's centre at the point, every joint inside its limits, every robot-obstacle
   pair at least ``margin`` apart (``MinimumDistanceLowerBoundConstraint``), each joint within
   ``joint_step`` of the previous point's posture, and the least change of posture as the cost. The
-  tray's turn about the vertical is free.
+  tray's turn about the vertical is held within ``yaw_deg`` of its start direction (``YAW_DEG``;
+  None: free).
 
 :func:`follow_route` continues the posture along the route from the start joints (or any posture) and
 stops where no such posture exists; :func:`stop_reason` then says why: with the clearance constraint
@@ -47,11 +48,12 @@ __all__ = ["CarryModel", "FollowResult", "ExploreResult", "build_carry_model", "
            "stop_reason", "explore", "follow_with_controller", "random_postures", "main"]
 
 TILT_DEG = 5.0
-"""The controller's tilt bound (``controller.tilt_max_deg`` default)."""
+"""The controller's tilt bound (``controller.tilt_bound_deg`` default)."""
 
 YAW_DEG = 3.0
-"""How far the tray may turn about the vertical from its start direction: the controller's yaw task
-(``controller.yaw_gain``) holds it there (within 1-3 deg on the shipped scenes)."""
+"""How far the tray may turn about the vertical from its start direction. The controller's yaw task
+(``controller.yaw_gain``) drives the turn back to zero; with the clearance guard the shipped scenes
+turn by at most 1.1-3.3 deg (static 2 7.4, dyn 2 17.7, `metrics.json` ``max_yaw_deg``)."""
 
 GRASP_TOLERANCE = (1e-4, 1e-3)
 """How exactly the right hand keeps its start pose in the left hand's frame: m per axis, rad."""
