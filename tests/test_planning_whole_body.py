@@ -162,3 +162,19 @@ def test_follow_with_controller_on_a_free_line():
     assert f["closest"] == ("cup/cup", "obstacle_0")
     assert f["min_clearance_m"] == pytest.approx(np.hypot(0.1 - CUP_RADIUS, 0.3) - 0.05, abs=0.003)
     np.testing.assert_allclose(f["closest_at"], p0, atol=0.005)
+
+
+def test_tilt_and_yaw_bounds_of_the_model():
+    with pytest.raises(ValueError, match="tilt_deg"):
+        wb.build_carry_model(_scenario([]), tilt_deg=-1.0)
+    model = wb.build_carry_model(_scenario([]), yaw_deg=0.5, tilt_deg=1.0)
+    target = model.tray_position(model.q_start) + [0.01, 0.01, -0.01]
+    ok, q = wb.solve_posture(model, target, model.q_start, model.q_start)
+    assert ok
+    X_l, X_r = S.ee_poses_at(q[:7], q[7:])
+    X_l0, X_r0 = S.ee_poses_at(model.q_start[:7], model.q_start[7:])
+    R_l_tray = X_l0.rotation().inverse() @ S.tray_pose_between(X_l0, X_r0).rotation()
+    R = (X_l.rotation() @ R_l_tray).matrix()
+    assert np.degrees(np.arccos(min(1.0, R[2, 2]))) <= 1.0 + 1e-3
+    x0 = S.tray_pose_between(X_l0, X_r0).rotation().matrix()[:, 0]
+    assert np.degrees(np.arccos(min(1.0, R[:, 0] @ x0))) <= 0.5 + 1e-3

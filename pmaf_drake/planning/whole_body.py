@@ -73,6 +73,7 @@ class CarryModel:
     joint_names: tuple
     tray_x0: np.ndarray           # (3,) the tray's long axis (left hand -> right hand) at the start
     yaw_deg: Optional[float] = None  # see solve_posture; set by build_carry_model
+    tilt_deg: float = TILT_DEG
     context: object = field(default=None, repr=False)
 
     def __post_init__(self):
@@ -126,9 +127,12 @@ def _obstacle_shapes(scenario):
     return shapes
 
 
-def build_carry_model(scenario, yaw_deg: Optional[float] = YAW_DEG) -> CarryModel:
+def build_carry_model(scenario, yaw_deg: Optional[float] = YAW_DEG, tilt_deg: float = TILT_DEG) -> CarryModel:
     """The carrying robot and the static obstacles of ``scenario`` (see the module's text); every
-    posture problem on it holds the tray's yaw within ``yaw_deg`` of the start (None: free)."""
+    posture problem on it holds the tray's yaw within ``yaw_deg`` of the start (None: free) and its
+    tilt within ``tilt_deg``."""
+    if not 0.0 <= tilt_deg < 90.0:
+        raise ValueError(f"tilt_deg must be in [0, 90), got {tilt_deg}")
     from pydrake.geometry import CollisionFilterDeclaration, GeometrySet, ProximityProperties
     from pydrake.math import RigidTransform
     from pydrake.multibody.parsing import Parser
@@ -170,19 +174,20 @@ def build_carry_model(scenario, yaw_deg: Optional[float] = YAW_DEG) -> CarryMode
     diagram = builder.Build()
     names = tuple(f"{arm} joint {k}" for arm in ("left", "right") for k in range(1, 8))
     model = CarryModel(diagram, plant, scene_graph, left_ee, right_ee, tray.body_frame(), X_W_l.inverse() @ X_W_r,
-                       np.concatenate([q_left, q_right]), names, X_W_tray.rotation().matrix()[:, 0].copy(), yaw_deg)
+                       np.concatenate([q_left, q_right]), names, X_W_tray.rotation().matrix()[:, 0].copy(), yaw_deg,
+                       float(tilt_deg))
     return model
 
 
 def solve_posture(model: CarryModel, point, q_guess, q_prev=None, joint_step: Optional[float] = 0.3,
-                  margin: Optional[float] = 0.01, tilt_deg: float = TILT_DEG,
+                  margin: Optional[float] = 0.01, tilt_deg="model",
                   yaw_deg="model") -> tuple[bool, np.ndarray]:
     """One inverse-kinematics problem (module text): the tray's centre at ``point``, the posture
     nearest ``q_prev`` (``q_guess`` if None) within ``joint_step`` of it (None: unbounded), every
     robot-obstacle pair ``margin`` apart (None: no clearance constraint), and with ``yaw_deg`` the
     tray's long axis (the line between the hands) within ``yaw_deg`` of its start direction (as the
     controller's yaw task holds it; None: the turn about the vertical free; default: the model's
-    ``yaw_deg``). Returns (success, q)."""
+    ``yaw_deg``; ``tilt_deg`` likewise the model's by default). Returns (success, q)."""
     from pydrake.math import RotationMatrix
     from pydrake.multibody.inverse_kinematics import InverseKinematics
     from pydrake.solvers import Solve
@@ -198,10 +203,12 @@ def solve_posture(model: CarryModel, point, q_guess, q_prev=None, joint_step: Op
     # at 1e-5 off; GRASP_TOLERANCE keeps the grasp within 0.06 deg and 0.1 mm.
     ik.AddOrientationConstraint(model.left_ee, model.X_left_right.rotation(), model.right_ee, RotationMatrix(),
                                 GRASP_TOLERANCE[1])
-    ik.AddAngleBetweenVectorsConstraint(model.plant.world_frame(), [0.0, 0.0, 1.0], model.tray_frame,
-                                        [0.0, 0.0, 1.0], 0.0, np.radians(tilt_deg))
     if isinstance(yaw_deg, str):
         yaw_deg = model.yaw_deg
+    if isinstance(tilt_deg, str):
+        tilt_deg = model.tilt_deg
+    ik.AddAngleBetweenVectorsConstraint(model.plant.world_frame(), [0.0, 0.0, 1.0], model.tray_frame,
+                                        [0.0, 0.0, 1.0], 0.0, np.radians(tilt_deg))
     if yaw_deg is not None:
         ik.AddAngleBetweenVectorsConstraint(model.plant.world_frame(), model.tray_x0, model.tray_frame,
                                             [1.0, 0.0, 0.0], 0.0, np.radians(yaw_deg))
@@ -447,6 +454,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     ap.add_argument("--yaw-deg", type=float, default=YAW_DEG,
                     help=f"how far the tray may turn about the vertical from its start (default {YAW_DEG}; "
                          "negative: free)")
+    ap.add_argument("--tilt-deg", type=float, default=TILT_DEG,
+                    help=f"how far the tray may tilt (default {TILT_DEG}, the controller's bound)")
     ap.add_argument("--joint-step", type=float, default=0.3, help="largest joint change between points, rad")
     ap.add_argument("--restarts", type=int, default=0, help="also follow from N random postures at the start")
     ap.add_argument("--explore", type=int, default=0, metavar="N",
@@ -493,7 +502,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             raise ValueError(f"--box: expected [[x, y, z], [x, y, z]], got {args.box!r}") from exc
         if not np.all(box[1] > box[0]):
             raise ValueError(f"--box: the high corner must exceed the low one, got {box.tolist()}")
-        model = build_carry_model(scenario, None if args.yaw_deg < 0 else args.yaw_deg)
+        model = build_carry_model(scenario, None if args.yaw_deg < 0 else args.yaw_deg, args.tilt_deg)
     except (ScenarioError, ValueError, FileNotFoundError, KeyError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -508,7 +517,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
     yaw = "free" if model.yaw_deg is None else f"<= {model.yaw_deg:g} deg"
     print(f"{scenario.name}: route of {len(pts) - 1} steps of <= {args.spacing} m, clearance >= {args.margin} m, "
-          f"tilt <= {TILT_DEG:g} deg, yaw {yaw}, joint steps <= {args.joint_step} rad", flush=True)
+          f"tilt <= {model.tilt_deg:g} deg, yaw {yaw}, joint steps <= {args.joint_step} rad", flush=True)
     carry = None
     r = follow_route(model, pts, None, args.joint_step, args.margin)
     if report("from the start joints", r):
