@@ -340,13 +340,36 @@ def scenario_body(scenario, body: str = "load") -> Body:
     return Body([v for _, k, v in shapes if k == "box"], [v for _, k, v in shapes if k == "cylinder"])
 
 
+def static_obstacles(scenario, check: str = "the route check") -> list:
+    """The scenario's obstacles, refused with the field named if one moves or appears later."""
+    obstacles = list(scenario.obstacles or [])
+    for i, o in enumerate(obstacles):
+        if np.any(np.asarray(o.velocity, float) != 0.0) or o.start_time > 0.0:
+            raise ValueError(f"obstacles[{i}]: moves or appears later (velocity {o.velocity}, start_time "
+                             f"{o.start_time}); {check} is for static scenes")
+    return obstacles
+
+
+def add_scenario_arguments(ap) -> None:
+    """The scene options the static-scene checks share (``--scenario_file`` / ``--scenario_name``,
+    ``--scenario_text``); :func:`scenario_from_arguments` loads it."""
+    g = ap.add_mutually_exclusive_group()
+    g.add_argument("--scenario_file")
+    g.add_argument("--scenario_name", default="dual_arm_static_1")
+    ap.add_argument("--scenario_text", help="YAML merged on top of the scenario")
+
+
+def scenario_from_arguments(args):
+    from pmaf_drake.scenario import load_scenario, overlay_text
+
+    return load_scenario(name=None if args.scenario_file else args.scenario_name, file=args.scenario_file,
+                         text=overlay_text(None, args.scenario_text))
+
+
 def scenario_spheres(scenario):
     """(centers (O, 3), radii (O,)) of a static scene's obstacles; a clear error for anything else."""
     C, r = [], []
-    for i, o in enumerate(scenario.obstacles or []):
-        if np.any(np.asarray(o.velocity, float) != 0.0) or o.start_time > 0.0:
-            raise ValueError(f"obstacles[{i}]: moves or appears later (velocity {o.velocity}, start_time "
-                             f"{o.start_time}); the route check is for static scenes")
+    for i, o in enumerate(static_obstacles(scenario)):
         rad = np.asarray(o.radii, float)
         if not np.allclose(rad, rad[0], rtol=1e-9, atol=0.0):
             raise ValueError(f"obstacles[{i}].radii: {o.radii} is not a sphere; the route check handles spheres")
@@ -438,14 +461,10 @@ def main(argv=None) -> int:
     import json
 
     from pmaf_drake.errors import ScenarioError
-    from pmaf_drake.scenario import load_scenario, overlay_text
 
     ap = argparse.ArgumentParser(description="Is there a contact-free route for the carried tray in a static "
                                              "scene, and can the arms hold it along the way?")
-    g = ap.add_mutually_exclusive_group()
-    g.add_argument("--scenario_file")
-    g.add_argument("--scenario_name", default="dual_arm_static_1")
-    ap.add_argument("--scenario_text", help="YAML merged on top of the scenario")
+    add_scenario_arguments(ap)
     ap.add_argument("--body", choices=BODIES, default="load",
                     help="load: tray and cup (default); carried: also the hands and wrists")
     ap.add_argument("--step", type=float, default=0.01, help="grid step in m (default 0.01)")
@@ -464,8 +483,7 @@ def main(argv=None) -> int:
                     help="run the scenario's controller (kinematic loop) along the route and report how it follows")
     args = ap.parse_args(argv)
     try:
-        scenario = load_scenario(name=None if args.scenario_file else args.scenario_name, file=args.scenario_file,
-                                 text=overlay_text(None, args.scenario_text))
+        scenario = scenario_from_arguments(args)
         res = check_scenario(scenario, args.body, args.step, args.margin, args.optimistic, reach=not args.no_reach,
                              within_workspace=args.within_workspace, posture=args.posture)
     except (ScenarioError, ValueError, FileNotFoundError) as exc:

@@ -117,11 +117,10 @@ class CarryModel:
 def _obstacle_shapes(scenario):
     from pydrake.geometry import Ellipsoid, Sphere
 
+    from pmaf_drake.planning.feasibility import static_obstacles
+
     shapes = []
-    for i, o in enumerate(scenario.obstacles or []):
-        if np.any(np.asarray(o.velocity, float) != 0.0) or o.start_time > 0.0:
-            raise ValueError(f"obstacles[{i}]: moves or appears later (velocity {o.velocity}, start_time "
-                             f"{o.start_time}); the whole-body check is for static scenes")
+    for o in static_obstacles(scenario, "the whole-body check"):
         r = np.asarray(o.radii, float)
         shapes.append((np.asarray(o.center, float), Sphere(r[0]) if np.allclose(r, r[0]) else Ellipsoid(*r)))
     return shapes
@@ -300,7 +299,8 @@ def stop_reason(model: CarryModel, point, q, joint_step: float = 0.3, margin: fl
                 f"(one does, {np.abs(q_free - q).max():.2f} rad away)")
     d, a, b = model.closest(q_free)
     if d >= margin:
-        return "solver"
+        return (f"the solver: a posture {d * 100:.1f} cm clear exists without the clearance constraint, "
+                "but was not found with it")
     tight = at_limits(q_free)
     return (f"clearance: without it the nearest posture leaves {d * 100:.1f} cm between {a} and {b}"
             + (f" ({tight})" if tight else ""))
@@ -436,15 +436,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     import json
 
     from pmaf_drake.errors import ScenarioError
-    from pmaf_drake.planning.feasibility import check_scenario
-    from pmaf_drake.scenario import load_scenario, overlay_text, start_absolute_position
+    from pmaf_drake.planning.feasibility import add_scenario_arguments, check_scenario, scenario_from_arguments
+    from pmaf_drake.scenario import start_absolute_position
 
     ap = argparse.ArgumentParser(description="Can the arms carry the tray along the carried-body route of a static "
                                              "scene with nothing of the robot, tray or cup touching an obstacle?")
-    g = ap.add_mutually_exclusive_group()
-    g.add_argument("--scenario_file")
-    g.add_argument("--scenario_name", default="dual_arm_static_1")
-    ap.add_argument("--scenario_text", help="YAML merged on top of the scenario")
+    add_scenario_arguments(ap)
     ap.add_argument("--margin", type=float, default=0.01, help="clearance required in m (default 0.01)")
     ap.add_argument("--route", help="the route (JSON with 'points', as feasibility --route writes); default: "
                                     "found by feasibility with --body carried at the same margin")
@@ -470,8 +467,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     try:
-        scenario = load_scenario(name=None if args.scenario_file else args.scenario_name, file=args.scenario_file,
-                                 text=overlay_text(None, args.scenario_text))
+        scenario = scenario_from_arguments(args)
         if not args.margin >= 0:
             raise ValueError(f"--margin must be >= 0, got {args.margin}")
         if args.route and args.waypoints:
