@@ -436,7 +436,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     import json
 
     from pmaf_drake.errors import ScenarioError
-    from pmaf_drake.planning.feasibility import add_scenario_arguments, check_scenario, scenario_from_arguments
+    from pmaf_drake.planning.feasibility import (add_scenario_arguments, check_scenario, scenario_from_arguments,
+                                                 static_obstacles)
     from pmaf_drake.scenario import start_absolute_position
 
     ap = argparse.ArgumentParser(description="Can the arms carry the tray along the carried-body route of a static "
@@ -468,6 +469,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args = ap.parse_args(argv)
     try:
         scenario = scenario_from_arguments(args)
+        static_obstacles(scenario, "the whole-body check")
         if not args.margin >= 0:
             raise ValueError(f"--margin must be >= 0, got {args.margin}")
         if args.route and args.waypoints:
