@@ -354,6 +354,16 @@ def validate_scenario(s: Scenario) -> None:
                                 f"{goal.tolist()} is out of the {arm} arm's reach "
                                 f"({np.linalg.norm(hand - shoulder):.3f} m from its shoulder, reach {PANDA_REACH:.3f} m)")
     s.planner.validate("planner")
+    for k, point in enumerate(s.planner.route):
+        for i, o in enumerate(s.obstacles):
+            if (o.start_time <= 0.0 and not any(o.velocity)
+                    and obstacle_contains(np.asarray(o.center, float), np.asarray(o.radii, float),
+                                          np.asarray(point, float), 0.0)):
+                # the obstacle itself: a carry's route may pass within the control sphere's 5 cm,
+                # which the planner's agent and the clearance guard keep clear
+                raise ScenarioError(f"planner.route[{k}]",
+                                    f"{list(point)} lies inside static obstacle {i} (center {o.center}, radii "
+                                    f"{o.radii})")
     s.controller.validate("controller")
     s.perception.validate("perception")
     if s.landing is not None:

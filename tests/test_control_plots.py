@@ -23,3 +23,17 @@ def test_controller_plots_written(tmp_path):
     for p in paths:
         assert p.stat().st_size > 10_000
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_controller_plots_with_the_clearance_guard(tmp_path):
+    """The commanded-joints plot reads the limits of the scenario's controller; with the guard on
+    that must not ask for the guard's collision shapes (it raised before)."""
+    core = CostpCore(ControllerConfig())
+    p0 = core.absolute_position(Q_START)
+    _, logs = run_kinematic_loop(core, Q_START, straight_line_targets(p0, [0.5, 0.0, 0.7]), 200)
+
+    class Sc:
+        controller = ControllerConfig(clearance_guard=True)
+
+    paths = write_controller_plots(Sc(), logs, tmp_path)
+    assert "commanded_joints.png" in [p.name for p in paths]

@@ -26,7 +26,10 @@ def straight_line_targets(p0, goal, speed: float = 0.2, planner_period: float = 
 
 
 def run_kinematic_loop(core: CostpCore, q0, targets: Callable[[int], np.ndarray], steps: int,
-                       d_min: float | Callable[[int], float] = 1.0, log_every: int = 10):
+                       d_min: float | Callable[[int], float] = 1.0, log_every: int = 10, guard_obstacles=None):
+    """``guard_obstacles``: the obstacle list (10 per obstacle) of a core built with the clearance
+    guard's primitives; the guard then filters every step (:meth:`CostpCore.apply_guard`), as the
+    controller system does."""
     x = core.new_state()
     core.initialize(x, q0)
     S = core.layout
@@ -47,25 +50,44 @@ def run_kinematic_loop(core: CostpCore, q0, targets: Callable[[int], np.ndarray]
             plog[k] = p
             k += 1
         dm = d_min(i) if callable(d_min) else d_min
-        core.step(x, targets(i), dm)
+        if guard_obstacles is None:
+            core.step(x, targets(i), dm)
+        else:
+            q_before = x[S.q].copy()
+            core.step(x, targets(i), dm)
+            core.apply_guard(x, q_before, guard_obstacles)
     logs = {"task_activations": (t[:k], act[:k]), "tracking_error": (t[:k], err[:k]),
             "commanded_joints": (t[:k], qlog[:k]), "absolute_position": (t[:k], plog[:k])}
     return x, logs
 
 
-def run_along_path(config, q0, points, speed: float = 0.2, settle_s: float = 5.0):
+def run_along_path(config, q0, points, speed: float = 0.2, settle_s: float = 5.0, scenario=None):
     """A :class:`CostpCore` of ``config`` from joints ``q0`` fed the polyline ``points`` (N, 3) as
     planner references: resampled every ``speed`` x 10 ms (one planner period), then held
-    ``settle_s`` at its end. Returns (the references (M, 3), the logs of :func:`run_kinematic_loop`)."""
+    ``settle_s`` at its end. With ``config.clearance_guard`` the guard filters every step against
+    ``scenario``'s obstacles at t = 0 (the shapes read from its start joints, as in the station).
+    Returns (the references (M, 3), the logs of :func:`run_kinematic_loop`)."""
     P = np.asarray(points, float).reshape(-1, 3)
     arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))]
     s = np.r_[np.arange(0.0, arc[-1], speed * 0.01), arc[-1]]
     ref = np.column_stack([np.interp(s, arc, P[:, d]) for d in range(3)])
-    core = CostpCore(config)
+    obstacles = primitives = None
+    if config.clearance_guard:
+        if scenario is None:
+            raise ValueError("run_along_path: controller.clearance_guard needs the scenario (its obstacles and "
+                             "start joints)")
+        from pmaf_drake.scene import robot_collision_primitives
+        from pmaf_drake.systems.obstacles import obstacle_arrays, true_obstacles_at
+
+        r_c = scenario.planner.agent_radius if config.clearance_control_sphere else None
+        primitives = robot_collision_primitives(scenario.robot.q_left, scenario.robot.q_right,
+                                                control_sphere_radius=r_c)
+        obstacles = true_obstacles_at(0.0, *obstacle_arrays(list(scenario.obstacles or [])))
+    core = CostpCore(config, primitives=primitives)
     every = max(1, int(round(0.01 / core.T)))
     steps = len(ref) * every + int(round(settle_s / core.T))
     _, logs = run_kinematic_loop(core, np.asarray(q0, float), lambda i: ref[min(i // every, len(ref) - 1)], steps,
-                                 d_min=0.1)
+                                 d_min=0.1, guard_obstacles=obstacles)
     return ref, logs
 
 def straight_line_metrics(config=None, goal=(0.5, 0.0, 0.7), duration: float = 9.5) -> dict:

@@ -153,7 +153,11 @@ def write_controller_plots(scenario, logs, out) -> list:
         if len(t) > 1:
             from pmaf_drake.control.costp import CostpCore
 
+            import dataclasses
+
             cfg = getattr(scenario, "controller", None)
+            if cfg is not None and cfg.clearance_guard:
+                cfg = dataclasses.replace(cfg, clearance_guard=False)  # the limits only: no guard shapes needed
             core = CostpCore(cfg)  # effective limits (with a configured range reduction)
             written.append(plot_commanded_joints(t, q, core.q_min, core.q_max, out / "commanded_joints.png"))
     return written

@@ -141,6 +141,13 @@ class PlannerConfig:
     speculate: bool = True
     # Self-collision spheres for the repulsive field (Eq. 10), 4 numbers each: cx, cy, cz, r.
     self_collision_spheres: list[float] = field(default_factory=list)
+    # A route (an extension, empty = the paper: the goal is the attractor): way points [x, y, z] of
+    # the tray's centre between the start and the goal, e.g. a contact-free carry of the whole-body
+    # check (python -m pmaf_drake.planning.whole_body --save-route). The agents are then attracted
+    # to a sub-goal route_lookahead (m) along the polyline start -> way points -> goal beyond the
+    # real agent's progress on it (the progress only advances); the plan is reached at the goal.
+    route: list[list[float]] = field(default_factory=list)
+    route_lookahead: float = 0.15
 
     def validate(self, prefix: str = "planner") -> None:
         def err(name, problem):
@@ -215,6 +222,12 @@ class PlannerConfig:
             for i, v in enumerate(values):
                 if not math.isfinite(v) or v < 0 or (positive and v == 0):
                     err(f"{name}[{i}]", f"must be a finite number {'> 0' if positive else '>= 0'}, got {v!r}")
+        for i, point in enumerate(self.route):
+            if len(point) != 3 or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                          and math.isfinite(v) for v in point):
+                err(f"route[{i}]", f"must be a point [x, y, z] of finite numbers (m), got {point!r}")
+        if self.route and not (math.isfinite(self.route_lookahead) and self.route_lookahead > 0.0):
+            err("route_lookahead", f"must be a finite distance > 0 (m), got {self.route_lookahead!r}")
         spheres = self.self_collision_spheres
         if len(spheres) % 4:
             err("self_collision_spheres", f"needs 4 numbers per sphere (cx, cy, cz, r), got {len(spheres)}")

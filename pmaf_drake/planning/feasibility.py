@@ -423,7 +423,7 @@ def follow_route(scenario, route: Route, smooth: int = 7, speed: float = 0.2, se
         pad = np.vstack([np.repeat(P[:1], smooth // 2, 0), P, np.repeat(P[-1:], smooth // 2, 0)])
         P = np.column_stack([np.convolve(pad[:, d], np.ones(smooth) / smooth, mode="valid") for d in range(3)])
     ref, logs = run_along_path(scenario.controller, np.r_[scenario.robot.q_left, scenario.robot.q_right], P, speed,
-                               settle_s)
+                               settle_s, scenario)
     p = logs["absolute_position"][1]
     q = logs["commanded_joints"][1]
     e = np.linalg.norm(logs["tracking_error"][1], axis=1)

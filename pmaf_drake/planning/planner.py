@@ -89,6 +89,12 @@ class PlannerState:
     pred_steps: int = 0          # steps of the longest rollout of the last prediction
     all_fail: bool = False
     waited: int = 0              # consecutive cycles the executed agent has waited for the robot
+    # planner.route (else None): the polyline start -> way points -> goal sampled every
+    # ROUTE_SPACING (read-only, shared by the state's clones), its arc length, and the sample the
+    # real agent has progressed to (it only advances)
+    route: Optional[np.ndarray] = None
+    route_arc: Optional[np.ndarray] = None
+    route_index: int = 0
 
     def replace(self, **kw) -> "PlannerState":
         return dataclasses.replace(self, **kw)
@@ -194,10 +200,46 @@ def initial_state(consts: PlannerConsts, start_position) -> PlannerState:
     O, A = consts.n_obstacles, consts.n_agents
     b0 = np.zeros((O, 3))
     b0[:, 2] = 1.0
+    route, arc = (route_samples(p, consts.config.route, consts.goal) if consts.config.route else (None, None))
     return PlannerState(initialized=True, p=p.copy(), v=np.asarray(consts.config.initial_velocity, float).copy(),
                         p_start=p.copy(), known=np.zeros(O, bool), b=b0, b_pred=np.broadcast_to(b0, (A, O, 3)).copy(),
                         committed=np.zeros((A, O), bool), best=0, costs=np.zeros(A),
-                        status=STATUS_HOLD if consts.kind == "none" else STATUS_OK)
+                        status=STATUS_HOLD if consts.kind == "none" else STATUS_OK, route=route, route_arc=arc)
+
+
+ROUTE_SPACING = 0.005   # m between the samples of planner.route's polyline
+
+
+def route_samples(start, waypoints, goal, spacing: float = ROUTE_SPACING):
+    """The polyline start -> ``waypoints`` -> goal sampled every ``spacing`` (its ends included):
+    (points (N, 3), arc length (N,)), both read-only. Repeated points are dropped."""
+    P = np.vstack([np.reshape(start, (1, 3)), np.reshape(np.asarray(waypoints, float), (-1, 3)),
+                   np.reshape(goal, (1, 3))])
+    seg = np.linalg.norm(np.diff(P, axis=0), axis=1)
+    keep = np.r_[True, seg > 1e-9]
+    P, seg = P[keep], seg[seg > 1e-9]
+    arc = np.r_[0.0, np.cumsum(seg)]
+    s = np.r_[np.arange(0.0, arc[-1], spacing), arc[-1]] if arc[-1] > 0.0 else np.zeros(1)
+    R = np.column_stack([np.interp(s, arc, P[:, d]) for d in range(3)])
+    return _frozen(R), _frozen(s)
+
+
+def route_goal(consts: PlannerConsts, state: PlannerState, p=None):
+    """The attractor's goal this cycle and the route progress: the goal itself without a route;
+    with one, the sample ``route_lookahead`` along the route beyond the sample closest to ``p``
+    (default: the real agent) among the next 2 x lookahead of route from the progress so far (the
+    goal once that passes the route's end)."""
+    if state.route is None:
+        return consts.goal, 0
+    R, s = state.route, state.route_arc
+    p = state.p if p is None else p
+    look = consts.config.route_lookahead
+    i0 = state.route_index
+    window = R[i0: i0 + int(math.ceil(2.0 * look / ROUTE_SPACING)) + 1]
+    d = window - p
+    j = i0 + int(np.argmin(np.einsum("ij,ij->i", d, d)))
+    k = int(np.searchsorted(s, s[j] + look))
+    return (consts.goal if k >= len(s) - 1 else R[k]), j
 
 
 def uninitialized_state(consts: PlannerConsts) -> PlannerState:
@@ -288,13 +330,14 @@ def _planning_obstacles(consts: PlannerConsts, C, R, W, valid):
     return _valid_obstacles(C + lead * W if lead > 0.0 else C, R, W, valid)
 
 
-def _prediction_args(consts: PlannerConsts, state: PlannerState, idx, obs, extra, manip) -> tuple:
-    """The arguments of :func:`rollout` for the prediction of a cycle that starts in ``state``."""
+def _prediction_args(consts: PlannerConsts, state: PlannerState, idx, obs, extra, manip, goal) -> tuple:
+    """The arguments of :func:`rollout` for the prediction of a cycle that starts in ``state``
+    (``goal``: the cycle's attractor goal, :func:`route_goal`)."""
     group, cfg = consts.group, consts.config
     A = group.n
     known0 = state.known[idx][None, :] & state.committed[:, idx]
     return (np.broadcast_to(state.p, (A, 3)), np.broadcast_to(state.v, (A, 3)), known0, state.b_pred[:, idx],
-            obs, group, group.rnd[:, idx], consts.fp, consts.goal, state.p_start, cfg.max_pred_steps,
+            obs, group, group.rnd[:, idx], consts.fp, goal, state.p_start, cfg.max_pred_steps,
             cfg.prediction_goal_dist, extra, manip)
 
 
@@ -308,7 +351,7 @@ def next_prediction_args(consts: PlannerConsts, state: PlannerState, obstacles, 
         return None
     idx, obs = _planning_obstacles(consts, *_checked_obstacles(consts, obstacles))
     extra, manip = _guidance(consts, jacobian, joints)
-    return _prediction_args(consts, state, idx, obs, extra, manip)
+    return _prediction_args(consts, state, idx, obs, extra, manip, route_goal(consts, state)[0])
 
 
 def planner_step(consts: PlannerConsts, state: PlannerState, obstacles, jacobian=None, joints=None,
@@ -341,7 +384,8 @@ def planner_step(consts: PlannerConsts, state: PlannerState, obstacles, jacobian
             return new, outputs(new, consts)
 
     idx, obs = _planning_obstacles(consts, C, R, W, valid)
-    fp, goal, group, cfg = consts.fp, consts.goal, consts.group, consts.config
+    fp, group, cfg = consts.fp, consts.group, consts.config
+    goal, route_index = route_goal(consts, state)
     extra, manip = _guidance(consts, jacobian, joints)
     known, b = state.known.copy(), state.b.copy()
     b_pred, committed = state.b_pred, state.committed
@@ -354,7 +398,7 @@ def planner_step(consts: PlannerConsts, state: PlannerState, obstacles, jacobian
     else:
         if kind == "cfp" and state.step % cfg.prediction_multiple == 0:
             A = group.n
-            ro = predict(*_prediction_args(consts, state, idx, obs, extra, manip))
+            ro = predict(*_prediction_args(consts, state, idx, obs, extra, manip, goal))
             costs, terms = agent_costs(ro.paths, ro.lengths, ro.clear_min, ro.collided, goal, consts.weights)
             b_pred = b_pred.copy()
             b_pred[:, idx] = ro.B
@@ -385,7 +429,7 @@ def planner_step(consts: PlannerConsts, state: PlannerState, obstacles, jacobian
     p_new, v_new = Pn[0], Vn[0]
     if entered is not None:
         committed = committed | (known[None, :] & entered)
-    reached = bool(np.linalg.norm(goal - p_new) < consts.goal_tolerance)
+    reached = bool(np.linalg.norm(consts.goal - p_new) < consts.goal_tolerance)
     status = STATUS_OK
     if all_fail and kind == "cfp":
         status = STATUS_ALL_AGENTS_FAIL
@@ -395,5 +439,6 @@ def planner_step(consts: PlannerConsts, state: PlannerState, obstacles, jacobian
         status = STATUS_REACHED
     new = PlannerState(True, p_new, v_new, state.p_start, known, b, b_pred, committed, best, costs,
                        state.step + 1, state.path_length + float(np.linalg.norm(p_new - state.p)), switches,
-                       reached, status, d_min, paths, pred_steps, all_fail, waited)
+                       reached, status, d_min, paths, pred_steps, all_fail, waited,
+                       state.route, state.route_arc, route_index)
     return new, outputs(new, consts)

@@ -402,14 +402,15 @@ def explore(model: CarryModel, goal, box, attempts: int = 2000, seed: int = 0, s
 
 def follow_with_controller(model: CarryModel, scenario, points, speed: float = 0.1, settle_s: float = 3.0) -> dict:
     """The scenario's CoSTP controller in the kinematic loop (:mod:`pmaf_drake.control.kinematic_loop`,
-    the commanded joints are the robot) fed ``points`` as its reference at ``speed`` m/s, then
+    the commanded joints are the robot; with the scenario's clearance guard when it is on) fed
+    ``points`` as its reference at ``speed`` m/s, then
     ``settle_s`` at the last point; the executed postures measured with this model. Returns tracking
     error (mean / max, mm), the final distance to the last point (mm) and the closest robot-obstacle
     pair over the run (every 50 ms)."""
     from pmaf_drake.control.kinematic_loop import run_along_path
 
     P = np.asarray(points, float).reshape(-1, 3)
-    _, logs = run_along_path(scenario.controller, model.q_start, P, speed, settle_s)
+    _, logs = run_along_path(scenario.controller, model.q_start, P, speed, settle_s, scenario)
     p, q = logs["absolute_position"][1], logs["commanded_joints"][1]
     e = np.linalg.norm(logs["tracking_error"][1], axis=1)
     near = [(*model.closest(x), i) for i, x in enumerate(q) if i % 5 == 0]
@@ -417,6 +418,17 @@ def follow_with_controller(model: CarryModel, scenario, points, speed: float = 0
     return {"tracking_error_mm": {"mean": 1e3 * float(e.mean()), "max": 1e3 * float(e.max())},
             "final_error_mm": 1e3 * float(np.linalg.norm(p[-1] - P[-1])),
             "min_clearance_m": d, "closest": (a, b), "closest_at": p[i].tolist()}
+
+
+def route_overlay(scenario_name: str, points, margin: float) -> str:
+    """A carry's tray points (the first, the start, left out) as a scenario overlay setting
+    ``planner.route``, for ``run_scenario.py --scenario_text "$(cat FILE)"``."""
+    P = np.asarray(points, float).reshape(-1, 3)[1:]
+    rows = ", ".join(f"[{x:.5f}, {y:.5f}, {z:.5f}]" for x, y, z in P)
+    return (f"# the whole-body carry of {scenario_name} ({len(P)} way points, {margin} m clear with the carry's\n"
+            "# postures) as planner.route; run it with the clearance guard:\n"
+            f"#   run_scenario.py --scenario_name {scenario_name} --options clearance_guard --scenario_text \"$(cat FILE)\"\n"
+            f"{{planner: {{route: [{rows}]}}}}\n")
 
 
 def random_postures(model: CarryModel, point, n: int, seed: int = 0, margin: float = 0.01) -> list:
@@ -462,6 +474,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     ap.add_argument("--box", default="[[-1.0, -0.4, 0.15], [0.8, 0.4, 1.2]]",
                     help="the tree's sampling box [[x, y, z] low, [x, y, z] high] in m")
     ap.add_argument("--save", help="write the carry found (tray points and postures, JSON) to this file")
+    ap.add_argument("--save-route", metavar="FILE",
+                    help="write the carry found's tray points as a scenario overlay (planner.route, YAML) for "
+                         "run_scenario.py --scenario_text \"$(cat FILE)\"")
     ap.add_argument("--follow", action="store_true",
                     help="run the scenario's controller (kinematic loop, 0.1 m/s) along the carry found and "
                          "measure the robot's clearance")
@@ -550,6 +565,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                                                "points": np.round(carry[0], 5).tolist(),
                                                "postures": np.round(carry[1], 6).tolist()}))
         print(f"wrote {args.save}")
+    if args.save_route and carry is not None:
+        Path(args.save_route).write_text(route_overlay(scenario.name, carry[0], args.margin))
+        print(f"wrote {args.save_route}")
     return 0
 
 
