@@ -56,6 +56,19 @@ def test_clearance_guard_keeps_the_whole_body_clear(tmp_path):
     assert not m["joint_limit_violation"]
 
 
+def test_static_2_along_its_whole_body_carry_touches_nothing(tmp_path):
+    """dual_arm_static_2 touches an obstacle with the defaults and stops 56 cm short with the guard
+    alone (README, the shipped-scene tables); along its whole-body carry (planner.route) with the
+    guard the tray reaches the goal with the cup and nothing touches."""
+    m = run(load_scenario(name="dual_arm_static_2_carry"), mode="full", output_dir=tmp_path, plots=False).metrics
+    assert m["collision"] is False and m["contacts"] == {}
+    assert m["min_clearance_m"] > 0.005                   # SceneGraph's distance
+    assert m["control_point_clearance_m"] > 0.0
+    assert m["success"] and m["tray_at_goal"] and m["final_goal_error_m"] < 0.02
+    assert m["cup_on_tray"] and m["tray_held"] and not m["joint_limit_violation"]
+    assert m["max_tilt_deg"] < 5.0
+
+
 def test_hold_still_scene_is_stable(tmp_path):
     """Planner 'none': the arms hold the start pose; nothing drifts, the tray and cup stay put."""
     r = subprocess.run([sys.executable, str(REPO / "run_scenario.py"), "--no-meshcat", "--no-plots",

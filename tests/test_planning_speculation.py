@@ -96,12 +96,15 @@ def _run(consts, s, obstacles_at, n, predict=rollout, launch=None):
     return states
 
 
-@pytest.mark.parametrize("moving", [False, True])
-def test_planner_cycles_are_identical_with_speculation(moving):
-    # Static 1's walls (the default scene); in the moving case the first wall drifts at 0.1 m/s.
+@pytest.mark.parametrize("moving,route", [(False, False), (True, False), (False, True)])
+def test_planner_cycles_are_identical_with_speculation(moving, route):
+    # Static 1's walls (the default scene); in the moving case the first wall drifts at 0.1 m/s;
+    # with a route (planner.route) the guessed prediction must aim at the same sub-goal
     sc = load_scenario(name="dual_arm_static_1")
     cfg = sc.planner
     cfg.max_pred_steps = 400
+    if route:
+        cfg.route, cfg.route_lookahead = [[-0.6, -0.25, 0.6], [-0.2, -0.3, 0.4]], 0.1
     C = np.array([o.center for o in sc.obstacles])
     R = np.array([o.radii for o in sc.obstacles])
     W = np.zeros_like(C)
@@ -121,6 +124,8 @@ def test_planner_cycles_are_identical_with_speculation(moving):
     for a, b in zip(plain, spec):
         _assert_states_equal(a, b)
     assert plain[-1].switches == spec[-1].switches
+    if route:
+        assert plain[-1].route_index > 0                              # it did progress along the route
     if moving:
         # moving obstacles change every cycle's inputs: nothing is guessed
         assert (sp.launched, sp.hits, sp.misses) == (0, 0, 60)

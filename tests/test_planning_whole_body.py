@@ -105,15 +105,24 @@ def test_cli_refuses_a_negative_margin(capsys):
     assert "--margin must be >= 0" in capsys.readouterr().err
 
 
-def test_cli_waypoints(capsys):
+def test_cli_waypoints(capsys, tmp_path):
     assert wb.main(["--scenario_name", "dual_arm_static_1", "--waypoints", "[[1, 2]]"]) == 2
     assert "--waypoints: expected a list of [x, y, z] points" in capsys.readouterr().err
     # A route in free space (the scene's obstacles moved far away) that ends at the goal.
     text = "{obstacles: [{center: [0, 0, 3], radii: [0.1, 0.1, 0.1]}], goal: {position: [-0.7, 0.0, 0.6]}}"
+    route_file = tmp_path / "route.yaml"
     assert wb.main(["--scenario_name", "dual_arm_static_1", "--scenario_text", text,
-                    "--waypoints", "[[-0.74, 0.0, 0.61]]"]) == 0
+                    "--waypoints", "[[-0.74, 0.0, 0.61]]", "--save-route", str(route_file)]) == 0
     out = capsys.readouterr().out
     assert "from the start joints: reaches the goal" in out and "a contact-free carry along the route was found" in out
+    # --save-route: the carry's points after the start, as an overlay that run_scenario.py reads
+    sc = load_scenario(name="dual_arm_static_1", text=text)
+    routed = load_scenario(name="dual_arm_static_1", text=route_file.read_text())
+    P = np.vstack([start_absolute_position(sc), routed.planner.route])
+    np.testing.assert_allclose(P[0], start_absolute_position(sc), atol=1e-9)
+    np.testing.assert_allclose(P[-1], sc.goal.position, atol=1e-5)
+    assert len(P) == 1 + int(np.ceil(np.linalg.norm(np.subtract([-0.74, 0.0, 0.61], P[0])) / 0.02)) + int(
+        np.ceil(np.linalg.norm(np.subtract(sc.goal.position, [-0.74, 0.0, 0.61])) / 0.02))
 
 
 def test_follow_route_stops_at_the_arms_reach():
@@ -162,6 +171,24 @@ def test_follow_with_controller_on_a_free_line():
     assert f["closest"] == ("cup/cup", "obstacle_0")
     assert f["min_clearance_m"] == pytest.approx(np.hypot(0.1 - CUP_RADIUS, 0.3) - 0.05, abs=0.003)
     np.testing.assert_allclose(f["closest_at"], p0, atol=0.005)
+
+
+def test_follow_with_controller_and_the_clearance_guard():
+    # A ball 2 mm above the cup's rim at the end of the same line: the controller alone passes the
+    # rim into it (the tray's tilt lifts the rim: -1.9 cm); with the scenario's clearance guard the
+    # cup keeps its 1 cm (the kinematic loop runs the guard as the controller system does).
+    p0 = start_absolute_position(load_scenario(name="dual_arm_static_1"))
+    end = p0 + [0.1, 0.0, -0.05]
+    ball = (end + [0.0, 0.0, CUP_TOP + 0.002 + 0.05], 0.05)
+    sc = _scenario([ball])
+    model = wb.build_carry_model(sc)
+    alone = wb.follow_with_controller(model, sc, [p0, end], speed=0.1, settle_s=1.0)
+    assert alone["min_clearance_m"] < 0.005
+    guarded = load_scenario(name="dual_arm_static_1", text="{controller: {clearance_guard: true}, obstacles: "
+                            f"[{{center: {list(map(float, ball[0]))}, radii: [0.05, 0.05, 0.05]}}]}}")
+    f = wb.follow_with_controller(model, guarded, [p0, end], speed=0.1, settle_s=1.0)
+    assert f["min_clearance_m"] > 0.009 and f["closest"] == ("cup/cup", "obstacle_0")
+    assert f["final_error_mm"] < 15.0                     # held off the end by about the 8 mm it lacks
 
 
 def test_tilt_and_yaw_bounds_of_the_model():

@@ -166,3 +166,22 @@ def test_cli_options(tmp_path):
     r = subprocess.run([sys.executable, "-m", "pmaf_drake.benchmark", "run", "--options", "nope", "--out",
                         str(tmp_path)], cwd=REPO, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "no shipped option set 'nope'" in r.stderr
+
+
+def test_static_2_carry_is_static_2_with_its_route_and_the_guard():
+    """The shipped dual_arm_static_2_carry differs from dual_arm_static_2 only in its name, its
+    description, planner.route (+ its lookahead) and the clearance guard; its route starts at the
+    start tray position and ends at the goal in steps no longer than the carry check's 2 cm."""
+    import dataclasses
+
+    base, carry = load_scenario(name="dual_arm_static_2"), load_scenario(name="dual_arm_static_2_carry")
+    assert carry.controller.clearance_guard and not base.controller.clearance_guard
+    route = np.asarray(carry.planner.route)
+    assert len(route) > 50 and not base.planner.route
+    same = dataclasses.replace(carry, name=base.name, description=base.description,
+                               planner=dataclasses.replace(carry.planner, route=[], route_lookahead=base.planner.route_lookahead),
+                               controller=dataclasses.replace(carry.controller, clearance_guard=False))
+    assert dataclasses.asdict(same) == dataclasses.asdict(base)
+    P = np.vstack([start_absolute_position(carry), route])
+    assert np.linalg.norm(np.diff(P, axis=0), axis=1).max() <= 0.0201
+    assert np.linalg.norm(route[-1] - carry.goal.position) <= carry.goal.tolerance + 0.01

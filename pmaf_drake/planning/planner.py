@@ -238,7 +238,7 @@ def route_goal(consts: PlannerConsts, state: PlannerState, p=None):
     window = R[i0: i0 + int(math.ceil(2.0 * look / ROUTE_SPACING)) + 1]
     d = window - p
     j = i0 + int(np.argmin(np.einsum("ij,ij->i", d, d)))
-    k = int(np.searchsorted(s, s[j] + look))
+    k = int(np.searchsorted(s, s[j] + look - 1e-9))   # the first sample at least the lookahead on
     return (consts.goal if k >= len(s) - 1 else R[k]), j
 
 
