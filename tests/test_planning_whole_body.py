@@ -112,7 +112,8 @@ def test_cli_waypoints(capsys, tmp_path):
     text = "{obstacles: [{center: [0, 0, 3], radii: [0.1, 0.1, 0.1]}], goal: {position: [-0.7, 0.0, 0.6]}}"
     route_file = tmp_path / "route.yaml"
     assert wb.main(["--scenario_name", "dual_arm_static_1", "--scenario_text", text,
-                    "--waypoints", "[[-0.74, 0.0, 0.61]]", "--save-route", str(route_file)]) == 0
+                    "--waypoints", "[[-0.74, 0.0, 0.61]]", "--save-route", str(route_file),
+                    "--save", str(tmp_path / "carry.json")]) == 0
     out = capsys.readouterr().out
     assert "from the start joints: reaches the goal" in out and "a contact-free carry along the route was found" in out
     # --save-route: the carry's points after the start, as an overlay that run_scenario.py reads
@@ -123,6 +124,18 @@ def test_cli_waypoints(capsys, tmp_path):
     np.testing.assert_allclose(P[-1], sc.goal.position, atol=1e-5)
     assert len(P) == 1 + int(np.ceil(np.linalg.norm(np.subtract([-0.74, 0.0, 0.61], P[0])) / 0.02)) + int(
         np.ceil(np.linalg.norm(np.subtract(sc.goal.position, [-0.74, 0.0, 0.61])) / 0.02))
+    # --carry checks a saved carry instead of searching: its postures hold its points
+    assert wb.main(["--scenario_name", "dual_arm_static_1", "--scenario_text", text,
+                    "--carry", str(tmp_path / "carry.json")]) == 0
+    out = capsys.readouterr().out
+    assert f"{len(P) - 1} steps, its postures hold the tray points within 0.0" in out and "route of" not in out
+    import json
+
+    bad = json.loads((tmp_path / "carry.json").read_text())
+    bad["postures"] = bad["postures"][:-1]
+    (tmp_path / "bad.json").write_text(json.dumps(bad))
+    assert wb.main(["--scenario_name", "dual_arm_static_1", "--carry", str(tmp_path / "bad.json")]) == 2
+    assert "postures of 14 joints" in capsys.readouterr().err
 
 
 def test_follow_route_stops_at_the_arms_reach():

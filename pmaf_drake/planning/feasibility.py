@@ -352,10 +352,12 @@ def static_obstacles(scenario, check: str = "the route check") -> list:
 
 def add_scenario_arguments(ap) -> None:
     """The scene options the static-scene checks share (``--scenario_file`` / ``--scenario_name``,
-    ``--scenario_text``); :func:`scenario_from_arguments` loads it."""
+    ``--options``, ``--scenario_text``); :func:`scenario_from_arguments` loads it."""
     g = ap.add_mutually_exclusive_group()
     g.add_argument("--scenario_file")
     g.add_argument("--scenario_name", default="dual_arm_static_1")
+    ap.add_argument("--options", metavar="NAME[,NAME]",
+                    help="shipped option sets merged on the scenario before --scenario_text (as run_scenario.py)")
     ap.add_argument("--scenario_text", help="YAML merged on top of the scenario")
 
 
@@ -363,7 +365,7 @@ def scenario_from_arguments(args):
     from pmaf_drake.scenario import load_scenario, overlay_text
 
     return load_scenario(name=None if args.scenario_file else args.scenario_name, file=args.scenario_file,
-                         text=overlay_text(None, args.scenario_text))
+                         text=overlay_text(args.options, args.scenario_text))
 
 
 def scenario_spheres(scenario):

@@ -473,6 +473,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                          "(N extension attempts; explore())")
     ap.add_argument("--box", default="[[-1.0, -0.4, 0.15], [0.8, 0.4, 1.2]]",
                     help="the tree's sampling box [[x, y, z] low, [x, y, z] high] in m")
+    ap.add_argument("--carry", metavar="FILE",
+                    help="check a carry written by --save (its postures: the tray points held, the clearance) "
+                         "instead of searching one; --follow and --save-route then use it")
     ap.add_argument("--save", help="write the carry found (tray points and postures, JSON) to this file")
     ap.add_argument("--save-route", metavar="FILE",
                     help="write the carry found's tray points as a scenario overlay (planner.route, YAML) for "
@@ -487,9 +490,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         static_obstacles(scenario, "the whole-body check")
         if not args.margin >= 0:
             raise ValueError(f"--margin must be >= 0, got {args.margin}")
-        if args.route and args.waypoints:
-            raise ValueError("--route and --waypoints: give one of them")
-        if args.waypoints:
+        if sum(bool(a) for a in (args.route, args.waypoints, args.carry)) > 1:
+            raise ValueError("--route, --waypoints and --carry: give one of them")
+        pts = None
+        if args.carry:
+            pass                                       # checked below, once the model is built
+        elif args.waypoints:
             from pydrake.common.yaml import yaml_load
 
             try:
@@ -505,8 +511,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 print(f"{scenario.name}: no contact-free route for the carried body at {args.margin} m")
                 return 0
             pts = res["route"].points
-        pts = np.vstack([start_absolute_position(scenario), pts[1:-1], scenario.goal.position])
-        pts = densify(pts, args.spacing)
+        if pts is not None:
+            pts = densify(np.vstack([start_absolute_position(scenario), pts[1:-1], scenario.goal.position]),
+                          args.spacing)
         from pydrake.common.yaml import yaml_load
 
         try:
@@ -528,13 +535,31 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f"{label}: {verdict}; least clearance {r.min_clearance * 100:.1f} cm", flush=True)
         return r.complete
 
-    yaw = "free" if model.yaw_deg is None else f"<= {model.yaw_deg:g} deg"
-    print(f"{scenario.name}: route of {len(pts) - 1} steps of <= {args.spacing} m, clearance >= {args.margin} m, "
-          f"tilt <= {model.tilt_deg:g} deg, yaw {yaw}, joint steps <= {args.joint_step} rad", flush=True)
     carry = None
-    r = follow_route(model, pts, None, args.joint_step, args.margin)
-    if report("from the start joints", r):
-        carry = (r.points, r.postures)
+    if args.carry:
+        try:
+            saved = json.loads(Path(args.carry).read_text())
+            P, Q = np.asarray(saved["points"], float).reshape(-1, 3), np.asarray(saved["postures"], float)
+            if Q.shape != (len(P), len(model.q_start)):
+                raise ValueError(f"{len(P)} points need {len(P)} postures of {len(model.q_start)} joints, "
+                                 f"got shape {Q.shape}")
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            print(f"error: --carry {args.carry}: {exc}", file=sys.stderr)
+            return 2
+        held = max(float(np.linalg.norm(model.tray_position(q) - p)) for p, q in zip(P, Q))
+        d, a, b = min(model.closest(q) for q in Q)
+        print(f"{scenario.name}: the carry of {args.carry}: {len(P) - 1} steps, its postures hold the tray points within "
+              f"{held * 1e3:.2f} mm, least clearance {d * 100:.2f} cm ({a} and {b}), "
+              f"{np.linalg.norm(P[-1] - scenario.goal.position) * 100:.1f} cm from the goal")
+        carry = (P, Q)
+        args.restarts = args.explore = 0
+    yaw = "free" if model.yaw_deg is None else f"<= {model.yaw_deg:g} deg"
+    if carry is None:
+        print(f"{scenario.name}: route of {len(pts) - 1} steps of <= {args.spacing} m, clearance >= {args.margin} m, "
+              f"tilt <= {model.tilt_deg:g} deg, yaw {yaw}, joint steps <= {args.joint_step} rad", flush=True)
+        r = follow_route(model, pts, None, args.joint_step, args.margin)
+        if report("from the start joints", r):
+            carry = (r.points, r.postures)
     if args.restarts:
         starts = random_postures(model, pts[0], args.restarts, args.seed, args.margin)
         print(f"{len(starts)} other postures hold the tray at the start ({args.restarts} random guesses)")
@@ -542,7 +567,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             r = follow_route(model, pts, q, args.joint_step, args.margin)
             if report(f"posture {k}", r) and carry is None:
                 carry = (r.points, r.postures)
-    print("a contact-free carry along the route was found" if carry else "no contact-free carry along the route found")
+    if not args.carry:
+        print("a contact-free carry along the route was found" if carry else "no contact-free carry along the route found")
     if args.explore:
         tol = scenario.goal.tolerance + 0.01
         t = explore(model, scenario.goal.position, box, args.explore, args.seed, args.spacing, joint_step=args.joint_step,
