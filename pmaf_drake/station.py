@@ -267,7 +267,12 @@ def build_station(scenario: Scenario, meshcat=None, kinematic: bool = False) -> 
     if meshcat is not None and planner is not None:
         from pmaf_drake.systems.planner_viz import PlannerVisualizer
 
-        viz = builder.AddNamedSystem("planner_visualizer", PlannerVisualizer(meshcat, planner.heuristics))
+        from pmaf_drake.scenario import start_absolute_position
+
+        route = None
+        if scenario.planner.route:
+            route = np.vstack([start_absolute_position(scenario), scenario.planner.route, scenario.goal.position])
+        viz = builder.AddNamedSystem("planner_visualizer", PlannerVisualizer(meshcat, planner.heuristics, route=route))
         builder.Connect(planner.GetOutputPort("predicted_paths"),
                         viz.GetInputPort("predicted_paths"))
         builder.Connect(planner.GetOutputPort("best_agent"), viz.GetInputPort("best_agent"))

@@ -104,7 +104,9 @@ def test_visualizer_draws_every_agent_and_the_executed_path():
     meshcat = Meshcat()
     builder = DiagramBuilder()
     planner = builder.AddSystem(_planner())
-    viz = builder.AddSystem(PlannerVisualizer(meshcat, planner.heuristics, period=0.05))
+    route = np.array([[-0.6, 0.0, 0.7], [-0.3, 0.3, 0.7], [0.5, 0.0, 0.7]])
+    viz = builder.AddSystem(PlannerVisualizer(meshcat, planner.heuristics, period=0.05, route=route))
+    assert meshcat.HasPath("planner/route")                       # drawn once, at construction
     for name in ("predicted_paths", "best_agent", "reference"):
         builder.Connect(planner.GetOutputPort(name), viz.GetInputPort(name))
     builder.ExportInput(planner.GetInputPort("obstacles"), "obstacles")

@@ -7,7 +7,8 @@ The executed path is kept in the Context (abstract state appended by a periodic 
 happens in a periodic publish event (default 10 Hz).
 
 Legend (heuristic -> colour): goal_vector blue, path_length green, obstacle_distance orange,
-path_length_obstacle purple, velocity cyan, random grey; best agent red; executed path black.
+path_length_obstacle purple, velocity cyan, random grey; best agent red; executed path black;
+the planner's route (``planner.route``, when given) yellow.
 """
 from __future__ import annotations
 
@@ -26,11 +27,14 @@ HEURISTIC_RGBA = {
 }
 BEST_RGBA = (0.9, 0.05, 0.05, 1.0)
 EXECUTED_RGBA = (0.0, 0.0, 0.0, 1.0)
+ROUTE_RGBA = (0.95, 0.8, 0.0, 0.9)
 
 
 class PlannerVisualizer(LeafSystem):
     def __init__(self, meshcat, heuristics, period: float = 0.1, prefix: str = "planner",
-                 max_points: int = 400):
+                 max_points: int = 400, route=None):
+        """``route``: the polyline (N, 3) the planner follows (start, ``planner.route``, goal), drawn
+        once, as it does not change."""
         super().__init__()
         self._meshcat = meshcat
         self._heuristics = list(heuristics)
@@ -42,6 +46,8 @@ class PlannerVisualizer(LeafSystem):
         self._executed = self.DeclareAbstractState(AbstractValue.Make(np.zeros((0, 3))))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._append)
         self.DeclarePeriodicPublishEvent(period, 0.0, self._draw)
+        if route is not None and len(route) >= 2:
+            meshcat.SetLine(f"{prefix}/route", np.asarray(route, float).reshape(-1, 3).T.copy(), 3.0, Rgba(*ROUTE_RGBA))
 
     def _append(self, context, state):
         p = np.asarray(self._reference.Eval(context)[:3], float)
