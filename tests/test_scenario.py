@@ -170,7 +170,8 @@ def test_cli_options(tmp_path):
 
 def test_static_2_carry_is_static_2_with_its_route_and_the_guard():
     """The shipped dual_arm_static_2_carry differs from dual_arm_static_2 only in its name, its
-    description, planner.route (+ its lookahead) and the clearance guard; its route starts at the
+    description, planner.route (+ its lookahead) and the clearance guard (+ its tray-velocity reset);
+    its route starts at the
     start tray position and ends at the goal in steps no longer than the carry check's 2 cm."""
     import dataclasses
 
@@ -180,7 +181,8 @@ def test_static_2_carry_is_static_2_with_its_route_and_the_guard():
     assert len(route) > 50 and not base.planner.route
     same = dataclasses.replace(carry, name=base.name, description=base.description,
                                planner=dataclasses.replace(carry.planner, route=[], route_lookahead=base.planner.route_lookahead),
-                               controller=dataclasses.replace(carry.controller, clearance_guard=False))
+                               controller=dataclasses.replace(carry.controller, clearance_guard=False,
+                                                              guard_resets_tray_velocity=False))
     assert dataclasses.asdict(same) == dataclasses.asdict(base)
     P = np.vstack([start_absolute_position(carry), route])
     assert np.linalg.norm(np.diff(P, axis=0), axis=1).max() <= 0.0201

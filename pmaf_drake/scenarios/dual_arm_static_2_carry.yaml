@@ -4,7 +4,8 @@
 #   python -m pmaf_drake.planning.whole_body --scenario_name dual_arm_static_2 --explore 6000 --save-route FILE
 # found from the start joints (1 cm clear with its postures, the tilt within 5 deg, the yaw within 3 deg;
 # it leaves the workspace limits, y +-0.1, to y -0.26), and the whole-body clearance guard, which keeps
-# the robot, tray and cup 1 cm clear where the controller's postures differ from the carry's.
+# the robot, tray and cup 1 cm clear where the controller's postures differ from the carry's
+# (with guard_resets_tray_velocity, below).
 # README, Controller section: "The carry in the loop".
 name: dual_arm_static_2_carry
 description: 'Dual Arm Static 2 along its whole-body carry (planner.route) with the clearance guard.'
@@ -135,3 +136,6 @@ planner:
   - [0.48644, -0.00480, 0.70471]
 controller:
   clearance_guard: true
+  # the absolute task's rate limit continues from the tray velocity the guard let through: the
+  # commanded joint accelerations then reach 6 times the Panda's limits instead of 105 (README)
+  guard_resets_tray_velocity: true
