@@ -218,3 +218,27 @@ def test_tilt_and_yaw_bounds_of_the_model():
     assert np.degrees(np.arccos(min(1.0, R[2, 2]))) <= 1.0 + 1e-3
     x0 = S.tray_pose_between(X_l0, X_r0).rotation().matrix()[:, 0]
     assert np.degrees(np.arccos(min(1.0, R[:, 0] @ x0))) <= 0.5 + 1e-3
+
+
+def _yaw_deg(model, q) -> float:
+    """The tray's long axis against its start direction, from our kinematics (not the model's)."""
+    X_l, X_r = S.ee_poses_at(q[:7], q[7:])
+    X_l0, X_r0 = S.ee_poses_at(model.q_start[:7], model.q_start[7:])
+    R_l_tray = X_l0.rotation().inverse() @ S.tray_pose_between(X_l0, X_r0).rotation()
+    x = (X_l.rotation() @ R_l_tray).matrix()[:, 0]
+    x0 = S.tray_pose_between(X_l0, X_r0).rotation().matrix()[:, 0]
+    return float(np.degrees(np.arccos(min(1.0, x @ x0))))
+
+
+def test_the_yaw_bound_binds_where_the_free_solution_turns_the_tray():
+    # From a perturbed initial guess (and nearest it) the free solution turns the tray by about 3°;
+    # with the 0.5° bound the same problem keeps it within 0.5°: the bound is what holds it.
+    free = wb.build_carry_model(_scenario([]), yaw_deg=None, tilt_deg=1.0)
+    tight = wb.build_carry_model(_scenario([]), yaw_deg=0.5, tilt_deg=1.0)
+    guess = free.q_start + np.random.default_rng(0).normal(0.0, 0.15, 14)
+    target = free.tray_position(free.q_start) + [0.01, 0.01, -0.01]
+    ok, q = wb.solve_posture(free, target, guess, None, None)
+    assert ok and _yaw_deg(free, q) > 1.5
+    ok, q = wb.solve_posture(tight, target, guess, None, None)
+    assert ok and _yaw_deg(tight, q) <= 0.5 + 1e-3
+    np.testing.assert_allclose(tight.tray_position(q), target, atol=1e-4)
