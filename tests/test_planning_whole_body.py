@@ -136,6 +136,9 @@ def test_cli_waypoints(capsys, tmp_path):
     (tmp_path / "bad.json").write_text(json.dumps(bad))
     assert wb.main(["--scenario_name", "dual_arm_static_1", "--carry", str(tmp_path / "bad.json")]) == 2
     assert "postures of 14 joints" in capsys.readouterr().err
+    assert wb.main(["--scenario_name", "dual_arm_static_1", "--carry", str(tmp_path / "carry.json"),
+                    "--explore", "10"]) == 2
+    assert "--carry checks a saved carry" in capsys.readouterr().err
 
 
 def test_follow_route_stops_at_the_arms_reach():

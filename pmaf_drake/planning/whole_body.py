@@ -494,7 +494,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             raise ValueError("--route, --waypoints and --carry: give one of them")
         pts = None
         if args.carry:
-            pass                                       # checked below, once the model is built
+            if args.restarts or args.explore:
+                raise ValueError("--carry checks a saved carry; --restarts and --explore search one: give either")
         elif args.waypoints:
             from pydrake.common.yaml import yaml_load
 
@@ -552,7 +553,6 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
               f"{held * 1e3:.2f} mm, least clearance {d * 100:.2f} cm ({a} and {b}), "
               f"{np.linalg.norm(P[-1] - scenario.goal.position) * 100:.1f} cm from the goal")
         carry = (P, Q)
-        args.restarts = args.explore = 0
     yaw = "free" if model.yaw_deg is None else f"<= {model.yaw_deg:g} deg"
     if carry is None:
         print(f"{scenario.name}: route of {len(pts) - 1} steps of <= {args.spacing} m, clearance >= {args.margin} m, "
