@@ -70,6 +70,10 @@ def main(argv=None) -> int:
                                                    "reached_goal", "tray_at_goal", "time_to_goal_s",
                                                    "collision", "min_clearance_body", "path_length_m")}))
         print(f"wrote {out / 'metrics.json'}")
+        hidden = (metrics.get("perception") or {}).get("never_seen")
+        if hidden:
+            print(f"warning: perception never saw obstacle(s) {hidden} (their markers hidden or too small in the "
+                  "image): the planner did not know of them (README, Perception)", file=sys.stderr)
         if meshcat is not None:
             print(f"wrote {out / 'replay.html'} (self-contained Meshcat replay)")
             if args.serve and sys.stdin is not None and sys.stdin.isatty():

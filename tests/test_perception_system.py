@@ -199,6 +199,18 @@ def test_metrics_hand_worked():
     logs = {"obstacles_true": (t, true_rows), "obstacles_estimated": (t, est_rows),
             "perception_detected": (t, seen.astype(float))}
     assert perception_metrics_from_logs(None, logs) == m
+    assert m["never_seen"] == []
+
+
+def test_metrics_name_the_obstacles_never_seen():
+    # three obstacles: 0 seen once, 1 never seen while present, 2 never present (not yet appeared)
+    T, t = 3, np.arange(3.0)
+    z = np.zeros((T, 3, 3))
+    seen = np.array([[False, False, False], [True, False, False], [False, False, False]])
+    present = np.array([[True, True, False]] * T)
+    m = perception_metrics(z, z, z, z, seen, t, present, None)
+    assert m["never_seen"] == [1]
+    assert m["detection_rate"] == pytest.approx(1 / 6)
 
 
 def test_meshcat_frustum_and_estimate_drawing():
@@ -306,3 +318,23 @@ def test_estimate_between_frames_is_of_the_current_time(discrete_camera, delay_f
     assert valid[0]
     assert np.linalg.norm(c[0] - now) < 0.004, np.linalg.norm(c[0] - now)
     assert np.linalg.norm(c[0] - now) < 0.6 * np.linalg.norm(now - then)
+
+
+def test_static_2s_hidden_markers_are_named_and_seen_with_smaller_markers_and_more_pixels():
+    """dual_arm_static_2's spheres overlap in pairs on the camera's line of sight: with the default
+    16 cm markers at 640 x 480 the plates of three of them are cut by their neighbours and never
+    decode, and the run says so (``never_seen``; the planner and the guard did not know of them).
+    8 cm markers at 1280 x 960 are all seen (README, Perception, "Static scenes")."""
+    from pmaf_drake.runner import run
+    from pmaf_drake.scenario import load_scenario
+
+    base = "{perception: {source: camera%s}, duration: 0.3}"
+    m = run(load_scenario(name="dual_arm_static_2", text=base % ""), mode="kinematic", plots=False)
+    hidden = m.metrics["perception"]["never_seen"]
+    assert hidden                                                   # some are never seen ...
+    t, est = m.logs["obstacles_estimated"]
+    valid = est.reshape(len(t), -1, 10)[:, :, 9] > 0.5
+    assert not valid[:, hidden].any() and valid[-1].sum() == 4 - len(hidden)   # ... and never known
+    small = ", image_width: 1280, image_height: 960, marker_size: 0.08"
+    m = run(load_scenario(name="dual_arm_static_2", text=base % small), mode="kinematic", plots=False)
+    assert m.metrics["perception"]["never_seen"] == []

@@ -26,7 +26,9 @@ def perception_metrics(true_positions, true_velocities, est_positions, est_veloc
       exists and its estimate is valid;
     * ``velocity_error_mps``: median of the velocity error over the same samples, once the filter
       has had ``settle_s`` since the obstacle was first seen;
-    * ``detection_rate``: fraction of samples with the obstacle present in which it was seen.
+    * ``detection_rate``: fraction of samples with the obstacle present in which it was seen;
+    * ``never_seen``: the indices of the obstacles present at some sample but seen at none (the
+      planner, and the clearance guard, never knew of them).
     Values are None when there is no sample to compute them from.
     """
     tp = np.asarray(true_positions, float)
@@ -49,6 +51,7 @@ def perception_metrics(true_positions, true_velocities, est_positions, est_veloc
         "position_error_mm": {"median": _stat(pos_err), "p95": _stat(pos_err, 95)},
         "velocity_error_mps": {"median": _stat(vel_err)},
         "detection_rate": float((seen & present).sum() / n_present) if n_present else None,
+        "never_seen": [int(i) for i in np.flatnonzero(present.any(axis=0) & ~(seen & present).any(axis=0))],
     }
 
 
@@ -62,7 +65,7 @@ def perception_metrics_from_logs(scenario, logs, settle_s: float = 1.0) -> dict:
     t, true, est = np.asarray(t)[:T], np.asarray(true)[:T], np.asarray(est)[:T]
     if T == 0 or true.shape[1] == 0:
         return {"position_error_mm": {"median": None, "p95": None},
-                "velocity_error_mps": {"median": None}, "detection_rate": None}
+                "velocity_error_mps": {"median": None}, "detection_rate": None, "never_seen": []}
     tc, tvl, tvalid = [], [], []
     ec, evl, evalid = [], [], []
     for row_t, row_e in zip(true, est):
