@@ -320,21 +320,25 @@ def test_estimate_between_frames_is_of_the_current_time(discrete_camera, delay_f
     assert np.linalg.norm(c[0] - now) < 0.6 * np.linalg.norm(now - then)
 
 
-def test_static_2s_hidden_markers_are_named_and_seen_with_smaller_markers_and_more_pixels():
+def test_static_scenes_hidden_markers_are_named_and_the_scenes_cameras_see_them_all():
     """dual_arm_static_2's spheres overlap in pairs on the camera's line of sight: with the default
-    16 cm markers at 640 x 480 the plates of three of them are cut by their neighbours and never
-    decode, and the run says so (``never_seen``; the planner and the guard did not know of them).
-    8 cm markers at 1280 x 960 are all seen (README, Perception, "Static scenes")."""
+    camera (16 cm markers, 640 x 480) the plates of some of them are cut by their neighbours and
+    never decode, and the run says so (``never_seen``; the planner and the guard did not know of
+    them). The static scenes' own camera settings (8 cm markers at 1280 x 960; static 1's camera
+    behind the robots and above) see every marker (README, Perception, "Static scenes")."""
     from pmaf_drake.runner import run
     from pmaf_drake.scenario import load_scenario
 
-    base = "{perception: {source: camera%s}, duration: 0.3}"
-    m = run(load_scenario(name="dual_arm_static_2", text=base % ""), mode="kinematic", plots=False)
+    default_camera = ("camera_position: [2.3, 0.0, 0.65], camera_target: [0.2, 0.0, 0.55], marker_size: 0.16, "
+                      "image_width: 640, image_height: 480")
+    text = "{perception: {source: camera, %s}, duration: 0.3}"
+    m = run(load_scenario(name="dual_arm_static_2", text=text % default_camera), mode="kinematic", plots=False)
     hidden = m.metrics["perception"]["never_seen"]
     assert hidden                                                   # some are never seen ...
     t, est = m.logs["obstacles_estimated"]
     valid = est.reshape(len(t), -1, 10)[:, :, 9] > 0.5
     assert not valid[:, hidden].any() and valid[-1].sum() == 4 - len(hidden)   # ... and never known
-    small = ", image_width: 1280, image_height: 960, marker_size: 0.08"
-    m = run(load_scenario(name="dual_arm_static_2", text=base % small), mode="kinematic", plots=False)
-    assert m.metrics["perception"]["never_seen"] == []
+    for name in ("dual_arm_static_2", "dual_arm_static_1"):
+        m = run(load_scenario(name=name, text="{perception: {source: camera}, duration: 0.3}"), mode="kinematic",
+                plots=False)
+        assert m.metrics["perception"]["never_seen"] == [], name

@@ -45,3 +45,12 @@ landing:
   surface_rpy_deg: [0.0, 0.0, 0.0]
   target_xy: [0.5, 0.0]
   rough_height_m: 0.612
+# Where a camera sees all nine markers (perception: {source: camera}; an addition of ours, the
+# authors' scenes have no camera; README, Perception, "Static scenes"): behind the robots and
+# above, 8 cm markers, 1280 x 960. Unused with the default ground truth.
+perception:
+  camera_position: [-2.2, 0.0, 1.6]
+  camera_target: [-0.1, 0.0, 0.7]
+  marker_size: 0.08
+  image_width: 1280
+  image_height: 960

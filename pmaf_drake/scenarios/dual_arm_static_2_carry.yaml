@@ -139,3 +139,10 @@ controller:
   # the absolute task's rate limit continues from the tray velocity the guard let through: the
   # commanded joint accelerations then reach 6 times the Panda's limits instead of 105 (README)
   guard_resets_tray_velocity: true
+# Where a camera sees all four markers (perception: {source: camera}; an addition of ours, the
+# authors' scenes have no camera; README, Perception, "Static scenes"): the default place, 8 cm
+# markers, 1280 x 960. Unused with the default ground truth.
+perception:
+  marker_size: 0.08
+  image_width: 1280
+  image_height: 960
