@@ -245,3 +245,24 @@ def test_the_yaw_bound_binds_where_the_free_solution_turns_the_tray():
     ok, q = wb.solve_posture(tight, target, guess, None, None)
     assert ok and _yaw_deg(tight, q) <= 0.5 + 1e-3
     np.testing.assert_allclose(tight.tray_position(q), target, atol=1e-4)
+
+
+def test_explore_self_motion_changes_the_posture_with_the_tray_held():
+    # With self-motion attempts the tree gains nodes at their parent's point with another posture:
+    # each holds that point (forward kinematics), keeps the clearance and moves no joint more than
+    # the joint step; the tree still reaches a goal 6 cm ahead.
+    p0 = start_absolute_position(load_scenario(name="dual_arm_static_1"))
+    model = wb.build_carry_model(_scenario([(p0 + [0.0, 0.0, 0.5], 0.05)]))
+    box = (p0 + [-0.05, -0.1, -0.1], p0 + [0.1, 0.1, 0.05])
+    res = wb.explore(model, p0 + [0.06, 0.0, 0.0], box, attempts=60, seed=2, self_motion=0.5)
+    moved = [i for i in range(1, len(res.points))
+             if np.linalg.norm(res.points[i] - res.points[res.parent[i]]) < 1e-12]
+    assert moved                                                 # some nodes are self-motion
+    for i in moved:
+        q, q_parent = res.postures[i], res.postures[res.parent[i]]
+        assert 0.05 < np.abs(q - q_parent).max() <= 0.3 + 1e-6
+        np.testing.assert_allclose(model.tray_position(q), res.points[i], atol=1e-4)
+        assert model.closest(q)[0] >= 0.01 - 1e-4
+    assert res.found
+    with pytest.raises(ValueError, match="self_motion"):
+        wb.explore(model, p0, box, attempts=1, self_motion=1.0)

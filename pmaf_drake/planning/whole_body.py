@@ -362,7 +362,7 @@ class ExploreResult:
 
 def explore(model: CarryModel, goal, box, attempts: int = 2000, seed: int = 0, step: float = 0.02,
             goal_bias: float = 0.2, joint_step: float = 0.3, margin: float = 0.01,
-            goal_tolerance: float = 0.02, q0=None) -> ExploreResult:
+            goal_tolerance: float = 0.02, q0=None, self_motion: float = 0.0) -> ExploreResult:
     """A tree of tray positions, each with a posture carried from its parent's (RRT in the tray's
     position, the posture continued by :func:`solve_posture` as in :func:`follow_route`): each
     attempt draws a target (the goal with probability ``goal_bias``, else uniform in ``box`` = (lo,
@@ -370,24 +370,45 @@ def explore(model: CarryModel, goal, box, attempts: int = 2000, seed: int = 0, s
     the tray there with ``margin`` of clearance; it stops at the first node within ``goal_tolerance``
     of the goal (default 2 cm: ``tray_at_goal``'s goal tolerance + 1 cm). It explores routes where
     :func:`follow_route` follows one; a node keeps the first posture that reached it, so an empty
-    result is not a proof."""
+    result is not a proof. ``self_motion``: the share of attempts that instead move the arms with
+    the tray held where it is: a random node's posture, perturbed, solved again at the node's point
+    (the posture nearest the perturbed one); one within ``joint_step`` of the node's and more than
+    0.05 rad from it in some joint becomes a new node at the same point (so the tree can change the arms' posture family; of the nodes nearest a
+    target one is drawn at random)."""
     rng = np.random.default_rng(seed)
     lo, hi = (np.asarray(b, float) for b in box)
     goal = np.asarray(goal, float)
     q = np.asarray(model.q_start if q0 is None else q0, float)
     P, Q, parent = [model.tray_position(q)], [q], [-1]
     goal_node = -1
+    if not 0.0 <= self_motion < 1.0:
+        raise ValueError(f"self_motion must be in [0, 1), got {self_motion}")
     for _ in range(attempts):
+        if self_motion and rng.random() < self_motion:
+            k = int(rng.integers(len(P)))
+            guess = np.clip(Q[k] + rng.normal(0.0, 0.5 * joint_step, len(Q[k])), model.lower, model.upper)
+            ok, qn = solve_posture(model, P[k], guess, guess, None, margin)    # the posture nearest the guess
+            if ok and 0.05 < np.abs(qn - Q[k]).max() <= joint_step:
+                P.append(np.array(P[k]))
+                Q.append(qn)
+                parent.append(k)
+            continue
         target = goal if rng.random() < goal_bias else rng.uniform(lo, hi)
         A = np.asarray(P)
-        k = int(np.argmin(np.linalg.norm(A - target, axis=1)))
+        dist = np.linalg.norm(A - target, axis=1)
+        near = np.flatnonzero(dist <= dist.min() + 1e-9)
+        k = int(near[0] if len(near) == 1 else rng.choice(near))
         d = target - A[k]
         n = np.linalg.norm(d)
         if n < 1e-9:
             continue
         new = target if n <= step else A[k] + d * (step / n)
-        if target is not goal and np.linalg.norm(A - new, axis=1).min() < 0.25 * step:
-            continue                                    # already covered
+        if target is not goal:
+            close = np.linalg.norm(A - new, axis=1) < 0.25 * step
+            if self_motion and close.any():             # covered by the same posture family
+                close &= np.abs(np.asarray(Q) - Q[k]).max(axis=1) < joint_step
+            if close.any():
+                continue                                # already covered
         ok, qn = _step(model, new, Q[k], joint_step, margin)
         if not ok:
             continue
@@ -471,6 +492,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     ap.add_argument("--explore", type=int, default=0, metavar="N",
                     help="also grow a tree of tray positions with carried postures from the start joints "
                          "(N extension attempts; explore())")
+    ap.add_argument("--self-motion", type=float, default=0.0, metavar="P",
+                    help="the share of the tree's attempts that move the arms with the tray held where it is "
+                         "(another posture at a node's point; default 0)")
     ap.add_argument("--box", default="[[-1.0, -0.4, 0.15], [0.8, 0.4, 1.2]]",
                     help="the tree's sampling box [[x, y, z] low, [x, y, z] high] in m")
     ap.add_argument("--carry", metavar="FILE",
@@ -490,6 +514,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         static_obstacles(scenario, "the whole-body check")
         if not args.margin >= 0:
             raise ValueError(f"--margin must be >= 0, got {args.margin}")
+        if not 0.0 <= args.self_motion < 1.0:
+            raise ValueError(f"--self-motion must be in [0, 1), got {args.self_motion}")
         if sum(bool(a) for a in (args.route, args.waypoints, args.carry)) > 1:
             raise ValueError("--route, --waypoints and --carry: give one of them")
         pts = None
@@ -572,7 +598,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.explore:
         tol = scenario.goal.tolerance + 0.01
         t = explore(model, scenario.goal.position, box, args.explore, args.seed, args.spacing, joint_step=args.joint_step,
-                    margin=args.margin, goal_tolerance=tol)
+                    margin=args.margin, goal_tolerance=tol, self_motion=args.self_motion)
         k, d = t.closest_to(scenario.goal.position)
         print(f"tree from the start joints ({t.attempts} attempts, {len(t.points)} nodes, box {box.tolist()}): "
               + (f"reaches the goal (within {tol * 100:.0f} cm) after {len(t.path()[0]) - 1} steps" if t.found else
