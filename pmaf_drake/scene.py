@@ -492,3 +492,11 @@ def robot_collision_primitives(q_left, q_right, control_sphere_radius: Optional[
         size = np.vstack([size, [float(control_sphere_radius), 0.0, 0.0]])
         names.append("control_sphere")
     return Primitives(frame, kind, X, size, names)
+
+
+def guard_primitives(scenario):
+    """The clearance guard's shapes for ``scenario`` (:func:`robot_collision_primitives` at its start
+    joints, with the control sphere of ``planner.agent_radius`` when
+    ``controller.clearance_control_sphere``), as the controller system and the kinematic loop use them."""
+    r_c = scenario.planner.agent_radius if scenario.controller.clearance_control_sphere else None
+    return robot_collision_primitives(scenario.robot.q_left, scenario.robot.q_right, control_sphere_radius=r_c)

@@ -87,6 +87,9 @@ def test_cfp_passes_an_obstacle_on_the_side_the_route_says():
     start, goal = [-0.4, 0.0, 0.7], [0.4, 0.0, 0.7]
     C, R = np.array([[0.0, 0.0, 0.7]]), np.full((1, 3), 0.1)
     obs = (C, R, np.zeros((1, 3)), np.ones(1, bool))
+    P, out, _ = _run(PlannerConfig(kind="cfp", n_agents=6, max_pred_steps=300), start, goal, obs, 1)
+    assert out.reached and np.abs(P[:, 1]).max() > 0.15          # no route: round the side ...
+    assert np.abs(P[:, 2] - 0.7).max() < 0.05                     # ... at the sphere's height
     for via, side in (([0.0, 0.0, 0.95], 1.0), ([0.0, 0.0, 0.45], -1.0)):
         cfg = PlannerConfig(kind="cfp", n_agents=6, max_pred_steps=300, route=[via])
         P, out, _ = _run(cfg, start, goal, obs, 1)

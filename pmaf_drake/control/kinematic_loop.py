@@ -8,6 +8,7 @@ used on it: ``task_activations``, ``tracking_error`` (filtered goal − absolute
 """
 from __future__ import annotations
 
+import dataclasses
 from typing import Callable
 
 import numpy as np
@@ -76,12 +77,10 @@ def run_along_path(config, q0, points, speed: float = 0.2, settle_s: float = 5.0
         if scenario is None:
             raise ValueError("run_along_path: controller.clearance_guard needs the scenario (its obstacles and "
                              "start joints)")
-        from pmaf_drake.scene import robot_collision_primitives
+        from pmaf_drake.scene import guard_primitives
         from pmaf_drake.systems.obstacles import obstacle_arrays, true_obstacles_at
 
-        r_c = scenario.planner.agent_radius if config.clearance_control_sphere else None
-        primitives = robot_collision_primitives(scenario.robot.q_left, scenario.robot.q_right,
-                                                control_sphere_radius=r_c)
+        primitives = guard_primitives(dataclasses.replace(scenario, controller=config))
         obstacles = true_obstacles_at(0.0, *obstacle_arrays(list(scenario.obstacles or [])))
     core = CostpCore(config, primitives=primitives)
     every = max(1, int(round(0.01 / core.T)))
@@ -89,6 +88,7 @@ def run_along_path(config, q0, points, speed: float = 0.2, settle_s: float = 5.0
     _, logs = run_kinematic_loop(core, np.asarray(q0, float), lambda i: ref[min(i // every, len(ref) - 1)], steps,
                                  d_min=0.1, guard_obstacles=obstacles)
     return ref, logs
+
 
 def straight_line_metrics(config=None, goal=(0.5, 0.0, 0.7), duration: float = 9.5) -> dict:
     """Worst-case numbers of the kinematic loop on the straight line from the start pose."""

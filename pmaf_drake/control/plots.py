@@ -151,9 +151,9 @@ def write_controller_plots(scenario, logs, out) -> list:
     if "commanded_joints" in logs:
         t, q = logs["commanded_joints"]
         if len(t) > 1:
-            from pmaf_drake.control.costp import CostpCore
-
             import dataclasses
+
+            from pmaf_drake.control.costp import CostpCore
 
             cfg = getattr(scenario, "controller", None)
             if cfg is not None and cfg.clearance_guard:

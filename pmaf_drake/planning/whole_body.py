@@ -373,16 +373,17 @@ def explore(model: CarryModel, goal, box, attempts: int = 2000, seed: int = 0, s
     result is not a proof. ``self_motion``: the share of attempts that instead move the arms with
     the tray held where it is: a random node's posture, perturbed, solved again at the node's point
     (the posture nearest the perturbed one); one within ``joint_step`` of the node's and more than
-    0.05 rad from it in some joint becomes a new node at the same point (so the tree can change the arms' posture family; of the nodes nearest a
-    target one is drawn at random)."""
+    0.05 rad from it in some joint becomes a new node at the same point, so the tree can change the
+    arms' posture family (of the nodes nearest a target one is then drawn at random, and a point
+    counts as covered only by a node of a posture within ``joint_step``)."""
+    if not 0.0 <= self_motion < 1.0:
+        raise ValueError(f"self_motion must be in [0, 1), got {self_motion}")
     rng = np.random.default_rng(seed)
     lo, hi = (np.asarray(b, float) for b in box)
     goal = np.asarray(goal, float)
     q = np.asarray(model.q_start if q0 is None else q0, float)
     P, Q, parent = [model.tray_position(q)], [q], [-1]
     goal_node = -1
-    if not 0.0 <= self_motion < 1.0:
-        raise ValueError(f"self_motion must be in [0, 1), got {self_motion}")
     for _ in range(attempts):
         if self_motion and rng.random() < self_motion:
             k = int(rng.integers(len(P)))

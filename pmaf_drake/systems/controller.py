@@ -97,7 +97,7 @@ class CostpController(LeafSystem):
         primitives = None
         n_obstacles = 0
         if cfg.clearance_guard:
-            from pmaf_drake.scene import robot_collision_primitives
+            from pmaf_drake.scene import guard_primitives
 
             if not hasattr(scenario_or_config, "obstacles"):
                 # the obstacle port's size, the start joints and the control sphere's radius come
@@ -106,8 +106,7 @@ class CostpController(LeafSystem):
                                  "(obstacles, robot start joints, planner.agent_radius), not a bare "
                                  "ControllerConfig")
             sc = scenario_or_config
-            r_c = sc.planner.agent_radius if cfg.clearance_control_sphere else None
-            primitives = robot_collision_primitives(sc.robot.q_left, sc.robot.q_right, control_sphere_radius=r_c)
+            primitives = guard_primitives(sc)
             n_obstacles = len(sc.obstacles or [])
         self.core = CostpCore(cfg, q_min=q_min, q_max=q_max, v_max=v_max, primitives=primitives)
         # the landing variant: same state layout, no tilt task, no joint-limit centring and no yaw
