@@ -354,6 +354,12 @@ def validate_scenario(s: Scenario) -> None:
                                 f"{goal.tolist()} is out of the {arm} arm's reach "
                                 f"({np.linalg.norm(hand - shoulder):.3f} m from its shoulder, reach {PANDA_REACH:.3f} m)")
     s.planner.validate("planner")
+    if s.planner.route_mode == "waypoints":
+        moving = [i for i, o in enumerate(s.obstacles) if o.start_time > 0.0 or any(o.velocity)]
+        if moving:
+            raise ScenarioError("planner.route_mode",
+                                f"'waypoints' executes a fixed route, for static scenes; obstacle(s) {moving} move "
+                                "or appear later")
     for k, point in enumerate(s.planner.route):
         for i, o in enumerate(s.obstacles):
             if (o.start_time <= 0.0 and not any(o.velocity)

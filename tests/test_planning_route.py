@@ -109,3 +109,44 @@ def test_route_validation_names_the_field():
     # a moving obstacle is not there all the time: a route may cross where it starts
     load_scenario(name="dual_arm_dyn_1", text="{planner: {route: [%s]}}"
                   % load_scenario(name="dual_arm_dyn_1").obstacles[0].center)
+
+
+# --- route_mode: waypoints (the plan is the way points, each held until the tray is there) ---
+
+def test_waypoint_mode_holds_each_way_point_until_the_measured_tray_is_within_the_tolerance():
+    cfg = PlannerConfig(kind="cfp", route=[[0.1, 0.0, 0.0], [0.1, 0.1, 0.0]], route_mode="waypoints",
+                        route_tolerance=0.01)
+    consts = make_consts(cfg, [0.2, 0.1, 0.0], 0)
+    s = initial_state(consts, [0.0, 0.0, 0.0])
+    costs0 = np.array(s.costs, copy=True)
+    seq = []
+    for measured in ([0.0, 0, 0], [0.05, 0, 0], [0.095, 0.0, 0.0], [0.1, 0.02, 0.0], [0.1, 0.095, 0.0],
+                     [0.15, 0.1, 0.0]):
+        s, out = planner_step(consts, s, EMPTY, measured=np.array(measured))
+        seq.append((out.reference[:3].tolist(), s.route_index, bool(out.reached)))
+    # 0.095 is 5 mm from the first way point (< 1 cm): the second one is planned the same cycle
+    assert seq == [([0.1, 0, 0], 0, False), ([0.1, 0, 0], 0, False), ([0.1, 0.1, 0], 1, False),
+                   ([0.1, 0.1, 0], 1, False), ([0.2, 0.1, 0], 2, True), ([0.2, 0.1, 0], 2, True)]
+    np.testing.assert_array_equal(s.costs, costs0)                 # no prediction ran
+    assert s.path_length == pytest.approx(0.1 + 0.1 + 0.1)
+    np.testing.assert_array_equal(out.reference[3:], 0.0)
+
+
+def test_waypoint_mode_never_skips_a_way_point_the_tray_has_not_reached():
+    cfg = PlannerConfig(kind="cfp", route=[[0.1, 0.0, 0.0], [0.1, 0.1, 0.0]], route_mode="waypoints")
+    consts = make_consts(cfg, [0.2, 0.1, 0.0], 0)
+    s = initial_state(consts, [0.0, 0.0, 0.0])
+    s, out = planner_step(consts, s, EMPTY, measured=np.array([0.1, 0.1, 0.0]))   # at the second, not the first
+    assert s.route_index == 0 and out.reference[:3].tolist() == [0.1, 0.0, 0.0]
+
+
+def test_waypoint_mode_is_refused_without_a_route_in_moving_scenes_and_for_an_unknown_mode():
+    with pytest.raises(ScenarioError, match=r"planner.route_mode.*empty"):
+        load_scenario("dual_arm_static_1", text="{planner: {route_mode: waypoints}}")
+    with pytest.raises(ScenarioError, match=r"planner.route_mode.*pursuit, waypoints.*'exact'"):
+        load_scenario("dual_arm_static_1", text="{planner: {route_mode: exact}}")
+    with pytest.raises(ScenarioError, match=r"planner.route_tolerance"):
+        load_scenario("dual_arm_static_1", text="{planner: {route: [[0, 0, 0.4]], route_mode: waypoints, "
+                                                "route_tolerance: 0}}")
+    with pytest.raises(ScenarioError, match=r"planner.route_mode.*static scenes.*\[0"):
+        load_scenario("dual_arm_dyn_1", text="{planner: {route: [[0, 0, 0.4]], route_mode: waypoints}}")

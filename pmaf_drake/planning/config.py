@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from pmaf_drake.errors import ScenarioError
 
 PLANNER_KINDS = ("cfp", "cf", "mfi", "apf", "none")
+ROUTE_MODES = ("pursuit", "waypoints")
 HEURISTIC_NAMES = ("goal_vector", "path_length", "obstacle_distance", "path_length_obstacle", "velocity",
                    "random")
 
@@ -148,6 +149,13 @@ class PlannerConfig:
     # real agent's progress on it (the progress only advances); the plan is reached at the goal.
     route: list[list[float]] = field(default_factory=list)
     route_lookahead: float = 0.15
+    # How the route is followed: "pursuit" (above); "waypoints": the plan is the way points
+    # themselves, one after the other, each held until the measured tray is within route_tolerance
+    # (m) of it, then the goal (an extension for static scenes: the fields and the agents' prediction
+    # are not used; a route of python -m pmaf_drake.planning.controller_route, searched with the
+    # controller driven exactly so, README "Static 1 along a controller route").
+    route_mode: str = "pursuit"
+    route_tolerance: float = 0.005
 
     def validate(self, prefix: str = "planner") -> None:
         def err(name, problem):
@@ -228,6 +236,12 @@ class PlannerConfig:
                 err(f"route[{i}]", f"must be a point [x, y, z] of finite numbers (m), got {point!r}")
         if self.route and not (math.isfinite(self.route_lookahead) and self.route_lookahead > 0.0):
             err("route_lookahead", f"must be a finite distance > 0 (m), got {self.route_lookahead!r}")
+        if self.route_mode not in ROUTE_MODES:
+            err("route_mode", f"must be one of {', '.join(ROUTE_MODES)}, got {self.route_mode!r}")
+        if self.route_mode == "waypoints" and not self.route:
+            err("route_mode", "'waypoints' follows planner.route, which is empty")
+        if not (math.isfinite(self.route_tolerance) and self.route_tolerance > 0.0):
+            err("route_tolerance", f"must be a finite distance > 0 (m), got {self.route_tolerance!r}")
         spheres = self.self_collision_spheres
         if len(spheres) % 4:
             err("self_collision_spheres", f"needs 4 numbers per sphere (cx, cy, cz, r), got {len(spheres)}")

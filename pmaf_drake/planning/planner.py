@@ -341,12 +341,33 @@ def _prediction_args(consts: PlannerConsts, state: PlannerState, idx, obs, extra
             cfg.prediction_goal_dist, extra, manip)
 
 
+def _waypoint_step(consts: PlannerConsts, state: PlannerState, p_meas, d_min, C, R, valid, boxes):
+    """``route_mode: waypoints``: the plan is the route's way point ``route_index`` (then the goal),
+    held until the measured position is within ``route_tolerance`` of it; no fields, no prediction."""
+    cfg = consts.config
+    W = cfg.route
+    i = state.route_index
+    target = consts.goal if i >= len(W) else np.asarray(W[i], float)
+    if i < len(W) and float(np.linalg.norm(p_meas - target)) < cfg.route_tolerance:
+        i += 1
+        target = consts.goal if i >= len(W) else np.asarray(W[i], float)
+    p_new = np.array(target, dtype=float)
+    reached = bool(np.linalg.norm(consts.goal - p_new) < consts.goal_tolerance)
+    status = STATUS_REACHED if reached else STATUS_OK
+    if not reached and np.any(valid) and distance_to_obstacles(p_new, C, R, valid, boxes) <= float(consts.group.radius.min()):
+        status = STATUS_IN_COLLISION
+    new = state.replace(p=p_new, v=np.zeros(3), step=state.step + 1,
+                        path_length=state.path_length + float(np.linalg.norm(p_new - state.p)),
+                        reached=reached, status=status, d_min=d_min, route_index=i)
+    return new, outputs(new, consts)
+
+
 def next_prediction_args(consts: PlannerConsts, state: PlannerState, obstacles, jacobian=None, joints=None):
     """The :func:`rollout` arguments of the prediction that ``planner_step(consts, state, obstacles,
     jacobian, joints)`` would run, or None when that cycle predicts nothing (not ``cfp``, reached, or
     not a ``prediction_multiple``-th cycle). Used to start the next cycle's prediction early
     (:class:`pmaf_drake.planning.speculation.SpeculativePredictor`), guessing that the inputs do not change."""
-    if (consts.kind != "cfp" or not state.initialized or state.reached
+    if (consts.kind != "cfp" or consts.config.route_mode == "waypoints" or not state.initialized or state.reached
             or state.step % consts.config.prediction_multiple != 0):
         return None
     idx, obs = _planning_obstacles(consts, *_checked_obstacles(consts, obstacles))
@@ -372,6 +393,8 @@ def planner_step(consts: PlannerConsts, state: PlannerState, obstacles, jacobian
         new = state.replace(d_min=d_min, step=state.step + 1,
                             status=STATUS_HOLD if kind == "none" else STATUS_REACHED)
         return new, outputs(new, consts)
+    if consts.config.route_mode == "waypoints":
+        return _waypoint_step(consts, state, p_meas, d_min, C, R, valid, boxes)
     lead = consts.config.max_lead
     waited = 0
     if measured is not None and lead > 0.0 and float(np.linalg.norm(state.p - p_meas)) > lead:
