@@ -69,6 +69,19 @@ def test_static_2_along_its_whole_body_carry_touches_nothing(tmp_path):
     assert m["max_tilt_deg"] < 5.0
 
 
+def test_static_1_along_its_controller_route_touches_nothing(tmp_path):
+    """dual_arm_static_1 touches an obstacle with the defaults (the tray and cup cannot pass its
+    10 cm passage) and stops short with the guard; along the route its own controller was searched
+    on (planner.route, route_mode: waypoints) the tray reaches the goal with the cup, every joint
+    inside its range, and nothing of the robot, tray or cup touches."""
+    m = run(load_scenario(name="dual_arm_static_1_carry"), mode="full", output_dir=tmp_path, plots=False).metrics
+    assert m["collision"] is False and m["contacts"] == {}
+    assert m["min_clearance_m"] > 0.0                     # SceneGraph's distance
+    assert m["control_point_clearance_m"] > 0.0
+    assert m["success"] and m["tray_at_goal"] and m["final_goal_error_m"] < 0.02
+    assert m["cup_on_tray"] and m["tray_held"] and not m["joint_limit_violation"]
+
+
 def test_hold_still_scene_is_stable(tmp_path):
     """Planner 'none': the arms hold the start pose; nothing drifts, the tray and cup stay put."""
     r = subprocess.run([sys.executable, str(REPO / "run_scenario.py"), "--no-meshcat", "--no-plots",

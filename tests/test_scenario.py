@@ -187,3 +187,29 @@ def test_static_2_carry_is_static_2_with_its_route_and_the_guard():
     P = np.vstack([start_absolute_position(carry), route])
     assert np.linalg.norm(np.diff(P, axis=0), axis=1).max() <= 0.0201
     assert np.linalg.norm(route[-1] - carry.goal.position) <= carry.goal.tolerance + 0.01
+
+
+def test_static_1_carry_is_static_1_with_its_controller_route():
+    """The shipped dual_arm_static_1_carry differs from dual_arm_static_1 only in its name, its
+    description, its duration and planner.route followed way point by way point; the route starts
+    one grid cell from the start tray position, moves cell by cell (one coordinate at a time: 2.5 cm
+    in x and z, 5 cm in y, the search's grid) and ends at the goal, its points 5.5 cm or more from every sphere."""
+    import dataclasses
+
+    from pmaf_drake.metrics import ellipsoid_surface_distance
+
+    base, carry = load_scenario(name="dual_arm_static_1"), load_scenario(name="dual_arm_static_1_carry")
+    assert carry.planner.route_mode == "waypoints" and base.planner.route_mode == "pursuit"
+    route = np.asarray(carry.planner.route)
+    same = dataclasses.replace(carry, name=base.name, description=base.description, duration=base.duration,
+                               planner=dataclasses.replace(carry.planner, route=[], route_mode="pursuit",
+                                                           route_tolerance=base.planner.route_tolerance))
+    assert dataclasses.asdict(same) == dataclasses.asdict(base)
+    assert np.linalg.norm(route[0] - start_absolute_position(carry)) < 0.025
+    steps = np.abs(np.diff(route, axis=0))
+    assert np.all(np.sort(steps, axis=1)[:, :2] < 1e-9)
+    axis = np.argmax(steps, axis=1)
+    np.testing.assert_allclose(steps.max(axis=1), np.where(axis == 1, 0.05, 0.025))   # the grid: y every 5 cm
+    np.testing.assert_allclose(route[-1], carry.goal.position)
+    C = np.array([o.center for o in carry.obstacles]); R = np.array([o.radii for o in carry.obstacles])
+    assert ellipsoid_surface_distance(route, C, R).min() >= 0.055 - 1e-9

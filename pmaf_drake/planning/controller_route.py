@@ -184,7 +184,7 @@ def search_route(scenario, cell: float = 0.025, y_values: Optional[Sequence[floa
     by_cell = {c0: [0]}
     frontier = [(float(np.linalg.norm(centre(c0) - goal)), 0)]
     ok_cell = {}
-    edges, found = 0, -1
+    edges, found, report = 0, -1, 2000
     shape = (len(xs), len(ys), len(zs))
     while frontier and edges < max_edges and found < 0:
         _, ni = heapq.heappop(frontier)
@@ -212,7 +212,8 @@ def search_route(scenario, cell: float = 0.025, y_values: Optional[Sequence[floa
             if n == cg:
                 found = len(nodes) - 1
                 break
-            if progress is not None and edges % 2000 == 0:
+            if progress is not None and edges >= report:
+                report += 2000
                 best = min(np.linalg.norm(centre(cc) - goal) for cc in by_cell)
                 progress(f"{edges} edges, {len(by_cell)} cells, closest {best * 100:.1f} cm from the goal, "
                          f"{time.perf_counter() - t0:.0f} s")
