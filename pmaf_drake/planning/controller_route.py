@@ -23,9 +23,11 @@ wrist 7 cm into a sphere). This module searches the route with the controller it
 
 The route found (the start, the cells' centres, the goal) is deterministic: :func:`replay` drives
 the controller along it the same way and measures the clearance at every 10 ms. In the full loop the
-planner follows it as ``planner.route`` (``--save-route``); its lock-step (``planner.max_lead``)
-keeps the plan within 3 cm of the tray, close to the cell-by-cell motion searched here. Like any
-search on a grid it is not complete: "not found" means not on this grid within ``max_edges``.
+planner follows it as ``planner.route`` with ``route_mode: waypoints`` (``--save-route``): each way
+point is the plan until the measured tray is within ``route_tolerance`` of it, which is the motion
+searched here (CFP's pursuit of the route cuts its cell steps, and the arms then end in other
+postures). The route belongs to the controller settings it was searched with. Like any search on a
+grid it is not complete: "not found" means not on this grid within ``max_edges``.
 
 Command line::
 
@@ -88,8 +90,9 @@ class _Stepper:
                                  body_boxes=planner_body_boxes(scenario)).fp.body_boxes
         self.S = self.core.layout
         self.margin, self.tolerance = margin, tolerance
-        self.periods = max(1, int(round(edge_timeout / 0.01)))
-        self.every = max(1, int(round(0.01 / self.core.T)))     # control steps per 10 ms
+        period = scenario.controller.planner_period              # the planner's outputs change this often
+        self.periods = max(1, int(round(edge_timeout / period)))
+        self.every = max(1, int(round(period / self.core.T)))    # control steps per planner period
 
     def initial(self) -> np.ndarray:
         x = self.core.new_state()
@@ -253,7 +256,8 @@ def replay(scenario, points, tolerance: float = 0.005, edge_timeout: float = 3.0
         x = xn
     p_end = st.core.absolute_position(x[st.S.q])
     return {"arrived": arrived, "final_error_m": float(np.linalg.norm(p_end - np.asarray(points, float)[-1])),
-            "min_clearance_m": float(worst[0]), "closest": (worst[1], worst[2]), "time_s": 0.01 * periods[0]}
+            "min_clearance_m": float(worst[0]), "closest": (worst[1], worst[2]),
+            "time_s": st.core.cfg.planner_period * periods[0]}
 
 
 def route_overlay(scenario_name: str, points, margin: float, tolerance: float = 0.005) -> str:
@@ -311,10 +315,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                              tolerance=args.tolerance, per_cell=args.per_cell, max_edges=args.max_edges,
                              progress=lambda s: print(s, flush=True))
             found, points = r.found, r.points
-            print(f"{scenario.name}: " + (f"a route of {len(points) - 1} steps, "
-                                          f"{np.linalg.norm(np.diff(points, axis=0), axis=1).sum():.2f} m" if found else
-                                          f"no route on this grid; the closest cell {r.closest * 100:.1f} cm from the goal")
-                  + f" ({r.edges} edges, {r.cells} cells, {r.elapsed_s:.0f} s)", flush=True)
+            if found:
+                verdict = (f"a route of {len(points) - 1} steps, "
+                           f"{np.linalg.norm(np.diff(points, axis=0), axis=1).sum():.2f} m")
+            else:
+                verdict = f"no route on this grid; the closest cell {r.closest * 100:.1f} cm from the goal"
+            print(f"{scenario.name}: {verdict} ({r.edges} edges, {r.cells} cells, {r.elapsed_s:.0f} s)", flush=True)
     except (ScenarioError, ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -354,7 +354,8 @@ def _waypoint_step(consts: PlannerConsts, state: PlannerState, p_meas, d_min, C,
     p_new = np.array(target, dtype=float)
     reached = bool(np.linalg.norm(consts.goal - p_new) < consts.goal_tolerance)
     status = STATUS_REACHED if reached else STATUS_OK
-    if not reached and np.any(valid) and distance_to_obstacles(p_new, C, R, valid, boxes) <= float(consts.group.radius.min()):
+    radius = float(consts.group.radius.min())
+    if not reached and np.any(valid) and distance_to_obstacles(p_new, C, R, valid, boxes) <= radius:
         status = STATUS_IN_COLLISION
     new = state.replace(p=p_new, v=np.zeros(3), step=state.step + 1,
                         path_length=state.path_length + float(np.linalg.norm(p_new - state.p)),
