@@ -48,6 +48,8 @@ def test_nothing_found_within_the_edge_budget_and_bad_input_named():
     assert not r.found and r.points is None and r.edges == 3 and r.closest > 0.3
     with pytest.raises(ValueError, match=r"goal.position.*within control_sphere \(0.7 m\)"):
         search_route(sc, cell=0.05, control_sphere=0.7)              # the goal is 0.6 m from the sphere
+    with pytest.raises(ValueError, match=r"goal.position \[0.5, 0.0, 0.7\] lies outside the grid.*widen it"):
+        search_route(sc, cell=0.05, y_values=[0.0], x_range=(-0.8, 0.3))
     with pytest.raises(ValueError, match="cell must be > 0"):
         search_route(sc, cell=0.0)
     with pytest.raises(ValueError, match="clearance_guard"):
@@ -76,3 +78,14 @@ def test_command_line_replays_a_saved_route(blocked, tmp_path, capsys):
     text = capsys.readouterr().out
     assert "replayed: arrives" in text and out.exists()
     assert main(["--scenario_name", "dual_arm_static_1", "--route", str(tmp_path / "missing.json")]) == 2
+    assert main(["--scenario_name", "dual_arm_static_1", "--x-range", "[0.5, 0.1]"]) == 2
+    assert "--x-range: high must exceed low" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_the_shipped_static_1_route_is_what_the_search_finds():
+    """dual_arm_static_1_carry's route is the output of the command its file names (about 50 s)."""
+    sc = load_scenario("dual_arm_static_1")
+    r = search_route(sc, tolerance=0.01, per_cell=4, control_sphere=0.055)
+    assert r.found
+    np.testing.assert_allclose(r.points[1:-1], load_scenario("dual_arm_static_1_carry").planner.route, atol=6e-6)

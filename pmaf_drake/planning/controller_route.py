@@ -179,6 +179,10 @@ def search_route(scenario, cell: float = 0.025, y_values: Optional[Sequence[floa
 
     st = _Stepper(scenario, margin, tolerance, edge_timeout)
     c0, cg = nearest(start), nearest(goal)
+    for name, p, c in (("the start tray position", start, c0), ("goal.position", goal, cg)):
+        if np.abs(centre(c) - p).max() > 0.5 * max(cell, float(np.max(np.diff(ys)) if len(ys) > 1 else cell)) + 1e-9:
+            raise ValueError(f"{name} {np.round(p, 4).tolist()} lies outside the grid (x {list(x_range)}, y "
+                             f"{[float(ys[0]), float(ys[-1])]}, z {list(z_range)}): widen it")
     x1, why = st.drive(st.initial(), centre(c0))
     if x1 is None:
         raise ValueError(f"the controller cannot bring the tray from the start to the grid's nearest cell "
@@ -213,8 +217,10 @@ def search_route(scenario, cell: float = 0.025, y_values: Optional[Sequence[floa
             by_cell.setdefault(n, []).append(len(nodes) - 1)
             heapq.heappush(frontier, (float(np.linalg.norm(centre(n) - goal)), len(nodes) - 1))
             if n == cg:
-                found = len(nodes) - 1
-                break
+                # the last step, from the goal's cell to the goal itself, checked like the others
+                if st.drive(xn, goal)[0] is not None:
+                    found = len(nodes) - 1
+                    break
             if progress is not None and edges >= report:
                 report += 2000
                 best = min(np.linalg.norm(centre(cc) - goal) for cc in by_cell)
@@ -287,6 +293,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                     help="least distance of the tray's centre from the obstacles in m (default 0.05, the paper's)")
     ap.add_argument("--cell", type=float, default=0.025, help="grid spacing in x and z in m (default 0.025)")
     ap.add_argument("--y", default=None, help="the grid's y values as a YAML list (default -0.3 .. 0.3 every 2 cells)")
+    ap.add_argument("--x-range", default="[-0.8, 0.55]", help="the grid's x range in m (default [-0.8, 0.55])")
+    ap.add_argument("--z-range", default="[0.3, 1.15]", help="the grid's z range in m (default [0.3, 1.15])")
     ap.add_argument("--per-cell", type=int, default=2, help="postures kept per cell (default 2)")
     ap.add_argument("--max-edges", type=int, default=60000)
     ap.add_argument("--tolerance", type=float, default=0.005, help="arrival tolerance at a cell in m (default 0.005)")
@@ -299,11 +307,21 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         scenario = scenario_from_arguments(args)
         ys = None
         if args.y is not None:
-            from pydrake.common.yaml import yaml_load
             try:
                 ys = [float(v) for v in yaml_load(data=args.y)]
             except (RuntimeError, TypeError, ValueError) as exc:
                 raise ValueError(f"--y: expected a list of numbers, got {args.y!r}") from exc
+        from pydrake.common.yaml import yaml_load
+
+        ranges = []
+        for flag, text in (("--x-range", args.x_range), ("--z-range", args.z_range)):
+            try:
+                lo, hi = (float(v) for v in yaml_load(data=text))
+            except (RuntimeError, TypeError, ValueError) as exc:
+                raise ValueError(f"{flag}: expected [low, high], got {text!r}") from exc
+            if not hi > lo:
+                raise ValueError(f"{flag}: high must exceed low, got {text!r}")
+            ranges.append((lo, hi))
         if args.route:
             try:
                 points = np.asarray(json.loads(Path(args.route).read_text())["points"], float).reshape(-1, 3)
@@ -311,7 +329,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 raise ValueError(f"--route {args.route}: {exc}") from exc
             found = True
         else:
-            r = search_route(scenario, args.cell, ys, margin=args.margin, control_sphere=args.control_sphere,
+            r = search_route(scenario, args.cell, ys, ranges[0], ranges[1], margin=args.margin,
+                             control_sphere=args.control_sphere,
                              tolerance=args.tolerance, per_cell=args.per_cell, max_edges=args.max_edges,
                              progress=lambda s: print(s, flush=True))
             found, points = r.found, r.points
