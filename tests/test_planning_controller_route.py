@@ -50,6 +50,10 @@ def test_nothing_found_within_the_edge_budget_and_bad_input_named():
         search_route(sc, cell=0.05, control_sphere=0.7)              # the goal is 0.6 m from the sphere
     with pytest.raises(ValueError, match=r"goal.position \[0.5, 0.0, 0.7\] lies outside the grid.*widen it"):
         search_route(sc, cell=0.05, y_values=[0.0], x_range=(-0.8, 0.3))
+    with pytest.raises(ValueError, match=r"from the start.*a joint in the band"):
+        search_route(sc, cell=0.05, y_values=[0.0], joint_band=0.9)     # every joint within 10 % of its middle
+    with pytest.raises(ValueError, match=r"joint_band must be in \[0, 1\)"):
+        search_route(sc, cell=0.05, joint_band=1.0)
     with pytest.raises(ValueError, match="cell must be > 0"):
         search_route(sc, cell=0.0)
     with pytest.raises(ValueError, match="clearance_guard"):

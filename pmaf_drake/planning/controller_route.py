@@ -68,7 +68,8 @@ def _grid(lo: float, hi: float, step: float) -> np.ndarray:
 class _Stepper:
     """The controller and the clearance model of one scenario (built once)."""
 
-    def __init__(self, scenario, margin: float, tolerance: float, edge_timeout: float):
+    def __init__(self, scenario, margin: float, tolerance: float, edge_timeout: float,
+                 joint_band: float = 0.0):
         from pmaf_drake.control.costp import CostpCore
         from pmaf_drake.planning.whole_body import build_carry_model
 
@@ -90,6 +91,7 @@ class _Stepper:
                                  body_boxes=planner_body_boxes(scenario)).fp.body_boxes
         self.S = self.core.layout
         self.margin, self.tolerance = margin, tolerance
+        self.joint_offset_max = 1.0 - joint_band     # |q - q_mid| / half range allowed
         period = scenario.controller.planner_period              # the planner's outputs change this often
         self.periods = max(1, int(round(edge_timeout / period)))
         self.every = max(1, int(round(period / self.core.T)))    # control steps per planner period
@@ -130,6 +132,9 @@ class _Stepper:
                 worst = min(worst, d)
                 if d < self.margin:
                     return None, f"clearance {d * 100:.1f} cm"
+                if self.joint_offset_max < 1.0 and np.max(np.abs(x[S.q] - core.q_mid) / core.half_range) > \
+                        self.joint_offset_max:
+                    return None, "a joint in the band"
             if arrived:
                 return x, worst
         return None, "the tray did not arrive"
@@ -146,7 +151,7 @@ def _control_point_ok(p, centers, radii, control_sphere) -> bool:
 def search_route(scenario, cell: float = 0.025, y_values: Optional[Sequence[float]] = None,
                  x_range=(-0.8, 0.55), z_range=(0.3, 1.15), margin: float = 0.01, control_sphere: float = 0.05,
                  tolerance: float = 0.005, edge_timeout: float = 3.0, per_cell: int = 2, max_edges: int = 60000,
-                 progress: Optional[Callable[[str], None]] = None) -> RouteSearchResult:
+                 progress: Optional[Callable[[str], None]] = None, joint_band: float = 0.0) -> RouteSearchResult:
     """The search of the module's text on ``scenario`` (static obstacles only)."""
     from pmaf_drake.planning.feasibility import static_obstacles
     from pmaf_drake.scenario import start_absolute_position
@@ -177,7 +182,9 @@ def search_route(scenario, cell: float = 0.025, y_values: Optional[Sequence[floa
     def nearest(p):
         return (int(np.argmin(abs(xs - p[0]))), int(np.argmin(abs(ys - p[1]))), int(np.argmin(abs(zs - p[2]))))
 
-    st = _Stepper(scenario, margin, tolerance, edge_timeout)
+    if not 0.0 <= joint_band < 1.0:
+        raise ValueError(f"joint_band must be in [0, 1), got {joint_band}")
+    st = _Stepper(scenario, margin, tolerance, edge_timeout, joint_band)
     c0, cg = nearest(start), nearest(goal)
     for name, p, c in (("the start tray position", start, c0), ("goal.position", goal, cg)):
         if np.abs(centre(c) - p).max() > 0.5 * max(cell, float(np.max(np.diff(ys)) if len(ys) > 1 else cell)) + 1e-9:
@@ -297,6 +304,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     ap.add_argument("--z-range", default="[0.3, 1.15]", help="the grid's z range in m (default [0.3, 1.15])")
     ap.add_argument("--per-cell", type=int, default=2, help="postures kept per cell (default 2)")
     ap.add_argument("--max-edges", type=int, default=60000)
+    ap.add_argument("--joint-band", type=float, default=0.0,
+                    help="keep every joint this fraction of its half range inside its limits (default 0: the "
+                         "limits themselves; the controller's joint-limit task activates at 0.05)")
     ap.add_argument("--tolerance", type=float, default=0.005, help="arrival tolerance at a cell in m (default 0.005)")
     ap.add_argument("--route", metavar="FILE", help="replay a route written by --save instead of searching")
     ap.add_argument("--save", metavar="FILE", help="write the route found (JSON: points)")
@@ -332,7 +342,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             r = search_route(scenario, args.cell, ys, ranges[0], ranges[1], margin=args.margin,
                              control_sphere=args.control_sphere,
                              tolerance=args.tolerance, per_cell=args.per_cell, max_edges=args.max_edges,
-                             progress=lambda s: print(s, flush=True))
+                             progress=lambda s: print(s, flush=True), joint_band=args.joint_band)
             found, points = r.found, r.points
             if found:
                 verdict = (f"a route of {len(points) - 1} steps, "
