@@ -88,8 +88,8 @@ def test_command_line_replays_a_saved_route(blocked, tmp_path, capsys):
 
 @pytest.mark.slow
 def test_the_shipped_static_1_route_is_what_the_search_finds():
-    """dual_arm_static_1_carry's route is the output of the command its file names (about 50 s)."""
-    sc = load_scenario("dual_arm_static_1")
+    """dual_arm_static_1_carry's route is the output of the command its file names (about 2 min)."""
+    sc = load_scenario("dual_arm_static_1", text="{controller: {joint_limit_margin: 0.02}}")
     r = search_route(sc, tolerance=0.01, per_cell=4, control_sphere=0.055)
     assert r.found
     np.testing.assert_allclose(r.points[1:-1], load_scenario("dual_arm_static_1_carry").planner.route, atol=6e-6)

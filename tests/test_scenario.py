@@ -191,7 +191,8 @@ def test_static_2_carry_is_static_2_with_its_route_and_the_guard():
 
 def test_static_1_carry_is_static_1_with_its_controller_route():
     """The shipped dual_arm_static_1_carry differs from dual_arm_static_1 only in its name, its
-    description, its duration and planner.route followed way point by way point; the route starts
+    description, its duration, the narrower joint-limit band (0.02) and planner.route followed way
+    point by way point; the route starts
     one grid cell from the start tray position, moves cell by cell (one coordinate at a time: 2.5 cm
     in x and z, 5 cm in y, the search's grid) and ends at the goal, its points 5.5 cm or more from every sphere."""
     import dataclasses
@@ -201,9 +202,12 @@ def test_static_1_carry_is_static_1_with_its_controller_route():
     base, carry = load_scenario(name="dual_arm_static_1"), load_scenario(name="dual_arm_static_1_carry")
     assert carry.planner.route_mode == "waypoints" and base.planner.route_mode == "pursuit"
     route = np.asarray(carry.planner.route)
+    assert carry.controller.joint_limit_margin == 0.02 != base.controller.joint_limit_margin
     same = dataclasses.replace(carry, name=base.name, description=base.description, duration=base.duration,
                                planner=dataclasses.replace(carry.planner, route=[], route_mode="pursuit",
-                                                           route_tolerance=base.planner.route_tolerance))
+                                                           route_tolerance=base.planner.route_tolerance),
+                               controller=dataclasses.replace(carry.controller,
+                                                              joint_limit_margin=base.controller.joint_limit_margin))
     assert dataclasses.asdict(same) == dataclasses.asdict(base)
     assert np.linalg.norm(route[0] - start_absolute_position(carry)) < 0.025
     steps = np.abs(np.diff(route, axis=0))
