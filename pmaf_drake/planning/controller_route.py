@@ -16,8 +16,9 @@ wrist 7 cm into a sphere). This module searches the route with the controller it
   :class:`~pmaf_drake.planning.whole_body.CarryModel`), and the cell's centre at least
   ``control_sphere`` from every obstacle's surface (the paper's control sphere, 5 cm);
 * a node is a cell with the controller's whole state on arrival there (its joints, filters and task
-  activations), so the search follows the postures the controller really takes; a cell keeps at
-  most ``per_cell`` nodes whose joints differ by 0.3 rad or more;
+  activations; 26 kB, so 20000 nodes take about 0.5 GB), so the search follows the postures the
+  controller really takes; a cell keeps at most ``per_cell`` nodes whose joints differ by 0.3 rad or
+  more;
 * best first, the node nearest the goal expanded first, until the goal's cell is reached or
   ``max_edges`` edges were tried.
 
