@@ -142,11 +142,10 @@ class _Stepper:
 
 
 def _control_point_ok(p, centers, radii, control_sphere) -> bool:
-    from pmaf_drake.metrics import ellipsoid_surface_distance
+    """The point at least ``control_sphere`` from every obstacle's surface (the planner's distance)."""
+    from pmaf_drake.planning.planner import distance_to_obstacles
 
-    if len(centers) == 0:
-        return True
-    return bool(np.min(ellipsoid_surface_distance(np.asarray(p, float)[None], centers, radii)) >= control_sphere)
+    return distance_to_obstacles(np.asarray(p, float), centers, radii, np.ones(len(centers), bool)) >= control_sphere
 
 
 def search_route(scenario, cell: float = 0.025, y_values: Optional[Sequence[float]] = None,
@@ -187,8 +186,9 @@ def search_route(scenario, cell: float = 0.025, y_values: Optional[Sequence[floa
         raise ValueError(f"joint_band must be in [0, 1), got {joint_band}")
     st = _Stepper(scenario, margin, tolerance, edge_timeout, joint_band)
     c0, cg = nearest(start), nearest(goal)
+    half = 0.5 * np.array((cell, float(np.max(np.diff(ys))) if len(ys) > 1 else cell, cell))   # half spacings
     for name, p, c in (("the start tray position", start, c0), ("goal.position", goal, cg)):
-        if np.abs(centre(c) - p).max() > 0.5 * max(cell, float(np.max(np.diff(ys)) if len(ys) > 1 else cell)) + 1e-9:
+        if np.any(np.abs(centre(c) - p) > half + 1e-9):
             raise ValueError(f"{name} {np.round(p, 4).tolist()} lies outside the grid (x {list(x_range)}, y "
                              f"{[float(ys[0]), float(ys[-1])]}, z {list(z_range)}): widen it")
     x1, why = st.drive(st.initial(), centre(c0))

@@ -200,7 +200,9 @@ def initial_state(consts: PlannerConsts, start_position) -> PlannerState:
     O, A = consts.n_obstacles, consts.n_agents
     b0 = np.zeros((O, 3))
     b0[:, 2] = 1.0
-    route, arc = (route_samples(p, consts.config.route, consts.goal) if consts.config.route else (None, None))
+    # the pursuit's samples; route_mode 'waypoints' indexes planner.route itself (route_index)
+    pursuit = bool(consts.config.route) and consts.config.route_mode == "pursuit"
+    route, arc = route_samples(p, consts.config.route, consts.goal) if pursuit else (None, None)
     return PlannerState(initialized=True, p=p.copy(), v=np.asarray(consts.config.initial_velocity, float).copy(),
                         p_start=p.copy(), known=np.zeros(O, bool), b=b0, b_pred=np.broadcast_to(b0, (A, O, 3)).copy(),
                         committed=np.zeros((A, O), bool), best=0, costs=np.zeros(A),
