@@ -497,6 +497,12 @@ def robot_collision_primitives(q_left, q_right, control_sphere_radius: Optional[
 def guard_primitives(scenario):
     """The clearance guard's shapes for ``scenario`` (:func:`robot_collision_primitives` at its start
     joints, with the control sphere of ``planner.agent_radius`` when
-    ``controller.clearance_control_sphere``), as the controller system and the kinematic loop use them."""
+    ``controller.clearance_control_sphere``; only that sphere with ``controller.clearance_shapes:
+    control_sphere``), as the controller system and the kinematic loop use them."""
     r_c = scenario.planner.agent_radius if scenario.controller.clearance_control_sphere else None
-    return robot_collision_primitives(scenario.robot.q_left, scenario.robot.q_right, control_sphere_radius=r_c)
+    prim = robot_collision_primitives(scenario.robot.q_left, scenario.robot.q_right, control_sphere_radius=r_c)
+    if scenario.controller.clearance_shapes == "control_sphere":  # validated: the sphere is there
+        from pmaf_drake.control.clearance import Primitives
+        i = prim.names.index("control_sphere")
+        prim = Primitives(prim.frame[i:i + 1], prim.kind[i:i + 1], prim.X[i:i + 1], prim.size[i:i + 1], ["control_sphere"])
+    return prim

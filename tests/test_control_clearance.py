@@ -386,3 +386,50 @@ def test_guard_speed_benchmark_runs_its_two_cases():
     out = bench(calls=3)
     assert out["far/numpy"]["bound_pairs"] == 0 and out["near/numpy"]["bound_pairs"] >= 1
     assert all(v["median"] > 0 for v in out.values())
+
+
+def test_control_sphere_only_guard_keeps_the_ball_and_ignores_the_body():
+    """`clearance_shapes: control_sphere`: the guard's one shape is the paper's control sphere (the
+    planner's agent_radius about the hands' midpoint); a sphere falling on it is held off at the
+    barrier's rate, one approaching an elbow is left alone (the whole-body guard binds on it)."""
+    from pmaf_drake.errors import ScenarioError
+    from pmaf_drake.scenario import load_scenario
+    from pmaf_drake.scene import guard_primitives
+
+    text = "{controller: {clearance_guard: true, clearance_shapes: control_sphere}}"
+    sc = load_scenario(name="dual_arm_dyn_1", text=text)
+    prim = guard_primitives(sc)
+    assert prim.names == ["control_sphere"] and prim.kind.tolist() == [cl.SPHERE]
+    assert prim.size[0, 0] == sc.planner.agent_radius
+    full = guard_primitives(load_scenario(name="dual_arm_dyn_1", text="{controller: {clearance_guard: true}}"))
+    assert len(full.names) > 10 and "control_sphere" in full.names
+    one = cl.ClearanceGuard(prim, clearance=0.01, activation=0.25, gain=2.0)
+    whole = cl.ClearanceGuard(full, clearance=0.01, activation=0.25, gain=2.0)
+    pa = _start_absolute()
+    # the ball's centre is the hands' midpoint: a point obstacle 0.2 m above it is 0.15 m from the ball
+    up = np.array([_obstacle(pa + [0.0, 0.0, 0.2 + 1e-9], 1e-9)])
+    assert one.distances(Q_START, up[:, :3], up[:, 3])[0] == pytest.approx(0.2 - sc.planner.agent_radius, abs=1e-6)
+    # falling at 0.5 m/s, 4 cm above the clearance: allowed 0.08 m/s, so the guard lifts the ball
+    fall = np.array([_obstacle(pa + [0.0, 0.0, 0.05 + 0.05 + 0.05], 0.05, (0.0, 0.0, -0.5))])
+    out, nb = one.filter(Q_START, np.zeros(14), fall, QMIN, QMAX, 0.001)
+    assert nb == 1
+    eps = 1e-6
+    D0 = one.distances(Q_START, fall[:, :3], fall[:, 3])
+    D1 = one.distances(Q_START + eps * out, fall[:, :3] + eps * fall[:, 6:9], fall[:, 3])
+    # at the allowed rate (not the obstacle's 0.5 m/s), within the QP's damping (1e-4 on a row of
+    # small norm: one row through the ball's 3 translational directions only)
+    assert (D1 - D0)[0] / eps == pytest.approx(-2.0 * (D0[0] - 0.01), rel=0.01)
+    # an obstacle coming at the left elbow (link 4), far from the ball: only the whole body binds
+    i4 = full.names.index(next(n for n in full.names if n.startswith("left_panda") and n.endswith("link4")))
+    c4 = whole.world_poses(Q_START)[i4][:3, 3]
+    elbow = np.array([_obstacle(c4 + [0.0, 0.0, 0.2], 0.05, (0.0, 0.0, -0.5))])
+    assert one.distances(Q_START, elbow[:, :3], elbow[:, 3])[0] > 0.25
+    out1, nb1 = one.filter(Q_START, np.zeros(14), elbow, QMIN, QMAX, 0.001)
+    assert nb1 == 0 and np.array_equal(out1, np.zeros(14))
+    _, nbw = whole.filter(Q_START, np.zeros(14), elbow, QMIN, QMAX, 0.001)
+    assert nbw >= 1
+    with pytest.raises(ScenarioError, match="clearance_shapes"):
+        load_scenario(name="dual_arm_dyn_1", text="{controller: {clearance_shapes: hands}}")
+    with pytest.raises(ScenarioError, match="clearance_shapes.*clearance_control_sphere"):
+        load_scenario(name="dual_arm_dyn_1",
+                      text="{controller: {clearance_shapes: control_sphere, clearance_control_sphere: false}}")

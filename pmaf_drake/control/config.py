@@ -17,6 +17,9 @@ from typing import Optional
 from pmaf_drake.errors import ScenarioError
 
 #: Task names, in the order used for every per-task array (activations, errors, logging).
+#: `ControllerConfig.clearance_shapes`: what the clearance guard keeps clear.
+CLEARANCE_SHAPES = ("all", "control_sphere")
+
 TASK_NAMES = ("relative_pose", "absolute_funnel", "tilt", "joint_limits", "singular_value")
 #: Short aliases accepted in `priority_order` / `fixed_order`.
 TASK_ALIASES = {
@@ -182,6 +185,11 @@ class ControllerConfig:
     # also guard the paper's control sphere (the planner's agent_radius about the absolute
     # position), the ball of the authors' success criterion
     clearance_control_sphere: bool = True
+    # which shapes the guard keeps clear: "all" (the arms, the tray, the cup and, with
+    # clearance_control_sphere, the control sphere) or "control_sphere" (only the paper's control
+    # sphere: the authors' success criterion made a constraint of the controller, so the executed
+    # tray cannot carry its control point into an obstacle while it lags the plan)
+    clearance_shapes: str = "all"
     clearance_distance: float = 0.01  # m, the clearance kept (d_s)
     # m, pairs closer than this are checked. A pair binds from d_s + v/γ on (v its approach speed),
     # so beyond that for the fastest approach: the tray's 0.2 m/s plus an obstacle's 0.15 m/s bind
@@ -263,6 +271,10 @@ class ControllerConfig:
         for name in ("clearance_guard", "clearance_control_sphere", "guard_resets_tray_velocity"):
             if not isinstance(getattr(self, name), bool):
                 err(name, f"must be true or false, got {getattr(self, name)!r}")
+        if self.clearance_shapes not in CLEARANCE_SHAPES:
+            err("clearance_shapes", f"must be one of {', '.join(CLEARANCE_SHAPES)}, got {self.clearance_shapes!r}")
+        if self.clearance_shapes == "control_sphere" and not self.clearance_control_sphere:
+            err("clearance_shapes", "'control_sphere' needs clearance_control_sphere: true (else nothing is guarded)")
         for name in ("clearance_distance", "clearance_activation", "clearance_gain"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
