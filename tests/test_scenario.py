@@ -116,7 +116,7 @@ FIVE = ("{planner: {reach_penalty: 1000, w_reach: 100, obstacle_lead_time: 0.15,
 
 
 def test_option_sets_are_the_readme_commands():
-    assert {"four_options", "five_options"} <= set(shipped_options())
+    assert {"four_options", "five_options", "six_options"} <= set(shipped_options())
     # the README's full-mode rows were run with these --scenario_text values
     for name in PAPER_SCENES:
         assert load_scenario(name=name, text=overlay_text("five_options")) == load_scenario(name=name, text=FIVE)
@@ -130,6 +130,11 @@ def test_option_sets_are_the_readme_commands():
         assert load_scenario(name=name, text=overlay_text("clearance_guard")) == load_scenario(
             name=name, text="{controller: {clearance_guard: true}}")
     assert not d.controller.clearance_guard
+    six = FIVE.replace("joint_limit_margin: 0.02", "joint_limit_margin: 0.02, clearance_guard: true, "
+                       "clearance_shapes: control_sphere")
+    for name in PAPER_SCENES:  # the control-sphere guard's rows: five_options and that --scenario_text
+        assert load_scenario(name=name, text=overlay_text("six_options")) == load_scenario(name=name, text=six)
+    assert d.controller.clearance_shapes == "all"
 
 
 def test_option_sets_merge_in_order_and_scenario_text_wins():

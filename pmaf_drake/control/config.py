@@ -16,10 +16,10 @@ from typing import Optional
 
 from pmaf_drake.errors import ScenarioError
 
-#: Task names, in the order used for every per-task array (activations, errors, logging).
 #: `ControllerConfig.clearance_shapes`: what the clearance guard keeps clear.
 CLEARANCE_SHAPES = ("all", "control_sphere")
 
+#: Task names, in the order used for every per-task array (activations, errors, logging).
 TASK_NAMES = ("relative_pose", "absolute_funnel", "tilt", "joint_limits", "singular_value")
 #: Short aliases accepted in `priority_order` / `fixed_order`.
 TASK_ALIASES = {
