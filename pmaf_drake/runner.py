@@ -72,7 +72,7 @@ def run(scenario: Scenario, mode: str = "full", meshcat=None, output_dir: Option
 
 
 def _run_point_mass(scenario, meshcat, output_dir, plots) -> RunResult:
-    from pmaf_drake.planning.point_mass import run_point_mass
+    from pmaf_drake.sim.point_mass import run_point_mass
 
     m = M.empty_metrics(scenario, "point_mass")
     t0 = time.perf_counter()
@@ -90,7 +90,7 @@ def _run_point_mass(scenario, meshcat, output_dir, plots) -> RunResult:
         _save_replay(meshcat, output_dir)
     if plots and output_dir is not None:
         try:
-            from pmaf_drake.planning.plots import plot_point_mass
+            from pmaf_drake.plots.planner import plot_point_mass
 
             plot_point_mass(res, scenario, Path(output_dir))
         except ImportError:
@@ -184,11 +184,11 @@ def _run_full(scenario, meshcat, output_dir, graphviz_file, plots, kinematic: bo
     m = full_metrics(scenario, station, context, logs, wall, cpu)
     m["timing"]["process_cpu_time_s"] = float(process_cpu)
     if plots and output_dir is not None:
-        from pmaf_drake.plots import write_full_plots
+        from pmaf_drake.plots.full_run import write_full_plots
 
         write_full_plots(scenario, logs, Path(output_dir))
         if scenario.landing is not None and "slac" in station.systems:
-            from pmaf_drake.slac.plots import plot_landing
+            from pmaf_drake.plots.landing import plot_landing
 
             # Like Fig. 14: wrench, position and surface-normal angle, contact instant marked.
             plot_landing(scenario.landing, station.plant, station.scene, logs, Path(output_dir) / "landing.png")
@@ -367,7 +367,7 @@ def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> 
 
         m["perception"] = perception_metrics_from_logs(scenario, logs)
     if scenario.landing is not None and "slac" in station.systems:
-        from pmaf_drake.slac.metrics import landing_metrics_from_logs
+        from pmaf_drake.landing_metrics import landing_metrics_from_logs
 
         lm = landing_metrics_from_logs(scenario, station, logs)
         m["landed"] = lm["landed"]

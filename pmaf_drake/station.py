@@ -196,7 +196,7 @@ def build_station(scenario: Scenario, meshcat=None, kinematic: bool = False) -> 
         if scenario.landing is not None:
             # SLAC (paper §VII): passes the planner's reference through until the landing starts,
             # then takes over the reference and hands the tilt task over to its admittance.
-            from pmaf_drake.slac.harness import add_slac
+            from pmaf_drake.sim.landing_harness import add_slac
 
             added = add_slac(builder, plant, scene, scenario.landing, gravity=gravity,
                              planner_reference=planner.GetOutputPort("reference"))

@@ -10,7 +10,7 @@ from pmaf_drake.control import kernel as kn
 from pmaf_drake.control import tasks as tk
 from pmaf_drake.control.config import ControllerConfig, authors_inactive_order
 from pmaf_drake.control.costp import JL, TILT, CostpCore
-from pmaf_drake.control.kinematic_loop import straight_line_targets
+from pmaf_drake.sim.kinematic_loop import straight_line_targets
 from pmaf_drake.control.kinematics import PANDA_Q_MAX, PANDA_Q_MIN, Q_START, DualArmKinematics
 from pmaf_drake.errors import ScenarioError
 

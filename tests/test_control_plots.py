@@ -3,9 +3,9 @@ import numpy as np
 
 from pmaf_drake.control.config import ControllerConfig
 from pmaf_drake.control.costp import CostpCore
-from pmaf_drake.control.kinematic_loop import run_kinematic_loop, straight_line_targets
+from pmaf_drake.sim.kinematic_loop import run_kinematic_loop, straight_line_targets
 from pmaf_drake.control.kinematics import Q_START
-from pmaf_drake.control.plots import write_controller_plots
+from pmaf_drake.plots.controller import write_controller_plots
 
 
 def test_controller_plots_written(tmp_path):

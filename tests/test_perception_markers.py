@@ -117,7 +117,7 @@ def test_known_rotation_position_solver_exact():
 @pytest.fixture(scope="module")
 def rendered():
     """One rendered frame of three marked obstacles (one carrying an id unknown to the estimator)."""
-    from pmaf_drake.perception.scene import build_camera_scene
+    from pmaf_drake.sim.camera_scene import build_camera_scene
 
     cfg = PerceptionConfig(source="camera")
     centers = [[-0.2, -0.35, 0.9], [0.25, 0.3, 0.45], [0.6, 0.0, 0.7]]

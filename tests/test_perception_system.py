@@ -25,7 +25,7 @@ RADII = [[0.2] * 3, [0.1] * 3, [0.1, 0.15, 0.1]]
 @pytest.fixture(scope="module")
 def frame():
     """One rendered frame; obstacle 2 carries marker 17, which no scenario obstacle owns."""
-    from pmaf_drake.perception.scene import build_camera_scene
+    from pmaf_drake.sim.camera_scene import build_camera_scene
 
     cfg = PerceptionConfig(source="camera")
     diagram, parts = build_camera_scene(cfg, CENTERS, RADII, marker_ids=[0, 1, 17],
@@ -216,7 +216,7 @@ def test_metrics_name_the_obstacles_never_seen():
 def test_meshcat_frustum_and_estimate_drawing():
     from pydrake.geometry import Meshcat
 
-    from pmaf_drake.perception.camera import (camera_info, camera_pose, draw_camera_frustum,
+    from pmaf_drake.systems.camera import (camera_info, camera_pose, draw_camera_frustum,
                                               frustum_corners, intrinsics)
     from pmaf_drake.systems.perception import EstimatedObstacleVisualizer
 
@@ -248,7 +248,7 @@ def test_meshcat_frustum_and_estimate_drawing():
 @pytest.mark.parametrize("discrete_camera", [True])
 def test_estimator_in_the_loop_tracks_moving_obstacle(discrete_camera):  # with the ZOH
     """SceneGraph + moving marked obstacle + camera + estimator, simulated for 1 s."""
-    from pmaf_drake.perception.scene import build_camera_scene
+    from pmaf_drake.sim.camera_scene import build_camera_scene
 
     cfg = PerceptionConfig(source="camera")
     v = np.array([[-0.05, 0.0, 0.08]])
@@ -269,7 +269,7 @@ def test_with_project_obstacle_source():
     """The project's ObstacleSource carrying our plates, our camera and estimator (no plant)."""
     from pydrake.geometry import SceneGraph
 
-    from pmaf_drake.perception.camera import add_camera
+    from pmaf_drake.systems.camera import add_camera
     from pmaf_drake.perception.markers import obstacle_marker_geometry
     from pmaf_drake.systems.obstacles import ObstacleSource
 
@@ -301,7 +301,7 @@ def test_estimate_between_frames_is_of_the_current_time(discrete_camera, delay_f
     """Latency compensation in the loop: queried between two camera frames, with a plain or a
     discrete camera and with images that arrive one or two frames late, the estimate of a
     constant-velocity obstacle is its true position at the query time, not at the capture time."""
-    from pmaf_drake.perception.scene import build_camera_scene
+    from pmaf_drake.sim.camera_scene import build_camera_scene
 
     cfg = PerceptionConfig(source="camera")
     v = np.array([[-0.2, 0.0, 0.15]])

@@ -85,7 +85,7 @@ def test_none_kind_holds():
 
 
 def test_point_mass_static_scene_succeeds():
-    from pmaf_drake.planning.point_mass import run_point_mass
+    from pmaf_drake.sim.point_mass import run_point_mass
     from pmaf_drake.scenario import load_scenario
 
     m = run_point_mass(load_scenario("dual_arm_static_2"))

@@ -225,7 +225,7 @@ def test_approaching_gate_in_the_planner_config():
 def test_static_gate_avoids_a_sphere_crossing_the_goal_on_arrival():
     """Generated scene 49 (seed 0): a sphere crosses the goal as the agent arrives. The authors' gate
     (circular fields off within approach_dist of the goal) lets it hit the agent there."""
-    from pmaf_drake.planning.point_mass import run_point_mass
+    from pmaf_drake.sim.point_mass import run_point_mass
     from pmaf_drake.scenario import load_scenario
 
     text = """

@@ -1,10 +1,10 @@
-"""The controller route search (planning/controller_route.py): a grid search whose every edge is the
+"""The controller route search (tools/controller_route.py): a grid search whose every edge is the
 scenario's own controller (kinematic loop) moving the tray one cell with the robot kept clear."""
 import numpy as np
 import pytest
 
 from pmaf_drake.metrics import ellipsoid_surface_distance
-from pmaf_drake.planning.controller_route import main, replay, route_overlay, search_route
+from pmaf_drake.tools.controller_route import main, replay, route_overlay, search_route
 from pmaf_drake.scenario import load_scenario, start_absolute_position
 
 # one sphere on the straight line from the start to the goal: the tray must go over or under it

@@ -1,10 +1,10 @@
-"""The route check of static scenes (planning/feasibility.py): distances, cells, the widest route."""
+"""The route check of static scenes (tools/feasibility.py): distances, cells, the widest route."""
 import collections
 
 import numpy as np
 import pytest
 
-from pmaf_drake.planning import feasibility as F
+from pmaf_drake.tools import feasibility as F
 
 
 def _surface_samples(body: F.Body, n=40):

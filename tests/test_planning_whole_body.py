@@ -1,11 +1,11 @@
-"""The whole-body carry check (planning/whole_body.py): its model against hand-worked geometry of the
+"""The whole-body carry check (tools/whole_body.py): its model against hand-worked geometry of the
 model files, its inverse kinematics against the forward kinematics of another plant, its route
 following against an obstacle placed on the route, and its refusals."""
 import numpy as np
 import pytest
 
 from pmaf_drake import scene as S
-from pmaf_drake.planning import whole_body as wb
+from pmaf_drake.tools import whole_body as wb
 from pmaf_drake.scenario import load_scenario, start_absolute_position
 
 CUP_TOP = S.TRAY_THICKNESS / 2 + 0.004 + 0.086   # tray centre -> cup top: half the plate, the cup body's base, its length

@@ -6,8 +6,8 @@ from pydrake.systems.analysis import Simulator
 
 from pmaf_drake.slac import landing as L
 from pmaf_drake.slac.config import LandingConfig
-from pmaf_drake.slac.harness import HarnessController, build_landing_harness, run_landing_harness
-from pmaf_drake.slac.study import study_config
+from pmaf_drake.sim.landing_harness import HarnessController, build_landing_harness, run_landing_harness
+from pmaf_drake.sim.landing_study import study_config
 from pmaf_drake.slac.wrench import contact_detected
 
 

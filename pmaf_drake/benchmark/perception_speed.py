@@ -41,7 +41,7 @@ def _scene_arrays(scene: str):
 
 def bench_speed(frames: int = 60, config: PerceptionConfig | None = None) -> dict:
     from pmaf_drake.perception.aruco import ObstacleMeasurer
-    from pmaf_drake.perception.scene import build_camera_scene
+    from pmaf_drake.sim.camera_scene import build_camera_scene
 
     config = config or PerceptionConfig(source="camera")
     centers, radii, vel = _scene_arrays("dyn1")
@@ -76,7 +76,7 @@ def bench_accuracy(scene: str = "dyn1", duration: float = 20.0,
 
     from pmaf_drake.interfaces import unpack_obstacles
     from pmaf_drake.perception.metrics import perception_metrics
-    from pmaf_drake.perception.scene import build_camera_scene
+    from pmaf_drake.sim.camera_scene import build_camera_scene
 
     config = config or PerceptionConfig(source="camera")
     centers, radii, vel = _scene_arrays(scene)

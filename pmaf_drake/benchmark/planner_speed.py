@@ -47,7 +47,7 @@ def main(argv=None) -> int:
 
     from pmaf_drake.planning.kernel import HAVE_NUMBA
     from pmaf_drake.planning.planner import initial_state, make_consts, planner_step
-    from pmaf_drake.planning.point_mass import run_point_mass
+    from pmaf_drake.sim.point_mass import run_point_mass
     from pmaf_drake.scenario import load_scenario, start_absolute_position
     from pmaf_drake.systems.obstacles import ObstacleSource
 

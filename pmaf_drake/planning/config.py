@@ -144,7 +144,7 @@ class PlannerConfig:
     self_collision_spheres: list[float] = field(default_factory=list)
     # A route (an extension, empty = the paper: the goal is the attractor): way points [x, y, z] of
     # the tray's centre between the start and the goal, e.g. a contact-free carry of the whole-body
-    # check (python -m pmaf_drake.planning.whole_body --save-route). The agents are then attracted
+    # check (python -m pmaf_drake.tools.whole_body --save-route). The agents are then attracted
     # to a sub-goal route_lookahead (m) along the polyline start -> way points -> goal beyond the
     # real agent's progress on it (the progress only advances); the plan is reached at the goal.
     route: list[list[float]] = field(default_factory=list)
@@ -152,7 +152,7 @@ class PlannerConfig:
     # How the route is followed: "pursuit" (above); "waypoints": the plan is the way points
     # themselves, one after the other, each held until the measured tray is within route_tolerance
     # (m) of it, then the goal (an extension for static scenes: the fields and the agents' prediction
-    # are not used; a route of python -m pmaf_drake.planning.controller_route, searched with the
+    # are not used; a route of python -m pmaf_drake.tools.controller_route, searched with the
     # controller driven exactly so, README "Static 1 along a controller route").
     route_mode: str = "pursuit"
     route_tolerance: float = 0.005

@@ -50,7 +50,7 @@ Q_HALF = 0.5 * (Q_MAX - Q_MIN)
 # the arms turn the tray there (docs/readme-benchmark.md, "The reach map over a wider grid"). Below
 # the workspace floor (z < 0.2) the map holds the arms' own reach (since 2026-12-21).
 DEFAULT_GRID = ((-1.0, 1.0, 0.05), (-0.3, 0.3, 0.1), (0.0, 1.1, 0.05))
-# The route check's grid (planning/feasibility.py); the planner's map is cut from it. Beyond the
+# The route check's grid (tools/feasibility.py); the planner's map is cut from it. Beyond the
 # planner's grid in y and at the top the arms hold the tray nowhere at |y| >= 0.4 or z >= 1.15
 # (start yaw).
 WIDE_GRID = ((-1.1, 1.1, 0.05), (-0.5, 0.5, 0.1), (0.0, 1.3, 0.05))

@@ -1,7 +1,7 @@
 # Dual Arm Static 1 (paper Fig. 9a / 10) along a controller route (an extension): the scene, start and
 # gains are dual_arm_static_1's (tests/test_scenario.py checks that they agree); added are
 # planner.route, the cell centres of the route that
-#   python -m pmaf_drake.planning.controller_route --scenario_name dual_arm_static_1 --scenario_text '{controller: {joint_limit_margin: 0.02}}' --tolerance 0.01 --per-cell 4 --control-sphere 0.055 --save-route FILE
+#   python -m pmaf_drake.tools.controller_route --scenario_name dual_arm_static_1 --scenario_text '{controller: {joint_limit_margin: 0.02}}' --tolerance 0.01 --per-cell 4 --control-sphere 0.055 --save-route FILE
 # found (the scene's own controller in the kinematic loop carrying the tray cell by cell, the robot,
 # tray and cup 1 cm clear, the tray's centre 5.5 cm from every sphere), followed way point by way
 # point as searched (route_mode: waypoints), the narrower joint-limit band it was searched with

@@ -1,7 +1,7 @@
 # Dual Arm Static 2 (paper Fig. 9b) carried along the whole-body carry check's route (an extension):
 # the scene, start and gains are dual_arm_static_2's (tests/test_scenario.py checks that they agree);
 # added are planner.route, the tray points of the contact-free carry that
-#   python -m pmaf_drake.planning.whole_body --scenario_name dual_arm_static_2 --explore 6000 --save-route FILE
+#   python -m pmaf_drake.tools.whole_body --scenario_name dual_arm_static_2 --explore 6000 --save-route FILE
 # found from the start joints (1 cm clear with its postures, the tilt within 5 deg, the yaw within 3 deg;
 # it leaves the workspace limits, y +-0.1, to y -0.26), and the whole-body clearance guard, which keeps
 # the robot, tray and cup 1 cm clear where the controller's postures differ from the carry's

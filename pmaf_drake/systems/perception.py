@@ -278,7 +278,7 @@ def add_obstacle_estimation(builder, scenario, perception: PerceptionConfig, tru
 
     * ``ground_truth``: ``true_obstacles_port`` itself.
     * ``noisy_ground_truth``: a GroundTruthNoise fed by ``true_obstacles_port``.
-    * ``camera``: the camera (:func:`pmaf_drake.perception.camera.add_camera`, a plain RgbdSensor
+    * ``camera``: the camera (:func:`pmaf_drake.systems.camera.add_camera`, a plain RgbdSensor
       rendering at the estimator's updates) and an ObstacleEstimator; needs ``scene_graph``. The
       obstacle source must carry the plates of
       :func:`~pmaf_drake.perception.markers.obstacle_marker_geometry` (same scenario).
@@ -296,7 +296,7 @@ def add_obstacle_estimation(builder, scenario, perception: PerceptionConfig, tru
         est.set_name("obstacle_noise")
         builder.Connect(true_obstacles_port, est.GetInputPort("obstacles"))
     else:
-        from pmaf_drake.perception.camera import add_camera, draw_camera_frustum
+        from pmaf_drake.systems.camera import add_camera, draw_camera_frustum
 
         if scene_graph is None:
             raise ValueError("perception.source 'camera' needs the scene_graph")

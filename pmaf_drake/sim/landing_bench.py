@@ -1,6 +1,6 @@
 """Cost of the SLAC systems per 1 kHz tick (isolated: fixed inputs, no simulation around them).
 
-    python -m pmaf_drake.slac.bench [--n 2000]
+    python -m pmaf_drake.sim.landing_bench [--n 2000]
 
 Prints median / p99 in µs for: WrenchEstimator (both arms + Eq. 50, one output evaluation),
 Slac discrete update in IDLE and in ALIGN (admittance active). Numbers inside a running simulation

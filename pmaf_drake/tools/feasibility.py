@@ -409,13 +409,13 @@ def check_scenario(scenario, body: str = "load", step: float = 0.01, margin: flo
 
 def follow_route(scenario, route: Route, smooth: int = 7, speed: float = 0.2, settle_s: float = 5.0) -> dict:
     """Whether the controller follows the route: the scenario's CoSTP controller in the kinematic loop
-    (:mod:`pmaf_drake.control.kinematic_loop`, commanded joints = robot) fed the route as planner
+    (:mod:`pmaf_drake.sim.kinematic_loop`, commanded joints = robot) fed the route as planner
     references (its staircase smoothed by a moving average over ``smooth`` points, resampled every
     ``speed`` x 10 ms), then ``settle_s`` at the goal. The route check's reach is per point (the best
     posture there); whether the arms can pass from one posture to the next along it is what this
     answers. Returns tracking error (mean / max, mm), the final distance to the route's end (mm), the
     carried body's smallest clearance along the executed positions (m) and the smallest joint margin."""
-    from pmaf_drake.control.kinematic_loop import run_along_path
+    from pmaf_drake.sim.kinematic_loop import run_along_path
     from pmaf_drake.planning.reach import joint_margin
 
     P = np.asarray(route.points, float)
@@ -497,7 +497,7 @@ def main(argv=None) -> int:
         keep = {k: v for k, v in res.items() if k not in ("route", "route_margins")}
         Path(args.route).write_text(json.dumps(keep | {"points": route.points.round(4).tolist()}, indent=1))
     if args.plot:
-        from pmaf_drake.planning.plots import plot_route
+        from pmaf_drake.plots.planner import plot_route
 
         print(f"wrote {plot_route(res, scenario, args.plot)}")
     if args.follow and res["connected"]:

@@ -11,8 +11,8 @@ import numpy as np
 
 from pmaf_drake.interfaces import pack_obstacles
 
-from .config import PerceptionConfig
-from .markers import marker_placements, obstacle_marker_instances
+from pmaf_drake.perception.config import PerceptionConfig
+from pmaf_drake.perception.markers import marker_placements, obstacle_marker_instances
 
 PARKED = np.array([0.0, 0.0, -50.0])
 
@@ -119,7 +119,7 @@ def build_camera_scene(config: PerceptionConfig, centers, radii, velocities=None
     from pydrake.geometry import SceneGraph
     from pydrake.systems.framework import DiagramBuilder
 
-    from .camera import add_camera, ensure_renderer
+    from pmaf_drake.systems.camera import add_camera, ensure_renderer
 
     builder = DiagramBuilder()
     scene_graph = builder.AddSystem(SceneGraph())

@@ -15,7 +15,7 @@ def plot_landing(cfg: LandingConfig, plant, scene, logs: dict, path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from pmaf_drake.slac.metrics import _tray_and_cup, tilt_error_deg
+    from pmaf_drake.landing_metrics import _tray_and_cup, tilt_error_deg
 
     t_w, w = logs["combined_wrench"]
     _, ls = logs["slac_state"]

@@ -1,6 +1,6 @@
 """Can the arms carry the tray along a route without anything touching an obstacle? A Drake check.
 
-:mod:`pmaf_drake.planning.feasibility` finds routes for the carried load (the tray, the cup and the
+:mod:`pmaf_drake.tools.feasibility` finds routes for the carried load (the tray, the cup and the
 hands) over a grid, with the reach map's best posture at each point. It ignores the arms' other links
 and whether the arms can pass from one posture to the next. This module asks that of the whole robot,
 with Drake's own kinematics and collision geometry (the model files the simulation uses):
@@ -28,10 +28,10 @@ try from.
 
 Command line::
 
-    python -m pmaf_drake.planning.whole_body --scenario_name dual_arm_static_1 --margin 0.01 [--restarts 20]
+    python -m pmaf_drake.tools.whole_body --scenario_name dual_arm_static_1 --margin 0.01 [--restarts 20]
         [--explore 6000] [--save carry.json] [--follow]
 
-It follows the carried-body route of :mod:`pmaf_drake.planning.feasibility` (``--body carried``;
+It follows the carried-body route of :mod:`pmaf_drake.tools.feasibility` (``--body carried``;
 ``--route FILE``, that module's ``--route`` JSON, or ``--waypoints``), and with ``--explore`` grows
 the tree of :func:`explore` as well.
 """
@@ -117,7 +117,7 @@ class CarryModel:
 def _obstacle_shapes(scenario):
     from pydrake.geometry import Ellipsoid, Sphere
 
-    from pmaf_drake.planning.feasibility import static_obstacles
+    from pmaf_drake.tools.feasibility import static_obstacles
 
     shapes = []
     for o in static_obstacles(scenario, "the whole-body check"):
@@ -423,13 +423,13 @@ def explore(model: CarryModel, goal, box, attempts: int = 2000, seed: int = 0, s
 
 
 def follow_with_controller(model: CarryModel, scenario, points, speed: float = 0.1, settle_s: float = 3.0) -> dict:
-    """The scenario's CoSTP controller in the kinematic loop (:mod:`pmaf_drake.control.kinematic_loop`,
+    """The scenario's CoSTP controller in the kinematic loop (:mod:`pmaf_drake.sim.kinematic_loop`,
     the commanded joints are the robot; with the scenario's clearance guard when it is on) fed
     ``points`` as its reference at ``speed`` m/s, then
     ``settle_s`` at the last point; the executed postures measured with this model. Returns tracking
     error (mean / max, mm), the final distance to the last point (mm) and the closest robot-obstacle
     pair over the run (every 50 ms)."""
-    from pmaf_drake.control.kinematic_loop import run_along_path
+    from pmaf_drake.sim.kinematic_loop import run_along_path
 
     P = np.asarray(points, float).reshape(-1, 3)
     _, logs = run_along_path(scenario.controller, model.q_start, P, speed, settle_s, scenario)
@@ -470,7 +470,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     import json
 
     from pmaf_drake.errors import ScenarioError
-    from pmaf_drake.planning.feasibility import (add_scenario_arguments, check_scenario, scenario_from_arguments,
+    from pmaf_drake.tools.feasibility import (add_scenario_arguments, check_scenario, scenario_from_arguments,
                                                  static_obstacles)
     from pmaf_drake.scenario import start_absolute_position
 

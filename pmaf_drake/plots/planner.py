@@ -70,7 +70,7 @@ def plot_point_mass(res: dict, scenario, output_dir) -> list:
 
 
 def plot_route(res: dict, scenario, path) -> Path:
-    """The route check's best route (planning/feasibility.py) in side (x-z) and top (x-y) view over the
+    """The route check's best route (tools/feasibility.py) in side (x-z) and top (x-y) view over the
     scene's spheres, coloured by the reach margin along it when one was read; writes ``path`` (PNG)."""
     import matplotlib
 

@@ -1,6 +1,6 @@
 """Which route can the scenario's own controller carry the tray along with nothing touching? A search.
 
-:mod:`pmaf_drake.planning.whole_body` asks whether *some* postures of the arms hold the tray along a
+:mod:`pmaf_drake.tools.whole_body` asks whether *some* postures of the arms hold the tray along a
 route with everything clear (inverse kinematics at every point). The controller does not choose
 those postures: CoSTP resolves the arms' redundancy its own way (the joint-limit centring in the
 self-motion, the set-based tasks), so a carry the inverse kinematics finds can still make the
@@ -13,7 +13,7 @@ wrist 7 cm into a sphere). This module searches the route with the controller it
   robot, as in the authors' CoppeliaSim runs) given the neighbour's centre as its reference until
   the tray is within ``tolerance`` of it (at most ``edge_timeout`` s), the whole robot, tray and cup
   at least ``margin`` from every obstacle at each 50 ms and at the end (Drake's collision shapes,
-  :class:`~pmaf_drake.planning.whole_body.CarryModel`), and the cell's centre at least
+  :class:`~pmaf_drake.tools.whole_body.CarryModel`), and the cell's centre at least
   ``control_sphere`` from every obstacle's surface (the paper's control sphere, 5 cm);
 * a node is a cell with the controller's whole state on arrival there (its joints, filters and task
   activations; 26 kB, so 20000 nodes take about 0.5 GB), so the search follows the postures the
@@ -32,7 +32,7 @@ grid it is not complete: "not found" means not on this grid within ``max_edges``
 
 Command line::
 
-    python -m pmaf_drake.planning.controller_route --scenario_name dual_arm_static_1 [--margin 0.01]
+    python -m pmaf_drake.tools.controller_route --scenario_name dual_arm_static_1 [--margin 0.01]
         [--save-route FILE] [--save FILE]
 """
 from __future__ import annotations
@@ -72,7 +72,7 @@ class _Stepper:
     def __init__(self, scenario, margin: float, tolerance: float, edge_timeout: float,
                  joint_band: float = 0.0):
         from pmaf_drake.control.costp import CostpCore
-        from pmaf_drake.planning.whole_body import build_carry_model
+        from pmaf_drake.tools.whole_body import build_carry_model
 
         if scenario.controller.clearance_guard:
             raise ValueError("controller.clearance_guard: the route search runs the controller without the guard "
@@ -153,7 +153,7 @@ def search_route(scenario, cell: float = 0.025, y_values: Optional[Sequence[floa
                  tolerance: float = 0.005, edge_timeout: float = 3.0, per_cell: int = 2, max_edges: int = 60000,
                  progress: Optional[Callable[[str], None]] = None, joint_band: float = 0.0) -> RouteSearchResult:
     """The search of the module's text on ``scenario`` (static obstacles only)."""
-    from pmaf_drake.planning.feasibility import static_obstacles
+    from pmaf_drake.tools.feasibility import static_obstacles
     from pmaf_drake.scenario import start_absolute_position
 
     obstacles = static_obstacles(scenario, "the controller route search")
@@ -280,7 +280,7 @@ def route_overlay(scenario_name: str, points, margin: float, tolerance: float = 
     P = np.asarray(points, float).reshape(-1, 3)[1:-1]
     rows = ", ".join(f"[{x:.5f}, {y:.5f}, {z:.5f}]" for x, y, z in P)
     return (f"# the controller route of {scenario_name} ({len(P)} way points, the robot {margin} m clear in the\n"
-            "# search; python -m pmaf_drake.planning.controller_route) as planner.route:\n"
+            "# search; python -m pmaf_drake.tools.controller_route) as planner.route:\n"
             f"#   run_scenario.py --scenario_name {scenario_name} --scenario_text \"$(cat FILE)\"\n"
             f"{{planner: {{route_mode: waypoints, route_tolerance: {tolerance}, route: [{rows}]}}}}\n")
 
@@ -291,7 +291,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     from pathlib import Path
 
     from pmaf_drake.errors import ScenarioError
-    from pmaf_drake.planning.feasibility import add_scenario_arguments, scenario_from_arguments
+    from pmaf_drake.tools.feasibility import add_scenario_arguments, scenario_from_arguments
 
     ap = argparse.ArgumentParser(description="Search a route of the tray along which the scenario's own controller "
                                              "(kinematic loop) keeps the robot, tray and cup clear of every obstacle.")

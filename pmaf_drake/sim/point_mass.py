@@ -234,7 +234,7 @@ TABLE_HEADER = ("| scene | planner | success | path length [m] (vs paper) | cont
 if __name__ == "__main__":
     import argparse
 
-    ap = argparse.ArgumentParser(prog="python -m pmaf_drake.planning.point_mass",
+    ap = argparse.ArgumentParser(prog="python -m pmaf_drake.sim.point_mass",
                                  description="Point-mass runs of the shipped scenes vs the paper's Table IV.")
     ap.add_argument("--scenes", default=",".join(SHIPPED))
     ap.add_argument("--planners", default="cfp,cf,mfi,apf")

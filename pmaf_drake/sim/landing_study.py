@@ -1,7 +1,7 @@
 """Landing study (paper §X-C) on the SLAC test harness: surfaces tilted by an amount the
 controller does not know (the squeeze check is tests/test_slac_landing.py).
 
-    python -m pmaf_drake.slac.study --out results/landing [--tilts 0 5 10 15] [--axis pitch|roll]
+    python -m pmaf_drake.sim.landing_study --out results/landing [--tilts 0 5 10 15] [--axis pitch|roll]
 
 Writes ``<out>/landing_<axis>_<tilt>.png`` (Fig. 14 style), ``<out>/landing_study.json``.
 """
@@ -28,8 +28,8 @@ def study_config(tilt_deg: float, axis: str = "pitch", **overrides) -> LandingCo
 
 
 def main(argv=None):
-    from pmaf_drake.slac.harness import run_landing_harness
-    from pmaf_drake.slac.plots import plot_landing
+    from pmaf_drake.sim.landing_harness import run_landing_harness
+    from pmaf_drake.plots.landing import plot_landing
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="results/landing")

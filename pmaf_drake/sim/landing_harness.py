@@ -224,7 +224,7 @@ def build_landing_harness(cfg: LandingConfig, meshcat=None, q_left=None, q_right
 
 
 def landing_log_ports(plant, estimator, slac) -> dict:
-    """The signals :func:`pmaf_drake.slac.metrics.landing_metrics_from_logs` needs, by log name."""
+    """The signals :func:`pmaf_drake.landing_metrics.landing_metrics_from_logs` needs, by log name."""
     return {
         "plant_state": plant.get_state_output_port(),
         "combined_wrench": estimator.GetOutputPort("combined_wrench"),
@@ -243,7 +243,7 @@ def run_landing_harness(cfg: LandingConfig, duration: float = 25.0, meshcat=None
     import time
 
     from pmaf_drake.slac import landing as L
-    from pmaf_drake.slac.metrics import landing_metrics
+    from pmaf_drake.landing_metrics import landing_metrics
     from pmaf_drake.systems.slac import WeldRelease, advance_with_release
 
     h = build_landing_harness(cfg, meshcat)

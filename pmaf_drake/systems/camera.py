@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from .config import PerceptionConfig
+from pmaf_drake.perception.config import PerceptionConfig
 
 RENDERER_NAME = "pmaf_vtk"
 

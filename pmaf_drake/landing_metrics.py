@@ -2,7 +2,7 @@
 
 Logs are ``{name: (times (n,), data (n, size))}`` as the runner extracts them from VectorLogSinks.
 Needed: ``plant_state`` and the SLAC signals named in
-:func:`pmaf_drake.slac.harness.landing_log_ports` (``combined_wrench``, ``slac_mode``,
+:func:`pmaf_drake.sim.landing_harness.landing_log_ports` (``combined_wrench``, ``slac_mode``,
 ``slac_state``).
 """
 from typing import Optional, Sequence

@@ -75,7 +75,7 @@ def write_full_plots(scenario, logs, out: Path) -> list:
         return [w for w in written if w is not None]
     written.append(plot_path(scenario, logs, out))
     try:
-        from pmaf_drake.control.plots import write_controller_plots
+        from pmaf_drake.plots.controller import write_controller_plots
     except ImportError:
         write_controller_plots = None
     if write_controller_plots is not None:
