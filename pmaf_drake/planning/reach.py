@@ -21,13 +21,12 @@ fills most holes the random seeds leave. Plain numpy, batched over points and se
 
 The grid depends only on the bases (fixed in this package) and the start joints; the map for the
 shipped start joints is stored in ``reach_map_default.npz``, cut from the wider map of the route
-check, ``reach_map_wide.npz`` (``python -m pmaf_drake.planning.reach`` regenerates both), other
+check, ``reach_map_wide.npz`` (``python -m pmaf_drake.tools.reach_map`` regenerates both), other
 start joints are computed once on the default grid (minutes) and cached under
 ``$XDG_CACHE_HOME/pmaf_drake`` (default ``~/.cache/pmaf_drake``).
 """
 from __future__ import annotations
 
-import argparse
 import hashlib
 import os
 import pathlib
@@ -36,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pmaf_drake.panda_kinematics import (LEFT_BASE, Q_MAX, Q_MIN, RIGHT_BASE, START_Q_LEFT, START_Q_RIGHT,
+from pmaf_drake.panda_kinematics import (LEFT_BASE, Q_MAX, Q_MIN, RIGHT_BASE,
                                          panda_kinematics)
 
 __all__ = ["ReachMap", "hand_targets", "best_postures", "compute_reach_map", "reach_map_for",
@@ -54,8 +53,8 @@ DEFAULT_GRID = ((-1.0, 1.0, 0.05), (-0.3, 0.3, 0.1), (0.0, 1.1, 0.05))
 # planner's grid in y and at the top the arms hold the tray nowhere at |y| >= 0.4 or z >= 1.15
 # (start yaw).
 WIDE_GRID = ((-1.1, 1.1, 0.05), (-0.5, 0.5, 0.1), (0.0, 1.3, 0.05))
-_DEFAULT_FILE = pathlib.Path(__file__).with_name("reach_map_default.npz")
-_WIDE_FILE = pathlib.Path(__file__).with_name("reach_map_wide.npz")
+DEFAULT_MAP_FILE = pathlib.Path(__file__).with_name("reach_map_default.npz")
+WIDE_MAP_FILE = pathlib.Path(__file__).with_name("reach_map_wide.npz")
 _POSE_TOL = (1e-3, 1e-2)   # position (m) and rotation (rad) error for a posture to count
 
 
@@ -239,7 +238,7 @@ def _key(q_left, q_right, grid) -> str:
     return hashlib.sha1(np.round(data, 6).tobytes()).hexdigest()[:16]
 
 
-def _save(path, rmap: ReachMap):
+def save_reach_map(path, rmap: ReachMap):
     np.savez_compressed(path, origin=rmap.origin, spacing=rmap.spacing, values=rmap.values, key=rmap.key,
                         postures=rmap.postures)
 
@@ -257,7 +256,7 @@ def reach_map_for(q_left, q_right, grid=DEFAULT_GRID, progress=None, compute: bo
     """The reach map for these start joints: the shipped one, a cached one, or (``compute``) computed
     and cached; None if there is none and ``compute`` is false."""
     key = _key(q_left, q_right, grid)
-    for path in (_DEFAULT_FILE, _WIDE_FILE, _cache_dir() / f"reach_{key}.npz"):
+    for path in (DEFAULT_MAP_FILE, WIDE_MAP_FILE, _cache_dir() / f"reach_{key}.npz"):
         if path.exists():
             rmap = _load(path)
             if rmap.key == key:
@@ -269,7 +268,7 @@ def reach_map_for(q_left, q_right, grid=DEFAULT_GRID, progress=None, compute: bo
     rmap = compute_reach_map(q_left, q_right, grid, progress=progress)
     try:
         _cache_dir().mkdir(parents=True, exist_ok=True)
-        _save(_cache_dir() / f"reach_{key}.npz", rmap)
+        save_reach_map(_cache_dir() / f"reach_{key}.npz", rmap)
     except OSError as exc:  # pragma: no cover - read-only home
         print(f"pmaf_drake: could not cache the reach map: {exc}", file=sys.stderr)
     return rmap
@@ -286,22 +285,3 @@ def sub_map(rmap: ReachMap, grid, q_left, q_right) -> ReachMap:
     sl = tuple(slice(lo[d], lo[d] + len(axes[d])) for d in range(3))
     return ReachMap(np.array([a[0] for a in axes]), rmap.spacing.copy(), rmap.values[sl].copy(),
                     _key(q_left, q_right, grid), None if rmap.postures is None else rmap.postures[sl].copy())
-
-
-def main(argv=None):
-    ap = argparse.ArgumentParser(description="Regenerate the shipped reach maps (start joints of the scenes): the "
-                                             "wide map of the route check and, cut from it, the planner's map.")
-    ap.add_argument("--out-dir", default=str(_DEFAULT_FILE.parent))
-    args = ap.parse_args(argv)
-    wide = compute_reach_map(START_Q_LEFT, START_Q_RIGHT, WIDE_GRID, progress=lambda s: print(s, flush=True))
-    default = sub_map(wide, DEFAULT_GRID, START_Q_LEFT, START_Q_RIGHT)
-    for rmap, name in ((wide, _WIDE_FILE.name), (default, _DEFAULT_FILE.name)):
-        out = pathlib.Path(args.out_dir) / name
-        _save(out, rmap)
-        v = rmap.values
-        print(f"wrote {out}: {v.shape} points, margin < 0.1 at {np.mean(v < 0.1):.0%}, out of reach at "
-              f"{np.mean(v < 0):.0%}")
-
-
-if __name__ == "__main__":
-    main()
