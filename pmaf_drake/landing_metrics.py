@@ -2,7 +2,7 @@
 
 Logs are ``{name: (times (n,), data (n, size))}`` as the runner extracts them from VectorLogSinks.
 Needed: ``plant_state`` and the SLAC signals named in
-:func:`pmaf_drake.sim.landing_harness.landing_log_ports` (``combined_wrench``, ``slac_mode``,
+:func:`pmaf_drake.station.landing_log_ports` (``combined_wrench``, ``slac_mode``,
 ``slac_state``).
 """
 from typing import Optional, Sequence
@@ -10,7 +10,8 @@ from typing import Optional, Sequence
 import numpy as np
 
 from pmaf_drake.slac import landing as L
-from pmaf_drake.slac.config import LandingConfig, surface_pose
+from pmaf_drake.scene import surface_pose
+from pmaf_drake.slac.config import LandingConfig
 
 TRAY_HALF = np.array([0.18, 0.125, 0.008])  # models/tray.sdf plate half extents
 

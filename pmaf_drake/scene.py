@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Optional, Sequence, Union
 
 import numpy as np
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (
     AddMultibodyPlant,
@@ -297,6 +297,13 @@ def add_dual_panda_scene(
         X_W_left_ee0=X_W_left_ee, X_W_right_ee0=X_W_right_ee,
         X_W_tray0=X_W_tray, X_W_cup0=X_W_cup, payload_mass=payload_mass,
     )
+
+
+def surface_pose(landing) -> RigidTransform:
+    """World pose of the landing surface's top-face frame (``models/landing_surface.sdf``) for a
+    :class:`pmaf_drake.slac.config.LandingConfig` (``surface_position``, ``surface_rpy_deg``)."""
+    return RigidTransform(RollPitchYaw(np.radians(landing.surface_rpy_deg)),
+                          np.asarray(landing.surface_position, float))
 
 
 def start_desired_state(handles: SceneHandles) -> tuple[np.ndarray, np.ndarray]:

@@ -25,6 +25,8 @@ from pydrake.systems.primitives import VectorLogSink
 
 from pmaf_drake.errors import ScenarioError
 from pmaf_drake.scenario import Scenario
+from pmaf_drake.systems.slac import Slac
+from pmaf_drake.systems.wrench_estimator import WrenchEstimator
 
 LOG_PERIOD = 0.01
 
@@ -49,6 +51,45 @@ def _log(builder, port, name, loggers, period=LOG_PERIOD):
     builder.Connect(port, sink.get_input_port())
     loggers[name] = sink
     return sink
+
+
+def add_slac(builder, plant, scene, cfg: LandingConfig, *, gravity=None, planner_reference=None,
+             name_prefix: str = "") -> dict:
+    """Adds ``WrenchEstimator`` and ``Slac`` to ``builder`` and wires them to the plant (arm states,
+    net actuation), to ``gravity`` (a ``GravityFeedforward``: its ``payload_scale``) and to
+    ``planner_reference`` (an output port, passed through while IDLE) when given.
+
+    Returns ``{"estimator", "slac", "log_ports"}``; still to connect by the caller: ``slac``'s
+    ``reference``, ``tilt_enabled``, ``admittance_omega`` / ``admittance_velocity`` to the
+    controller, and the ``WeldRelease`` / ``advance_with_release`` run loop.
+    """
+    est = builder.AddNamedSystem(name_prefix + "wrench_estimator",
+                                 WrenchEstimator(plant, {"left": scene.left, "right": scene.right}))
+    slac = builder.AddNamedSystem(name_prefix + "slac", Slac(plant, cfg, scene.left, scene.right))
+    for name, arm in (("left", scene.left), ("right", scene.right)):
+        builder.Connect(plant.get_state_output_port(arm), est.GetInputPort(f"{name}_state"))
+        builder.Connect(plant.get_net_actuation_output_port(arm), est.GetInputPort(f"{name}_actuation"))
+        builder.Connect(plant.get_state_output_port(arm), slac.GetInputPort(f"{name}_state"))
+    builder.Connect(est.GetOutputPort("combined_wrench"), slac.GetInputPort("combined_wrench"))
+    if gravity is not None:
+        builder.Connect(slac.GetOutputPort("payload_scale"), gravity.GetInputPort("payload_scale"))
+    if planner_reference is not None:
+        builder.Connect(planner_reference, slac.GetInputPort("planner_reference"))
+    return {"estimator": est, "slac": slac, "log_ports": landing_log_ports(plant, est, slac)}
+
+
+def landing_log_ports(plant, estimator, slac) -> dict:
+    """The signals :func:`pmaf_drake.landing_metrics.landing_metrics_from_logs` needs, by log name."""
+    return {
+        "plant_state": plant.get_state_output_port(),
+        "combined_wrench": estimator.GetOutputPort("combined_wrench"),
+        "left_wrench": estimator.GetOutputPort("left_wrench"),
+        "right_wrench": estimator.GetOutputPort("right_wrench"),
+        "slac_mode": slac.GetOutputPort("mode"),
+        "slac_contact": slac.GetOutputPort("contact"),
+        "slac_reference": slac.GetOutputPort("reference"),
+        "slac_state": slac.GetOutputPort("landing_state"),
+    }
 
 
 def build_station(scenario: Scenario, meshcat=None, kinematic: bool = False) -> Station:
@@ -89,7 +130,7 @@ def build_station(scenario: Scenario, meshcat=None, kinematic: bool = False) -> 
         plant, scene_graph = AddMultibodyPlant(plant_config, builder)
     landing_pose = None
     if scenario.landing is not None:
-        from pmaf_drake.slac.config import surface_pose
+        from pmaf_drake.scene import surface_pose
 
         landing_pose = surface_pose(scenario.landing)
     scene = add_dual_panda_scene(plant, scenario.robot.q_left, scenario.robot.q_right,
@@ -118,7 +159,7 @@ def build_station(scenario: Scenario, meshcat=None, kinematic: bool = False) -> 
     marker_geometry = None
     perception = scenario.perception
     if perception.source == "camera":
-        from pmaf_drake.perception.markers import obstacle_marker_geometry
+        from pmaf_drake.systems.marker_geometry import obstacle_marker_geometry
 
         marker_geometry = obstacle_marker_geometry(scenario, perception)
     obstacles = builder.AddNamedSystem("obstacles", ObstacleSource(scenario.obstacles, scene_graph,
@@ -196,8 +237,6 @@ def build_station(scenario: Scenario, meshcat=None, kinematic: bool = False) -> 
         if scenario.landing is not None:
             # SLAC (paper §VII): passes the planner's reference through until the landing starts,
             # then takes over the reference and hands the tilt task over to its admittance.
-            from pmaf_drake.sim.landing_harness import add_slac
-
             added = add_slac(builder, plant, scene, scenario.landing, gravity=gravity,
                              planner_reference=planner.GetOutputPort("reference"))
             slac = added["slac"]

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from pmaf_drake.perception import markers as M
+from pmaf_drake.systems import marker_geometry as MG
 from pmaf_drake.perception.aruco import (MarkerDetector, ObstacleMeasurer, marker_pose_ippe,
                                          marker_position_known_rotation)
 from pmaf_drake.perception.config import PerceptionConfig
@@ -67,7 +68,7 @@ def test_placement_on_sphere_and_ellipsoid():
 def test_geometry_instance_roles():
     from pydrake.geometry import Box
 
-    [(X_OG, inst)] = M.marker_geometry_instances(2, 5, [0.1, 0.1, 0.1], 0.16, facing=[1, 0, 0])
+    [(X_OG, inst)] = MG.marker_geometry_instances(2, 5, [0.1, 0.1, 0.1], 0.16, facing=[1, 0, 0])
     assert inst.pose().IsExactlyEqualTo(X_OG)
     assert isinstance(inst.shape(), Box)
     assert inst.perception_properties().GetProperty("phong", "diffuse_map").endswith("_id5_q1.png")
@@ -87,7 +88,7 @@ def test_scenario_helpers_match():
            SimpleNamespace(center=[-0.2, 0.0, 0.9], radii=[0.2] * 3, marker_id=9)]
     pl = M.scenario_marker_placements(obs, cfg)
     assert [p.marker_id for p in pl] == [0, 9]
-    geom = M.obstacle_marker_geometry(obs, cfg)
+    geom = MG.obstacle_marker_geometry(obs, cfg)
     inst = geom(1)[0]
     X = inst.pose().GetAsMatrix4()
     # Marker face centre = box centre + half a thickness along the box z.

@@ -270,7 +270,7 @@ def test_with_project_obstacle_source():
     from pydrake.geometry import SceneGraph
 
     from pmaf_drake.systems.camera import add_camera
-    from pmaf_drake.perception.markers import obstacle_marker_geometry
+    from pmaf_drake.systems.marker_geometry import obstacle_marker_geometry
     from pmaf_drake.systems.obstacles import ObstacleSource
 
     cfg = PerceptionConfig(source="camera")

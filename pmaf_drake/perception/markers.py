@@ -7,8 +7,8 @@ translate, so world and obstacle-frame directions coincide).
 Frames
 ------
 * ``O``: the obstacle frame (origin at the ellipsoid centre, axes parallel to world).
-* ``G``: the plate geometry (a :class:`~pydrake.geometry.Box`, thin along its own z, its +z face is the
-  marker face).
+* ``G``: the plate geometry (a box, thin along its own z, its +z face is the marker face; the Drake
+  geometry is built in :mod:`pmaf_drake.systems.marker_geometry`).
 * ``M``: the marker frame in OpenCV's ArUco convention: origin at the centre of the marker face, +z out
   of the face (toward the camera), +x to the right and +y up as the marker is read. The four corners
   are ``(-s/2, s/2, 0), (s/2, s/2, 0), (s/2, -s/2, 0), (-s/2, -s/2, 0)`` (top-left first, clockwise),
@@ -55,7 +55,7 @@ DEFAULT_ROLL_DEG = 20.0
 # Rotation from the plate geometry frame G to the marker frame M (R_GM), for Drake's texture mapping
 # on the +z face of a Box, measured in tests/test_perception_markers.py (render + detect): the image's
 # "up" lies along +y of the box and "right" along +x, i.e. M = G.
-_R_GM = np.eye(3)
+R_GM = np.eye(3)
 
 
 def get_dictionary(name: str):
@@ -206,43 +206,6 @@ def marker_placement(marker_id: int, radii, marker_size: float, facing=(1.0, 0.0
     return MarkerPlacement(int(marker_id), float(marker_size), R_OM, p_OM)
 
 
-def marker_geometry_instances(obstacle_index: int, marker_id: int, radii, marker_size: float,
-                              facing=(1.0, 0.0, 0.0), dictionary: str = "DICT_4X4_50",
-                              quiet_zone_cells: int = 1, thickness: float = PLATE_THICKNESS,
-                              roll_deg: float = DEFAULT_ROLL_DEG):
-    """The marker plate of obstacle ``obstacle_index`` as Drake geometry.
-
-    Returns a list of ``(X_OG, GeometryInstance)``; each instance already carries ``X_OG`` as its
-    pose and has perception and illustration properties (``("phong", "diffuse_map")`` = the marker
-    texture). Register each on the obstacle's frame:
-    ``scene_graph.RegisterGeometry(source_id, frame_id, instance)``. No proximity role: the plate is
-    not part of the obstacle's collision shape.
-    """
-    from pydrake.geometry import (Box, GeometryInstance, IllustrationProperties,
-                                  PerceptionProperties, RenderLabel, Rgba)
-    from pydrake.math import RigidTransform, RotationMatrix
-
-    placement = marker_placement(marker_id, radii, marker_size, facing, thickness, roll_deg)
-    side = plate_side(marker_size, dictionary, quiet_zone_cells)
-    R_OG = placement.R_OM @ _R_GM.T
-    # Box centre half a thickness behind the marker face.
-    p_OG = placement.p_OM - 0.5 * thickness * placement.R_OM[:, 2]
-    X_OG = RigidTransform(RotationMatrix(R_OG), p_OG)
-    texture = marker_texture_path(marker_id, dictionary, quiet_zone_cells)
-    instance = GeometryInstance(X_OG, Box(side, side, thickness),
-                                f"obstacle_{int(obstacle_index)}_marker_{int(marker_id)}")
-    perception = PerceptionProperties()
-    perception.AddProperty("phong", "diffuse_map", texture)
-    perception.AddProperty("phong", "diffuse", Rgba(1.0, 1.0, 1.0, 1.0))
-    perception.AddProperty("label", "id", RenderLabel(1000 + int(marker_id)))
-    instance.set_perception_properties(perception)
-    illustration = IllustrationProperties()
-    illustration.AddProperty("phong", "diffuse_map", texture)
-    illustration.AddProperty("phong", "diffuse", Rgba(1.0, 1.0, 1.0, 1.0))
-    instance.set_illustration_properties(illustration)
-    return [(X_OG, instance)]
-
-
 # ------------------------------------------------------------------ scenario-level helpers
 def marker_facing(config, center) -> np.ndarray:
     """Marker normal for an obstacle whose initial centre is ``center`` under a PerceptionConfig:
@@ -272,8 +235,8 @@ def marker_placements(config, centers, radii, marker_ids=None) -> list:
     """The :class:`MarkerPlacement` of every obstacle (id ``marker_ids[i]``, default i).
 
     ``centers`` are the obstacles' scenario centres (they fix which way each marker faces). The
-    estimator needs exactly these placements; :func:`obstacle_marker_instances` builds the matching
-    geometry.
+    estimator needs exactly these placements; :func:`pmaf_drake.systems.marker_geometry.obstacle_marker_instances`
+    builds the matching geometry.
     """
     centers = np.asarray(centers, float).reshape(-1, 3)
     n = centers.shape[0]
@@ -284,32 +247,8 @@ def marker_placements(config, centers, radii, marker_ids=None) -> list:
             for i in range(n)]
 
 
-def obstacle_marker_instances(config, obstacle_index: int, center, radii, marker_id=None):
-    """Marker plate geometry for obstacle ``obstacle_index`` under a PerceptionConfig (same
-    placement as :func:`marker_placements`): list of ``(X_OG, GeometryInstance)`` to register on
-    the obstacle's SceneGraph frame."""
-    mid = obstacle_index if marker_id is None else marker_id
-    return marker_geometry_instances(obstacle_index, mid, radii, config.marker_size,
-                                     marker_facing(config, center), config.marker_dictionary,
-                                     config.marker_quiet_zone_cells, roll_deg=config.marker_roll_deg)
-
-
 def scenario_marker_placements(obstacles_or_scenario, config) -> list:
     """:func:`marker_placements` for a Scenario (or a list of ObstacleConfig)."""
     obs = obstacle_list(obstacles_or_scenario)
     return marker_placements(config, [o.center for o in obs], [o.radii for o in obs],
                              resolve_marker_ids(obs))
-
-
-def obstacle_marker_geometry(obstacles_or_scenario, config):
-    """For ``ObstacleSource(marker_geometry=...)``: a callable ``i -> [GeometryInstance, ...]``
-    giving obstacle i's marker plate (poses relative to the obstacle frame), matching
-    :func:`scenario_marker_placements`."""
-    obs = obstacle_list(obstacles_or_scenario)
-    ids = resolve_marker_ids(obs)
-
-    def geometry(i: int) -> list:
-        o = obs[i]
-        return [inst for _, inst in obstacle_marker_instances(config, i, o.center, o.radii, ids[i])]
-
-    return geometry

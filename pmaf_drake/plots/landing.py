@@ -4,7 +4,8 @@ from pathlib import Path
 import numpy as np
 
 from pmaf_drake.slac import landing as L
-from pmaf_drake.slac.config import LandingConfig, surface_pose
+from pmaf_drake.scene import surface_pose
+from pmaf_drake.slac.config import LandingConfig
 
 
 def plot_landing(cfg: LandingConfig, plant, scene, logs: dict, path) -> Path:

@@ -12,7 +12,8 @@ import numpy as np
 from pmaf_drake.interfaces import pack_obstacles
 
 from pmaf_drake.perception.config import PerceptionConfig
-from pmaf_drake.perception.markers import marker_placements, obstacle_marker_instances
+from pmaf_drake.perception.markers import marker_placements
+from pmaf_drake.systems.marker_geometry import obstacle_marker_instances
 
 PARKED = np.array([0.0, 0.0, -50.0])
 

@@ -21,7 +21,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, EventStatus, LeafSystem
 from pydrake.systems.primitives import VectorLogSink
 
-from pmaf_drake.slac.config import LandingConfig, surface_pose
+from pmaf_drake.scene import surface_pose
+from pmaf_drake.station import add_slac
+from pmaf_drake.slac.config import LandingConfig
 
 _LOG_PERIOD = 0.01
 
@@ -160,34 +162,6 @@ class LandingHarness:
     loggers: dict = field(default_factory=dict)
 
 
-def add_slac(builder, plant, scene, cfg: LandingConfig, *, gravity=None, planner_reference=None,
-             name_prefix: str = "") -> dict:
-    """Adds ``WrenchEstimator`` and ``Slac`` to ``builder`` and wires them to the plant (arm states,
-    net actuation), to ``gravity`` (a ``GravityFeedforward``: its ``payload_scale``) and to
-    ``planner_reference`` (an output port, passed through while IDLE) when given.
-
-    Returns ``{"estimator", "slac", "log_ports"}``; still to connect by the caller: ``slac``'s
-    ``reference``, ``tilt_enabled``, ``admittance_omega`` / ``admittance_velocity`` to the
-    controller, and the ``WeldRelease`` / ``advance_with_release`` run loop.
-    """
-    from pmaf_drake.systems.slac import Slac
-    from pmaf_drake.systems.wrench_estimator import WrenchEstimator
-
-    est = builder.AddNamedSystem(name_prefix + "wrench_estimator",
-                                 WrenchEstimator(plant, {"left": scene.left, "right": scene.right}))
-    slac = builder.AddNamedSystem(name_prefix + "slac", Slac(plant, cfg, scene.left, scene.right))
-    for name, arm in (("left", scene.left), ("right", scene.right)):
-        builder.Connect(plant.get_state_output_port(arm), est.GetInputPort(f"{name}_state"))
-        builder.Connect(plant.get_net_actuation_output_port(arm), est.GetInputPort(f"{name}_actuation"))
-        builder.Connect(plant.get_state_output_port(arm), slac.GetInputPort(f"{name}_state"))
-    builder.Connect(est.GetOutputPort("combined_wrench"), slac.GetInputPort("combined_wrench"))
-    if gravity is not None:
-        builder.Connect(slac.GetOutputPort("payload_scale"), gravity.GetInputPort("payload_scale"))
-    if planner_reference is not None:
-        builder.Connect(planner_reference, slac.GetInputPort("planner_reference"))
-    return {"estimator": est, "slac": slac, "log_ports": landing_log_ports(plant, est, slac)}
-
-
 def build_landing_harness(cfg: LandingConfig, meshcat=None, q_left=None, q_right=None) -> LandingHarness:
     from pmaf_drake.scene import Q_LEFT_START, Q_RIGHT_START, add_dual_panda_scene, add_plant
     from pmaf_drake.systems.gravity import GravityFeedforward
@@ -221,20 +195,6 @@ def build_landing_harness(cfg: LandingConfig, meshcat=None, q_left=None, q_right
         MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
     diagram = builder.Build()
     return LandingHarness(diagram, plant, scene, est, slac, ctrl, cfg, loggers)
-
-
-def landing_log_ports(plant, estimator, slac) -> dict:
-    """The signals :func:`pmaf_drake.landing_metrics.landing_metrics_from_logs` needs, by log name."""
-    return {
-        "plant_state": plant.get_state_output_port(),
-        "combined_wrench": estimator.GetOutputPort("combined_wrench"),
-        "left_wrench": estimator.GetOutputPort("left_wrench"),
-        "right_wrench": estimator.GetOutputPort("right_wrench"),
-        "slac_mode": slac.GetOutputPort("mode"),
-        "slac_contact": slac.GetOutputPort("contact"),
-        "slac_reference": slac.GetOutputPort("reference"),
-        "slac_state": slac.GetOutputPort("landing_state"),
-    }
 
 
 def run_landing_harness(cfg: LandingConfig, duration: float = 25.0, meshcat=None):

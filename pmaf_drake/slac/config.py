@@ -188,16 +188,3 @@ class LandingConfig:
     def approach_point(self):
         """World point the landing starts from (above the landing location)."""
         return [self.target_xy[0], self.target_xy[1], self.touchdown_height() + self.approach_distance_m]
-
-
-def surface_pose(cfg: LandingConfig):
-    """Pose of the landing surface's top-face frame (``models/landing_surface.sdf``) in the world."""
-    import numpy as np
-    from pydrake.math import RigidTransform, RollPitchYaw
-
-    return RigidTransform(RollPitchYaw(np.radians(cfg.surface_rpy_deg)), np.asarray(cfg.surface_position, float))
-
-
-def surface_normal(cfg: LandingConfig):
-    """World normal of the (true) landing surface."""
-    return surface_pose(cfg).rotation().matrix()[:, 2].copy()

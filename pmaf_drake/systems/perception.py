@@ -281,7 +281,7 @@ def add_obstacle_estimation(builder, scenario, perception: PerceptionConfig, tru
     * ``camera``: the camera (:func:`pmaf_drake.systems.camera.add_camera`, a plain RgbdSensor
       rendering at the estimator's updates) and an ObstacleEstimator; needs ``scene_graph``. The
       obstacle source must carry the plates of
-      :func:`~pmaf_drake.perception.markers.obstacle_marker_geometry` (same scenario).
+      :func:`~pmaf_drake.systems.marker_geometry.obstacle_marker_geometry` (same scenario).
 
     With ``meshcat``: estimated obstacles drawn (and the camera frustum for ``camera``).
     ``parts`` holds the added systems (``estimator``, ``camera``, ``X_WC``, ``camera_info``).
