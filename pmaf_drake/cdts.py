@@ -58,8 +58,8 @@ import math
 import numpy as np
 
 from . import dq as _dq
-from .panda_kinematics import (LEFT_BASE, N_JOINTS, Q_MAX, Q_MIN, RIGHT_BASE, ArmKinematics,
-                               PandaChain, panda_kinematics)
+from .panda_kinematics import LEFT_BASE, RIGHT_BASE, ArmKinematics, PandaChain, panda_kinematics
+from .robot import N_JOINTS, Q_MAX, Q_MIN
 
 __all__ = [
     "Cdts", "CdtsEvaluator", "evaluate_cdts", "relative_pose", "absolute_pose",

@@ -1,14 +1,12 @@
 """Franka Panda forward kinematics and Jacobians (modified DH), plain numpy.
 
-Kinematic model (reference facts §1.3, the authors' DQ Robotics model)
-----------------------------------------------------------------------
-Each link ``i`` is ``Rx(alpha_i) Tx(a_i) Rz(q_i) Tz(d_i)`` (modified / Craig DH) with
-``d = (0.333, 0, 0.316, 0, 0.384, 0, 0.2104)``, ``a = (0, 0, 0, 0.0825, -0.0825, 0, 0.088)``,
-``alpha = (0, -pi/2, pi/2, pi/2, -pi/2, pi/2, pi/2)``.  The last ``d`` (0.2104) already contains
-the tool offset, so the chain ends in the control end-effector frame (URDF ``panda_link8`` moved
-+0.1034 m along its z, i.e. the model frame ``panda_ee``).  The arm's base (``panda_link0``) pose in
-world is ``X_WB`` (left: (-0.035, -0.75, 0.07), yaw +90 deg; right: (-0.035, +0.75, 0.07), yaw
--90 deg), so ``X_WE(q) = X_WB * L1(q1) * ... * L7(q7)``.
+Kinematic model (the authors' DQ Robotics model; the numbers are in :mod:`pmaf_drake.robot`)
+----------------------------------------------------------------------------------------
+Each link ``i`` is ``Rx(alpha_i) Tx(a_i) Rz(q_i) Tz(d_i)`` (modified / Craig DH). The last ``d``
+already contains the tool offset, so the chain ends in the control end-effector frame (URDF
+``panda_link8`` moved +0.1034 m along its z, i.e. the model frame ``panda_ee``). The arm's base
+(``panda_link0``) pose in world is ``X_WB`` (:data:`LEFT_BASE`, :data:`RIGHT_BASE`), so
+``X_WE(q) = X_WB * L1(q1) * ... * L7(q7)``.
 
 What :func:`panda_kinematics` returns (all in **world** axes)
 -----------------------------------------------------------
@@ -34,37 +32,13 @@ from typing import NamedTuple
 import numpy as np
 
 from . import dq as _dq
+from .robot import (DH_A, DH_ALPHA, DH_D, LEFT_BASE_POSITION, LEFT_BASE_YAW, N_JOINTS, RIGHT_BASE_POSITION,
+                    RIGHT_BASE_YAW)
 
 __all__ = [
-    "DH_D", "DH_A", "DH_ALPHA", "Q_MIN", "Q_MAX", "Q_MID", "N_JOINTS",
-    "LEFT_BASE_POSITION", "RIGHT_BASE_POSITION", "LEFT_BASE_YAW", "RIGHT_BASE_YAW",
-    "LEFT_BASE", "RIGHT_BASE", "START_Q_LEFT", "START_Q_RIGHT", "START_Q",
-    "base_pose", "ArmKinematics", "PandaChain", "panda_kinematics", "panda_fk",
+    "LEFT_BASE", "RIGHT_BASE", "base_pose", "ArmKinematics", "PandaChain", "panda_kinematics", "panda_fk",
     "panda_pose_jacobian", "panda_geometric_jacobian", "panda_transform",
 ]
-
-N_JOINTS = 7
-DH_D = np.array([0.333, 0.0, 0.316, 0.0, 0.384, 0.0, 0.2104])
-DH_A = np.array([0.0, 0.0, 0.0, 0.0825, -0.0825, 0.0, 0.088])
-DH_ALPHA = np.array([0.0, -np.pi / 2, np.pi / 2, np.pi / 2, -np.pi / 2, np.pi / 2, np.pi / 2])
-
-# Hardware joint limits used by the authors' controller (reference facts §1.3).
-Q_MIN = np.array([-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973])
-Q_MAX = np.array([2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973])
-Q_MID = 0.5 * (Q_MIN + Q_MAX)
-# Joint acceleration limits (rad/s²) the robot accepts in commands (libfranka, franka/rate_limiting.h,
-# kMaxJointAcceleration; the FCI rejects commands beyond them).
-QDD_MAX = np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0])
-
-LEFT_BASE_POSITION = np.array([-0.035, -0.75, 0.07])
-RIGHT_BASE_POSITION = np.array([-0.035, 0.75, 0.07])
-LEFT_BASE_YAW = np.pi / 2
-RIGHT_BASE_YAW = -np.pi / 2
-
-# Start joints of the dual-arm scenarios (reference facts §1.4).
-START_Q_LEFT = np.array([1.387537, 1.308997, -1.570796, -0.610865, 0.0, 2.530727, 1.308997])
-START_Q_RIGHT = np.array([-1.404990, 1.308997, 1.570796, -0.610865, 0.0, 2.530727, -1.308997])
-START_Q = np.concatenate([START_Q_LEFT, START_Q_RIGHT])
 
 
 def base_pose(position, yaw) -> np.ndarray:

@@ -233,7 +233,7 @@ def _kinematics_from_plant_log(station, plant_q):
 
 
 def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> dict:
-    from pmaf_drake.panda_kinematics import Q_MAX, Q_MIN
+    from pmaf_drake.robot import Q_MAX, Q_MIN
 
     kinematic = station.kinematic
     m = M.empty_metrics(scenario, "kinematic" if kinematic else "full")

@@ -22,26 +22,24 @@ from pmaf_drake.control.config import ControllerConfig
 from pmaf_drake.errors import ScenarioError
 from pmaf_drake.perception.config import PerceptionConfig
 from pmaf_drake.planning.config import PlannerConfig
+from pmaf_drake.panda_kinematics import LEFT_BASE, RIGHT_BASE, panda_kinematics
+from pmaf_drake.robot import (LEFT_BASE_POSITION, Q_MAX, Q_MIN, REACH, RIGHT_BASE_POSITION, SHOULDER_HEIGHT,
+                              START_HAND_SEPARATION, START_Q_LEFT, START_Q_RIGHT)
 from pmaf_drake.slac.config import LandingConfig
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
 DEFAULT_SCENARIO = "dual_arm_static_1"
 
-# Start joints of the paper's dual-arm scenes (reference facts §1.4).
-Q_LEFT_START = [1.387537, 1.308997, -1.570796, -0.610865, 0.0, 2.530727, 1.308997]
-Q_RIGHT_START = [-1.404990, 1.308997, 1.570796, -0.610865, 0.0, 2.530727, -1.308997]
 # The paper's 5 cm control sphere around the absolute position.
 CONTROL_POINT_RADIUS = 0.05
-# Largest distance from a Panda's shoulder (joint 2) to its control frame (flange + 0.1034 m).
-PANDA_REACH = math.hypot(0.316, 0.0825) + math.hypot(0.384, 0.0825) + math.hypot(0.088, 0.2104)
 
 
 @dataclass
 class RobotConfig:
     """Start joints (rad) of the left (robot 1) and right (robot 2) arm."""
 
-    q_left: list[float] = field(default_factory=lambda: list(Q_LEFT_START))
-    q_right: list[float] = field(default_factory=lambda: list(Q_RIGHT_START))
+    q_left: list[float] = field(default_factory=lambda: START_Q_LEFT.tolist())
+    q_right: list[float] = field(default_factory=lambda: START_Q_RIGHT.tolist())
 
 
 @dataclass
@@ -290,8 +288,6 @@ def obstacle_contains(center, radii, point, margin: float = 0.0) -> bool:
 
 def start_absolute_position(scenario: Scenario) -> np.ndarray:
     """Absolute position (midpoint of the two control frames) at the scenario's start joints."""
-    from pmaf_drake.panda_kinematics import LEFT_BASE, RIGHT_BASE, panda_kinematics
-
     p_left = panda_kinematics(np.asarray(scenario.robot.q_left, dtype=float), LEFT_BASE).p
     p_right = panda_kinematics(np.asarray(scenario.robot.q_right, dtype=float), RIGHT_BASE).p
     return 0.5 * (p_left + p_right)
@@ -299,8 +295,6 @@ def start_absolute_position(scenario: Scenario) -> np.ndarray:
 
 def validate_scenario(s: Scenario) -> None:
     """Raises :class:`ScenarioError` naming the first bad field."""
-    from pmaf_drake.panda_kinematics import LEFT_BASE_POSITION, Q_MAX, Q_MIN, RIGHT_BASE_POSITION
-
     _finite(s.duration, "duration", positive=True)
     _finite(s.simulation.time_step, "simulation.time_step", positive=True)
     _finite(s.simulation.publish_period, "simulation.publish_period", positive=True)
@@ -345,14 +339,14 @@ def validate_scenario(s: Scenario) -> None:
     if len(set(ids)) != len(ids):
         raise ScenarioError("obstacles", f"marker ids must be unique, got {ids}")
     # Reach: each hand must be able to reach the goal with the start hand separation.
-    half = 0.5 * 0.4275
+    half = 0.5 * START_HAND_SEPARATION
     for arm, (base, sign) in zip(("left", "right"), ((LEFT_BASE_POSITION, -1.0), (RIGHT_BASE_POSITION, 1.0))):
-        shoulder = np.asarray(base) + np.array([0.0, 0.0, 0.333])
+        shoulder = np.asarray(base) + np.array([0.0, 0.0, SHOULDER_HEIGHT])
         hand = goal + np.array([0.0, sign * half, 0.0])
-        if np.linalg.norm(hand - shoulder) > PANDA_REACH:
+        if np.linalg.norm(hand - shoulder) > REACH:
             raise ScenarioError("goal.position",
                                 f"{goal.tolist()} is out of the {arm} arm's reach "
-                                f"({np.linalg.norm(hand - shoulder):.3f} m from its shoulder, reach {PANDA_REACH:.3f} m)")
+                                f"({np.linalg.norm(hand - shoulder):.3f} m from its shoulder, reach {REACH:.3f} m)")
     s.planner.validate("planner")
     if s.planner.route_mode == "waypoints":
         moving = [i for i, o in enumerate(s.obstacles) if o.start_time > 0.0 or any(o.velocity)]

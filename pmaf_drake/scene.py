@@ -36,6 +36,8 @@ from pydrake.multibody.tree import (
     RigidBody,
 )
 
+from pmaf_drake.robot import LEFT_BASE_POSITION, LEFT_BASE_YAW, RIGHT_BASE_POSITION, RIGHT_BASE_YAW, START_Q_LEFT, START_Q_RIGHT
+
 PACKAGE_NAME = "pmaf_drake_models"
 DIRECTIVES_URL = f"package://{PACKAGE_NAME}/dual_panda.dmd.yaml"
 LANDING_SURFACE_URL = f"package://{PACKAGE_NAME}/landing_surface.sdf"
@@ -54,13 +56,9 @@ ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 EE_FRAME = "panda_ee"
 """Control frame of each arm: flange + 0.1034 m along its z, no rotation (a massless body)."""
 
-Q_LEFT_START = np.array([1.387537, 1.308997, -1.570796, -0.610865, 0.0, 2.530727, 1.308997])
-Q_RIGHT_START = np.array([-1.404990, 1.308997, 1.570796, -0.610865, 0.0, 2.530727, -1.308997])
-"""Start joints of the dual-arm scenarios (reference facts 1.4)."""
-
-X_W_LEFT_BASE = RigidTransform(RotationMatrix.MakeZRotation(np.pi / 2), [-0.035, -0.75, 0.07])
-X_W_RIGHT_BASE = RigidTransform(RotationMatrix.MakeZRotation(-np.pi / 2), [-0.035, 0.75, 0.07])
-"""Poses of ``panda_link0`` (reference facts 1.2); the same numbers are in dual_panda.dmd.yaml."""
+X_W_LEFT_BASE = RigidTransform(RotationMatrix.MakeZRotation(LEFT_BASE_YAW), LEFT_BASE_POSITION)
+X_W_RIGHT_BASE = RigidTransform(RotationMatrix.MakeZRotation(RIGHT_BASE_YAW), RIGHT_BASE_POSITION)
+"""Poses of ``panda_link0`` (:mod:`pmaf_drake.robot`; dual_panda.dmd.yaml carries the same)."""
 
 TRAY_THICKNESS = 0.016
 """Thickness of the tray plate (tray.sdf); the cup stands on its upper face."""
@@ -202,8 +200,8 @@ def tray_pose_between(X_W_left_ee: RigidTransform, X_W_right_ee: RigidTransform)
 
 def add_dual_panda_scene(
     plant: MultibodyPlant,
-    q_left=Q_LEFT_START,
-    q_right=Q_RIGHT_START,
+    q_left=START_Q_LEFT,
+    q_right=START_Q_RIGHT,
     *,
     landing_surface_pose: Optional[RigidTransform] = None,
     pd_gains: GainsLike = DEFAULT_PD_GAINS,

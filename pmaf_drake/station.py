@@ -25,6 +25,7 @@ from pydrake.systems.primitives import VectorLogSink
 
 from pmaf_drake.errors import ScenarioError
 from pmaf_drake.scenario import Scenario
+from pmaf_drake.slac.config import LandingConfig
 from pmaf_drake.systems.slac import Slac
 from pmaf_drake.systems.wrench_estimator import WrenchEstimator
 

@@ -119,7 +119,8 @@ def test_arms_free_at_start(scenes):
 
 def test_arm_points_follow_the_kinematics():
     """The sampled arm axis starts at the base and ends at the control frame of panda_kinematics."""
-    from pmaf_drake.panda_kinematics import LEFT_BASE, LEFT_BASE_POSITION, LEFT_BASE_YAW, START_Q_LEFT, panda_kinematics
+    from pmaf_drake.robot import LEFT_BASE_POSITION, LEFT_BASE_YAW, START_Q_LEFT
+    from pmaf_drake.panda_kinematics import LEFT_BASE, panda_kinematics
 
     pts = G.arm_link_points(START_Q_LEFT, LEFT_BASE_POSITION, LEFT_BASE_YAW)
     np.testing.assert_allclose(pts[0], LEFT_BASE_POSITION, atol=1e-12)

@@ -6,6 +6,7 @@ import pytest
 from pmaf_drake import cdts
 from pmaf_drake import dq
 from pmaf_drake import panda_kinematics as pk
+from pmaf_drake import robot
 
 
 def _random_q(rng, n):
@@ -179,7 +180,7 @@ def test_min_singular_value_primitive(qs):
 
 
 def test_start_configuration_matches_reference_facts():
-    c = E(pk.START_Q)
+    c = E(robot.START_Q)
     # reference facts §1.2/§1.4: absolute position (-0.7570, 0.0063, 0.6185), hands 0.4275 m apart
     assert np.allclose(c.p_a, [-0.7570, 0.0063, 0.6185], atol=1e-3)
     assert abs(np.linalg.norm(c.p1 - c.p2) - 0.4275) < 1e-3
@@ -201,7 +202,7 @@ def test_start_configuration_matches_reference_facts():
 def test_bad_input_is_reported():
     with pytest.raises(ValueError, match=r"shape \(14,\)"):
         E(np.zeros(7))
-    q = pk.START_Q.copy()
+    q = robot.START_Q.copy()
     q[9] = np.nan
     with pytest.raises(ValueError, match="NaN"):
         E(q)
@@ -211,7 +212,7 @@ def test_absolute_pose_undefined_at_w_minus_one():
     # right arm = left arm mirrored such that x_r = -1 exactly: use identical bases and joints
     ev = cdts.CdtsEvaluator(pk.LEFT_BASE, -pk.LEFT_BASE)
     with pytest.raises(ValueError, match="w = -1"):
-        ev.evaluate(np.concatenate([pk.START_Q_LEFT, pk.START_Q_LEFT]))
+        ev.evaluate(np.concatenate([robot.START_Q_LEFT, robot.START_Q_LEFT]))
 
 
 # ------------------------------------------------------------------ DQ Robotics as an oracle
@@ -221,13 +222,13 @@ def dqr_cdts():
     from dqrobotics.robot_modeling import DQ_CooperativeDualTaskSpace, DQ_SerialManipulatorMDH
 
     def arm(y, yaw):
-        M = np.array([np.zeros(7), pk.DH_D, pk.DH_A, pk.DH_ALPHA, np.zeros(7)])
-        robot = DQ_SerialManipulatorMDH(M)
+        M = np.array([np.zeros(7), robot.DH_D, robot.DH_A, robot.DH_ALPHA, np.zeros(7)])
+        arm_model = DQ_SerialManipulatorMDH(M)
         r = dqr.DQ([np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)])
         base = r + 0.5 * dqr.E_ * dqr.DQ([0, -0.035, y, 0.07]) * r
-        robot.set_reference_frame(base)
-        robot.set_base_frame(base)
-        return robot
+        arm_model.set_reference_frame(base)
+        arm_model.set_base_frame(base)
+        return arm_model
 
     r1, r2 = arm(-0.75, np.pi / 2), arm(0.75, -np.pi / 2)
     return dqr, DQ_CooperativeDualTaskSpace(r1, r2), (r1, r2)
@@ -236,7 +237,7 @@ def dqr_cdts():
 def test_cdts_matches_dqrobotics(dqr_cdts):
     dqr, coop, _ = dqr_cdts
     rng = np.random.default_rng(10)
-    qs = [pk.START_Q] + list(_random_q(rng, 30))
+    qs = [robot.START_Q] + list(_random_q(rng, 30))
     for q in qs:
         c = E(q)
         assert np.allclose(c.xr, np.asarray(dqr.vec8(coop.relative_pose(q))), atol=1e-9)
@@ -249,11 +250,11 @@ def test_cdts_matches_dqrobotics(dqr_cdts):
 
 def test_start_absolute_position_with_dqrobotics(dqr_cdts):
     dqr, coop, (r1, r2) = dqr_cdts
-    xa = coop.absolute_pose(pk.START_Q)
+    xa = coop.absolute_pose(robot.START_Q)
     assert np.allclose(np.asarray(dqr.vec3(dqr.translation(xa))), [-0.75697, 0.00630, 0.61847],
                        atol=1e-5)
-    t1 = np.asarray(dqr.vec3(dqr.translation(r1.fkm(pk.START_Q_LEFT))))
-    t2 = np.asarray(dqr.vec3(dqr.translation(r2.fkm(pk.START_Q_RIGHT))))
+    t1 = np.asarray(dqr.vec3(dqr.translation(r1.fkm(robot.START_Q_LEFT))))
+    t2 = np.asarray(dqr.vec3(dqr.translation(r2.fkm(robot.START_Q_RIGHT))))
     assert np.isclose(np.linalg.norm(t1 - t2), 0.4275, atol=1e-4)
 
 

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from pmaf_drake.control import clearance as cl
-from pmaf_drake.control.kinematics import PANDA_Q_MAX, PANDA_Q_MIN, Q_START
+from pmaf_drake.robot import Q_MAX, Q_MIN, START_Q
 
-QMIN = np.r_[PANDA_Q_MIN, PANDA_Q_MIN]
-QMAX = np.r_[PANDA_Q_MAX, PANDA_Q_MAX]
+QMIN = np.r_[Q_MIN, Q_MIN]
+QMAX = np.r_[Q_MAX, Q_MAX]
 
 
 def _random_pose(rng):
@@ -91,7 +91,7 @@ def test_closest_points_match_a_dense_filling(kind):
 def primitives():
     from pmaf_drake.scene import robot_collision_primitives
 
-    return robot_collision_primitives(Q_START[:7], Q_START[7:])
+    return robot_collision_primitives(START_Q[:7], START_Q[7:])
 
 
 def test_primitives_follow_drakes_geometry_at_other_joints(primitives):
@@ -104,7 +104,7 @@ def test_primitives_follow_drakes_geometry_at_other_joints(primitives):
 
     builder = DiagramBuilder()
     plant, sg = add_plant(builder)
-    h = add_dual_panda_scene(plant, tuple(Q_START[:7]), tuple(Q_START[7:]))
+    h = add_dual_panda_scene(plant, tuple(START_Q[:7]), tuple(START_Q[7:]))
     diagram = builder.Build()
     ctx = diagram.CreateDefaultContext()
     pc = plant.GetMyContextFromRoot(ctx)
@@ -126,9 +126,9 @@ def test_primitives_follow_drakes_geometry_at_other_joints(primitives):
             X = (plant.EvalBodyPoseInWorld(pc, body) @ ins.GetPoseInFrame(g)).GetAsMatrix4()
             assert np.allclose(XW[i], X, atol=1e-9), primitives.names[i]
     # the tray and the cup at the start joints (held by the right hand)
-    plant.SetPositions(pc, h.left, Q_START[:7])
-    plant.SetPositions(pc, h.right, Q_START[7:])
-    XW = guard.world_poses(Q_START)
+    plant.SetPositions(pc, h.left, START_Q[:7])
+    plant.SetPositions(pc, h.right, START_Q[7:])
+    XW = guard.world_poses(START_Q)
     for i, name in enumerate(primitives.names):
         if name.startswith(("tray", "cup")):
             body = plant.GetBodyFromFrameId(ins.GetFrameId(geoms[i]))
@@ -139,13 +139,13 @@ def test_primitives_follow_drakes_geometry_at_other_joints(primitives):
 def test_rows_are_the_distance_gradient(primitives):
     """nᵀ J(p) of the closest point equals the finite-difference gradient of the pair's distance."""
     guard = cl.ClearanceGuard(primitives)
-    XW = guard.world_poses(Q_START)
+    XW = guard.world_poses(START_Q)
     names = primitives.names
     for target in ("left_panda/panda_link4", "right_panda/panda_link6", "tray/tray", "cup/cup"):
         i = names.index(target)
         c = XW[i, :3, 3] + np.array([0.0, 0.07, 0.12])
         r_obs = 0.03
-        guard.world_poses(Q_START)
+        guard.world_poses(START_Q)
         d, p, n = cl.closest_points(primitives.kind[[i]], XW[[i]], primitives.size[[i]], c[None])
         row = guard.point_rows(np.array([i]), p, n)[0]
         h = 1e-6
@@ -153,8 +153,8 @@ def test_rows_are_the_distance_gradient(primitives):
         for j in range(14):
             dq = np.zeros(14)
             dq[j] = h
-            fd[j] = (guard.distances(Q_START + dq, [c], [r_obs])[i, 0]
-                     - guard.distances(Q_START - dq, [c], [r_obs])[i, 0]) / (2 * h)
+            fd[j] = (guard.distances(START_Q + dq, [c], [r_obs])[i, 0]
+                     - guard.distances(START_Q - dq, [c], [r_obs])[i, 0]) / (2 * h)
         assert np.allclose(row, fd, atol=1e-5), target
         assert np.abs(row).max() > 1e-3  # the shape does move with the joints
 
@@ -185,7 +185,7 @@ def test_min_norm_inequality_satisfies_kkt():
 def _start_absolute():
     from pmaf_drake.control.kinematics import fk_points
 
-    pl, pr, _, _ = fk_points(Q_START)
+    pl, pr, _, _ = fk_points(START_Q)
     return 0.5 * (pl + pr)
 
 
@@ -200,29 +200,29 @@ def test_filter_keeps_the_barrier_the_held_rows_and_far_cases(primitives):
     # far: nothing changes, bit for bit
     qd = np.linspace(-0.2, 0.2, 14)
     far = np.array([_obstacle(pa + [0.0, 0.0, 0.6], 0.1)])
-    out, nb = guard.filter(Q_START, qd, far, QMIN, QMAX, T)
+    out, nb = guard.filter(START_Q, qd, far, QMIN, QMAX, T)
     assert nb == 0 and np.array_equal(out, qd)
     # a sphere falling onto the tray at 0.1 m/s, 3 cm above its clearance: the allowed approach is
     # 2 * 0.03 = 0.06 m/s, so the guard must lift the tray by at least 4 cm/s
     obs = np.array([_obstacle(pa + [0.0, 0.0, 0.25], 0.05, (0.0, 0.0, -0.1))])
-    obs[0, 2] -= guard.distances(Q_START, obs[:, :3], obs[:, 3]).min() - 0.04  # 3 cm above d_s
-    d0 = guard.distances(Q_START, obs[:, :3], obs[:, 3]).min()
+    obs[0, 2] -= guard.distances(START_Q, obs[:, :3], obs[:, 3]).min() - 0.04  # 3 cm above d_s
+    d0 = guard.distances(START_Q, obs[:, :3], obs[:, 3]).min()
     assert d0 == pytest.approx(0.04, abs=1e-3)
-    out, nb = guard.filter(Q_START, np.zeros(14), obs, QMIN, QMAX, T)
+    out, nb = guard.filter(START_Q, np.zeros(14), obs, QMIN, QMAX, T)
     assert nb >= 1
-    E = cl.held_rows(_kin_at(Q_START))
+    E = cl.held_rows(_kin_at(START_Q))
     assert np.allclose(E @ out, 0.0, atol=1e-9)  # relative pose and tilt rates untouched
     # the barrier holds for every pair to first order: ḋ from a small step along q̇'
     eps = 1e-6
-    D0 = guard.distances(Q_START, obs[:, :3], obs[:, 3])
-    D1 = guard.distances(Q_START + eps * out, obs[:, :3] + eps * obs[:, 6:9], obs[:, 3])
+    D0 = guard.distances(START_Q, obs[:, :3], obs[:, 3])
+    D1 = guard.distances(START_Q + eps * out, obs[:, :3] + eps * obs[:, 6:9], obs[:, 3])
     ddot = (D1 - D0) / eps
     near = D0 < 0.12
     assert np.all(ddot[near] >= -2.0 * (D0[near] - 0.01) - 1e-4)
     # the smallest change: the nearest pair approaches exactly at the allowed rate (it would at the
     # obstacle's 0.1 m/s with the arms at rest)
     assert ddot[near].min() == pytest.approx(-2.0 * (d0 - 0.01), abs=1e-4)
-    D1r = guard.distances(Q_START, obs[:, :3] + eps * obs[:, 6:9], obs[:, 3])
+    D1r = guard.distances(START_Q, obs[:, :3] + eps * obs[:, 6:9], obs[:, 3])
     assert ((D1r - D0) / eps)[near].min() == pytest.approx(-0.1, abs=1e-4)
 
 
@@ -238,7 +238,7 @@ def test_filter_respects_joint_limits_and_speed(primitives):
     guard = cl.ClearanceGuard(primitives, max_speed=2.0)
     pa = _start_absolute()
     obs = np.array([_obstacle(pa + [0.0, 0.0, 0.2], 0.05, (0.0, 0.0, -1.5))])  # far too fast to escape
-    q = Q_START.copy()
+    q = START_Q.copy()
     pa_obs = np.array([_obstacle(pa + [0.0, 0.0, 0.2], 0.05, (0.0, 0.0, -0.2))])
     free, nb = guard.filter(q, np.zeros(14), pa_obs, QMIN, QMAX, 0.001)
     assert nb >= 1 and guard.last["feasible"]
@@ -277,7 +277,7 @@ def test_controller_system_guard_port_and_errors():
     port = ctrl.GetInputPort("obstacles")
     assert port.size() == 10 * len(sc.obstacles)
     ctx = ctrl.CreateDefaultContext()
-    x0 = np.r_[Q_START[:7], np.zeros(7)], np.r_[Q_START[7:], np.zeros(7)]
+    x0 = np.r_[START_Q[:7], np.zeros(7)], np.r_[START_Q[7:], np.zeros(7)]
     ctrl.GetInputPort("left_state").FixValue(ctx, x0[0])
     ctrl.GetInputPort("right_state").FixValue(ctx, x0[1])
     pa = _start_absolute()
@@ -295,7 +295,7 @@ def test_controller_system_guard_port_and_errors():
     assert stack[1] == {"name": "clearance_guard", "error": pytest.approx(rec["min_distance_m"]),
                         "activation": 1.0, "active": True}
     q_cmd = ctrl.GetOutputPort("joint_positions").Eval(ctx)
-    assert np.linalg.norm(q_cmd - Q_START) > 0  # the guard moved the arms away
+    assert np.linalg.norm(q_cmd - START_Q) > 0  # the guard moved the arms away
     obs[0, 0] = math.nan
     port.FixValue(ctx, obs.reshape(-1))
     with pytest.raises(SensorError, match="obstacles input"):
@@ -315,7 +315,7 @@ def test_compiled_filter_equals_numpy(primitives):
     rng = np.random.default_rng(7)
     bound = 0
     for trial in range(60):
-        q = Q_START + rng.normal(scale=0.15, size=14)
+        q = START_Q + rng.normal(scale=0.15, size=14)
         q = np.clip(q, QMIN + 1e-3, QMAX - 1e-3)
         qd = rng.normal(scale=0.3, size=14)
         XW = ref.world_poses(q)
@@ -348,7 +348,7 @@ def test_apply_guard_integrates_again_and_optionally_resets_the_tray_velocity(pr
     cfg = ControllerConfig(clearance_guard=True, guard_resets_tray_velocity=reset)
     core = CostpCore(cfg, primitives=primitives)
     x = core.new_state()
-    core.initialize(x, Q_START)
+    core.initialize(x, START_Q)
     S = core.layout
     pa = _start_absolute()
     for _ in range(50):  # let the reference pull the tray upwards at speed
@@ -408,25 +408,25 @@ def test_control_sphere_only_guard_keeps_the_ball_and_ignores_the_body():
     pa = _start_absolute()
     # the ball's centre is the hands' midpoint: a point obstacle 0.2 m above it is 0.15 m from the ball
     up = np.array([_obstacle(pa + [0.0, 0.0, 0.2 + 1e-9], 1e-9)])
-    assert one.distances(Q_START, up[:, :3], up[:, 3])[0] == pytest.approx(0.2 - sc.planner.agent_radius, abs=1e-6)
+    assert one.distances(START_Q, up[:, :3], up[:, 3])[0] == pytest.approx(0.2 - sc.planner.agent_radius, abs=1e-6)
     # falling at 0.5 m/s, 4 cm above the clearance: allowed 0.08 m/s, so the guard lifts the ball
     fall = np.array([_obstacle(pa + [0.0, 0.0, 0.05 + 0.05 + 0.05], 0.05, (0.0, 0.0, -0.5))])
-    out, nb = one.filter(Q_START, np.zeros(14), fall, QMIN, QMAX, 0.001)
+    out, nb = one.filter(START_Q, np.zeros(14), fall, QMIN, QMAX, 0.001)
     assert nb == 1
     eps = 1e-6
-    D0 = one.distances(Q_START, fall[:, :3], fall[:, 3])
-    D1 = one.distances(Q_START + eps * out, fall[:, :3] + eps * fall[:, 6:9], fall[:, 3])
+    D0 = one.distances(START_Q, fall[:, :3], fall[:, 3])
+    D1 = one.distances(START_Q + eps * out, fall[:, :3] + eps * fall[:, 6:9], fall[:, 3])
     # at the allowed rate (not the obstacle's 0.5 m/s), within the QP's damping (1e-4 on a row of
     # small norm: one row through the ball's 3 translational directions only)
     assert (D1 - D0)[0] / eps == pytest.approx(-2.0 * (D0[0] - 0.01), rel=0.01)
     # an obstacle coming at the left elbow (link 4), far from the ball: only the whole body binds
     i4 = full.names.index(next(n for n in full.names if n.startswith("left_panda") and n.endswith("link4")))
-    c4 = whole.world_poses(Q_START)[i4][:3, 3]
+    c4 = whole.world_poses(START_Q)[i4][:3, 3]
     elbow = np.array([_obstacle(c4 + [0.0, 0.0, 0.2], 0.05, (0.0, 0.0, -0.5))])
-    assert one.distances(Q_START, elbow[:, :3], elbow[:, 3])[0] > 0.25
-    out1, nb1 = one.filter(Q_START, np.zeros(14), elbow, QMIN, QMAX, 0.001)
+    assert one.distances(START_Q, elbow[:, :3], elbow[:, 3])[0] > 0.25
+    out1, nb1 = one.filter(START_Q, np.zeros(14), elbow, QMIN, QMAX, 0.001)
     assert nb1 == 0 and np.array_equal(out1, np.zeros(14))
-    _, nbw = whole.filter(Q_START, np.zeros(14), elbow, QMIN, QMAX, 0.001)
+    _, nbw = whole.filter(START_Q, np.zeros(14), elbow, QMIN, QMAX, 0.001)
     assert nbw >= 1
     with pytest.raises(ScenarioError, match="clearance_shapes"):
         load_scenario(name="dual_arm_dyn_1", text="{controller: {clearance_shapes: hands}}")

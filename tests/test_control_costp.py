@@ -9,7 +9,8 @@ from pydrake.common.yaml import yaml_load_typed
 from pmaf_drake.control import tasks as tk
 from pmaf_drake.control.config import ControllerConfig, authors_inactive_order
 from pmaf_drake.control.costp import ABS, JL, REL, TILT, CostpCore
-from pmaf_drake.control.kinematics import PANDA_Q_MAX, PANDA_Q_MIN, Q_START, DualArmKinematics
+from pmaf_drake.robot import Q_MAX, Q_MIN, START_Q
+from pmaf_drake.control.kinematics import DualArmKinematics
 from pmaf_drake.errors import ScenarioError
 
 GOAL = np.array([0.5, 0.0, 0.7])
@@ -96,8 +97,8 @@ def test_every_mode_keeps_the_tasks_above_each_task_unchanged(resolution, projec
     one direction is weak (σ ≈ 0.016 < √1e-3), so both parts are exercised."""
     core = CostpCore(ControllerConfig(resolution=resolution, absolute_projector_damping=projector_damping))
     x = core.new_state()
-    core.initialize(x, Q_START)
-    p0 = core.absolute_position(Q_START)
+    core.initialize(x, START_Q)
+    p0 = core.absolute_position(START_Q)
     for i in range(200):
         core.step(x, p0 + np.array([0.02, 0.0, 0.01]), 1.0)
     L = core.last
@@ -223,9 +224,9 @@ def test_tilt_activates_and_moves_above_tracking_then_returns_below():
     # next test)
     core = CostpCore(ControllerConfig(**authors_inactive_order()))
     x = core.new_state()
-    core.initialize(x, Q_START)
+    core.initialize(x, START_Q)
     rec = []
-    _drive(core, x, 1500, _line(core.absolute_position(Q_START), GOAL), record=rec)
+    _drive(core, x, 1500, _line(core.absolute_position(START_Q), GOAL), record=rec)
     active_tilt = np.array([r[2][TILT] for r in rec])
     assert active_tilt.any() and not active_tilt.all()  # it switched (both ways)
     for qd, tilt, act, lam, order in rec:
@@ -247,9 +248,9 @@ def test_tray_stays_level_with_the_tilt_line_above_the_centring():
     def run(**kw):
         core = CostpCore(ControllerConfig(**kw))
         x = core.new_state()
-        core.initialize(x, Q_START)
+        core.initialize(x, START_Q)
         rec = []
-        _drive(core, x, 3000, _line(core.absolute_position(Q_START), GOAL), record=rec)
+        _drive(core, x, 3000, _line(core.absolute_position(START_Q), GOAL), record=rec)
         order = [int(t) for t in x[core.layout.order] if t >= 0]
         return (max(math.degrees(r[1]) for r in rec), any(r[2][TILT] for r in rec),
                 x[core.layout.switches], order, float(x[core.layout.errors][REL]))  # rel error at the end
@@ -269,7 +270,7 @@ def test_tilt_line_task_jacobian_against_finite_differences():
     tilted."""
     core = CostpCore()
     x = core.new_state()
-    core.initialize(x, Q_START)
+    core.initialize(x, START_Q)
     rng = np.random.default_rng(3)
     x[core.layout.q] += 0.1 * rng.standard_normal(14)  # a tilted tray (relative pose aside)
     q = x[core.layout.q].copy()
@@ -301,14 +302,14 @@ def test_tilt_stays_inside_its_set_while_dragged_outward():
     cfg_off = ControllerConfig(switching=False, fixed_order=["rel", "abs", "jl"])
     core = CostpCore(cfg_off)
     x = core.new_state()
-    core.initialize(x, Q_START)
+    core.initialize(x, START_Q)
     rec = []
-    target = _line(core.absolute_position(Q_START), GOAL)
+    target = _line(core.absolute_position(START_Q), GOAL)
     _drive(core, x, 1000, target, record=rec)
     assert max(r[1] for r in rec) > math.radians(8.0)
     core = CostpCore(ControllerConfig())
     x = core.new_state()
-    core.initialize(x, Q_START)
+    core.initialize(x, START_Q)
     rec = []
     _drive(core, x, 1000, target, record=rec)
     assert max(r[1] for r in rec) < math.radians(5.0)
@@ -322,9 +323,9 @@ def test_blended_velocity_is_continuous_across_switches():
         # activation threshold: switches on the straight line
         core = CostpCore(ControllerConfig(blend_time=blend_time, **kw, **authors_inactive_order()))
         x = core.new_state()
-        core.initialize(x, Q_START)
+        core.initialize(x, START_Q)
         rec = []
-        _drive(core, x, 1500, _line(core.absolute_position(Q_START), GOAL), record=rec)
+        _drive(core, x, 1500, _line(core.absolute_position(START_Q), GOAL), record=rec)
         qd = np.array([r[0] for r in rec])
         jumps = np.abs(np.diff(qd, axis=0)).max(axis=1)
         return jumps.max(), x[core.layout.switches]
@@ -357,8 +358,8 @@ def test_tray_acceleration_limit(backend):
                                           tray_acceleration_cap=cap, **authors_inactive_order()))
         S = core.layout
         x = core.new_state()
-        core.initialize(x, Q_START)
-        target = _line(core.absolute_position(Q_START), GOAL)
+        core.initialize(x, START_Q)
+        target = _line(core.absolute_position(START_Q), GOAL)
         qd_prev, v_prev, mode_prev = np.zeros(14), np.zeros(3), None
         a_tray, dv, steady, tilt, rel = [], [], [], [], []
         for i in range(3000):
@@ -394,8 +395,8 @@ def test_fixed_order_never_switches():
     cfg = ControllerConfig(switching=False, fixed_order=["rel", "jl", "abs", "tilt"])
     core = CostpCore(cfg)
     x = core.new_state()
-    core.initialize(x, Q_START)
-    _drive(core, x, 600, _line(core.absolute_position(Q_START), GOAL))
+    core.initialize(x, START_Q)
+    _drive(core, x, 600, _line(core.absolute_position(START_Q), GOAL))
     order = [int(t) for t in x[core.layout.order] if t >= 0]
     assert order == [REL, JL, ABS, TILT]
     assert x[core.layout.switches] == 0
@@ -405,14 +406,14 @@ def test_joint_limits_are_set_based_and_respected():
     """With joint 6 of both arms limited just above its start value, the motion that would push it
     out activates the joint-limit task (blocking the joint for the tasks below) and the joint stays
     inside its (reduced) limit."""
-    q_max = PANDA_Q_MAX.copy()
-    q_max[5] = Q_START[5] + 0.25
-    core = CostpCore(ControllerConfig(joint_limit_gain=1.0), q_min=PANDA_Q_MIN, q_max=q_max)
+    q_max = Q_MAX.copy()
+    q_max[5] = START_Q[5] + 0.25
+    core = CostpCore(ControllerConfig(joint_limit_gain=1.0), q_min=Q_MIN, q_max=q_max)
     x = core.new_state()
-    core.initialize(x, Q_START)
+    core.initialize(x, START_Q)
     jl_active = []
     q_hist = []
-    target = _line(core.absolute_position(Q_START), GOAL)
+    target = _line(core.absolute_position(START_Q), GOAL)
     for i in range(3000):
         core.step(x, target(i), 1.0)
         jl_active.append(x[core.layout.active][JL])
@@ -430,13 +431,13 @@ def test_joint_limit_band_sets_where_the_task_activates():
     the joints go that much farther (what the README's fifth option uses)."""
     reach = {}
     for margin in (0.05, 0.02):
-        q_max = PANDA_Q_MAX.copy()
-        q_max[5] = Q_START[5] + 0.25
+        q_max = Q_MAX.copy()
+        q_max[5] = START_Q[5] + 0.25
         core = CostpCore(ControllerConfig(joint_limit_gain=1.0, joint_limit_margin=margin),
-                         q_min=PANDA_Q_MIN, q_max=q_max)
+                         q_min=Q_MIN, q_max=q_max)
         x = core.new_state()
-        core.initialize(x, Q_START)
-        target = _line(core.absolute_position(Q_START), GOAL)
+        core.initialize(x, START_Q)
+        target = _line(core.absolute_position(START_Q), GOAL)
         n_max, activated_at = 0.0, None
         for i in range(3000):
             n = np.abs((x[core.layout.q] - core.q_mid) / core.half_range)
@@ -460,13 +461,13 @@ def test_joint_limit_hold_slows_the_centring_only_while_above_the_funnel(hold):
     velocity is exactly the one with the centring scaled by joint_limit_hold_centring (the blocked
     joints held, a slow centring); below the absolute task the full centring acts as before; without
     hold (the authors' code) it acts fully in both."""
-    q_max = PANDA_Q_MAX.copy()
-    q_max[5] = Q_START[5] + 0.25
-    core = CostpCore(ControllerConfig(joint_limit_gain=1.0, joint_limit_hold=hold), q_min=PANDA_Q_MIN,
+    q_max = Q_MAX.copy()
+    q_max[5] = START_Q[5] + 0.25
+    core = CostpCore(ControllerConfig(joint_limit_gain=1.0, joint_limit_hold=hold), q_min=Q_MIN,
                      q_max=q_max)
     x = core.new_state()
-    core.initialize(x, Q_START)
-    target = _line(core.absolute_position(Q_START), GOAL)
+    core.initialize(x, START_Q)
+    target = _line(core.absolute_position(START_Q), GOAL)
     S = core.layout
     for i in range(3000):
         core.step(x, target(i), 1.0)
@@ -485,7 +486,7 @@ def test_joint_limit_hold_slows_the_centring_only_while_above_the_funnel(hold):
     qd_above = core.mode_velocity(L, above, blocked)
     if hold:
         centring = CostpCore(ControllerConfig(joint_limit_gain=1.0, joint_limit_hold=False),
-                             q_min=PANDA_Q_MIN, q_max=q_max)  # the authors' full centring
+                             q_min=Q_MIN, q_max=q_max)  # the authors' full centring
         np.testing.assert_allclose(qd_above, centring.mode_velocity(slow, above, blocked), atol=1e-12)
         assert np.abs(qd_above - core.mode_velocity(no_centring, above, blocked)).max() > 1e-9
     else:
@@ -499,8 +500,8 @@ def test_joint_limit_hold_slows_the_centring_only_while_above_the_funnel(hold):
 
 def test_reduced_joint_ranges():
     core = CostpCore(ControllerConfig(joint_range_reduction=[0.12, 0.12, 0.12, 0.12, 0.12, 0.05, 0.12]))
-    mid = 0.5 * (PANDA_Q_MIN + PANDA_Q_MAX)
-    half = 0.5 * (PANDA_Q_MAX - PANDA_Q_MIN)
+    mid = 0.5 * (Q_MIN + Q_MAX)
+    half = 0.5 * (Q_MAX - Q_MIN)
     np.testing.assert_allclose(core.q_max[:7] - mid, half * [0.88, 0.88, 0.88, 0.88, 0.88, 0.95, 0.88])
     np.testing.assert_allclose(core.q_min[7:], mid - half * [0.88, 0.88, 0.88, 0.88, 0.88, 0.95, 0.88])
 
@@ -514,8 +515,8 @@ def test_kinematic_closed_loop_straight_line(a_max):
     """Defaults (tray acceleration limit 2 m/s²) and the limit off (the paper's controller)."""
     core = CostpCore(ControllerConfig(max_tray_acceleration=a_max))
     x = core.new_state()
-    core.initialize(x, Q_START)
-    p0 = core.absolute_position(Q_START)
+    core.initialize(x, START_Q)
+    p0 = core.absolute_position(START_Q)
     np.testing.assert_allclose(p0, [-0.7570, 0.0063, 0.6185], atol=1e-4)
     target = _line(p0, GOAL)
     S = core.layout
@@ -559,8 +560,8 @@ def _hand_line_yaw(kin, q):
 def test_yaw_jacobian_matches_finite_differences():
     core = CostpCore(ControllerConfig(backend="numpy"))
     x = core.new_state()
-    core.initialize(x, Q_START)
-    p0 = core.absolute_position(Q_START)
+    core.initialize(x, START_Q)
+    p0 = core.absolute_position(START_Q)
     for _ in range(300):
         core.step(x, p0 + np.array([0.05, 0.03, 0.02]), 1.0)
     q = x[core.layout.q].copy()
@@ -579,8 +580,8 @@ def test_yaw_task_leaves_every_task_above_unchanged(resolution, yaw_up):
     on = CostpCore(ControllerConfig(resolution=resolution, backend="numpy", yaw_above_centring=yaw_up))
     off = CostpCore(ControllerConfig(resolution=resolution, backend="numpy", yaw_gain=0.0))
     x = on.new_state()
-    on.initialize(x, Q_START)
-    p0 = on.absolute_position(Q_START)
+    on.initialize(x, START_Q)
+    p0 = on.absolute_position(START_Q)
     for _ in range(200):
         on.step(x, p0 + np.array([0.02, 0.0, 0.01]), 1.0)
     x[on.layout.yaw0] += 0.3  # a yaw error the task has to act on
@@ -620,15 +621,15 @@ def test_yaw_task_keeps_the_tray_yaw_through_a_detour():
     for gain, up in ((0.0, False), (2.0, False), (2.0, True)):
         core = CostpCore(ControllerConfig(yaw_gain=gain, yaw_above_centring=up))
         x = core.new_state()
-        core.initialize(x, Q_START)
-        p0 = core.absolute_position(Q_START)
+        core.initialize(x, START_Q)
+        p0 = core.absolute_position(START_Q)
         wps = [p0, p0 + np.array([0.4, 0.2, 0.25]), np.array([0.2, -0.15, 0.95]), GOAL]
         pts = []
         for a, b in zip(wps[:-1], wps[1:]):
             n = int(np.linalg.norm(b - a) / 0.002) + 1
             pts += [a + (b - a) * (k + 1) / n for k in range(n)]
         kin = DualArmKinematics()
-        y0 = _hand_line_yaw(kin, Q_START)
+        y0 = _hand_line_yaw(kin, START_Q)
         worst = 0.0
         for i in range(len(pts) * 10 + 3000):
             core.step(x, pts[min(i // 10, len(pts) - 1)], 1.0)
@@ -683,7 +684,7 @@ def test_step_rejects_bad_inputs():
     x = core.new_state()
     with pytest.raises(ValueError, match="not initialised"):
         core.step(x, np.zeros(3), 1.0)
-    core.initialize(x, Q_START)
+    core.initialize(x, START_Q)
     with pytest.raises(ValueError, match="reference"):
         core.step(x, np.array([np.nan, 0.0, 0.0]), 1.0)
     with pytest.raises(ValueError, match="d_min"):
@@ -698,7 +699,7 @@ def test_commanded_joint_accelerations_are_reported_against_the_panda_limits(bac
     |Δq̇_j| / (a_j T) with a_j the Panda's published limits (libfranka), and the steps above 1. The
     authors' order of the satisfied tasks asks for several times the limits on the straight line
     (the centring's self-motion and the tilt switches); the defaults stay far lower there."""
-    from pmaf_drake.panda_kinematics import QDD_MAX
+    from pmaf_drake.robot import QDD_MAX
 
     bound = np.r_[QDD_MAX, QDD_MAX] * 1e-3
     peaks = {}
@@ -706,8 +707,8 @@ def test_commanded_joint_accelerations_are_reported_against_the_panda_limits(bac
         core = CostpCore(ControllerConfig(backend=backend, **kw))
         S = core.layout
         x = core.new_state()
-        core.initialize(x, Q_START)
-        target = _line(core.absolute_position(Q_START), GOAL)
+        core.initialize(x, START_Q)
+        target = _line(core.absolute_position(START_Q), GOAL)
         qd = [x[S.qd].copy()]
         for i in range(3000):
             core.step(x, target(i), 1.0)

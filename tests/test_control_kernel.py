@@ -11,7 +11,8 @@ from pmaf_drake.control import tasks as tk
 from pmaf_drake.control.config import ControllerConfig, authors_inactive_order
 from pmaf_drake.control.costp import JL, TILT, CostpCore
 from pmaf_drake.sim.kinematic_loop import straight_line_targets
-from pmaf_drake.control.kinematics import PANDA_Q_MAX, PANDA_Q_MIN, Q_START, DualArmKinematics
+from pmaf_drake.robot import Q_MAX, Q_MIN, START_Q
+from pmaf_drake.control.kinematics import DualArmKinematics
 from pmaf_drake.errors import ScenarioError
 
 assert kn.HAVE_NUMBA, "numba is a dependency of pmaf-drake (pyproject.toml)"
@@ -55,7 +56,7 @@ def test_compiled_kinematics_matches_numpy():
     rng = np.random.default_rng(7)
     p, R, Jv, Jw = np.zeros((2, 3)), np.zeros((2, 3, 3)), np.zeros((3, 14)), np.zeros((3, 14))
     for _ in range(20):
-        q = rng.uniform(np.tile(PANDA_Q_MIN, 2), np.tile(PANDA_Q_MAX, 2))
+        q = rng.uniform(np.tile(Q_MIN, 2), np.tile(Q_MAX, 2))
         kin.evaluate(q)
         kn.fk(q, M, D, bases, p, R, Jv, Jw)
         for a, b in ((p, kin.p), (R, kin.R), (Jv, kin.Jv), (Jw, kin.Jw)):
@@ -75,15 +76,15 @@ def _pair(q_max=None, **kw):
     b = CostpCore(ControllerConfig(backend="numba", **kw), q_max=q_max)
     assert a.backend == "numpy" and b.backend == "numba"
     xa, xb = a.new_state(), b.new_state()
-    a.initialize(xa, Q_START)
-    b.initialize(xb, Q_START)
+    a.initialize(xa, START_Q)
+    b.initialize(xb, START_Q)
     np.testing.assert_array_equal(xa, xb)
     return a, b, xa, xb
 
 
 def _tight_q_max():
-    q_max = PANDA_Q_MAX.copy()
-    q_max[5] = Q_START[5] + 0.25  # joint 6 runs into it on the way to the goal
+    q_max = Q_MAX.copy()
+    q_max[5] = START_Q[5] + 0.25  # joint 6 runs into it on the way to the goal
     return q_max
 
 
@@ -112,7 +113,7 @@ def test_closed_loop_matches_numpy_reference(name):
     kw, qm, steps, expect = CLOSED_LOOPS[name]
     a, b, xa, xb = _pair(q_max=_tight_q_max() if qm == "tight" else None, **kw)
     S = a.layout
-    tg = straight_line_targets(a.absolute_position(Q_START), GOAL)
+    tg = straight_line_targets(a.absolute_position(START_Q), GOAL)
     seen = dict(tilt=False, jl=False, blend=False)
     worst = 0.0
     for i in range(steps):
@@ -152,7 +153,7 @@ def test_single_steps_match_along_a_reference_trajectory(kw, steps, monkeypatch)
         return orig(P, rows, rtol)
 
     monkeypatch.setattr(tk, "project_out_rows", counting)
-    tg = straight_line_targets(a.absolute_position(Q_START), GOAL)
+    tg = straight_line_targets(a.absolute_position(START_Q), GOAL)
     for i in range(steps):
         xb = xa.copy()
         a.step(xa, tg(i), 1.0)
@@ -166,7 +167,7 @@ def test_single_steps_match_along_a_reference_trajectory(kw, steps, monkeypatch)
 
 def test_last_step_quantities_are_available_with_the_compiled_step():
     a, b, xa, xb = _pair()
-    tg = straight_line_targets(a.absolute_position(Q_START), GOAL)
+    tg = straight_line_targets(a.absolute_position(START_Q), GOAL)
     for i in range(300):
         a.step(xa, tg(i), 0.2)
         b.step(xb, tg(i), 0.2)
@@ -191,7 +192,7 @@ def test_backend_selection_and_validation():
 def test_compiled_step_rejects_a_state_of_the_wrong_size():
     core = CostpCore(ControllerConfig(backend="numba"))
     x = core.new_state()
-    core.initialize(x, Q_START)
+    core.initialize(x, START_Q)
     with pytest.raises(ValueError, match="size"):
         core.step(x[:-1], np.zeros(3), 1.0)
     with pytest.raises(ValueError, match="size"):

@@ -4,14 +4,14 @@ import numpy as np
 from pmaf_drake.control.config import ControllerConfig
 from pmaf_drake.control.costp import CostpCore
 from pmaf_drake.sim.kinematic_loop import run_kinematic_loop, straight_line_targets
-from pmaf_drake.control.kinematics import Q_START
+from pmaf_drake.robot import START_Q
 from pmaf_drake.plots.controller import write_controller_plots
 
 
 def test_controller_plots_written(tmp_path):
     core = CostpCore(ControllerConfig())
-    p0 = core.absolute_position(Q_START)
-    x, logs = run_kinematic_loop(core, Q_START, straight_line_targets(p0, [0.5, 0.0, 0.7]), 800)
+    p0 = core.absolute_position(START_Q)
+    x, logs = run_kinematic_loop(core, START_Q, straight_line_targets(p0, [0.5, 0.0, 0.7]), 800)
     t, a = logs["task_activations"]
     assert t.shape[0] == 80 and np.all(np.isfinite(a))
 
@@ -29,8 +29,8 @@ def test_controller_plots_with_the_clearance_guard(tmp_path):
     """The commanded-joints plot reads the limits of the scenario's controller; with the guard on
     that must not ask for the guard's collision shapes (it raised before)."""
     core = CostpCore(ControllerConfig())
-    p0 = core.absolute_position(Q_START)
-    _, logs = run_kinematic_loop(core, Q_START, straight_line_targets(p0, [0.5, 0.0, 0.7]), 200)
+    p0 = core.absolute_position(START_Q)
+    _, logs = run_kinematic_loop(core, START_Q, straight_line_targets(p0, [0.5, 0.0, 0.7]), 200)
 
     class Sc:
         controller = ControllerConfig(clearance_guard=True)

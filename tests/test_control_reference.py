@@ -5,7 +5,7 @@ import pytest
 
 from pmaf_drake.control.config import ControllerConfig
 from pmaf_drake.control.costp import CostpCore
-from pmaf_drake.control.kinematics import Q_START
+from pmaf_drake.robot import START_Q
 from pmaf_drake.control.reference import ReferenceLayout, reference_initialize, reference_step
 
 T, TP, VMAX, RAMP = 0.001, 0.01, 0.2, 0.05
@@ -80,8 +80,8 @@ def test_feed_forward_moves_the_absolute_point_at_the_reference_velocity():
     # default λ = 0.01 bends the direction and the feedback has to correct it)
     core = CostpCore(ControllerConfig(switching=False, fixed_order=["rel", "abs"], absolute_damping=1e-8))
     x = core.new_state()
-    core.initialize(x, Q_START)
-    p0 = core.absolute_position(Q_START)
+    core.initialize(x, START_Q)
+    p0 = core.absolute_position(START_Q)
     for i in range(400):
         qd = core.step(x, p0 + np.array([0.05, 0.0, 0.02]), 1.0).copy()
     L = core.last

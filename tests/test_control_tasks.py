@@ -10,7 +10,8 @@ from pmaf_drake import cdts
 from pmaf_drake.control import tasks as tk
 from pmaf_drake.control.config import ControllerConfig
 from pmaf_drake.control.costp import CostpCore
-from pmaf_drake.control.kinematics import PANDA_Q_MAX, PANDA_Q_MIN, Q_START, DualArmKinematics
+from pmaf_drake.robot import Q_MAX, Q_MIN, START_Q
+from pmaf_drake.control.kinematics import DualArmKinematics
 
 
 @pytest.fixture(scope="module")
@@ -20,8 +21,8 @@ def kin():
 
 def _qs(n=6, seed=3):
     rng = np.random.default_rng(seed)
-    lo, hi = np.tile(PANDA_Q_MIN, 2), np.tile(PANDA_Q_MAX, 2)
-    return [Q_START] + list(rng.uniform(lo + 0.2, hi - 0.2, size=(n, 14)))
+    lo, hi = np.tile(Q_MIN, 2), np.tile(Q_MAX, 2)
+    return [START_Q] + list(rng.uniform(lo + 0.2, hi - 0.2, size=(n, 14)))
 
 
 def _fd(f, q, h=1e-6):
@@ -30,7 +31,7 @@ def _fd(f, q, h=1e-6):
 
 
 def test_start_absolute_position_matches_reference(kin):
-    kin.evaluate(Q_START)
+    kin.evaluate(START_Q)
     p_a = 0.5 * (kin.p[0] + kin.p[1])
     # reference facts §1.4 / Fig. 10: (-0.7570, 0.0063, 0.6185); hands 0.4275 m apart
     np.testing.assert_allclose(p_a, [-0.7570, 0.0063, 0.6185], atol=6e-5)
@@ -95,9 +96,9 @@ def test_relative_jacobian_finite_differences_and_dq_nullspace(kin, q):
 def test_relative_error_points_toward_start_pose(kin):
     core = CostpCore()
     x = core.new_state()
-    core.initialize(x, Q_START)
+    core.initialize(x, START_Q)
     rng = np.random.default_rng(0)
-    q = Q_START + 1e-3 * rng.standard_normal(14)
+    q = START_Q + 1e-3 * rng.standard_normal(14)
     kin2 = core.kin
     kin2.evaluate(q)
     e, J, u, P = (a.copy() for a in core._relative_block(x, kin2.p, kin2.R, kin2.Jv, kin2.Jw))
@@ -152,7 +153,7 @@ def test_tilt_line_and_gradient(q):
 
 def test_joint_limit_primitive_gradient():
     rng = np.random.default_rng(2)
-    lo, hi = np.tile(PANDA_Q_MIN, 2), np.tile(PANDA_Q_MAX, 2)
+    lo, hi = np.tile(Q_MIN, 2), np.tile(Q_MAX, 2)
     mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
     q = rng.uniform(lo, hi)
     for exponent, normalized in ((1, False), (1, True), (2, True)):

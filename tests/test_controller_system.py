@@ -7,14 +7,14 @@ from pydrake.systems.analysis import Simulator
 from pmaf_drake import cdts
 from pmaf_drake.control.config import ControllerConfig
 from pmaf_drake.control.costp import ACTIVATION_SIZE
-from pmaf_drake.control.kinematics import Q_START
+from pmaf_drake.robot import START_Q
 from pmaf_drake.errors import SensorError
 from pmaf_drake.systems.controller import CostpController
 
 P0 = np.array([-0.75697312, 0.00630046, 0.61847404])
 
 
-def _fixed(system, q=Q_START, ref=None, d_min=1.0):
+def _fixed(system, q=START_Q, ref=None, d_min=1.0):
     ctx = system.CreateDefaultContext()
     system.GetInputPort("left_state").FixValue(ctx, np.r_[q[:7], np.zeros(7)])
     system.GetInputPort("right_state").FixValue(ctx, np.r_[q[7:], np.zeros(7)])
@@ -36,10 +36,10 @@ def test_ports_and_initialization():
     ctx = _fixed(c)
     sim = Simulator(c, ctx)
     sim.Initialize()  # the initialization event starts the commanded joints at the measured ones
-    np.testing.assert_allclose(c.GetOutputPort("joint_positions").Eval(ctx), Q_START)
-    np.testing.assert_allclose(c.GetOutputPort("left_desired_state").Eval(ctx), np.r_[Q_START[:7], np.zeros(7)])
-    np.testing.assert_allclose(c.GetOutputPort("right_desired_state").Eval(ctx), np.r_[Q_START[7:], np.zeros(7)])
-    cd = cdts.evaluate_cdts(Q_START)
+    np.testing.assert_allclose(c.GetOutputPort("joint_positions").Eval(ctx), START_Q)
+    np.testing.assert_allclose(c.GetOutputPort("left_desired_state").Eval(ctx), np.r_[START_Q[:7], np.zeros(7)])
+    np.testing.assert_allclose(c.GetOutputPort("right_desired_state").Eval(ctx), np.r_[START_Q[7:], np.zeros(7)])
+    cd = cdts.evaluate_cdts(START_Q)
     np.testing.assert_allclose(c.GetOutputPort("absolute_position").Eval(ctx), cd.p_a, atol=1e-12)
     np.testing.assert_allclose(c.GetOutputPort("absolute_jacobian").Eval(ctx).reshape(3, 14), cd.J_pa, atol=1e-12)
     np.testing.assert_allclose(c.GetOutputPort("tracking_error").Eval(ctx), 0.0, atol=1e-12)

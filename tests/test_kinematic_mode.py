@@ -6,7 +6,7 @@ from pydrake.multibody.plant import MultibodyPlant
 
 from pmaf_drake import scene as S
 from pmaf_drake.errors import ScenarioError, SensorError
-from pmaf_drake.panda_kinematics import START_Q_LEFT, START_Q_RIGHT
+from pmaf_drake.robot import START_Q_LEFT, START_Q_RIGHT
 from pmaf_drake.runner import run
 from pmaf_drake.scenario import load_scenario
 from pmaf_drake.systems.kinematic_robot import KinematicArms

@@ -6,6 +6,7 @@ import pytest
 from pmaf_drake import cdts
 from pmaf_drake import dq
 from pmaf_drake import panda_kinematics as pk
+from pmaf_drake import robot
 
 import pydrake  # noqa: E402,F401
 from pydrake.multibody.parsing import (LoadModelDirectives, Parser,  # noqa: E402
@@ -45,7 +46,7 @@ def _random_q(n, seed):
 
 def test_ee_pose_equals_drake_frame_pose(drake_scene):
     plant, context, instances, frames, _ = drake_scene
-    for q14 in [pk.START_Q] + list(_random_q(25, 11)):
+    for q14 in [robot.START_Q] + list(_random_q(25, 11)):
         _set_arms(plant, context, instances, q14)
         for (name, base), frame, q in zip(ARMS, frames, (q14[:7], q14[7:])):
             X = frame.CalcPoseInWorld(context)

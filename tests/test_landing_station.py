@@ -5,7 +5,8 @@ import pytest
 from pydrake.systems.analysis import Simulator
 
 from pmaf_drake.control.costp import CostpCore
-from pmaf_drake.control.kinematics import Q_START, DualArmKinematics
+from pmaf_drake.robot import START_Q
+from pmaf_drake.control.kinematics import DualArmKinematics
 from pmaf_drake.systems.controller import CostpController
 
 P0 = np.array([-0.75697312, 0.00630046, 0.61847404])
@@ -14,8 +15,8 @@ REF = np.r_[P0 + [0.02, 0.0, -0.01], np.zeros(3)]
 
 def _fixed(c, tilt=None, adm=None):
     ctx = c.CreateDefaultContext()
-    c.GetInputPort("left_state").FixValue(ctx, np.r_[Q_START[:7], np.zeros(7)])
-    c.GetInputPort("right_state").FixValue(ctx, np.r_[Q_START[7:], np.zeros(7)])
+    c.GetInputPort("left_state").FixValue(ctx, np.r_[START_Q[:7], np.zeros(7)])
+    c.GetInputPort("right_state").FixValue(ctx, np.r_[START_Q[7:], np.zeros(7)])
     c.GetInputPort("reference").FixValue(ctx, REF)
     c.GetInputPort("d_min").FixValue(ctx, [1.0])
     if tilt is not None:
@@ -42,7 +43,7 @@ def test_unconnected_landing_inputs_behave_as_the_bare_core():
     x_tilt_on = _run(c2, _fixed(c2, tilt=1.0, adm=np.array([0.1, 0.2, 0.3])), 0.3)
     core = CostpCore()
     x = core.new_state()
-    core.initialize(x, Q_START)
+    core.initialize(x, START_Q)
     for _ in range(300):  # updates at t = 0, 1 ms, ..., 0.299 s
         core.step(x, REF[:3], 1.0)
     np.testing.assert_array_equal(x_unconnected, x)
@@ -68,7 +69,7 @@ def test_admittance_rotates_in_the_nullspace_of_relative_pose_and_absolute_posit
     moves the joints; then admittance_omega ω about world y turns both hands about y at |ω|
     (independent forward kinematics) while the relative pose and the absolute position stay."""
     omega = np.array([0.0, 0.1, 0.0])
-    pa_start = _abs_and_rel(Q_START)[0]
+    pa_start = _abs_and_rel(START_Q)[0]
     for with_admittance in (False, True):
         c = CostpController()
         ctx = _fixed(c, tilt=0.0, adm=np.zeros(3))
@@ -169,7 +170,7 @@ def test_direct_reference_tracks_without_interpolation_and_holds_the_orientation
     (0.05 m/s² ramp); the hands' orientation is held (independent forward kinematics): the
     handover's 20 ms blend from the normal stack (whose joint-limit centring still moves) turns the
     hands a little, the hold (5 1/s) brings them back."""
-    pa0, prel0, _, Rl0 = _abs_and_rel(Q_START)
+    pa0, prel0, _, Rl0 = _abs_and_rel(START_Q)
     target = pa0 + np.array([0.01, 0.0, -0.005])
     results = {}
     for direct in (False, True):

@@ -13,13 +13,16 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.multibody.tree import RevoluteJoint
 from pydrake.systems.framework import DiagramBuilder
 
-from pmaf_drake import scene
+from pmaf_drake import robot, scene
 
 # --- published facts (panda-parameters.md) --------------------------------------------------
 LOWER = [-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973]
 UPPER = [2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973]
 VELOCITY = [2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61]
 EFFORT = [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]
+# libfranka's command limits (franka/rate_limiting.h)
+ACCELERATION = [15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0]
+JERK = [7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0]
 # link: mass, com, (ixx, iyy, izz, ixy, ixz, iyz)
 LINKS = {
     "panda_link0": (0.629769, (-0.041018, -0.00014, 0.049974), (0.00315, 0.00388, 0.004285, 8.2904e-07, 0.00015, 8.2299e-06)),
@@ -241,3 +244,97 @@ def test_masses_of_objects(dual_scene):
     assert h.tray_body.default_mass() == pytest.approx(0.5)
     assert h.cup_body.default_mass() == pytest.approx(0.2)
     assert h.payload_mass == pytest.approx(0.7)
+
+
+# --- the robot module (pmaf_drake.robot) is the one source: published facts in, model files agree --
+
+
+def test_the_robot_module_holds_the_published_panda():
+    np.testing.assert_array_equal(robot.Q_MIN, LOWER)
+    np.testing.assert_array_equal(robot.Q_MAX, UPPER)
+    np.testing.assert_array_equal(robot.QD_MAX, VELOCITY)
+    np.testing.assert_array_equal(robot.QDD_MAX, ACCELERATION)
+    np.testing.assert_array_equal(robot.QDDD_MAX, JERK)
+    np.testing.assert_array_equal(robot.TAU_MAX, EFFORT)
+    np.testing.assert_allclose(robot.DH_D, DH_D, atol=1e-15)
+    np.testing.assert_array_equal(robot.DH_A, DH_A)
+    np.testing.assert_array_equal(robot.DH_ALPHA, DH_ALPHA)
+    for (xyz, yaw), p, y in ((LEFT_BASE, robot.LEFT_BASE_POSITION, robot.LEFT_BASE_YAW),
+                             (RIGHT_BASE, robot.RIGHT_BASE_POSITION, robot.RIGHT_BASE_YAW)):
+        np.testing.assert_array_equal(p, xyz)
+        assert y == yaw
+    np.testing.assert_array_equal(robot.START_Q_LEFT, Q_LEFT)
+    np.testing.assert_array_equal(robot.START_Q_RIGHT, Q_RIGHT)
+    np.testing.assert_array_equal(robot.START_Q, Q_LEFT + Q_RIGHT)
+
+
+def test_the_derived_set_up_numbers_follow_from_the_robot_module():
+    """The start hand separation (rounded to 0.1 mm) and the shoulder-to-hand reach, recomputed
+    here from the DH chain of this file."""
+    p_l = dh_ee(Q_LEFT, *LEFT_BASE)[:3, 3]
+    p_r = dh_ee(Q_RIGHT, *RIGHT_BASE)[:3, 3]
+    assert abs(np.linalg.norm(p_r - p_l) - robot.START_HAND_SEPARATION) <= 0.5e-4
+    assert robot.SHOULDER_HEIGHT == DH_D[0]
+    # the reach: the three links from joint 2 to the control frame stretched out in a line
+    rng = np.random.default_rng(3)
+    far = 0.0
+    for q in rng.uniform(LOWER, UPPER, size=(5000, 7)):
+        T = dh_ee(q, (0, 0, 0), 0.0)
+        far = max(far, np.linalg.norm(T[:3, 3] - [0, 0, DH_D[0]]))
+    assert far <= robot.REACH + 1e-12
+    assert far > robot.REACH - 0.05  # sampled, so a little short of the bound
+
+
+def test_panda_sdf_carries_the_robot_module(single_panda):
+    plant, instance = single_panda
+    for i in range(7):
+        joint = plant.GetJointByName(f"panda_joint{i + 1}", instance)
+        assert joint.position_lower_limits()[0] == robot.Q_MIN[i]
+        assert joint.position_upper_limits()[0] == robot.Q_MAX[i]
+        assert joint.velocity_upper_limits()[0] == robot.QD_MAX[i]
+        assert joint.velocity_lower_limits()[0] == -robot.QD_MAX[i]
+        actuator = plant.GetJointActuatorByName(f"panda_joint{i + 1}", instance)
+        assert actuator.effort_limit() == robot.TAU_MAX[i]
+    context = plant.CreateDefaultContext()
+    X_8E = plant.CalcRelativeTransform(context, plant.GetFrameByName("panda_link8", instance),
+                                       plant.GetFrameByName("panda_ee", instance))
+    np.testing.assert_allclose(X_8E.translation(), [0, 0, robot.EE_OFFSET], atol=1e-15)
+    X_78 = plant.CalcRelativeTransform(context, plant.GetFrameByName("panda_link7", instance),
+                                       plant.GetFrameByName("panda_link8", instance))
+    np.testing.assert_allclose(X_78.translation(), [0, 0, robot.FLANGE_D], atol=1e-15)
+
+
+def _directives():
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        pass
+
+    Loader.add_constructor("!Rpy", lambda loader, node: {"rpy_deg": loader.construct_mapping(node, deep=True)["deg"]})
+    return yaml.load((scene.models_dir() / "dual_panda.dmd.yaml").read_text(), Loader=Loader)["directives"]
+
+
+def test_dual_panda_directives_carry_the_robot_module():
+    directives = _directives()
+    models = {d["add_model"]["name"]: d["add_model"] for d in directives if "add_model" in d}
+    welds = {d["add_weld"]["child"]: d["add_weld"] for d in directives if "add_weld" in d}
+    for arm, q0, position, yaw in (("left_panda", robot.START_Q_LEFT, robot.LEFT_BASE_POSITION, robot.LEFT_BASE_YAW),
+                                   ("right_panda", robot.START_Q_RIGHT, robot.RIGHT_BASE_POSITION,
+                                    robot.RIGHT_BASE_YAW)):
+        joints = models[arm]["default_joint_positions"]
+        assert [joints[f"panda_joint{i + 1}"][0] for i in range(7)] == q0.tolist()
+        X = welds[f"{arm}::panda_link0"]["X_PC"]
+        assert X["translation"] == position.tolist()
+        assert X["rotation"]["rpy_deg"] == [0.0, 0.0, np.degrees(yaw)]
+
+
+def test_the_scene_welds_the_arms_at_the_robot_modules_bases(dual_scene):
+    diagram, plant, _, handles = dual_scene
+    context = plant.CreateDefaultContext()
+    for arm, position, yaw, q0 in ((handles.left, robot.LEFT_BASE_POSITION, robot.LEFT_BASE_YAW, robot.START_Q_LEFT),
+                                   (handles.right, robot.RIGHT_BASE_POSITION, robot.RIGHT_BASE_YAW,
+                                    robot.START_Q_RIGHT)):
+        X = plant.GetFrameByName("panda_link0", arm).CalcPoseInWorld(context)
+        np.testing.assert_allclose(X.translation(), position, atol=1e-15)
+        np.testing.assert_allclose(X.rotation().ToRollPitchYaw().vector(), [0, 0, yaw], atol=1e-15)
+        np.testing.assert_array_equal(plant.GetPositions(context, arm), q0)

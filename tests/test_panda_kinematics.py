@@ -4,12 +4,13 @@ import pytest
 
 from pmaf_drake import dq
 from pmaf_drake import panda_kinematics as pk
+from pmaf_drake import robot
 
 BASES = {"left": pk.LEFT_BASE, "right": pk.RIGHT_BASE}
 
 
 def _random_q(rng, n):
-    return rng.uniform(pk.Q_MIN, pk.Q_MAX, size=(n, 7))
+    return rng.uniform(robot.Q_MIN, robot.Q_MAX, size=(n, 7))
 
 
 def _dh_chain_inline(q, base_xyz, yaw):
@@ -111,7 +112,7 @@ def test_batch_shapes_and_dual_chain_agree():
 
 def test_start_configuration_matches_reference_facts():
     # reference facts §1.4: left EE (-0.7523, -0.2074, 0.6185), right EE (-0.7617, 0.2200, 0.6185)
-    res = pk.PandaChain([pk.LEFT_BASE, pk.RIGHT_BASE]).compute(pk.START_Q)
+    res = pk.PandaChain([pk.LEFT_BASE, pk.RIGHT_BASE]).compute(robot.START_Q)
     assert np.allclose(res.p[0], [-0.7523, -0.2074, 0.6185], atol=1e-3)
     assert np.allclose(res.p[1], [-0.7617, 0.2200, 0.6185], atol=1e-3)
     assert abs(np.linalg.norm(res.p[0] - res.p[1]) - 0.4275) < 1e-3
@@ -127,8 +128,8 @@ def test_base_poses_and_limits_constants():
     assert np.allclose(pk.RIGHT_BASE[:4], [np.sqrt(0.5), 0, 0, -np.sqrt(0.5)])
     assert np.allclose(dq.translation(pk.LEFT_BASE), [-0.035, -0.75, 0.07])
     assert np.allclose(dq.translation(pk.RIGHT_BASE), [-0.035, 0.75, 0.07])
-    assert np.allclose(pk.Q_MID, [0, 0, 0, -1.5708, 0, 1.8675, 0], atol=1e-4)
-    assert np.all(pk.Q_MIN < pk.Q_MAX)
+    assert np.allclose((0.5 * (robot.Q_MIN + robot.Q_MAX)), [0, 0, 0, -1.5708, 0, 1.8675, 0], atol=1e-4)
+    assert np.all(robot.Q_MIN < robot.Q_MAX)
 
 
 def test_bad_input_is_reported():
@@ -139,7 +140,7 @@ def test_bad_input_is_reported():
     chain = pk.PandaChain([pk.LEFT_BASE, pk.RIGHT_BASE])
     with pytest.raises(ValueError, match="14 values"):
         chain.compute(np.zeros(13))
-    q = pk.START_Q.copy()
+    q = robot.START_Q.copy()
     q[3] = np.inf
     with pytest.raises(ValueError, match="NaN/inf"):
         chain.compute(q)
@@ -150,22 +151,22 @@ def test_bad_input_is_reported():
 def _dqr_arm(arm):
     import dqrobotics as dqr  # declared test dependency
     from dqrobotics.robot_modeling import DQ_SerialManipulatorMDH
-    M = np.array([np.zeros(7), pk.DH_D, pk.DH_A, pk.DH_ALPHA, np.zeros(7)])
-    robot = DQ_SerialManipulatorMDH(M)
+    M = np.array([np.zeros(7), robot.DH_D, robot.DH_A, robot.DH_ALPHA, np.zeros(7)])
+    arm_model = DQ_SerialManipulatorMDH(M)
     yaw = np.pi / 2 if arm == "left" else -np.pi / 2
     y = -0.75 if arm == "left" else 0.75
     r = dqr.DQ([np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)])
     base = r + 0.5 * dqr.E_ * dqr.DQ([0, -0.035, y, 0.07]) * r
-    robot.set_reference_frame(base)
-    robot.set_base_frame(base)
-    return dqr, robot
+    arm_model.set_reference_frame(base)
+    arm_model.set_base_frame(base)
+    return dqr, arm_model
 
 
 @pytest.mark.parametrize("arm", ["left", "right"])
 def test_pose_and_pose_jacobian_match_dqrobotics(arm):
-    dqr, robot = _dqr_arm(arm)
+    dqr, arm_model = _dqr_arm(arm)
     rng = np.random.default_rng(4)
     for q in _random_q(rng, 20):
         res = pk.panda_kinematics(q, BASES[arm])
-        assert np.allclose(res.x, np.asarray(dqr.vec8(robot.fkm(q))), atol=1e-12)   # same sign
-        assert np.allclose(res.J_x, np.asarray(robot.pose_jacobian(q)), atol=1e-12)
+        assert np.allclose(res.x, np.asarray(dqr.vec8(arm_model.fkm(q))), atol=1e-12)   # same sign
+        assert np.allclose(res.J_x, np.asarray(arm_model.pose_jacobian(q)), atol=1e-12)

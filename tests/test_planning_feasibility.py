@@ -221,7 +221,8 @@ def test_follow_route_runs_the_controller_along_a_route():
 
 
 def test_posture_route_carries_postures_that_hold_the_hands():
-    from pmaf_drake.panda_kinematics import LEFT_BASE, RIGHT_BASE, START_Q_LEFT, START_Q_RIGHT, panda_kinematics
+    from pmaf_drake.robot import START_Q_LEFT, START_Q_RIGHT
+    from pmaf_drake.panda_kinematics import LEFT_BASE, RIGHT_BASE, panda_kinematics
     from pmaf_drake.planning.reach import hand_targets, joint_margin
 
     p0, _ = hand_targets(START_Q_LEFT, START_Q_RIGHT, np.zeros((1, 3)))

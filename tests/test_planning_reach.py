@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from pmaf_drake.panda_kinematics import (LEFT_BASE, Q_MAX, Q_MIN, RIGHT_BASE, START_Q_LEFT, START_Q_RIGHT,
-                                         panda_kinematics)
+from pmaf_drake.robot import Q_MAX, Q_MIN, START_Q_LEFT, START_Q_RIGHT
+from pmaf_drake.panda_kinematics import LEFT_BASE, RIGHT_BASE, panda_kinematics
 from pmaf_drake.planning import reach as R
 from pmaf_drake.planning.config import PlannerConfig
 from pmaf_drake.planning.cost import reach_terms, reach_terms_numpy

@@ -16,7 +16,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from pmaf_drake import scene
+from pmaf_drake import robot, scene
 from pmaf_drake.systems.gravity import GravityFeedforward
 
 G = 9.81
@@ -275,7 +275,7 @@ def test_landing_surface_welded_at_given_pose():
 def test_bad_arguments_are_reported():
     with pytest.raises(ValueError, match="discrete"):
         scene.add_dual_panda_scene(MultibodyPlant(0.0))
-    q = scene.Q_LEFT_START.copy()
+    q = robot.START_Q_LEFT.copy()
     q[3] = 0.5  # joint 4 must be in [-3.0718, -0.0698]
     with pytest.raises(ValueError, match=r"q_left\[3\]"):
         scene.add_dual_panda_scene(MultibodyPlant(scene.TIME_STEP), q_left=q)

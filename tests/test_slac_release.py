@@ -7,7 +7,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from pmaf_drake.scene import (Q_LEFT_START, Q_RIGHT_START, add_dual_panda_scene, add_plant, ee_poses_at,
+from pmaf_drake.robot import START_Q_LEFT, START_Q_RIGHT
+from pmaf_drake.scene import (add_dual_panda_scene, add_plant, ee_poses_at,
                               start_desired_state, tray_pose_between)
 from pmaf_drake.slac import landing as L
 from pmaf_drake.slac.config import LandingConfig
@@ -20,7 +21,7 @@ def build_held_tray(surface_gap=0.002):
     """Arms hold their start joints; a level landing surface sits surface_gap below the tray."""
     builder = DiagramBuilder()
     plant, _ = add_plant(builder)
-    X_tray = tray_pose_between(*ee_poses_at(Q_LEFT_START, Q_RIGHT_START))
+    X_tray = tray_pose_between(*ee_poses_at(START_Q_LEFT, START_Q_RIGHT))
     top = X_tray.translation() - [0, 0, 0.008 + surface_gap]
     scene = add_dual_panda_scene(plant, landing_surface_pose=RigidTransform(top))
     gravity = builder.AddSystem(GravityFeedforward(plant, scene))

@@ -6,7 +6,8 @@ from pydrake.systems.framework import DiagramBuilder
 
 from pmaf_drake.errors import SensorError
 from pmaf_drake.panda_kinematics import LEFT_BASE, RIGHT_BASE, panda_kinematics
-from pmaf_drake.scene import Q_LEFT_START, Q_RIGHT_START, add_dual_panda_scene, add_plant
+from pmaf_drake.robot import START_Q_LEFT, START_Q_RIGHT
+from pmaf_drake.scene import add_dual_panda_scene, add_plant
 from pmaf_drake.slac import landing as L
 from pmaf_drake.slac.config import LandingConfig
 from pmaf_drake.systems.slac import Slac
@@ -28,7 +29,7 @@ def _slac(plant_and_scene, **kw):
     return slac, ctx, cfg
 
 
-def _fix(slac, ctx, wrench, ql=Q_LEFT_START, qr=Q_RIGHT_START, vl=np.zeros(7), vr=np.zeros(7)):
+def _fix(slac, ctx, wrench, ql=START_Q_LEFT, qr=START_Q_RIGHT, vl=np.zeros(7), vr=np.zeros(7)):
     slac.GetInputPort("combined_wrench").FixValue(ctx, np.asarray(wrench, float))
     slac.GetInputPort("left_state").FixValue(ctx, np.r_[ql, vl])
     slac.GetInputPort("right_state").FixValue(ctx, np.r_[qr, vr])
@@ -49,15 +50,15 @@ def _out(slac, ctx, name):
 def test_absolute_kinematics_match_numpy_dh_model(plant_and_scene):
     slac, ctx, _ = _slac(plant_and_scene)
     rng = np.random.default_rng(3)
-    ql = Q_LEFT_START + rng.normal(scale=0.1, size=7)
-    qr = Q_RIGHT_START + rng.normal(scale=0.1, size=7)
+    ql = START_Q_LEFT + rng.normal(scale=0.1, size=7)
+    qr = START_Q_RIGHT + rng.normal(scale=0.1, size=7)
     v = rng.normal(size=14)
     p, J, w = slac.absolute_kinematics(np.r_[ql, v[:7]], np.r_[qr, v[7:]])
     kl, kr = panda_kinematics(ql, LEFT_BASE), panda_kinematics(qr, RIGHT_BASE)
     np.testing.assert_allclose(p, 0.5 * (kl.p + kr.p), atol=1e-9)
     np.testing.assert_allclose(J, 0.5 * np.hstack([kl.J_w, kr.J_w]), atol=1e-9)
     np.testing.assert_allclose(w, J @ v, atol=1e-12)
-    p0, _, _ = slac.absolute_kinematics(np.r_[Q_LEFT_START, np.zeros(7)], np.r_[Q_RIGHT_START, np.zeros(7)])
+    p0, _, _ = slac.absolute_kinematics(np.r_[START_Q_LEFT, np.zeros(7)], np.r_[START_Q_RIGHT, np.zeros(7)])
     np.testing.assert_allclose(p0, [-0.75697, 0.00630, 0.61847], atol=1e-4)  # reference facts §1.4
 
 
@@ -72,7 +73,7 @@ def test_idle_passes_planner_reference_and_approach_moves_at_speed(plant_and_sce
 
     slac2, ctx2, cfg2 = _slac(plant_and_scene, start_tolerance_m=-1.0, tare_time_s=0.3)
     _fix(slac2, ctx2, [0, 0, -7.0, 0, 0, 0])  # payload weight: tared away at the start
-    p0 = slac2.absolute_kinematics(np.r_[Q_LEFT_START, np.zeros(7)], np.r_[Q_RIGHT_START, np.zeros(7)])[0]
+    p0 = slac2.absolute_kinematics(np.r_[START_Q_LEFT, np.zeros(7)], np.r_[START_Q_RIGHT, np.zeros(7)])[0]
     _step(slac2, ctx2, 1)
     assert _out(slac2, ctx2, "mode")[0] == L.Mode.APPROACH
     _step(slac2, ctx2, 300)  # taring: holds still
@@ -97,7 +98,7 @@ def test_contact_hands_over_to_admittance(plant_and_scene):
     plant, scene = plant_and_scene
     slac, ctx, cfg = _slac(plant_and_scene, start_tolerance_m=-1.0, tare_time_s=0.0, detect_samples=1,
                            wrench_filter_hz=0.0)
-    p0 = slac.absolute_kinematics(np.r_[Q_LEFT_START, np.zeros(7)], np.r_[Q_RIGHT_START, np.zeros(7)])[0]
+    p0 = slac.absolute_kinematics(np.r_[START_Q_LEFT, np.zeros(7)], np.r_[START_Q_RIGHT, np.zeros(7)])[0]
     cfg.target_xy = [float(p0[0]), float(p0[1])]      # pretend the start is above the landing spot
     cfg.rough_height_m = float(p0[2]) - cfg.tray_offset_m
     _fix(slac, ctx, np.zeros(6))
@@ -113,7 +114,7 @@ def test_contact_hands_over_to_admittance(plant_and_scene):
     s_expected = g * (m - [0, 1.5, 0]) / k * (1 - (1 - k * dt) ** n)
     np.testing.assert_allclose(_out(slac, ctx, "admittance_omega"), s_expected, rtol=1e-9)
     qd = _out(slac, ctx, "admittance_velocity")
-    _, J, _ = slac.absolute_kinematics(np.r_[Q_LEFT_START, np.zeros(7)], np.r_[Q_RIGHT_START, np.zeros(7)])
+    _, J, _ = slac.absolute_kinematics(np.r_[START_Q_LEFT, np.zeros(7)], np.r_[START_Q_RIGHT, np.zeros(7)])
     np.testing.assert_allclose(J @ qd, s_expected, atol=1e-4 * np.linalg.norm(s_expected) + 1e-9)
     # the force regulation lowers the reference while the press is below press_force_n
     ref = _out(slac, ctx, "reference")

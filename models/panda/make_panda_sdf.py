@@ -22,23 +22,28 @@ from pathlib import Path
 
 import numpy as np
 
+from pmaf_drake import robot
+
 PI_2 = math.pi / 2
 
-# name, parent, child, xyz, rpy, (lower, upper, velocity, effort)
-JOINTS = [
-    ("panda_joint1", "panda_link0", "panda_link1", (0, 0, 0.333), (0, 0, 0), (-2.8973, 2.8973, 2.175, 87.0)),
-    ("panda_joint2", "panda_link1", "panda_link2", (0, 0, 0), (-PI_2, 0, 0), (-1.7628, 1.7628, 2.175, 87.0)),
-    ("panda_joint3", "panda_link2", "panda_link3", (0, -0.316, 0), (PI_2, 0, 0), (-2.8973, 2.8973, 2.175, 87.0)),
-    ("panda_joint4", "panda_link3", "panda_link4", (0.0825, 0, 0), (PI_2, 0, 0), (-3.0718, -0.0698, 2.175, 87.0)),
-    ("panda_joint5", "panda_link4", "panda_link5", (-0.0825, 0.384, 0), (-PI_2, 0, 0), (-2.8973, 2.8973, 2.61, 12.0)),
-    ("panda_joint6", "panda_link5", "panda_link6", (0, 0, 0), (PI_2, 0, 0), (-0.0175, 3.7525, 2.61, 12.0)),
-    ("panda_joint7", "panda_link6", "panda_link7", (0.088, 0, 0), (PI_2, 0, 0), (-2.8973, 2.8973, 2.61, 12.0)),
+# name, parent, child, xyz, rpy (the URDF chain; it equals the modified-DH table of pmaf_drake.robot,
+# tests/test_kinematics_vs_drake.py); the limits are pmaf_drake.robot's
+_ORIGINS = [
+    ("panda_joint1", "panda_link0", "panda_link1", (0, 0, 0.333), (0, 0, 0)),
+    ("panda_joint2", "panda_link1", "panda_link2", (0, 0, 0), (-PI_2, 0, 0)),
+    ("panda_joint3", "panda_link2", "panda_link3", (0, -0.316, 0), (PI_2, 0, 0)),
+    ("panda_joint4", "panda_link3", "panda_link4", (0.0825, 0, 0), (PI_2, 0, 0)),
+    ("panda_joint5", "panda_link4", "panda_link5", (-0.0825, 0.384, 0), (-PI_2, 0, 0)),
+    ("panda_joint6", "panda_link5", "panda_link6", (0, 0, 0), (PI_2, 0, 0)),
+    ("panda_joint7", "panda_link6", "panda_link7", (0.088, 0, 0), (PI_2, 0, 0)),
 ]
+JOINTS = [(*o, (float(lo), float(hi), float(v), float(e)))
+          for o, lo, hi, v, e in zip(_ORIGINS, robot.Q_MIN, robot.Q_MAX, robot.QD_MAX, robot.TAU_MAX)]
 FIXED = [
-    ("panda_joint8", "panda_link7", "panda_link8", "panda_link7", (0, 0, 0.107), (0, 0, 0)),
+    ("panda_joint8", "panda_link7", "panda_link8", "panda_link7", (0, 0, robot.FLANGE_D), (0, 0, 0)),
     ("panda_hand_joint", "panda_link8", "panda_hand", "panda_link8", (0, 0, 0), (0, 0, -math.pi / 4)),
     # Control frame: flange + 0.1034 m along the flange z, no rotation (pose relative to the flange).
-    ("panda_ee_joint", "panda_hand", "panda_ee", "panda_link8", (0, 0, 0.1034), (0, 0, 0)),
+    ("panda_ee_joint", "panda_hand", "panda_ee", "panda_link8", (0, 0, robot.EE_OFFSET), (0, 0, 0)),
 ]
 # Fingers welded open: each finger's inner face sits FINGER_OPENING from the hand's y = 0 plane.
 FINGER_OPENING = 0.012

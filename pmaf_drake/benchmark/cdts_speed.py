@@ -19,7 +19,8 @@ import time
 import numpy as np
 
 from pmaf_drake.cdts import CdtsEvaluator
-from pmaf_drake.panda_kinematics import DH_A, DH_ALPHA, DH_D, PandaChain, LEFT_BASE, RIGHT_BASE, START_Q
+from pmaf_drake.robot import DH_A, DH_ALPHA, DH_D, START_Q
+from pmaf_drake.panda_kinematics import PandaChain, LEFT_BASE, RIGHT_BASE
 
 
 def _time(fn, inputs):

@@ -24,7 +24,7 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from pmaf_drake.control.config import ControllerConfig
-from pmaf_drake.control.kinematics import PANDA_Q_MAX, PANDA_Q_MIN, Q_START
+from pmaf_drake.robot import Q_MAX, Q_MIN, START_Q
 from pmaf_drake.systems.controller import CostpController
 
 GOAL = (0.5, 0.0, 0.7)
@@ -72,7 +72,7 @@ class QpShadowController(CostpController):
         self._do_diff_ik = DoDifferentialInverseKinematics
         p = DifferentialInverseKinematicsParameters(14, 14)
         p.set_time_step(self.period)
-        p.set_joint_position_limits((np.tile(PANDA_Q_MIN, 2), np.tile(PANDA_Q_MAX, 2)))
+        p.set_joint_position_limits((np.tile(Q_MIN, 2), np.tile(Q_MAX, 2)))
         p.set_joint_velocity_limits((-np.full(14, 2.0), np.full(14, 2.0)))
         self._qp_params = p
         self.qp_times = []
@@ -100,7 +100,7 @@ def build(duration_hint=None, qp=True, config: ControllerConfig | None = None):
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.001,
                                                                 discrete_contact_approximation="sap"), builder)
-    scene = add_dual_panda_scene(plant, Q_START[:7], Q_START[7:])
+    scene = add_dual_panda_scene(plant, START_Q[:7], START_Q[7:])
     if not plant.is_finalized():
         plant.Finalize()
     gravity = builder.AddNamedSystem("gravity", GravityFeedforward(plant, scene))
@@ -110,7 +110,7 @@ def build(duration_hint=None, qp=True, config: ControllerConfig | None = None):
     cfg = config or ControllerConfig()
     ctrl_cls = QpShadowController if qp else CostpController
     controller = builder.AddNamedSystem("controller", ctrl_cls(cfg))
-    p0 = controller.core.absolute_position(Q_START)
+    p0 = controller.core.absolute_position(START_Q)
     ref = builder.AddNamedSystem("reference", StraightLineReference(p0, GOAL))
     builder.Connect(ref.GetOutputPort("reference"), controller.GetInputPort("reference"))
     builder.Connect(ref.GetOutputPort("d_min"), controller.GetInputPort("d_min"))

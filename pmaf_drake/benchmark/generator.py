@@ -114,7 +114,7 @@ def _dh(alpha: float, a: float, d: float, q: float) -> np.ndarray:
 def arm_link_points(q: Sequence[float], base_position: Sequence[float], base_yaw: float,
                     samples_per_link: int = 5) -> np.ndarray:
     """Points along one Panda's link axes (base → control frame) at joints ``q``, world frame, (N, 3)."""
-    from pmaf_drake.panda_kinematics import DH_A, DH_ALPHA, DH_D
+    from pmaf_drake.robot import DH_A, DH_ALPHA, DH_D
 
     c, s = math.cos(base_yaw), math.sin(base_yaw)
     T = np.array([[c, -s, 0.0, base_position[0]], [s, c, 0.0, base_position[1]],
@@ -136,8 +136,7 @@ def arm_link_points(q: Sequence[float], base_position: Sequence[float], base_yaw
 
 def start_body_points(scenario: Scenario) -> np.ndarray:
     """Points along both arms' links at the scenario's start joints."""
-    from pmaf_drake.panda_kinematics import (LEFT_BASE_POSITION, LEFT_BASE_YAW, RIGHT_BASE_POSITION,
-                                             RIGHT_BASE_YAW)
+    from pmaf_drake.robot import LEFT_BASE_POSITION, LEFT_BASE_YAW, RIGHT_BASE_POSITION, RIGHT_BASE_YAW
 
     return np.vstack([arm_link_points(scenario.robot.q_left, LEFT_BASE_POSITION, LEFT_BASE_YAW),
                       arm_link_points(scenario.robot.q_right, RIGHT_BASE_POSITION, RIGHT_BASE_YAW)])

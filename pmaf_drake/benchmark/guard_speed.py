@@ -15,7 +15,8 @@ import time
 import numpy as np
 
 from pmaf_drake.control.clearance import ClearanceGuard
-from pmaf_drake.control.kinematics import PANDA_Q_MAX, PANDA_Q_MIN, Q_START, fk_points
+from pmaf_drake.robot import Q_MAX, Q_MIN, START_Q
+from pmaf_drake.control.kinematics import fk_points
 
 
 def _obstacle(c, r, v=(0.0, 0.0, 0.0)):
@@ -23,7 +24,7 @@ def _obstacle(c, r, v=(0.0, 0.0, 0.0)):
 
 
 def cases():
-    pl, pr, _, _ = fk_points(Q_START)
+    pl, pr, _, _ = fk_points(START_Q)
     pa = 0.5 * (pl + pr)
     far = np.array([_obstacle((0.5, 0.0, 1.5), 0.1), _obstacle((-0.5, 0.0, 1.5), 0.1),
                     _obstacle((0.0, 0.3, 1.6), 0.1)])
@@ -35,8 +36,8 @@ def cases():
 def bench(calls: int = 3000) -> dict:
     from pmaf_drake.scene import robot_collision_primitives
 
-    prim = robot_collision_primitives(Q_START[:7], Q_START[7:], control_sphere_radius=0.05)
-    qmin, qmax = np.r_[PANDA_Q_MIN, PANDA_Q_MIN], np.r_[PANDA_Q_MAX, PANDA_Q_MAX]
+    prim = robot_collision_primitives(START_Q[:7], START_Q[7:], control_sphere_radius=0.05)
+    qmin, qmax = np.r_[Q_MIN, Q_MIN], np.r_[Q_MAX, Q_MAX]
     guards = {b: ClearanceGuard(prim, backend=b) for b in ("numba", "numpy")}
     guards = {b: g for b, g in guards.items() if g.backend == b}
     qd = np.zeros(14)
@@ -46,11 +47,11 @@ def bench(calls: int = 3000) -> dict:
         times = {b: np.empty(calls) for b in guards}
         bound = {}
         for b, g in guards.items():
-            bound[b] = g.filter(Q_START, qd, obs, qmin, qmax, 0.001)[1]  # warm-up (compilation)
+            bound[b] = g.filter(START_Q, qd, obs, qmin, qmax, 0.001)[1]  # warm-up (compilation)
         for i in range(calls):
             for b, g in guards.items():
                 t0 = clock()
-                g.filter(Q_START, qd, obs, qmin, qmax, 0.001)
+                g.filter(START_Q, qd, obs, qmin, qmax, 0.001)
                 times[b][i] = clock() - t0
         for b in guards:
             us = times[b] * 1e-3

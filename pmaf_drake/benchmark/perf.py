@@ -124,7 +124,7 @@ def cdts_perf(calls: int = 3000, seed: int = 0) -> dict:
         return mod.bench(calls=calls, seed=seed)
     # The module exposes only main(); use its timing pieces (same inputs as its command).
     from pmaf_drake.cdts import CdtsEvaluator
-    from pmaf_drake.panda_kinematics import START_Q
+    from pmaf_drake.robot import START_Q
 
     rng = np.random.default_rng(seed)
     inputs = list(START_Q + rng.uniform(-0.3, 0.3, size=(calls, 14)))

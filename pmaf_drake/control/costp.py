@@ -33,9 +33,10 @@ import numpy as np
 from pmaf_drake.control import tasks as tk
 from pmaf_drake.control._fastlinalg import inv_small
 from pmaf_drake.control.config import TASK_NAMES, ControllerConfig, canonical_task
-from pmaf_drake.control.kinematics import PANDA_Q_MAX, PANDA_Q_MIN, DualArmKinematics
+from pmaf_drake.robot import Q_MAX, Q_MIN
+from pmaf_drake.control.kinematics import DualArmKinematics
 from pmaf_drake.control.reference import ReferenceLayout, reference_initialize, reference_step
-from pmaf_drake.panda_kinematics import QDD_MAX
+from pmaf_drake.robot import QDD_MAX
 
 REL, ABS, TILT, JL, SV = range(5)
 N_TASKS = len(TASK_NAMES)
@@ -173,8 +174,8 @@ class CostpCore:
         self.v_max = float(cfg.v_max if cfg.v_max is not None else (v_max if v_max is not None else 0.2))
         self.kin = kinematics or DualArmKinematics()
         self.layout = StateLayout(cfg.target_buffer)
-        qmin = np.resize(np.asarray(PANDA_Q_MIN if q_min is None else q_min, float), 14)
-        qmax = np.resize(np.asarray(PANDA_Q_MAX if q_max is None else q_max, float), 14)
+        qmin = np.resize(np.asarray(Q_MIN if q_min is None else q_min, float), 14)
+        qmax = np.resize(np.asarray(Q_MAX if q_max is None else q_max, float), 14)
         if np.any(qmax <= qmin):
             raise ValueError("joint limits: every q_max must exceed q_min")
         red = np.zeros(14) if not cfg.joint_range_reduction else np.resize(

@@ -1214,7 +1214,7 @@ def pack_params(core):
 def chain_params(kin):
     """(M (7,4,4) = Rx(alpha) Tx(a) per link, D (7) the d offsets, bases (2,4,4)) of a
     DualArmKinematics, for the compiled kinematics (`fk`, `_frames`)."""
-    from pmaf_drake.control.kinematics import DH_A, DH_ALPHA, DH_D
+    from pmaf_drake.robot import DH_A, DH_ALPHA, DH_D
 
     M = np.stack([np.array([[1.0, 0.0, 0.0, a], [0.0, math.cos(al), -math.sin(al), 0.0],
                             [0.0, math.sin(al), math.cos(al), 0.0], [0.0, 0.0, 0.0, 1.0]])

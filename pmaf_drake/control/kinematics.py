@@ -1,8 +1,8 @@
 """Fast numpy forward kinematics of the two-Panda system for the 1 kHz controller.
 
 A small local helper of the controller (no Drake, no dual quaternions): both arms are evaluated
-together with batched 4x4 products of the modified-DH chain of docs/architecture.md
-(each link Rx(alpha) Tx(a) Rz(q) Tz(d); the last d = 0.2104 puts the frame at `panda_ee`).
+together with batched 4x4 products of the modified-DH chain of :mod:`pmaf_drake.robot`
+(each link Rx(alpha) Tx(a) Rz(q) Tz(d); the last d puts the frame at `panda_ee`).
 
 `DualArmKinematics.evaluate(q14)` fills preallocated arrays with, per arm k (0 = left, 1 = right):
 ``R[k]`` (3x3 end-effector rotation in world), ``p[k]`` (3), and the geometric Jacobian
@@ -13,17 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-DH_D = np.array([0.333, 0.0, 0.316, 0.0, 0.384, 0.0, 0.2104])
-DH_A = np.array([0.0, 0.0, 0.0, 0.0825, -0.0825, 0.0, 0.088])
-DH_ALPHA = np.array([0.0, -np.pi / 2, np.pi / 2, np.pi / 2, -np.pi / 2, np.pi / 2, np.pi / 2])
-
-#: Hardware joint limits of one Panda (reference facts §1.3).
-PANDA_Q_MIN = np.array([-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973])
-PANDA_Q_MAX = np.array([2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973])
-
-#: Start joints of the dual-arm scenes (reference facts §1.4), [left(7), right(7)].
-Q_START = np.array([1.387537, 1.308997, -1.570796, -0.610865, 0.0, 2.530727, 1.308997,
-                    -1.404990, 1.308997, 1.570796, -0.610865, 0.0, 2.530727, -1.308997])
+from pmaf_drake.robot import (DH_A, DH_ALPHA, DH_D, LEFT_BASE_POSITION, LEFT_BASE_YAW, RIGHT_BASE_POSITION,
+                              RIGHT_BASE_YAW)
 
 
 def base_transform(xyz, yaw) -> np.ndarray:
@@ -35,8 +26,8 @@ def base_transform(xyz, yaw) -> np.ndarray:
 
 
 #: Base poses (`panda_link0` in world) of the left and right arm (docs/architecture.md).
-LEFT_BASE = base_transform((-0.035, -0.75, 0.07), np.pi / 2)
-RIGHT_BASE = base_transform((-0.035, 0.75, 0.07), -np.pi / 2)
+LEFT_BASE = base_transform(LEFT_BASE_POSITION, LEFT_BASE_YAW)
+RIGHT_BASE = base_transform(RIGHT_BASE_POSITION, RIGHT_BASE_YAW)
 
 
 def _rx_tx(alpha, a) -> np.ndarray:

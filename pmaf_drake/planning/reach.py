@@ -35,8 +35,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pmaf_drake.panda_kinematics import (LEFT_BASE, Q_MAX, Q_MIN, RIGHT_BASE,
-                                         panda_kinematics)
+from pmaf_drake.robot import Q_MAX, Q_MIN
+from pmaf_drake.panda_kinematics import LEFT_BASE, RIGHT_BASE, panda_kinematics
 
 __all__ = ["ReachMap", "hand_targets", "best_postures", "compute_reach_map", "reach_map_for",
            "joint_margin", "continue_ik", "sub_map", "DEFAULT_GRID", "WIDE_GRID"]

@@ -95,13 +95,13 @@ def straight_line_metrics(config=None, goal=(0.5, 0.0, 0.7), duration: float = 9
     import math
 
     from pmaf_drake.control.costp import REL
-    from pmaf_drake.control.kinematics import Q_START
+    from pmaf_drake.robot import START_Q
 
     core = CostpCore(config)
     x = core.new_state()
-    core.initialize(x, Q_START)
+    core.initialize(x, START_Q)
     S = core.layout
-    target = straight_line_targets(core.absolute_position(Q_START), goal)
+    target = straight_line_targets(core.absolute_position(START_Q), goal)
     w = {"max_tracking_error_mm": 0.0, "max_rel_position_error_mm": 0.0, "max_rel_rotation_error_deg": 0.0,
          "max_tilt_deg": 0.0, "max_joint_offset_normalised": 0.0}
     errs = []

@@ -20,7 +20,8 @@ def _stats(ts):
 def main(argv=None):
     from pydrake.systems.framework import DiagramBuilder
 
-    from pmaf_drake.scene import Q_LEFT_START, Q_RIGHT_START, add_dual_panda_scene, add_plant
+    from pmaf_drake.robot import START_Q_LEFT, START_Q_RIGHT
+    from pmaf_drake.scene import add_dual_panda_scene, add_plant
     from pmaf_drake.slac import landing as L
     from pmaf_drake.slac.config import LandingConfig
     from pmaf_drake.systems.slac import Slac
@@ -39,8 +40,8 @@ def main(argv=None):
     port = est.GetOutputPort("combined_wrench")
     ts = []
     for _ in range(n):
-        est.GetInputPort("left_state").FixValue(ec, np.r_[Q_LEFT_START, rng.normal(scale=0.01, size=7)])
-        est.GetInputPort("right_state").FixValue(ec, np.r_[Q_RIGHT_START, rng.normal(scale=0.01, size=7)])
+        est.GetInputPort("left_state").FixValue(ec, np.r_[START_Q_LEFT, rng.normal(scale=0.01, size=7)])
+        est.GetInputPort("right_state").FixValue(ec, np.r_[START_Q_RIGHT, rng.normal(scale=0.01, size=7)])
         est.GetInputPort("left_actuation").FixValue(ec, rng.normal(size=7))
         est.GetInputPort("right_actuation").FixValue(ec, rng.normal(size=7))
         t0 = time.perf_counter()
@@ -52,8 +53,8 @@ def main(argv=None):
         slac = Slac(plant, LandingConfig(), scene.left, scene.right)
         sc = slac.CreateDefaultContext()
         slac.GetInputPort("combined_wrench").FixValue(sc, np.r_[0, 0, 20.0, 2.0, 0, 0])
-        slac.GetInputPort("left_state").FixValue(sc, np.r_[Q_LEFT_START, np.zeros(7)])
-        slac.GetInputPort("right_state").FixValue(sc, np.r_[Q_RIGHT_START, np.zeros(7)])
+        slac.GetInputPort("left_state").FixValue(sc, np.r_[START_Q_LEFT, np.zeros(7)])
+        slac.GetInputPort("right_state").FixValue(sc, np.r_[START_Q_RIGHT, np.zeros(7)])
         ts = []
         for k in range(n):
             x = sc.get_discrete_state(0).value().copy()

@@ -163,14 +163,15 @@ class LandingHarness:
 
 
 def build_landing_harness(cfg: LandingConfig, meshcat=None, q_left=None, q_right=None) -> LandingHarness:
-    from pmaf_drake.scene import Q_LEFT_START, Q_RIGHT_START, add_dual_panda_scene, add_plant
+    from pmaf_drake.robot import START_Q_LEFT, START_Q_RIGHT
+    from pmaf_drake.scene import add_dual_panda_scene, add_plant
     from pmaf_drake.systems.gravity import GravityFeedforward
 
     cfg.validate("landing")
     builder = DiagramBuilder()
     plant, scene_graph = add_plant(builder)
-    scene = add_dual_panda_scene(plant, Q_LEFT_START if q_left is None else q_left,
-                                 Q_RIGHT_START if q_right is None else q_right, finalize=False)
+    scene = add_dual_panda_scene(plant, START_Q_LEFT if q_left is None else q_left,
+                                 START_Q_RIGHT if q_right is None else q_right, finalize=False)
     add_narrow_surface(plant, cfg)
     plant.Finalize()
     gravity = builder.AddNamedSystem("gravity_feedforward", GravityFeedforward(plant, scene))

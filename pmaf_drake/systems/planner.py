@@ -52,7 +52,7 @@ class MultiAgentPlanner(LeafSystem):
         too. A wrong forecast only costs the early start: the cycle checks its real input."""
         super().__init__()
         if q_min is None or q_max is None:
-            from pmaf_drake.panda_kinematics import Q_MAX, Q_MIN
+            from pmaf_drake.robot import Q_MAX, Q_MIN
 
             q_min, q_max = np.r_[Q_MIN, Q_MIN], np.r_[Q_MAX, Q_MAX]
         self._consts = make_consts(config, goal, n_obstacles, seed, goal_tolerance, q_min, q_max, body_boxes,

@@ -317,13 +317,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     try:
         scenario = scenario_from_arguments(args)
         ys = None
+        from pydrake.common.yaml import yaml_load
+
         if args.y is not None:
             try:
                 ys = [float(v) for v in yaml_load(data=args.y)]
             except (RuntimeError, TypeError, ValueError) as exc:
                 raise ValueError(f"--y: expected a list of numbers, got {args.y!r}") from exc
-        from pydrake.common.yaml import yaml_load
-
         ranges = []
         for flag, text in (("--x-range", args.x_range), ("--z-range", args.z_range)):
             try:

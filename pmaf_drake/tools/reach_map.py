@@ -12,7 +12,7 @@ import numpy as np
 
 from pmaf_drake.planning.reach import (DEFAULT_GRID, DEFAULT_MAP_FILE, WIDE_GRID, WIDE_MAP_FILE, compute_reach_map,
                                        save_reach_map, sub_map)
-from pmaf_drake.panda_kinematics import START_Q_LEFT, START_Q_RIGHT
+from pmaf_drake.robot import START_Q_LEFT, START_Q_RIGHT
 
 
 def main(argv=None):
