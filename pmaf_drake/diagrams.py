@@ -45,9 +45,10 @@ def normalize_graphviz(text: str) -> str:
 
 
 def default_diagram_graphviz(max_depth: int = 1) -> str:
-    from pmaf_drake.station import build_station
+    from pmaf_drake.station import build_station, loggers_and_visualizers
 
-    station = build_station(load_scenario(name=DEFAULT_SCENARIO))
+    scenario = load_scenario(name=DEFAULT_SCENARIO)
+    station = build_station(scenario, prebuild_callback=loggers_and_visualizers(scenario))
     return normalize_graphviz(station.diagram.GetGraphvizString(max_depth=max_depth))
 
 

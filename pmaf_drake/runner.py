@@ -107,9 +107,10 @@ def _run_full(scenario, meshcat, output_dir, graphviz_file, plots, kinematic: bo
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import EventStatus
 
-    from pmaf_drake.station import build_station
+    from pmaf_drake.station import build_station, loggers_and_visualizers
 
-    station = build_station(scenario, meshcat=meshcat, kinematic=kinematic)
+    station = build_station(scenario, meshcat=meshcat, kinematic=kinematic,
+                            prebuild_callback=loggers_and_visualizers(scenario, meshcat))
     diagram = station.diagram
     if graphviz_file:
         Path(graphviz_file).write_text(diagram.GetGraphvizString(max_depth=1))

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Optional, Sequence, Union
 
 import numpy as np
+from pydrake.geometry import Box, Capsule, Cylinder, Ellipsoid, Sphere
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (
@@ -35,8 +36,14 @@ from pydrake.multibody.tree import (
     PdControllerGains,
     RigidBody,
 )
+from pydrake.systems.framework import DiagramBuilder
 
+from pmaf_drake.control.clearance import BOX, CAPSULE, CYLINDER, SPHERE, Primitives
+from pmaf_drake.control.kinematics import DualArmKinematics
+from pmaf_drake.panda_kinematics import LEFT_BASE, RIGHT_BASE, panda_kinematics
+from pmaf_drake.planning.reach import reach_map_for
 from pmaf_drake.robot import LEFT_BASE_POSITION, LEFT_BASE_YAW, RIGHT_BASE_POSITION, RIGHT_BASE_YAW, START_Q_LEFT, START_Q_RIGHT
+from pmaf_drake.systems.monitors import geometry_body_names, plant_proximity_geometries
 
 PACKAGE_NAME = "pmaf_drake_models"
 DIRECTIVES_URL = f"package://{PACKAGE_NAME}/dual_panda.dmd.yaml"
@@ -317,8 +324,6 @@ CARRIED_ARM_BODIES = ("panda_link6", "panda_link7", "panda_link8", "panda_hand",
 
 def _shape_half_extents(shape, R: np.ndarray) -> np.ndarray:
     """Half extents, in world axes, of the axis-aligned box around ``shape`` rotated by R."""
-    from pydrake.geometry import Box, Capsule, Cylinder, Ellipsoid, Sphere
-
     A = np.abs(R)
     if isinstance(shape, Box):
         return A @ (0.5 * np.array([shape.width(), shape.depth(), shape.height()]))
@@ -340,8 +345,6 @@ def _start_scene(q_left, q_right):
     """(plant, handles, plant context, SceneGraph inspector, diagram) of the scene at the start
     joints: a throwaway diagram for reading the models' geometry (the caller keeps the diagram
     while it uses the context)."""
-    from pydrake.systems.framework import DiagramBuilder
-
     builder = DiagramBuilder()
     plant, scene_graph = add_plant(builder)
     handles = add_dual_panda_scene(plant, q_left, q_right)
@@ -352,10 +355,6 @@ def _start_scene(q_left, q_right):
 
 @functools.lru_cache(maxsize=16)
 def _carried_body_shapes(q_left: tuple, q_right: tuple) -> tuple:
-    from pydrake.geometry import Cylinder
-
-    from pmaf_drake.panda_kinematics import LEFT_BASE, RIGHT_BASE, panda_kinematics
-
     plant, handles, plant_context, inspector, _diagram = _start_scene(q_left, q_right)
     p_a = 0.5 * (panda_kinematics(np.asarray(q_left), LEFT_BASE).p + panda_kinematics(np.asarray(q_right), RIGHT_BASE).p)
     bodies = [("tray", plant.get_body(b)) for b in plant.GetBodyIndices(handles.tray)]
@@ -406,20 +405,20 @@ def carried_body_boxes(q_left, q_right) -> np.ndarray:
     return np.array(boxes)
 
 
-def planner_reach_map(scenario):
-    """The arms' reach map for a scenario whose planner cost reads it, else None."""
-    if not scenario.planner.uses_reach():
+def planner_reach_map(planner, robot):
+    """The arms' reach map for a planner section whose cost reads it (at the robot section's start
+    joints), else None."""
+    if not planner.uses_reach():
         return None
-    from pmaf_drake.planning.reach import reach_map_for
-
-    return reach_map_for(scenario.robot.q_left, scenario.robot.q_right)
+    return reach_map_for(robot.q_left, robot.q_right)
 
 
-def planner_body_boxes(scenario) -> Optional[np.ndarray]:
-    """The carried body's boxes for a scenario whose planner guards the carried body, else None."""
-    if scenario.planner.body != "carried":
+def planner_body_boxes(planner, robot) -> Optional[np.ndarray]:
+    """The carried body's boxes (at the robot section's start joints) for a planner section that
+    guards the carried body, else None."""
+    if planner.body != "carried":
         return None
-    return carried_body_boxes(scenario.robot.q_left, scenario.robot.q_right)
+    return carried_body_boxes(robot.q_left, robot.q_right)
 
 
 #: Kinematic frame (of `control.kinematics.DualArmKinematics`) that each arm body is rigid with:
@@ -430,12 +429,6 @@ _ARM_BODY_FRAME = {"panda_link0": 0, "panda_link1": 1, "panda_link2": 2, "panda_
 
 @functools.lru_cache(maxsize=16)
 def _robot_collision_primitives(q_left: tuple, q_right: tuple):
-    from pydrake.geometry import Box, Capsule, Cylinder, Sphere
-
-    from pmaf_drake.control.clearance import BOX, CAPSULE, CYLINDER, SPHERE
-    from pmaf_drake.control.kinematics import DualArmKinematics
-    from pmaf_drake.systems.monitors import geometry_body_names, plant_proximity_geometries
-
     plant, handles, plant_context, inspector, _diagram = _start_scene(q_left, q_right)
     kin = DualArmKinematics()
     kin.evaluate(np.concatenate([q_left, q_right]))
@@ -479,8 +472,6 @@ def robot_collision_primitives(q_left, q_right, control_sphere_radius: Optional[
     the model at the start joints; the tray and the cup attached to the right end-effector). With
     ``control_sphere_radius`` also the paper's control sphere B_r (§III), a ball about the absolute
     position (the hands' midpoint), named ``control_sphere``."""
-    from pmaf_drake.control.clearance import SPHERE, Primitives
-    from pmaf_drake.control.kinematics import DualArmKinematics
 
     frame, kind, X, size, names = _robot_collision_primitives(
         tuple(float(v) for v in q_left), tuple(float(v) for v in q_right))
@@ -499,15 +490,15 @@ def robot_collision_primitives(q_left, q_right, control_sphere_radius: Optional[
     return Primitives(frame, kind, X, size, names)
 
 
-def guard_primitives(scenario):
-    """The clearance guard's shapes for ``scenario`` (:func:`robot_collision_primitives` at its start
-    joints, with the control sphere of ``planner.agent_radius`` when
-    ``controller.clearance_control_sphere``; only that sphere with ``controller.clearance_shapes:
-    control_sphere``), as the controller system and the kinematic loop use them."""
-    r_c = scenario.planner.agent_radius if scenario.controller.clearance_control_sphere else None
-    prim = robot_collision_primitives(scenario.robot.q_left, scenario.robot.q_right, control_sphere_radius=r_c)
-    if scenario.controller.clearance_shapes == "control_sphere":  # validated: the sphere is there
-        from pmaf_drake.control.clearance import Primitives
+def guard_primitives(robot, controller, control_sphere_radius: float):
+    """The clearance guard's shapes: :func:`robot_collision_primitives` at the robot section's start
+    joints, with the control sphere of radius ``control_sphere_radius`` (the planner's agent radius)
+    when ``controller.clearance_control_sphere``; only that sphere with
+    ``controller.clearance_shapes: control_sphere``. The controller system and the kinematic loop
+    use them."""
+    r_c = control_sphere_radius if controller.clearance_control_sphere else None
+    prim = robot_collision_primitives(robot.q_left, robot.q_right, control_sphere_radius=r_c)
+    if controller.clearance_shapes == "control_sphere":  # validated: the sphere is there
         i = prim.names.index("control_sphere")
         prim = Primitives(prim.frame[i:i + 1], prim.kind[i:i + 1], prim.X[i:i + 1], prim.size[i:i + 1], ["control_sphere"])
     return prim

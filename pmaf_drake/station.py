@@ -10,23 +10,45 @@
           │                    │       └────────── GravityFeedforward ──┘
           └─ query ─▶ ClearanceMonitor          (and Slac, RgbdSensor when configured)
 
-and the loggers the metrics are computed from.
+as a short sequence of ``add_<part>(builder, station, section, ...)`` steps, in the manner of Drake's
+``examples/hardware_sim`` (``run()``) and ``manipulation/station.py`` (``MakeHardwareStation``). Each
+step builds its systems from the scenario section it is about and the explicit values the station
+works out (the start position, the guard's shapes, the planner's speed limit for the controller), and
+records them in the :class:`Station`. Loggers and visualisers attach from outside through
+``prebuild_callback(builder, station)``, called just before the diagram is built:
+:func:`add_loggers` (the signals the metrics read) and :func:`add_visualizers` (Meshcat);
+:func:`loggers_and_visualizers` gives the runner's callback.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Optional
+from typing import Callable, Optional
 
 import numpy as np
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, SceneGraph
+from pydrake.multibody.plant import AddMultibodyPlant, ContactModel, MultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.tree import ModelInstanceIndex
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import VectorLogSink
+from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
+from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
 from pmaf_drake.errors import ScenarioError
-from pmaf_drake.scenario import Scenario
+from pmaf_drake.scenario import Scenario, start_absolute_position
+from pmaf_drake.scene import (add_dual_panda_scene, guard_primitives, planner_body_boxes, planner_reach_map,
+                              start_desired_state, surface_pose)
 from pmaf_drake.slac.config import LandingConfig
+from pmaf_drake.systems.controller import CostpController
+from pmaf_drake.systems.gravity import GravityFeedforward
+from pmaf_drake.systems.kinematic_robot import KinematicArms
+from pmaf_drake.systems.marker_geometry import obstacle_marker_geometry
+from pmaf_drake.systems.monitors import ClearanceMonitor, geometry_body_names, plant_proximity_geometries
+from pmaf_drake.systems.obstacles import ObstacleSource
+from pmaf_drake.systems.perception import add_obstacle_estimation
+from pmaf_drake.systems.planner import MultiAgentPlanner
+from pmaf_drake.systems.planner_viz import PlannerVisualizer
+from pmaf_drake.systems.sample_hold import SampleAndHold
 from pmaf_drake.systems.slac import Slac
+from pmaf_drake.systems.task_viz import TaskStackVisualizer
 from pmaf_drake.systems.wrench_estimator import WrenchEstimator
 
 LOG_PERIOD = 0.01
@@ -45,13 +67,12 @@ class Station:
     meshcat: Optional[object] = None
     visualizer: Optional[object] = None
     kinematic: bool = False  # kinematic mode: the plant is not simulated (KinematicArms)
-
-
-def _log(builder, port, name, loggers, period=LOG_PERIOD):
-    sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(port.size(), period))
-    builder.Connect(port, sink.get_input_port())
-    loggers[name] = sink
-    return sink
+    # Output ports the steps want logged (name -> port), in the order they were added.
+    log_ports: dict = field(default_factory=dict)
+    # The obstacle list the planner reads (the true one, or the estimate).
+    obstacle_estimate_port: Optional[object] = None
+    # What the perception step added besides the estimator: camera pose and info for the visualisers.
+    perception: dict = field(default_factory=dict)
 
 
 def add_slac(builder, plant, scene, cfg: LandingConfig, *, gravity=None, planner_reference=None,
@@ -93,238 +114,309 @@ def landing_log_ports(plant, estimator, slac) -> dict:
     }
 
 
-def build_station(scenario: Scenario, meshcat=None, kinematic: bool = False) -> Station:
+def add_plant(builder, simulation, kinematic: bool):
+    """The plant and the SceneGraph. In kinematic mode the plant only holds the models and poses
+    their geometry; it is not part of the diagram."""
+    if kinematic:
+        scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
+        plant = MultibodyPlant(simulation.time_step)
+        plant.RegisterAsSourceForSceneGraph(scene_graph)
+        return plant, scene_graph
+    contact_model = ("hydroelastic_with_fallback" if simulation.contact_model == "hydroelastic_with_fallback"
+                     else "point")
+    config = MultibodyPlantConfig(time_step=simulation.time_step, discrete_contact_approximation="sap",
+                                  contact_model=contact_model)
+    return AddMultibodyPlant(config, builder)
+
+
+def add_scene(plant, robot, simulation, landing: Optional[LandingConfig]):
+    """The models (:func:`pmaf_drake.scene.add_dual_panda_scene`) at the robot section's start joints,
+    the landing surface when there is a landing; finalises the plant."""
+    scene = add_dual_panda_scene(plant, robot.q_left, robot.q_right,
+                                 landing_surface_pose=surface_pose(landing) if landing is not None else None,
+                                 cup_contact=simulation.cup_contact, finalize=False)
+    if simulation.contact_model == "point":
+        plant.set_contact_model(ContactModel.kPoint)
+    plant.Finalize()
+    return scene
+
+
+def add_kinematic_arms(builder, station: Station, control_period: float):
+    """Kinematic mode: :class:`KinematicArms` put the arms where the controller commands them and pose
+    the plant's geometry."""
+    plant, scene_graph = station.plant, station.scene_graph
+    arms = builder.AddNamedSystem("kinematic_arms", KinematicArms(plant, station.scene, control_period))
+    to_pose = builder.AddNamedSystem("plant_geometry_pose", MultibodyPositionToGeometryPose(plant))
+    builder.Connect(arms.GetOutputPort("plant_positions"), to_pose.get_input_port())
+    builder.Connect(to_pose.get_output_port(), scene_graph.get_source_pose_port(plant.get_source_id()))
+    station.systems["kinematic_arms"] = arms
+    return arms
+
+
+def add_obstacles(builder, station: Station, obstacles, perception):
+    """The obstacle source (and the obstacles' ArUco plates when the camera is on); contact between
+    the obstacles and the plant is filtered out."""
+    plant, scene_graph = station.plant, station.scene_graph
+    marker_geometry = obstacle_marker_geometry(obstacles, perception) if perception.source == "camera" else None
+    source = builder.AddNamedSystem("obstacles", ObstacleSource(obstacles, scene_graph,
+                                                                marker_geometry=marker_geometry))
+    builder.Connect(source.GetOutputPort("geometry_pose"), scene_graph.get_source_pose_port(source.source_id))
+    all_plant_geoms = plant_proximity_geometries(
+        plant, scene_graph.model_inspector(), [ModelInstanceIndex(i) for i in range(plant.num_model_instances())])
+    source.exclude_contact_with(scene_graph, all_plant_geoms)
+    station.systems["obstacles"] = source
+    return source
+
+
+def add_perception(builder, station: Station, perception, obstacles, scenario_seed: int, meshcat=None):
+    """What the planner believes about the obstacles: the truth, the truth with noise, or the camera
+    and the estimator. ``meshcat``: the estimate (and the camera's frustum) drawn there."""
+    source = station.systems["obstacles"]
+    port, parts = add_obstacle_estimation(builder, obstacles, perception, source.GetOutputPort("obstacles"),
+                                          scene_graph=station.scene_graph, meshcat=meshcat,
+                                          scenario_seed=scenario_seed)
+    for key in ("estimator", "camera"):
+        if parts.get(key) is not None:
+            station.systems[key] = parts[key]
+    station.perception = parts
+    if parts.get("estimator") is not None and parts["estimator"].HasOutputPort("detected"):
+        # Same period as the obstacle logs, so the metrics can pair the samples.
+        station.log_ports["perception_detected"] = parts["estimator"].GetOutputPort("detected")
+    station.obstacle_estimate_port = port
+    return port
+
+
+def add_gravity_feedforward(builder, station: Station, simulation):
+    """Gravity feed-forward for both arms, computed from the plant state held at
+    ``simulation.gravity_feedforward_rate_hz`` (0: every plant step)."""
+    plant, scene = station.plant, station.scene
+    gravity = builder.AddNamedSystem("gravity_feedforward", GravityFeedforward(plant, scene))
+    if simulation.gravity_feedforward_rate_hz > 0:
+        # Gravity changes slowly: a zero-order hold on the state makes Drake's cache recompute the
+        # feed-forward only at this rate instead of every 1 ms plant step (the joint PD absorbs the rest).
+        x0 = plant.GetPositionsAndVelocities(plant.CreateDefaultContext())
+        hold = builder.AddNamedSystem("gravity_state_hold",
+                                      SampleAndHold(1.0 / simulation.gravity_feedforward_rate_hz, x0))
+        builder.Connect(plant.get_state_output_port(), hold.get_input_port())
+        builder.Connect(hold.get_output_port(), gravity.GetInputPort("plant_state"))
+    else:
+        builder.Connect(plant.get_state_output_port(), gravity.GetInputPort("plant_state"))
+    builder.Connect(gravity.GetOutputPort("left_actuation"), plant.get_actuation_input_port(scene.left))
+    builder.Connect(gravity.GetOutputPort("right_actuation"), plant.get_actuation_input_port(scene.right))
+    return gravity
+
+
+def add_start_hold(builder, station: Station) -> None:
+    """``planner.kind: none``: constant desired joint states at the start, no planner, no controller."""
+    plant, scene = station.plant, station.scene
+    for arm, x_d in zip((scene.left, scene.right), start_desired_state(scene)):
+        hold = builder.AddSystem(ConstantVectorSource(x_d))
+        builder.Connect(hold.get_output_port(), plant.get_desired_state_input_port(arm))
+
+
+def add_planner(builder, station: Station, planner, goal, n_obstacles: int, seed: int, start_position,
+                body_boxes=None, reach_map=None, obstacle_forecast=None):
+    """The multi-agent planner (100 Hz) on the obstacle estimate."""
+    system = builder.AddNamedSystem("planner", MultiAgentPlanner(
+        planner, goal.position, n_obstacles, seed=seed, goal_tolerance=goal.tolerance,
+        start_position=start_position, timing_log=station.timing["planner"], body_boxes=body_boxes,
+        reach_map=reach_map, obstacle_forecast=obstacle_forecast))
+    builder.Connect(station.obstacle_estimate_port, system.GetInputPort("obstacles"))
+    station.systems["planner"] = system
+    return system
+
+
+def add_controller(builder, station: Station, controller, v_max: float, guard_primitives=None,
+                   n_obstacles: int = 0):
+    """The CoSTP controller (1 kHz); with the clearance guard it reads the obstacle estimate too."""
+    system = builder.AddNamedSystem("controller", CostpController(
+        controller, v_max=v_max, guard_primitives=guard_primitives, n_obstacles=n_obstacles))
+    if system.HasInputPort("obstacles"):  # the clearance guard (controller.clearance_guard)
+        builder.Connect(station.obstacle_estimate_port, system.GetInputPort("obstacles"))
+    station.systems["controller"] = system
+    return system
+
+
+def connect_planner_and_controller(builder, station: Station) -> None:
+    """The controller's absolute position, Jacobian and joints to the planner, the planner's d_min
+    to the controller, and the controller to the arms (the plant's, or the kinematic arms')."""
+    planner, controller = station.systems["planner"], station.systems["controller"]
+    arms = station.systems.get("kinematic_arms")
+    for name in ("absolute_position", "absolute_jacobian", "joint_positions"):
+        builder.Connect(controller.GetOutputPort(name), planner.GetInputPort(name))
+    builder.Connect(planner.GetOutputPort("d_min"), controller.GetInputPort("d_min"))
+    for side, arm in (("left", station.scene.left), ("right", station.scene.right)):
+        measured = (arms.GetOutputPort(f"{side}_state") if arms is not None
+                    else station.plant.get_state_output_port(arm))
+        command = (arms.GetInputPort(f"{side}_desired_state") if arms is not None
+                   else station.plant.get_desired_state_input_port(arm))
+        builder.Connect(measured, controller.GetInputPort(f"{side}_state"))
+        builder.Connect(controller.GetOutputPort(f"{side}_desired_state"), command)
+
+
+def add_landing(builder, station: Station, landing: LandingConfig, planner_period: float, start_position,
+                gravity=None) -> None:
+    """SLAC (paper §VII): passes the planner's reference through until the landing starts, then takes
+    over the controller's reference and hands the tilt task over to its admittance."""
+    planner, controller = station.systems["planner"], station.systems["controller"]
+    added = add_slac(builder, station.plant, station.scene, landing, gravity=gravity,
+                     planner_reference=planner.GetOutputPort("reference"))
+    slac = added["slac"]
+    # The controller queues every new reference point and moves along each segment at
+    # |Δp| / planner_period (Eq. 55), so it must see SLAC's 1 kHz reference at the planner's
+    # rate: a zero-order hold at planner_period.
+    hold = builder.AddNamedSystem("slac_reference_hold", SampleAndHold(
+        planner_period, np.r_[start_position, np.zeros(3)]))
+    builder.Connect(slac.GetOutputPort("reference"), hold.get_input_port())
+    builder.Connect(hold.get_output_port(), controller.GetInputPort("reference"))
+    builder.Connect(slac.GetOutputPort("tilt_enabled"), controller.GetInputPort("tilt_enabled"))
+    builder.Connect(slac.GetOutputPort("mode"), controller.GetInputPort("direct_reference"))
+    builder.Connect(slac.GetOutputPort("admittance_omega"), controller.GetInputPort("admittance_omega"))
+    station.systems["slac"] = slac
+    station.systems["wrench_estimator"] = added["estimator"]
+    for name, port in added["log_ports"].items():
+        if name != "plant_state":
+            station.log_ports[name] = port
+
+
+def add_clearance_monitor(builder, station: Station):
+    """Signed distances between the obstacles and every robot, tray and cup geometry."""
+    plant, scene_graph, scene = station.plant, station.scene_graph, station.scene
+    inspector = scene_graph.model_inspector()
+    body_geoms = plant_proximity_geometries(plant, inspector, [scene.left, scene.right, scene.tray, scene.cup])
+    monitor = builder.AddNamedSystem("clearance_monitor", ClearanceMonitor(
+        station.systems["obstacles"].geometry_ids, body_geoms,
+        body_names=geometry_body_names(plant, inspector, body_geoms)))
+    builder.Connect(scene_graph.get_query_output_port(), monitor.GetInputPort("query_object"))
+    station.systems["clearance"] = monitor
+    return monitor
+
+
+def metric_log_ports(station: Station) -> dict:
+    """Every signal the metrics read, by log name: what the steps recorded, then the plant (its
+    positions only in kinematic mode), the obstacles, the clearances, the planner and the controller."""
+    s = station.systems
+    arms = s.get("kinematic_arms")
+    ports = dict(station.log_ports)
+    ports["plant_state"] = (arms.GetOutputPort("plant_positions") if arms is not None
+                            else station.plant.get_state_output_port())
+    ports["obstacles_true"] = s["obstacles"].GetOutputPort("obstacles")
+    ports["obstacles_estimated"] = station.obstacle_estimate_port
+    if s["obstacles"].n:
+        ports["clearance"] = s["clearance"].GetOutputPort("clearance")
+        ports["closest_body"] = s["clearance"].GetOutputPort("closest_body")
+    planner, controller = s.get("planner"), s.get("controller")
+    if planner is not None:
+        for name in ("reference", "best_agent", "agent_costs", "reached", "d_min"):
+            ports[name] = planner.GetOutputPort(name)
+        ports["planner_status"] = planner.GetOutputPort("status")
+        ports["tracking_error"] = controller.GetOutputPort("tracking_error")
+        ports["commanded_absolute_position"] = controller.GetOutputPort("absolute_position")
+        ports["task_activations"] = controller.GetOutputPort("task_activations")
+        ports["commanded_joints"] = controller.GetOutputPort("joint_positions")
+    return ports
+
+
+def add_loggers(builder, station: Station, period: float = LOG_PERIOD) -> None:
+    """A ``VectorLogSink`` (``log_<name>``) on every port of :func:`metric_log_ports`; the sinks go
+    into ``station.loggers``."""
+    for name, port in metric_log_ports(station).items():
+        sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(port.size(), period))
+        builder.Connect(port, sink.get_input_port())
+        station.loggers[name] = sink
+
+
+def add_visualizers(builder, station: Station, meshcat, publish_period: float, route=None) -> None:
+    """Meshcat: the scene, every agent's predicted path (``route``, an (N, 3) polyline, drawn too) and
+    the task stack as sliders."""
+    meshcat.Delete()
+    station.meshcat = meshcat
+    station.visualizer = MeshcatVisualizer.AddToBuilder(
+        builder, station.scene_graph, meshcat, MeshcatVisualizerParams(publish_period=publish_period))
+    planner, controller = station.systems.get("planner"), station.systems.get("controller")
+    if planner is None:
+        return
+    viz = builder.AddNamedSystem("planner_visualizer", PlannerVisualizer(meshcat, planner.heuristics, route=route))
+    builder.Connect(planner.GetOutputPort("predicted_paths"), viz.GetInputPort("predicted_paths"))
+    builder.Connect(planner.GetOutputPort("best_agent"), viz.GetInputPort("best_agent"))
+    builder.Connect(planner.GetOutputPort("reference"), viz.GetInputPort("reference"))
+    station.systems["planner_visualizer"] = viz
+    tviz = builder.AddNamedSystem("task_stack_visualizer", TaskStackVisualizer(meshcat))
+    builder.Connect(controller.GetOutputPort("task_stack"), tviz.GetInputPort("task_stack"))
+
+
+def planned_route(scenario: Scenario):
+    """The scenario's fixed route (``planner.route``) from the start to the goal, or None."""
+    if not scenario.planner.route:
+        return None
+    return np.vstack([start_absolute_position(scenario), scenario.planner.route, scenario.goal.position])
+
+
+def loggers_and_visualizers(scenario: Scenario, meshcat=None) -> Callable:
+    """The runner's ``prebuild_callback``: the metric loggers and, with ``meshcat``, the visualisers."""
+    def attach(builder, station: Station) -> None:
+        add_loggers(builder, station)
+        if meshcat is not None:
+            add_visualizers(builder, station, meshcat, scenario.simulation.publish_period,
+                            route=planned_route(scenario))
+    return attach
+
+
+def _check_mode(scenario: Scenario, kinematic: bool) -> None:
+    if not kinematic:
+        return
+    if scenario.landing is not None:
+        raise ScenarioError("landing", "a landing needs the plant's contact forces: run it in full mode, "
+                                       "not kinematic mode")
+    if scenario.planner.kind == "none":
+        raise ScenarioError("planner.kind", "'none' has no controller to drive the kinematic arms: "
+                                            "run it in full mode")
+
+
+def build_station(scenario: Scenario, meshcat=None, kinematic: bool = False,
+                  prebuild_callback: Optional[Callable[[DiagramBuilder, Station], None]] = None) -> Station:
     """Builds the full-mode diagram (robots, tray, cup, obstacles, planner, controller).
 
     ``kinematic=True`` builds the paper's simulation setting instead (kinematic mode): the same
     planner, controller, obstacles and perception, but no dynamics: the plant is not simulated and
     :class:`pmaf_drake.systems.kinematic_robot.KinematicArms` puts the arms where the controller
-    commands them, the tray and the cup carried rigidly (no gravity feed-forward, no landing)."""
-    from pmaf_drake.scene import add_dual_panda_scene
-    from pmaf_drake.systems.controller import CostpController
-    from pmaf_drake.systems.gravity import GravityFeedforward
-    from pmaf_drake.systems.monitors import ClearanceMonitor, geometry_body_names, plant_proximity_geometries
-    from pmaf_drake.systems.obstacles import ObstacleSource
-    from pmaf_drake.systems.planner import MultiAgentPlanner
-
+    commands them, the tray and the cup carried rigidly (no gravity feed-forward, no landing).
+    ``meshcat``: where the perception step draws the estimated obstacles and the camera. The scene's
+    loggers and visualisers attach through ``prebuild_callback(builder, station)`` (e.g.
+    :func:`loggers_and_visualizers`), called just before ``builder.Build()``."""
+    _check_mode(scenario, kinematic)
     builder = DiagramBuilder()
-    sim = scenario.simulation
+    plant, scene_graph = add_plant(builder, scenario.simulation, kinematic)
+    scene = add_scene(plant, scenario.robot, scenario.simulation, scenario.landing)
+    station = Station(diagram=None, plant=plant, scene_graph=scene_graph, scene=scene, timing={"planner": []},
+                      kinematic=kinematic)
     if kinematic:
-        if scenario.landing is not None:
-            raise ScenarioError("landing", "a landing needs the plant's contact forces: run it in full mode, "
-                                           "not kinematic mode")
-        if scenario.planner.kind == "none":
-            raise ScenarioError("planner.kind", "'none' has no controller to drive the kinematic arms: "
-                                                "run it in full mode")
-        from pydrake.geometry import SceneGraph
-        from pydrake.multibody.plant import MultibodyPlant
-
-        # The plant only holds the models and poses their geometry; it is not part of the diagram.
-        scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
-        plant = MultibodyPlant(sim.time_step)
-        plant.RegisterAsSourceForSceneGraph(scene_graph)
-    else:
-        plant_config = MultibodyPlantConfig(time_step=sim.time_step, discrete_contact_approximation="sap",
-                                            contact_model=("hydroelastic_with_fallback"
-                                                           if sim.contact_model == "hydroelastic_with_fallback"
-                                                           else "point"))
-        plant, scene_graph = AddMultibodyPlant(plant_config, builder)
-    landing_pose = None
-    if scenario.landing is not None:
-        from pmaf_drake.scene import surface_pose
-
-        landing_pose = surface_pose(scenario.landing)
-    scene = add_dual_panda_scene(plant, scenario.robot.q_left, scenario.robot.q_right,
-                                 landing_surface_pose=landing_pose,
-                                 cup_contact=sim.cup_contact, finalize=False)
-    if sim.contact_model == "point":
-        from pydrake.multibody.plant import ContactModel
-
-        plant.set_contact_model(ContactModel.kPoint)
-    plant.Finalize()
-    systems = {}
-    loggers = {}
-    arms = None
-    if kinematic:
-        from pydrake.systems.rendering import MultibodyPositionToGeometryPose
-
-        from pmaf_drake.systems.kinematic_robot import KinematicArms
-
-        arms = builder.AddNamedSystem("kinematic_arms", KinematicArms(plant, scene, scenario.controller.control_period))
-        to_pose = builder.AddNamedSystem("plant_geometry_pose", MultibodyPositionToGeometryPose(plant))
-        builder.Connect(arms.GetOutputPort("plant_positions"), to_pose.get_input_port())
-        builder.Connect(to_pose.get_output_port(), scene_graph.get_source_pose_port(plant.get_source_id()))
-        systems["kinematic_arms"] = arms
-
-    # Obstacles (and their ArUco plates when the camera is on).
-    marker_geometry = None
-    perception = scenario.perception
-    if perception.source == "camera":
-        from pmaf_drake.systems.marker_geometry import obstacle_marker_geometry
-
-        marker_geometry = obstacle_marker_geometry(scenario, perception)
-    obstacles = builder.AddNamedSystem("obstacles", ObstacleSource(scenario.obstacles, scene_graph,
-                                                                   marker_geometry=marker_geometry))
-    builder.Connect(obstacles.GetOutputPort("geometry_pose"),
-                    scene_graph.get_source_pose_port(obstacles.source_id))
-    inspector = scene_graph.model_inspector()
-    robot_instances = [scene.left, scene.right, scene.tray, scene.cup]
-    body_geoms = plant_proximity_geometries(plant, inspector, robot_instances)
-    all_plant_geoms = plant_proximity_geometries(
-        plant, inspector, [ModelInstanceIndex(i) for i in range(plant.num_model_instances())])
-    obstacles.exclude_contact_with(scene_graph, all_plant_geoms)
-    systems["obstacles"] = obstacles
-
-    # Perception: what the planner believes about the obstacles (ground truth, noisy, or camera).
-    from pmaf_drake.systems.perception import add_obstacle_estimation
-
-    obstacle_estimate_port, parts = add_obstacle_estimation(
-        builder, scenario, perception, obstacles.GetOutputPort("obstacles"), scene_graph=scene_graph,
-        meshcat=meshcat)
-    for key in ("estimator", "camera"):
-        if parts.get(key) is not None:
-            systems[key] = parts[key]
-    if parts.get("estimator") is not None and parts["estimator"].HasOutputPort("detected"):
-        # Same period as the obstacle logs, so the metrics can pair the samples.
-        _log(builder, parts["estimator"].GetOutputPort("detected"), "perception_detected", loggers)
-
-    # Gravity feed-forward for both arms (the plant's dynamics only: none in kinematic mode).
-    gravity = None
-    if not kinematic:
-        gravity = builder.AddNamedSystem("gravity_feedforward", GravityFeedforward(plant, scene))
-        if sim.gravity_feedforward_rate_hz > 0:
-            # Gravity changes slowly: a zero-order hold on the state makes Drake's cache recompute the
-            # feed-forward only at this rate instead of every 1 ms plant step (the joint PD absorbs the rest).
-            from pmaf_drake.systems.sample_hold import SampleAndHold
-
-            x0 = plant.GetPositionsAndVelocities(plant.CreateDefaultContext())
-            hold = builder.AddNamedSystem("gravity_state_hold",
-                                          SampleAndHold(1.0 / sim.gravity_feedforward_rate_hz, x0))
-            builder.Connect(plant.get_state_output_port(), hold.get_input_port())
-            builder.Connect(hold.get_output_port(), gravity.GetInputPort("plant_state"))
-        else:
-            builder.Connect(plant.get_state_output_port(), gravity.GetInputPort("plant_state"))
-        builder.Connect(gravity.GetOutputPort("left_actuation"), plant.get_actuation_input_port(scene.left))
-        builder.Connect(gravity.GetOutputPort("right_actuation"), plant.get_actuation_input_port(scene.right))
-
-    timing = {"planner": []}
-    planner = controller = None
+        add_kinematic_arms(builder, station, scenario.controller.control_period)
+    obstacles = add_obstacles(builder, station, scenario.obstacles, scenario.perception)
+    add_perception(builder, station, scenario.perception, scenario.obstacles, scenario.seed, meshcat)
+    gravity = None if kinematic else add_gravity_feedforward(builder, station, scenario.simulation)
     if scenario.planner.kind == "none":
-        # Hold the start pose: constant desired joint states, no planner and no controller.
-        from pydrake.systems.primitives import ConstantVectorSource
-
-        from pmaf_drake.scene import start_desired_state
-
-        for arm, x_d in zip((scene.left, scene.right), start_desired_state(scene)):
-            hold = builder.AddSystem(ConstantVectorSource(x_d))
-            builder.Connect(hold.get_output_port(), plant.get_desired_state_input_port(arm))
+        add_start_hold(builder, station)
     else:
-        # Planner (100 Hz) and controller (1 kHz).
-        from pmaf_drake.scenario import start_absolute_position
-        from pmaf_drake.scene import planner_body_boxes, planner_reach_map
-
-        planner = builder.AddNamedSystem("planner", MultiAgentPlanner(
-            scenario.planner, scenario.goal.position, len(scenario.obstacles), seed=scenario.seed,
-            goal_tolerance=scenario.goal.tolerance, start_position=start_absolute_position(scenario),
-            timing_log=timing["planner"], body_boxes=planner_body_boxes(scenario), reach_map=planner_reach_map(scenario),
+        start = start_absolute_position(scenario)
+        planner = add_planner(
+            builder, station, scenario.planner, scenario.goal, len(scenario.obstacles), scenario.seed, start,
+            body_boxes=planner_body_boxes(scenario.planner, scenario.robot),
+            reach_map=planner_reach_map(scenario.planner, scenario.robot),
             # the planner reads the true obstacles: their next values are known ahead
-            obstacle_forecast=obstacles.obstacles_at if perception.source == "ground_truth" else None))
-        controller = builder.AddNamedSystem("controller", CostpController(scenario))
-        builder.Connect(obstacle_estimate_port, planner.GetInputPort("obstacles"))
-        if controller.HasInputPort("obstacles"):  # the clearance guard (controller.clearance_guard)
-            builder.Connect(obstacle_estimate_port, controller.GetInputPort("obstacles"))
-        for name in ("absolute_position", "absolute_jacobian", "joint_positions"):
-            builder.Connect(controller.GetOutputPort(name), planner.GetInputPort(name))
+            obstacle_forecast=obstacles.obstacles_at if scenario.perception.source == "ground_truth" else None)
+        guard = (guard_primitives(scenario.robot, scenario.controller, scenario.planner.agent_radius)
+                 if scenario.controller.clearance_guard else None)
+        controller = add_controller(builder, station, scenario.controller, v_max=scenario.planner.v_max,
+                                    guard_primitives=guard, n_obstacles=len(scenario.obstacles))
         if scenario.landing is not None:
-            # SLAC (paper §VII): passes the planner's reference through until the landing starts,
-            # then takes over the reference and hands the tilt task over to its admittance.
-            added = add_slac(builder, plant, scene, scenario.landing, gravity=gravity,
-                             planner_reference=planner.GetOutputPort("reference"))
-            slac = added["slac"]
-            # The controller queues every new reference point and moves along each segment at
-            # |Δp| / planner_period (Eq. 55), so it must see SLAC's 1 kHz reference at the planner's
-            # rate: a zero-order hold at planner_period.
-            from pmaf_drake.systems.sample_hold import SampleAndHold
-
-            hold = builder.AddNamedSystem("slac_reference_hold", SampleAndHold(
-                scenario.controller.planner_period, np.r_[start_absolute_position(scenario), np.zeros(3)]))
-            builder.Connect(slac.GetOutputPort("reference"), hold.get_input_port())
-            builder.Connect(hold.get_output_port(), controller.GetInputPort("reference"))
-            builder.Connect(slac.GetOutputPort("tilt_enabled"), controller.GetInputPort("tilt_enabled"))
-            builder.Connect(slac.GetOutputPort("mode"), controller.GetInputPort("direct_reference"))
-            builder.Connect(slac.GetOutputPort("admittance_omega"),
-                            controller.GetInputPort("admittance_omega"))
-            systems["slac"] = slac
-            systems["wrench_estimator"] = added["estimator"]
-            for name, port in added["log_ports"].items():
-                if name not in ("plant_state",):
-                    _log(builder, port, name, loggers)
+            add_landing(builder, station, scenario.landing, scenario.controller.planner_period, start, gravity)
         else:
             builder.Connect(planner.GetOutputPort("reference"), controller.GetInputPort("reference"))
-        builder.Connect(planner.GetOutputPort("d_min"), controller.GetInputPort("d_min"))
-        for side, arm in (("left", scene.left), ("right", scene.right)):
-            # the arm's measured state and its command: the plant's, or the kinematic arms'
-            measured = (arms.GetOutputPort(f"{side}_state") if arms is not None
-                        else plant.get_state_output_port(arm))
-            command = (arms.GetInputPort(f"{side}_desired_state") if arms is not None
-                       else plant.get_desired_state_input_port(arm))
-            builder.Connect(measured, controller.GetInputPort(f"{side}_state"))
-            builder.Connect(controller.GetOutputPort(f"{side}_desired_state"), command)
-        systems["planner"] = planner
-        systems["controller"] = controller
-
-    # Monitors and logs.
-    clearance = builder.AddNamedSystem("clearance_monitor",
-                                       ClearanceMonitor(obstacles.geometry_ids, body_geoms,
-                                                        body_names=geometry_body_names(plant, inspector,
-                                                                                       body_geoms)))
-    builder.Connect(scene_graph.get_query_output_port(), clearance.GetInputPort("query_object"))
-    systems["clearance"] = clearance
-    # kinematic mode: the plant's positions only (the metrics read nothing else of this log)
-    _log(builder, arms.GetOutputPort("plant_positions") if arms is not None else plant.get_state_output_port(),
-         "plant_state", loggers)
-    _log(builder, obstacles.GetOutputPort("obstacles"), "obstacles_true", loggers)
-    _log(builder, obstacle_estimate_port, "obstacles_estimated", loggers)
-    if obstacles.n:
-        _log(builder, clearance.GetOutputPort("clearance"), "clearance", loggers)
-        _log(builder, clearance.GetOutputPort("closest_body"), "closest_body", loggers)
-    if planner is not None:
-        for name in ("reference", "best_agent", "agent_costs", "reached", "d_min"):
-            _log(builder, planner.GetOutputPort(name), name, loggers)
-        _log(builder, planner.GetOutputPort("status"), "planner_status", loggers)
-        _log(builder, controller.GetOutputPort("tracking_error"), "tracking_error", loggers)
-        _log(builder, controller.GetOutputPort("absolute_position"), "commanded_absolute_position", loggers)
-        _log(builder, controller.GetOutputPort("task_activations"), "task_activations", loggers)
-        _log(builder, controller.GetOutputPort("joint_positions"), "commanded_joints", loggers)
-
-    visualizer = None
-    if meshcat is not None:
-        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
-
-        meshcat.Delete()
-        visualizer = MeshcatVisualizer.AddToBuilder(
-            builder, scene_graph, meshcat, MeshcatVisualizerParams(publish_period=scenario.simulation.publish_period))
-    if meshcat is not None and planner is not None:
-        from pmaf_drake.systems.planner_viz import PlannerVisualizer
-
-        from pmaf_drake.scenario import start_absolute_position
-
-        route = None
-        if scenario.planner.route:
-            route = np.vstack([start_absolute_position(scenario), scenario.planner.route, scenario.goal.position])
-        viz = builder.AddNamedSystem("planner_visualizer", PlannerVisualizer(meshcat, planner.heuristics, route=route))
-        builder.Connect(planner.GetOutputPort("predicted_paths"),
-                        viz.GetInputPort("predicted_paths"))
-        builder.Connect(planner.GetOutputPort("best_agent"), viz.GetInputPort("best_agent"))
-        builder.Connect(planner.GetOutputPort("reference"), viz.GetInputPort("reference"))
-        systems["planner_visualizer"] = viz
-        from pmaf_drake.systems.task_viz import TaskStackVisualizer
-
-        tviz = builder.AddNamedSystem("task_stack_visualizer", TaskStackVisualizer(meshcat))
-        builder.Connect(controller.GetOutputPort("task_stack"), tviz.GetInputPort("task_stack"))
-
-    diagram = builder.Build()
-    diagram.set_name(f"pmaf_drake:{scenario.name}")
-    return Station(diagram=diagram, plant=plant, scene_graph=scene_graph, scene=scene, systems=systems,
-                   loggers=loggers, meshcat=meshcat, visualizer=visualizer, timing=timing,
-                   kinematic=kinematic)
+        connect_planner_and_controller(builder, station)
+    add_clearance_monitor(builder, station)
+    if prebuild_callback is not None:
+        prebuild_callback(builder, station)
+    station.diagram = builder.Build()
+    station.diagram.set_name(f"pmaf_drake:{scenario.name}")
+    return station

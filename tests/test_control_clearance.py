@@ -267,12 +267,16 @@ def test_controller_system_guard_port_and_errors():
         load_scenario(name="dual_arm_dyn_1", text="{controller: {clearance_gain: 0}}")
     from pmaf_drake.control.config import ControllerConfig
 
-    with pytest.raises(ValueError, match="needs a Scenario"):  # no obstacle count to size its port
+    from pmaf_drake.scene import guard_primitives
+
+    with pytest.raises(ValueError, match="guard_primitives"):  # no shapes to guard
         CostpController(ControllerConfig(clearance_guard=True))
-    plain = CostpController(load_scenario(name="dual_arm_dyn_1"))
+    plain = CostpController(load_scenario(name="dual_arm_dyn_1").controller)
     assert not plain.HasInputPort("obstacles")
     sc = load_scenario(name="dual_arm_dyn_1", text="{controller: {clearance_guard: true}}")
-    ctrl = CostpController(sc)
+    ctrl = CostpController(sc.controller, v_max=sc.planner.v_max,
+                           guard_primitives=guard_primitives(sc.robot, sc.controller, sc.planner.agent_radius),
+                           n_obstacles=len(sc.obstacles))
     assert ctrl.landing_core.guard is ctrl.core.guard
     port = ctrl.GetInputPort("obstacles")
     assert port.size() == 10 * len(sc.obstacles)
@@ -398,10 +402,11 @@ def test_control_sphere_only_guard_keeps_the_ball_and_ignores_the_body():
 
     text = "{controller: {clearance_guard: true, clearance_shapes: control_sphere}}"
     sc = load_scenario(name="dual_arm_dyn_1", text=text)
-    prim = guard_primitives(sc)
+    prim = guard_primitives(sc.robot, sc.controller, sc.planner.agent_radius)
     assert prim.names == ["control_sphere"] and prim.kind.tolist() == [cl.SPHERE]
     assert prim.size[0, 0] == sc.planner.agent_radius
-    full = guard_primitives(load_scenario(name="dual_arm_dyn_1", text="{controller: {clearance_guard: true}}"))
+    sc_full = load_scenario(name="dual_arm_dyn_1", text="{controller: {clearance_guard: true}}")
+    full = guard_primitives(sc_full.robot, sc_full.controller, sc_full.planner.agent_radius)
     assert len(full.names) > 10 and "control_sphere" in full.names
     one = cl.ClearanceGuard(prim, clearance=0.01, activation=0.25, gain=2.0)
     whole = cl.ClearanceGuard(full, clearance=0.01, activation=0.25, gain=2.0)

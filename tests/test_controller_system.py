@@ -106,9 +106,9 @@ def test_bad_inputs_are_reported():
 def test_built_from_a_scenario_uses_its_settings():
     from pmaf_drake.scenario import load_scenario
 
-    sc = load_scenario("dual_arm_static_1")
+    sc = load_scenario("dual_arm_static_1", text="{planner: {v_max: 0.15}}")
     sc.controller.tilt_bound_deg = 4.0
-    c = CostpController(sc)
+    c = CostpController(sc.controller, v_max=sc.planner.v_max)
     assert c.core.cfg.tilt_bound_deg == 4.0
     assert c.core.v_max == pytest.approx(sc.planner.v_max)
 

@@ -95,9 +95,9 @@ def test_admittance_rotates_in_the_nullspace_of_relative_pose_and_absolute_posit
 
 def test_station_wires_slac_only_for_landing_scenes():
     from pmaf_drake.scenario import load_scenario
-    from pmaf_drake.station import build_station
+    from pmaf_drake.station import add_loggers, build_station
 
-    st = build_station(load_scenario(name="dual_arm_landing"))
+    st = build_station(load_scenario(name="dual_arm_landing"), prebuild_callback=add_loggers)
     assert "slac" in st.systems and "wrench_estimator" in st.systems
     for name in ("slac_mode", "combined_wrench", "slac_state", "plant_state"):
         assert name in st.loggers

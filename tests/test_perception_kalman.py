@@ -177,7 +177,7 @@ def test_stale_obstacle_is_kept_inflated_by_default():
     for policy in ("inflate", "drop"):
         cfg = PerceptionConfig(source="noisy_ground_truth", noise_std=0.0, dropout=0.0, stale_after_s=0.5,
                                stale_policy=policy, stale_inflation_sigma=2.0, stale_max_inflation_m=0.1)
-        system = GroundTruthNoise(scenario, cfg)
+        system = GroundTruthNoise(scenario.obstacles, cfg, scenario.seed)
         ctx = system.CreateDefaultContext()
         # A filter that saw every obstacle once at t = 0 and never again.
         tracker = system._tracker

@@ -57,14 +57,14 @@ def full_run_perf(scenario_name: Optional[str] = None, chunk_s: float = 0.5, set
     from pydrake.systems.analysis import Simulator
 
     from pmaf_drake.scenario import DEFAULT_SCENARIO, load_scenario
-    from pmaf_drake.station import build_station
+    from pmaf_drake.station import build_station, loggers_and_visualizers
 
     scenario = load_scenario(name=scenario_name)
     if duration is not None:
         if not duration > 0:
             raise ValueError(f"duration must be > 0 s, got {duration}")
         scenario.duration = float(duration)
-    station = build_station(scenario, meshcat=None)
+    station = build_station(scenario, prebuild_callback=loggers_and_visualizers(scenario))
     simulator = Simulator(station.diagram)
     context = simulator.get_mutable_context()
     planner = station.systems["planner"]

@@ -57,8 +57,8 @@ def main(argv=None) -> int:
     sc.planner.backend = args.backend
     # Time whole cycles: with speculation the cycle would mostly be served by the worker thread.
     sc.planner.speculate = False
-    body = planner_body_boxes(sc)
-    reach = planner_reach_map(sc)
+    body = planner_body_boxes(sc.planner, sc.robot)
+    reach = planner_reach_map(sc.planner, sc.robot)
     # warm up (numba loads its compiled kernel on the first call)
     consts = make_consts(sc.planner, sc.goal.position, len(sc.obstacles), sc.seed, body_boxes=body, reach_map=reach)
     src = ObstacleSource(sc.obstacles)

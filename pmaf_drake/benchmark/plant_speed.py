@@ -25,9 +25,9 @@ def record_motion(scenario, duration: float) -> tuple[np.ndarray, np.ndarray]:
     """(t, q) of the controller's commanded joints (14) in a full run of ``scenario``."""
     from pydrake.systems.analysis import Simulator
 
-    from pmaf_drake.station import build_station
+    from pmaf_drake.station import add_loggers, build_station
 
-    station = build_station(scenario)
+    station = build_station(scenario, prebuild_callback=add_loggers)
     simulator = Simulator(station.diagram)
     simulator.Initialize()
     simulator.AdvanceTo(duration)

@@ -36,6 +36,7 @@ from pmaf_drake.control.config import TASK_NAMES, ControllerConfig, canonical_ta
 from pmaf_drake.robot import Q_MAX, Q_MIN
 from pmaf_drake.control.kinematics import DualArmKinematics
 from pmaf_drake.control.reference import ReferenceLayout, reference_initialize, reference_step
+from pmaf_drake.planning.config import PlannerConfig
 from pmaf_drake.robot import QDD_MAX
 
 REL, ABS, TILT, JL, SV = range(5)
@@ -158,20 +159,21 @@ class CostpCore:
     """The CoSTP controller of the paper (numerical core, no Drake).
 
     Parameters: a validated :class:`ControllerConfig`; optional per-arm joint limits (7 or 14) and a
-    kinematics object (default: the two Pandas of docs/architecture.md); with
-    ``config.clearance_guard`` the robots' collision ``primitives``
-    (:class:`pmaf_drake.control.clearance.Primitives`, e.g. from
-    `pmaf_drake.scene.robot_collision_primitives`), applied by :meth:`apply_guard`.
+    kinematics object (default: the two Pandas of :mod:`pmaf_drake.robot`); ``v_max``, the
+    planner's speed limit, which caps the reference's segment speed unless ``config.v_max`` is set
+    (the planner's default when not given); with ``config.clearance_guard`` the robots' collision
+    ``primitives`` (:class:`pmaf_drake.control.clearance.Primitives`, e.g. from
+    `pmaf_drake.scene.guard_primitives`), applied by :meth:`apply_guard`.
     """
 
     def __init__(self, config: ControllerConfig | None = None, q_min=None, q_max=None,
-                 kinematics: DualArmKinematics | None = None, v_max: float | None = None,
+                 kinematics: DualArmKinematics | None = None, v_max: float = PlannerConfig.v_max,
                  primitives=None):
         cfg = config or ControllerConfig()
         cfg.validate("controller")
         self.cfg = cfg
-        # segment speed cap: the config's, else the caller's (the planner's v_max), else 0.2 m/s
-        self.v_max = float(cfg.v_max if cfg.v_max is not None else (v_max if v_max is not None else 0.2))
+        # segment speed cap: the config's, else the planner's v_max
+        self.v_max = float(cfg.v_max if cfg.v_max is not None else v_max)
         self.kin = kinematics or DualArmKinematics()
         self.layout = StateLayout(cfg.target_buffer)
         qmin = np.resize(np.asarray(Q_MIN if q_min is None else q_min, float), 14)

@@ -215,11 +215,9 @@ def marker_facing(config, center) -> np.ndarray:
     return facing_toward(center, config.camera_position)
 
 
-def obstacle_list(obstacles_or_scenario) -> list:
-    """The obstacle configs (objects with ``center``, ``radii``, ``marker_id``) of a Scenario or a
-    list."""
-    obs = getattr(obstacles_or_scenario, "obstacles", obstacles_or_scenario)
-    return list(obs or [])
+def obstacle_list(obstacles) -> list:
+    """The obstacle configs (objects with ``center``, ``radii``, ``marker_id``) as a list (None: none)."""
+    return list(obstacles or [])
 
 
 def resolve_marker_ids(obstacles) -> list:
@@ -247,8 +245,8 @@ def marker_placements(config, centers, radii, marker_ids=None) -> list:
             for i in range(n)]
 
 
-def scenario_marker_placements(obstacles_or_scenario, config) -> list:
-    """:func:`marker_placements` for a Scenario (or a list of ObstacleConfig)."""
-    obs = obstacle_list(obstacles_or_scenario)
+def scenario_marker_placements(obstacles, config) -> list:
+    """:func:`marker_placements` for the scenario's list of ObstacleConfig."""
+    obs = obstacle_list(obstacles)
     return marker_placements(config, [o.center for o in obs], [o.radii for o in obs],
                              resolve_marker_ids(obs))

@@ -8,12 +8,19 @@ used on it: ``task_activations``, ``tracking_error`` (filtered goal − absolute
 """
 from __future__ import annotations
 
-import dataclasses
+import argparse
+import json
+import math
 from typing import Callable
 
 import numpy as np
+from pydrake.common.yaml import yaml_load_typed
 
-from pmaf_drake.control.costp import ACTIVATION_SIZE, CostpCore
+from pmaf_drake.control.costp import ACTIVATION_SIZE, REL, CostpCore
+from pmaf_drake.control.config import ControllerConfig
+from pmaf_drake.interfaces import obstacle_arrays, true_obstacles_at
+from pmaf_drake.robot import START_Q
+from pmaf_drake.scene import guard_primitives
 
 
 def straight_line_targets(p0, goal, speed: float = 0.2, planner_period: float = 0.01,
@@ -77,10 +84,7 @@ def run_along_path(config, q0, points, speed: float = 0.2, settle_s: float = 5.0
         if scenario is None:
             raise ValueError("run_along_path: controller.clearance_guard needs the scenario (its obstacles and "
                              "start joints)")
-        from pmaf_drake.scene import guard_primitives
-        from pmaf_drake.systems.obstacles import obstacle_arrays, true_obstacles_at
-
-        primitives = guard_primitives(dataclasses.replace(scenario, controller=config))
+        primitives = guard_primitives(scenario.robot, config, scenario.planner.agent_radius)
         obstacles = true_obstacles_at(0.0, *obstacle_arrays(list(scenario.obstacles or [])))
     core = CostpCore(config, primitives=primitives)
     every = max(1, int(round(0.01 / core.T)))
@@ -92,11 +96,6 @@ def run_along_path(config, q0, points, speed: float = 0.2, settle_s: float = 5.0
 
 def straight_line_metrics(config=None, goal=(0.5, 0.0, 0.7), duration: float = 9.5) -> dict:
     """Worst-case numbers of the kinematic loop on the straight line from the start pose."""
-    import math
-
-    from pmaf_drake.control.costp import REL
-    from pmaf_drake.robot import START_Q
-
     core = CostpCore(config)
     x = core.new_state()
     core.initialize(x, START_Q)
@@ -123,13 +122,6 @@ def straight_line_metrics(config=None, goal=(0.5, 0.0, 0.7), duration: float = 9
 
 
 def _main(argv=None):
-    import argparse
-    import json
-
-    from pydrake.common.yaml import yaml_load_typed
-
-    from pmaf_drake.control.config import ControllerConfig
-
     ap = argparse.ArgumentParser(description="Kinematic closed loop of the CoSTP controller on the straight "
                                              "line from the start pose to a goal (numpy only).")
     ap.add_argument("--config", default="{}", help="ControllerConfig fields as YAML/JSON flow text, e.g. "

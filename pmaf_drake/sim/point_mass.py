@@ -34,7 +34,7 @@ def build_point_mass_diagram(scenario, meshcat=None, timing_log=None, start_posi
     planner = builder.AddNamedSystem("planner", MultiAgentPlanner(
         scenario.planner, scenario.goal.position, len(scenario.obstacles), seed=scenario.seed,
         goal_tolerance=scenario.goal.tolerance, start_position=p0, timing_log=timing_log,
-        body_boxes=planner_body_boxes(scenario), reach_map=planner_reach_map(scenario), obstacle_forecast=source.obstacles_at))
+        body_boxes=planner_body_boxes(scenario.planner, scenario.robot), reach_map=planner_reach_map(scenario.planner, scenario.robot), obstacle_forecast=source.obstacles_at))
     demux = builder.AddNamedSystem("reference_split", Demultiplexer([3, 3]))
     builder.Connect(source.GetOutputPort("obstacles"), planner.GetInputPort("obstacles"))
     builder.Connect(planner.GetOutputPort("reference"), demux.get_input_port(0))

@@ -67,6 +67,7 @@ from pmaf_drake.control.costp import ACTIVATION_SIZE, CostpCore
 from pmaf_drake.control.kinematics import DualArmKinematics
 from pmaf_drake.control.reference import reference_initialize
 from pmaf_drake.errors import SensorError
+from pmaf_drake.planning.config import PlannerConfig
 
 
 def _rotation_vector(R: np.ndarray) -> np.ndarray:
@@ -79,35 +80,23 @@ def _rotation_vector(R: np.ndarray) -> np.ndarray:
 
 
 class CostpController(LeafSystem):
-    """Parameters: a :class:`pmaf_drake.scenario.Scenario` (uses ``scenario.controller`` and the
-    planner's ``v_max``) or a :class:`ControllerConfig`; optional joint limits (7 or 14 values).
-    ``record_step_times``: append the wall time of every update to ``self.step_times`` (s;
-    diagnostics for the benchmark, not simulation state)."""
+    """Parameters: the controller section ``config`` (a :class:`ControllerConfig`, default one);
+    ``v_max``, the planner's speed limit (m/s), which caps the reference's segment speed unless
+    ``config.v_max`` is set (the planner's default when not given); with ``config.clearance_guard``
+    the guard's shapes ``guard_primitives`` (:func:`pmaf_drake.scene.guard_primitives`) and the
+    number of obstacles ``n_obstacles`` (the size of the ``obstacles`` input); optional joint limits
+    (7 or 14 values). ``record_step_times``: append the wall time of every update to
+    ``self.step_times`` (s; diagnostics for the benchmark, not simulation state)."""
 
-    def __init__(self, scenario_or_config=None, q_min=None, q_max=None, record_step_times: bool = True):
+    def __init__(self, config: Optional[ControllerConfig] = None, *, v_max: float = PlannerConfig.v_max,
+                 guard_primitives=None, n_obstacles: int = 0, q_min=None, q_max=None,
+                 record_step_times: bool = True):
         super().__init__()
-        if scenario_or_config is None:
-            cfg, v_max = ControllerConfig(), None
-        elif isinstance(scenario_or_config, ControllerConfig):
-            cfg, v_max = scenario_or_config, None
-        else:
-            cfg = scenario_or_config.controller
-            planner = getattr(scenario_or_config, "planner", None)
-            v_max = getattr(planner, "v_max", None)
-        primitives = None
-        n_obstacles = 0
-        if cfg.clearance_guard:
-            from pmaf_drake.scene import guard_primitives
-
-            if not hasattr(scenario_or_config, "obstacles"):
-                # the obstacle port's size, the start joints and the control sphere's radius come
-                # from the scenario: nothing to guess them from
-                raise ValueError("CostpController: controller.clearance_guard needs a Scenario "
-                                 "(obstacles, robot start joints, planner.agent_radius), not a bare "
-                                 "ControllerConfig")
-            sc = scenario_or_config
-            primitives = guard_primitives(sc)
-            n_obstacles = len(sc.obstacles or [])
+        cfg = config if config is not None else ControllerConfig()
+        if cfg.clearance_guard and guard_primitives is None:
+            raise ValueError("CostpController: controller.clearance_guard needs the guard's shapes "
+                             "(guard_primitives, see pmaf_drake.scene.guard_primitives)")
+        primitives = guard_primitives if cfg.clearance_guard else None
         self.core = CostpCore(cfg, q_min=q_min, q_max=q_max, v_max=v_max, primitives=primitives)
         # the landing variant: same state layout, no tilt task, no joint-limit centring and no yaw
         # task (the admittance, or the orientation hold of the direct mode, owns all three rotations

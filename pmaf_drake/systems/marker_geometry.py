@@ -56,11 +56,11 @@ def obstacle_marker_instances(config, obstacle_index: int, center, radii, marker
                                      config.marker_quiet_zone_cells, roll_deg=config.marker_roll_deg)
 
 
-def obstacle_marker_geometry(obstacles_or_scenario, config):
+def obstacle_marker_geometry(obstacles, config):
     """For ``ObstacleSource(marker_geometry=...)``: a callable ``i -> [GeometryInstance, ...]``
     giving obstacle i's marker plate (poses relative to the obstacle frame), matching
     :func:`scenario_marker_placements`."""
-    obs = obstacle_list(obstacles_or_scenario)
+    obs = obstacle_list(obstacles)
     ids = resolve_marker_ids(obs)
 
     def geometry(i: int) -> list:

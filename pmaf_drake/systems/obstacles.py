@@ -34,32 +34,9 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
-from pmaf_drake.interfaces import OBSTACLE_STRIDE
+from pmaf_drake.interfaces import OBSTACLE_STRIDE, PARKED, obstacle_arrays, true_obstacles_at
 
-PARKED = np.array([0.0, 0.0, -100.0])
 OBSTACLE_RGBA = (0.85, 0.25, 0.2, 0.55)
-
-
-def obstacle_arrays(obstacles):
-    """(centers, radii, velocities, start_times) arrays from a list of ObstacleConfig."""
-    n = len(obstacles)
-    c = np.array([o.center for o in obstacles], dtype=float).reshape(n, 3)
-    r = np.array([o.radii for o in obstacles], dtype=float).reshape(n, 3)
-    v = np.array([o.velocity for o in obstacles], dtype=float).reshape(n, 3)
-    t0 = np.array([o.start_time for o in obstacles], dtype=float).reshape(n)
-    return c, r, v, t0
-
-
-def true_obstacles_at(t: float, centers, radii, velocities, start_times) -> np.ndarray:
-    """The flat obstacle list (docs/architecture.md layout) at time t."""
-    n = centers.shape[0]
-    out = np.empty((n, OBSTACLE_STRIDE))
-    active = start_times <= t
-    out[:, 0:3] = np.where(active[:, None], centers + velocities * t, PARKED)
-    out[:, 3:6] = radii
-    out[:, 6:9] = np.where(active[:, None], velocities, 0.0)
-    out[:, 9] = active
-    return out.reshape(-1)
 
 
 class ObstacleSource(LeafSystem):

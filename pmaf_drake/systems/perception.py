@@ -31,6 +31,7 @@ from pmaf_drake.perception.aruco import ObstacleMeasurer
 from pmaf_drake.perception.config import PerceptionConfig
 from pmaf_drake.perception.kalman import ConstantVelocityTracker, TrackState
 from pmaf_drake.perception.markers import obstacle_list, scenario_marker_placements
+from pmaf_drake.systems.camera import add_camera, draw_camera_frustum
 
 log = logging.getLogger(__name__)
 
@@ -139,9 +140,9 @@ def _radii_of(obstacles) -> np.ndarray:
 class ObstacleEstimator(_TrackingSystem):
     """Camera-based obstacle estimation at ``perception.rate_hz``.
 
-    ``ObstacleEstimator(scenario, perception, camera_info, X_WC)``: ``scenario`` is a Scenario or a
-    list of ObstacleConfig (``center``, ``radii``, ``marker_id``): radii and marker placements come
-    from it (:func:`~pmaf_drake.perception.markers.scenario_marker_placements`, the same rule the
+    ``ObstacleEstimator(obstacles, perception, camera_info, X_WC)``: ``obstacles`` is the
+    scenario's list of ObstacleConfig (``center``, ``radii``, ``marker_id``): radii and marker
+    placements come from it (:func:`~pmaf_drake.perception.markers.scenario_marker_placements`, the same rule the
     obstacle source's plates follow). ``X_WC`` is the calibrated camera pose, ``camera_info`` its
     CameraInfo. ``image_delay_s``: age of the image the input delivers at an update (0 for a plain
     RgbdSensor, which renders when evaluated, and for an RgbdSensorDiscrete at the same period,
@@ -152,9 +153,9 @@ class ObstacleEstimator(_TrackingSystem):
     Input ``color_image`` (ImageRgba8U). Outputs: see the module docstring.
     """
 
-    def __init__(self, scenario, perception: PerceptionConfig, camera_info, X_WC,
+    def __init__(self, obstacles, perception: PerceptionConfig, camera_info, X_WC,
                  image_delay_s: float = 0.0, placements=None):
-        obstacles = obstacle_list(scenario)
+        obstacles = obstacle_list(obstacles)
         super().__init__(perception, _radii_of(obstacles))
         config = perception
         if placements is None:
@@ -211,16 +212,17 @@ class GroundTruthNoise(_TrackingSystem):
     (``perception.dropout`` per obstacle and frame), through the same constant-velocity filters as
     the camera path: the planner sees estimation effects without rendering.
 
-    ``GroundTruthNoise(scenario, perception)``; input ``obstacles`` (the true list, 10 n), outputs
-    as ObstacleEstimator. Deterministic: the noise of frame k comes from
-    ``numpy.random.default_rng([perception.seed, scenario.seed, k])``; no random state is kept.
+    ``GroundTruthNoise(obstacles, perception, scenario_seed)`` (the scenario's obstacle list and
+    seed); input ``obstacles`` (the true list, 10 n), outputs as ObstacleEstimator. Deterministic:
+    the noise of frame k comes from ``numpy.random.default_rng([perception.seed, scenario_seed,
+    k])``; no random state is kept.
     Obstacles whose true ``valid`` is 0 (not yet appeared) are not measured.
     """
 
-    def __init__(self, scenario, perception: PerceptionConfig):
-        obstacles = obstacle_list(scenario)
+    def __init__(self, obstacles, perception: PerceptionConfig, scenario_seed: int = 0):
+        obstacles = obstacle_list(obstacles)
         super().__init__(perception, _radii_of(obstacles))
-        self._seed = [int(perception.seed), int(getattr(scenario, "seed", 0) or 0)]
+        self._seed = [int(perception.seed), int(scenario_seed)]
         self.DeclareVectorInputPort("obstacles", OBSTACLE_STRIDE * self._n)
         self._std = max(perception.noise_std, 1e-4)
 
@@ -272,8 +274,8 @@ class EstimatedObstacleVisualizer(LeafSystem):
                 self._meshcat.SetTransform(p, RigidTransform(c), t)
 
 
-def add_obstacle_estimation(builder, scenario, perception: PerceptionConfig, true_obstacles_port,
-                            scene_graph=None, meshcat=None):
+def add_obstacle_estimation(builder, obstacles, perception: PerceptionConfig, true_obstacles_port,
+                            scene_graph=None, meshcat=None, scenario_seed: int = 0):
     """Add what ``perception.source`` asks for; return ``(obstacles_output_port, parts)``.
 
     * ``ground_truth``: ``true_obstacles_port`` itself.
@@ -281,27 +283,27 @@ def add_obstacle_estimation(builder, scenario, perception: PerceptionConfig, tru
     * ``camera``: the camera (:func:`pmaf_drake.systems.camera.add_camera`, a plain RgbdSensor
       rendering at the estimator's updates) and an ObstacleEstimator; needs ``scene_graph``. The
       obstacle source must carry the plates of
-      :func:`~pmaf_drake.systems.marker_geometry.obstacle_marker_geometry` (same scenario).
+      :func:`~pmaf_drake.systems.marker_geometry.obstacle_marker_geometry` (same obstacles).
+
+    ``obstacles`` is the scenario's obstacle list, ``scenario_seed`` its seed (the noise's).
 
     With ``meshcat``: estimated obstacles drawn (and the camera frustum for ``camera``).
     ``parts`` holds the added systems (``estimator``, ``camera``, ``X_WC``, ``camera_info``).
     """
     perception.validate("perception")
-    radii = _radii_of(obstacle_list(scenario))
+    radii = _radii_of(obstacle_list(obstacles))
     parts = {}
     if perception.source == "ground_truth":
         return true_obstacles_port, parts
     if perception.source == "noisy_ground_truth":
-        est = builder.AddSystem(GroundTruthNoise(scenario, perception))
+        est = builder.AddSystem(GroundTruthNoise(obstacles, perception, scenario_seed))
         est.set_name("obstacle_noise")
         builder.Connect(true_obstacles_port, est.GetInputPort("obstacles"))
     else:
-        from pmaf_drake.systems.camera import add_camera, draw_camera_frustum
-
         if scene_graph is None:
             raise ValueError("perception.source 'camera' needs the scene_graph")
         camera, info, X_WC = add_camera(builder, scene_graph, perception)
-        est = builder.AddSystem(ObstacleEstimator(scenario, perception, info, X_WC))
+        est = builder.AddSystem(ObstacleEstimator(obstacles, perception, info, X_WC))
         est.set_name("obstacle_estimator")
         builder.Connect(camera.GetOutputPort("color_image"), est.GetInputPort("color_image"))
         parts.update(camera=camera, X_WC=X_WC, camera_info=info)

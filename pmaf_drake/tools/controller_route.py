@@ -89,7 +89,7 @@ class _Stepper:
         from pmaf_drake.scene import planner_body_boxes
 
         self.boxes = make_consts(scenario.planner, scenario.goal.position, len(obstacles),
-                                 body_boxes=planner_body_boxes(scenario)).fp.body_boxes
+                                 body_boxes=planner_body_boxes(scenario.planner, scenario.robot)).fp.body_boxes
         self.S = self.core.layout
         self.margin, self.tolerance = margin, tolerance
         self.joint_offset_max = 1.0 - joint_band     # |q - q_mid| / half range allowed
