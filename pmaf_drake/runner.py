@@ -14,12 +14,11 @@ from typing import Optional
 import numpy as np
 
 from pmaf_drake import metrics as M
-from pmaf_drake.scenario import CONTROL_POINT_RADIUS, Scenario, start_absolute_position
+from pmaf_drake.scenario import CONTROL_POINT_RADIUS, MODES, Scenario, start_absolute_position
 
 # After the planner reports the goal reached, keep simulating this long so the tray settles.
 SETTLE_AFTER_GOAL_S = 1.0
 
-MODES = ("full", "kinematic", "point_mass")
 
 
 class TrayWait:

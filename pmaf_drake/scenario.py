@@ -7,7 +7,9 @@ merged on top, and validates the result (:class:`pmaf_drake.errors.ScenarioError
 """
 
 import dataclasses
+import difflib
 import math
+import re
 import types
 import typing
 from dataclasses import dataclass, field
@@ -28,6 +30,9 @@ from pmaf_drake.robot import (LEFT_BASE_POSITION, Q_MAX, Q_MIN, REACH, RIGHT_BAS
 from pmaf_drake.slac.config import LandingConfig
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
+# How a scenario runs (run_scenario.py --mode): the plant in the loop, kinematic arms (the paper's
+# simulation setting), or the planner alone on the control point.
+MODES = ("full", "kinematic", "point_mass")
 DEFAULT_SCENARIO = "dual_arm_static_1"
 
 # The paper's 5 cm control sphere around the absolute position.
@@ -156,76 +161,252 @@ def _type_name(tp) -> str:
     return getattr(tp, "__name__", str(tp))
 
 
-def _check_node(node, tp, path: str) -> None:
-    """Walks plain YAML data against the dataclass schema, so errors name the full field path."""
+# ----------------------------------------------------------------------------------------------
+# Reading YAML safely: sizes are bounded before anything is built from the text
+# ----------------------------------------------------------------------------------------------
+
+# A scenario is a few kilobytes (the largest shipped one, a 169-point route, is 8 kB): these bounds
+# are far above any real scene and far below what costs a user a noticeable time to refuse.
+MAX_SCENARIO_BYTES = 1 << 20       # 1 MiB of text
+MAX_YAML_DEPTH = 32                # nested mappings / sequences (a scenario needs 4)
+MAX_YAML_NODES = 200_000           # nodes after alias expansion (a 10,000-point route is 40,000)
+MAX_YAML_ALIASES = 1_000           # alias uses (`*name`)
+# Upper bounds on values that size memory or time (the planner's and perception's own bounds are
+# in their config's validate()).
+MAX_DURATION_S = 3600.0
+MAX_OBSTACLES = 100
+MAX_SEED = 2 ** 32 - 1             # numpy's and Drake's generators take 32-bit seeds
+MIN_TIME_STEP_S, MAX_TIME_STEP_S = 1e-4, 1e-2
+# The table top (models/table.sdf: the bases' height); the tray's centre must stay this far above it.
+TABLE_TOP_Z = 0.07
+
+
+def _short(value, n: int = 60) -> str:
+    """``repr(value)`` cut to ``n`` characters, so that an error message stays one short line."""
+    text = repr(value)
+    return text if len(text) <= n else text[: n - 3] + "..."
+
+
+def _cut(text: str, n: int = 80) -> str:
+    """``text`` cut to ``n`` characters."""
+    text = str(text)
+    return text if len(text) <= n else text[: n - 3] + "..."
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+# YAML 1.1 (PyYAML) reads 1e3 and 1e-2 as strings; YAML 1.2's core schema, yaml-cpp and every
+# other tool read them as numbers. This loader resolves them as floats.
+_FLOAT_12 = re.compile(r"""^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$""")
+
+
+# libyaml's parser when PyYAML has it (a 1 MiB file in a fraction of a second), else PyYAML's own.
+_BaseLoader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+class _ScenarioLoader(_BaseLoader):
+    """SafeLoader that reads YAML 1.2 exponent floats and refuses duplicate keys."""
+
+
+_ScenarioLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_12, list("-+0123456789."))
+
+
+def _construct_mapping(loader, node, deep=False):
+    loader.flatten_mapping(node)
+    seen = {}
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        try:
+            hash(key)
+        except TypeError:
+            raise yaml.constructor.ConstructorError(None, None, f"unhashable key {_short(key)}",
+                                                    key_node.start_mark) from None
+        mark = key_node.start_mark
+        if key in seen:
+            raise _DuplicateKey(key, f"line {mark.line + 1}, column {mark.column + 1}", seen[key])
+        seen[key] = f"line {mark.line + 1}, column {mark.column + 1}"
+    return dict(loader.construct_pairs(node, deep=deep))
+
+
+class _DuplicateKey(Exception):
+    def __init__(self, key, line, first_line):
+        super().__init__(key)
+        self.key, self.line, self.first_line = key, line, first_line
+
+
+_ScenarioLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+
+
+def _check_yaml_size(text: str, source: str) -> None:
+    """Refuses text whose size, nesting depth or alias expansion is out of bounds, before any
+    object is built from it: the event stream is walked once, counting every alias at the size of
+    the node it names (a 9-level 'billion laughs' is refused after its first few lines)."""
+    if len(text) > MAX_SCENARIO_BYTES:
+        raise ScenarioError("<yaml>", f"{source} is {len(text)} characters; a scenario may have at most "
+                                      f"{MAX_SCENARIO_BYTES}")
+    sizes = {}          # anchor -> expanded node count
+    stack = []          # per open collection: [count, anchor]
+    total = aliases = 0
+
+    def add(n):
+        nonlocal total
+        total += n
+        if stack:
+            stack[-1][0] += n
+        if total > MAX_YAML_NODES:
+            raise ScenarioError("<yaml>", f"{source} expands to more than {MAX_YAML_NODES} nodes (aliases "
+                                          "counted at their size); a scenario needs far fewer")
+
+    try:
+        for event in yaml.parse(text, Loader=_BaseLoader):
+            if isinstance(event, yaml.AliasEvent):
+                aliases += 1
+                if aliases > MAX_YAML_ALIASES:
+                    raise ScenarioError("<yaml>", f"{source} uses more than {MAX_YAML_ALIASES} aliases")
+                add(sizes.get(event.anchor, 1))
+            elif isinstance(event, yaml.ScalarEvent):
+                add(1)
+                if event.anchor is not None:
+                    sizes[event.anchor] = 1
+            elif isinstance(event, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
+                if len(stack) >= MAX_YAML_DEPTH:
+                    raise ScenarioError("<yaml>", f"{source} nests deeper than {MAX_YAML_DEPTH} levels "
+                                                  f"(line {event.start_mark.line + 1})")
+                stack.append([1, event.anchor])
+            elif isinstance(event, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
+                count, anchor = stack.pop()
+                if anchor is not None:
+                    sizes[anchor] = count
+                add(count)
+    except yaml.YAMLError as e:
+        raise ScenarioError("<yaml>", f"{source} is not valid YAML: {_yaml_problem(e)}") from None
+
+
+def _yaml_problem(e: yaml.YAMLError) -> str:
+    """One short line from a PyYAML error: its problem and where, without the quoted context."""
+    problem = getattr(e, "problem", None) or getattr(e, "context", None) or str(e).splitlines()[0]
+    mark = getattr(e, "problem_mark", None) or getattr(e, "context_mark", None)
+    where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
+    return _cut(problem, 120) + where
+
+
+def _check_node(node, tp, path: str):
+    """Walks plain YAML data against the dataclass schema, so errors name the full field path.
+    Returns the data normalised for ``yaml_load_typed``: an integral number given for an ``int``
+    field (``1e3``) as an int, any number given for a ``float`` field as a float."""
     origin = typing.get_origin(tp)
     args = typing.get_args(tp)
     if origin in (typing.Union, types.UnionType):
         if node is None and type(None) in args:
-            return
+            return None
         inner = [a for a in args if a is not type(None)]
-        _check_node(node, inner[0], path)
-        return
+        return _check_node(node, inner[0], path)
+    where = path or "<root>"
+    if node is None:
+        if dataclasses.is_dataclass(tp):
+            leave = "" if where.endswith("]") else ", or leave the section out for its defaults"
+            raise ScenarioError(where, f"is null; give a mapping of {_type_name(tp)} fields{leave}")
+        raise ScenarioError(where, "is null; give a value or leave the key out for its default")
     if dataclasses.is_dataclass(tp):
-        if node is None:
-            return
         if not isinstance(node, dict):
-            raise ScenarioError(path or "<root>", f"expected a mapping of {_type_name(tp)} fields, got {node!r}")
+            raise ScenarioError(where, f"expected a mapping of {_type_name(tp)} fields, got {_short(node)}")
         hints = typing.get_type_hints(tp)
+        out = {}
         for key, value in node.items():
             sub = f"{path}.{key}" if path else str(key)
             if key not in hints:
-                known = ", ".join(hints)
-                raise ScenarioError(sub, f"unknown key (known keys here: {known})")
-            _check_node(value, hints[key], sub)
-        return
+                close = difflib.get_close_matches(str(key), list(hints), n=3)
+                hint = f"did you mean {', '.join(close)}?" if close else \
+                    f"{_type_name(tp)} has {len(hints)} keys, e.g. {', '.join(list(hints)[:5])}"
+                raise ScenarioError(_cut(sub), f"unknown key; {hint}")
+            out[key] = _check_node(value, hints[key], sub)
+        return out
     if origin is list:
         if not isinstance(node, list):
-            raise ScenarioError(path, f"expected a list, got {node!r}")
-        for i, item in enumerate(node):
-            _check_node(item, args[0], f"{path}[{i}]")
-        return
+            raise ScenarioError(path, f"expected a list, got {_short(node)}")
+        return [_check_node(item, args[0], f"{path}[{i}]") for i, item in enumerate(node)]
     if tp is float:
-        if isinstance(node, bool) or not isinstance(node, (int, float)):
-            raise ScenarioError(path, f"expected a number, got {node!r}")
+        if not _is_number(node):
+            raise ScenarioError(path, f"expected a number, got {_short(node)}")
         if not math.isfinite(float(node)):
-            raise ScenarioError(path, f"must be a finite number, got {node!r}")
-        return
+            raise ScenarioError(path, f"must be a finite number, got {_short(node)}")
+        return float(node)
     if tp is int:
+        if isinstance(node, float) and math.isfinite(node) and node.is_integer() and abs(node) <= 2 ** 53:
+            return int(node)
         if isinstance(node, bool) or not isinstance(node, int):
-            raise ScenarioError(path, f"expected an integer, got {node!r}")
-        return
+            raise ScenarioError(path, f"expected an integer, got {_short(node)}")
+        return node
     if tp is bool:
         if not isinstance(node, bool):
-            raise ScenarioError(path, f"expected true or false, got {node!r}")
-        return
+            raise ScenarioError(path, f"expected true or false, got {_short(node)}")
+        return node
     if tp is str:
         if not isinstance(node, str):
-            raise ScenarioError(path, f"expected a string, got {node!r}")
-        return
+            raise ScenarioError(path, f"expected a string, got {_short(node)}")
+        return node
+    return node
 
 
 def _parse_yaml(text: str, source: str):
+    """Reads scenario YAML text into plain data checked against the schema (see _check_node)."""
+    _check_yaml_size(text, source)
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_ScenarioLoader)
+    except _DuplicateKey as e:
+        raise ScenarioError(_cut(e.key, 60), f"{source} gives this key twice ({e.first_line} "
+                                                    f"and {e.line}); give it once") from None
     except yaml.YAMLError as e:
-        raise ScenarioError("<yaml>", f"{source} is not valid YAML: {e}") from None
+        raise ScenarioError("<yaml>", f"{source} is not valid YAML: {_yaml_problem(e)}") from None
     if data is None:
         data = {}
     if not isinstance(data, dict):
-        raise ScenarioError("<root>", f"{source} must be a mapping of scenario fields")
-    _check_node(data, Scenario, "")
-    return data
+        raise ScenarioError("<root>", f"{source} must be a mapping of scenario fields, got {_short(data)}")
+    return _check_node(data, Scenario, "")
 
 
 def _load_typed(text: str, source: str, defaults: Optional[Scenario]) -> Scenario:
-    _parse_yaml(text, source)
+    data = _parse_yaml(text, source)
+    normalised = yaml.safe_dump(data, sort_keys=False, default_flow_style=True, width=1 << 20)
     try:
         if defaults is None:
-            return yaml_load_typed(schema=Scenario, data=text)
-        return yaml_load_typed(schema=Scenario, data=text, defaults=defaults)
+            return yaml_load_typed(schema=Scenario, data=normalised)
+        return yaml_load_typed(schema=Scenario, data=normalised, defaults=defaults)
     except (RuntimeError, ValueError, TypeError) as e:  # anything the pre-check did not catch
-        raise ScenarioError("<yaml>", f"{source}: {e}") from None
+        raise ScenarioError("<yaml>", f"{source}: {_cut(e, 160)}") from None
+
+
+def read_scenario_file(file: str | Path) -> str:
+    """The text of a scenario file, refused (naming ``--scenario_file``) when it is missing, not a
+    regular file, too large, binary, not UTF-8 or empty."""
+    path = Path(file)
+    arg = "--scenario_file"
+    if not path.exists():
+        raise ScenarioError(arg, f"'{_cut(path, 120)}' does not exist")
+    if path.is_dir():
+        raise ScenarioError(arg, f"'{_cut(path, 120)}' is a directory, not a scenario file")
+    if not path.is_file():
+        raise ScenarioError(arg, f"'{_cut(path, 120)}' is not a regular file")
+    try:
+        size = path.stat().st_size
+        if size > MAX_SCENARIO_BYTES:
+            raise ScenarioError(arg, f"'{_cut(path, 120)}' is {size} bytes; a scenario may have at "
+                                     f"most {MAX_SCENARIO_BYTES}")
+        raw = path.read_bytes()
+    except OSError as e:
+        raise ScenarioError(arg, f"cannot read '{_cut(path, 120)}': {e.strerror}") from None
+    if b"\0" in raw:
+        raise ScenarioError(arg, f"'{_cut(path, 120)}' is a binary file, not scenario YAML")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ScenarioError(arg, f"'{_cut(path, 120)}' is not UTF-8 text (byte {e.start})") from None
+    if not text.strip():
+        raise ScenarioError(arg, f"'{_cut(path, 120)}' is empty; a scenario needs at least a goal "
+                                 "and obstacles")
+    return text
 
 
 def load_scenario(name: Optional[str] = None, file: Optional[str | Path] = None,
@@ -237,10 +418,7 @@ def load_scenario(name: Optional[str] = None, file: Optional[str | Path] = None,
     if name is not None and file is not None:
         raise ScenarioError("<arguments>", "give a scenario name or a file, not both")
     if file is not None:
-        path = Path(file)
-        if not path.exists():
-            raise ScenarioError("<file>", f"scenario file '{path}' does not exist")
-        base_text, source = path.read_text(), str(path)
+        base_text, source = read_scenario_file(file), str(file)
     else:
         path = scenario_path(name or DEFAULT_SCENARIO)
         base_text, source = path.read_text(), f"scenario '{name or DEFAULT_SCENARIO}'"
@@ -250,6 +428,20 @@ def load_scenario(name: Optional[str] = None, file: Optional[str | Path] = None,
     if validate:
         validate_scenario(scenario)
     return scenario
+
+
+def validate_for_mode(s: Scenario, mode: str) -> None:
+    """Raises :class:`ScenarioError` when the scenario cannot run in ``mode`` (full, kinematic,
+    point_mass): a landing needs the plant's contact forces, so full mode only; planner 'none'
+    drives nothing in kinematic or point-mass mode."""
+    if mode not in MODES:
+        raise ScenarioError("--mode", f"must be one of {', '.join(MODES)}, got {_short(mode)}")
+    if s.landing is not None and mode != "full":
+        raise ScenarioError("landing", f"a landing needs the plant's contact forces: run it in full mode, "
+                                       f"not {mode.replace('_', '-')} mode")
+    if s.planner.kind == "none" and mode != "full":
+        raise ScenarioError("planner.kind", f"'none' plans nothing to run in {mode.replace('_', '-')} mode: "
+                                            "run it in full mode")
 
 
 def scenario_to_yaml(scenario: Scenario) -> str:
@@ -296,8 +488,20 @@ def start_absolute_position(scenario: Scenario) -> np.ndarray:
 def validate_scenario(s: Scenario) -> None:
     """Raises :class:`ScenarioError` naming the first bad field."""
     _finite(s.duration, "duration", positive=True)
+    if s.duration > MAX_DURATION_S:
+        raise ScenarioError("duration", f"{s.duration} s is more than the {MAX_DURATION_S:.0f} s a run may simulate")
+    if not 0 <= s.seed <= MAX_SEED:
+        raise ScenarioError("seed", f"must be an integer in [0, 2**32 - 1], got {s.seed}")
     _finite(s.simulation.time_step, "simulation.time_step", positive=True)
+    if not MIN_TIME_STEP_S <= s.simulation.time_step <= MAX_TIME_STEP_S:
+        raise ScenarioError("simulation.time_step", f"must be in [{MIN_TIME_STEP_S}, {MAX_TIME_STEP_S}] s "
+                                                    f"(the plant's step), got {s.simulation.time_step}")
     _finite(s.simulation.publish_period, "simulation.publish_period", positive=True)
+    if s.simulation.publish_period < 1e-3:
+        raise ScenarioError("simulation.publish_period", f"must be >= 0.001 s, got {s.simulation.publish_period}")
+    if s.simulation.gravity_feedforward_rate_hz > 1e4:
+        raise ScenarioError("simulation.gravity_feedforward_rate_hz",
+                            f"must be <= 10000 Hz (0 = every plant step), got {s.simulation.gravity_feedforward_rate_hz}")
     _finite(s.simulation.gravity_feedforward_rate_hz, "simulation.gravity_feedforward_rate_hz", nonnegative=True)
     if s.simulation.contact_model not in ("hydroelastic_with_fallback", "point"):
         raise ScenarioError("simulation.contact_model",
@@ -317,8 +521,14 @@ def validate_scenario(s: Scenario) -> None:
         raise ScenarioError("goal", "is required (goal: {position: [x, y, z]})")
     goal = _vector(s.goal.position, 3, "goal.position")
     _finite(s.goal.tolerance, "goal.tolerance", positive=True)
+    if goal[2] < TABLE_TOP_Z + CONTROL_POINT_RADIUS:
+        raise ScenarioError("goal.position", f"z = {goal[2]:g} m puts the tray at or under the table (its top at "
+                                             f"z = {TABLE_TOP_Z} m); the goal needs z >= "
+                                             f"{TABLE_TOP_Z + CONTROL_POINT_RADIUS:g} m")
     if s.obstacles is None:
         raise ScenarioError("obstacles", "is required (an empty list [] means no obstacles)")
+    if len(s.obstacles) > MAX_OBSTACLES:
+        raise ScenarioError("obstacles", f"{len(s.obstacles)} obstacles; a scenario may have at most {MAX_OBSTACLES}")
     start = start_absolute_position(s)
     for i, o in enumerate(s.obstacles):
         p = f"obstacles[{i}]"
@@ -335,9 +545,13 @@ def validate_scenario(s: Scenario) -> None:
         if o.start_time <= 0.0 and obstacle_contains(c, r, start, CONTROL_POINT_RADIUS):
             raise ScenarioError(f"{p}.center",
                                 f"obstacle {i} contains the start absolute position {np.round(start, 4).tolist()}")
+    for i, o in enumerate(s.obstacles):
+        if o.marker_id < -1:
+            raise ScenarioError(f"obstacles[{i}].marker_id", f"must be an ArUco id >= 0 (or -1: the obstacle's "
+                                                            f"index), got {o.marker_id}")
     ids = [o.marker_id if o.marker_id >= 0 else i for i, o in enumerate(s.obstacles)]
     if len(set(ids)) != len(ids):
-        raise ScenarioError("obstacles", f"marker ids must be unique, got {ids}")
+        raise ScenarioError("obstacles", f"marker ids must be unique, got {_short(ids)}")
     # Reach: each hand must be able to reach the goal with the start hand separation.
     half = 0.5 * START_HAND_SEPARATION
     for arm, (base, sign) in zip(("left", "right"), ((LEFT_BASE_POSITION, -1.0), (RIGHT_BASE_POSITION, 1.0))):
@@ -348,6 +562,12 @@ def validate_scenario(s: Scenario) -> None:
                                 f"{goal.tolist()} is out of the {arm} arm's reach "
                                 f"({np.linalg.norm(hand - shoulder):.3f} m from its shoulder, reach {REACH:.3f} m)")
     s.planner.validate("planner")
+    lim = s.planner.workspace_limits
+    for k, axis in enumerate("xyz"):
+        if not lim[2 * k + 1] <= goal[k] <= lim[2 * k]:
+            raise ScenarioError("goal.position", f"{axis} = {goal[k]:g} m is outside the workspace "
+                                                 f"({axis} in [{lim[2 * k + 1]:g}, {lim[2 * k]:g}], "
+                                                 "planner.workspace_limits)")
     if s.planner.route_mode == "waypoints":
         moving = [i for i, o in enumerate(s.obstacles) if o.start_time > 0.0 or any(o.velocity)]
         if moving:
@@ -366,5 +586,14 @@ def validate_scenario(s: Scenario) -> None:
                                     f"{o.radii})")
     s.controller.validate("controller")
     s.perception.validate("perception")
+    if s.perception.source == "camera":
+        from pmaf_drake.perception.markers import dictionary_size
+
+        n_ids = dictionary_size(s.perception.marker_dictionary)
+        for i, marker in enumerate(ids):
+            if marker >= n_ids:
+                field_name = f"obstacles[{i}].marker_id" if s.obstacles[i].marker_id >= 0 else "obstacles"
+                raise ScenarioError(field_name, f"marker id {marker} (obstacle {i}) is not in "
+                                                f"{s.perception.marker_dictionary}, which has ids 0-{n_ids - 1}")
     if s.landing is not None:
         s.landing.validate("landing")

@@ -119,8 +119,8 @@ class PerceptionConfig:
             bad("fov_x_deg", f"must be in [1, 170] degrees, got {self.fov_x_deg}")
         for name in ("image_width", "image_height"):
             v = getattr(self, name)
-            if not isinstance(v, int) or not 16 <= v <= 8192:
-                bad(name, f"must be an integer in [16, 8192], got {v!r}")
+            if not isinstance(v, int) or not 16 <= v <= 4096:
+                bad(name, f"must be an integer in [16, 4096], got {v!r}")
         for name in ("camera_position", "camera_target"):
             v = getattr(self, name)
             if len(v) != 3 or not all(_finite(x) for x in v):

@@ -43,6 +43,11 @@ DICTIONARIES = {
     if hasattr(cv2.aruco, name)
 }
 
+def dictionary_size(name: str) -> int:
+    """Number of marker ids (0 … n − 1) in the ArUco dictionary ``name``."""
+    return int(cv2.aruco.getPredefinedDictionary(DICTIONARIES[name]).bytesList.shape[0])
+
+
 #: Plate thickness [m]. Thin, so the squashed copies of the texture on the side faces are a few
 #: pixels wide and never decode.
 PLATE_THICKNESS = 0.002

@@ -12,6 +12,10 @@ from pmaf_drake.errors import ScenarioError
 
 PLANNER_KINDS = ("cfp", "cf", "mfi", "apf", "none")
 ROUTE_MODES = ("pursuit", "waypoints")
+# Upper bounds on what sizes the rollouts (see PlannerConfig.validate).
+MAX_AGENTS = 100
+MAX_PRED_STEPS = 20_000
+MAX_ROUTE_POINTS = 10_000
 HEURISTIC_NAMES = ("goal_vector", "path_length", "obstacle_distance", "path_length_obstacle", "velocity",
                    "random")
 
@@ -179,8 +183,20 @@ class PlannerConfig:
                 f"got {self.body_margin!r}")
         if self.backend not in ("auto", "numpy", "numba"):
             err("backend", f"must be auto, numpy or numba, got '{self.backend}'")
-        if self.n_agents < 1:
-            err("n_agents", f"must be >= 1, got {self.n_agents}")
+        # Bounds on what sizes the rollouts' memory and time, checked before anything is sized by
+        # them: 100 agents x 20,000 steps is already some 100 times the 10 ms cycle's budget.
+        for name, lo, hi in (("n_agents", 1, MAX_AGENTS), ("max_pred_steps", 1, MAX_PRED_STEPS),
+                             ("prediction_multiple", 1, 1000), ("max_wait_cycles", 0, 1_000_000)):
+            value = getattr(self, name)
+            if not lo <= value <= hi:
+                err(name, f"must be an integer in [{lo}, {hi}], got {value}")
+        for name, hi in (("heuristics", MAX_AGENTS), ("route", MAX_ROUTE_POINTS),
+                         ("self_collision_spheres", 4 * 100), ("agent_k_circ_scale", MAX_AGENTS),
+                         ("agent_v_max_scale", MAX_AGENTS), ("agent_margin", MAX_AGENTS)):
+            if len(getattr(self, name)) > hi:
+                err(name, f"has {len(getattr(self, name))} entries; at most {hi}")
+        if isinstance(self.rate_hz, (int, float)) and self.rate_hz > 1000.0:
+            err("rate_hz", f"must be <= 1000 Hz (the controller's rate), got {self.rate_hz}")
         if self.cf_heuristic not in HEURISTIC_NAMES:
             err("cf_heuristic", f"must be one of {', '.join(HEURISTIC_NAMES)}, got '{self.cf_heuristic}'")
         for i, h in enumerate(self.heuristics):
@@ -208,14 +224,8 @@ class PlannerConfig:
             err("switching_hysteresis", f"must be in (0, 1], got {self.switching_hysteresis}")
         if self.jl_range_fraction > 1.0:
             err("jl_range_fraction", f"must be in (0, 1], got {self.jl_range_fraction}")
-        if self.max_pred_steps < 1:
-            err("max_pred_steps", f"must be >= 1, got {self.max_pred_steps}")
         if not (math.isfinite(self.max_lead) and self.max_lead >= 0.0):
             err("max_lead", f"must be a finite distance >= 0, got {self.max_lead}")
-        if self.max_wait_cycles < 0:
-            err("max_wait_cycles", f"must be >= 0, got {self.max_wait_cycles}")
-        if self.prediction_multiple < 1:
-            err("prediction_multiple", f"must be >= 1, got {self.prediction_multiple}")
         self._vec("initial_velocity", 3, err)
         lim = self._vec("workspace_limits", 6, err)
         for k, axis in enumerate("xyz"):
