@@ -52,6 +52,30 @@ class TrayWait:
         return ""
 
 
+# How often (simulated seconds) a run reports its progress to the ``progress`` callback.
+PROGRESS_PERIOD_S = 0.1
+
+
+def with_progress(monitor, progress, position_port, position_context, agent_port=None, agent_context=None):
+    """``monitor`` (a Simulator monitor) that also calls ``progress(t, position, best_agent)`` every
+    PROGRESS_PERIOD_S of simulated time: ``position`` the tray's (the absolute point's) position from
+    ``position_port``, ``best_agent`` the planner's best agent (or None without a planner)."""
+    from pydrake.systems.framework import EventStatus
+
+    state = {"next": 0.0}
+
+    def report(root_context):
+        status = monitor(root_context) if monitor is not None else EventStatus.Succeeded()
+        t = root_context.get_time()
+        if t >= state["next"]:
+            state["next"] = t + PROGRESS_PERIOD_S
+            agent = int(agent_port.Eval(agent_context)[0]) if agent_port is not None else None
+            progress(t, np.array(position_port.Eval(position_context))[:3], agent)
+        return status
+
+    return report
+
+
 @dataclass
 class RunResult:
     metrics: dict
@@ -60,22 +84,26 @@ class RunResult:
 
 
 def run(scenario: Scenario, mode: str = "full", meshcat=None, output_dir: Optional[Path] = None,
-        graphviz_file: Optional[str] = None, plots: bool = True) -> RunResult:
+        graphviz_file: Optional[str] = None, plots: bool = True, progress=None) -> RunResult:
+    """Runs ``scenario`` in ``mode``; writes plots and the Meshcat replay into ``output_dir`` (when
+    given) and the diagram's Graphviz source to ``graphviz_file``. ``progress(t, position,
+    best_agent)``, when given, is called every PROGRESS_PERIOD_S of simulated time."""
     if output_dir is not None:
         Path(output_dir).mkdir(parents=True, exist_ok=True)
     if mode == "point_mass":
-        return _run_point_mass(scenario, meshcat, output_dir, plots)
+        return _run_point_mass(scenario, meshcat, output_dir, plots, progress)
     if mode not in MODES:
         raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
-    return _run_full(scenario, meshcat, output_dir, graphviz_file, plots, kinematic=(mode == "kinematic"))
+    return _run_full(scenario, meshcat, output_dir, graphviz_file, plots, kinematic=(mode == "kinematic"),
+                     progress=progress)
 
 
-def _run_point_mass(scenario, meshcat, output_dir, plots) -> RunResult:
+def _run_point_mass(scenario, meshcat, output_dir, plots, progress=None) -> RunResult:
     from pmaf_drake.sim.point_mass import run_point_mass
 
     m = M.empty_metrics(scenario, "point_mass")
     t0 = time.perf_counter()
-    res = run_point_mass(scenario, meshcat=meshcat)
+    res = run_point_mass(scenario, meshcat=meshcat, progress=progress)
     wall = time.perf_counter() - t0
     pm = dict(res["metrics"] if "metrics" in res else res)
     timing = pm.pop("timing", {}) or {}
@@ -102,7 +130,8 @@ def _save_replay(meshcat, output_dir) -> None:
     Path(output_dir, "replay.html").write_text(html)
 
 
-def _run_full(scenario, meshcat, output_dir, graphviz_file, plots, kinematic: bool = False) -> RunResult:
+def _run_full(scenario, meshcat, output_dir, graphviz_file, plots, kinematic: bool = False,
+              progress=None) -> RunResult:
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import EventStatus
 
@@ -160,6 +189,12 @@ def _run_full(scenario, meshcat, output_dir, graphviz_file, plots, kinematic: bo
             return EventStatus.ReachedTermination(diagram, "goal reached and settled")
         return EventStatus.Succeeded()
 
+    if progress is not None and "controller" in station.systems:
+        ctrl = station.systems["controller"]
+        monitor = with_progress(monitor, progress, ctrl.GetOutputPort("absolute_position"),
+                                ctrl.GetMyContextFromRoot(context),
+                                planner.GetOutputPort("best_agent") if planner is not None else None,
+                                planner_context if planner is not None else None)
     if slac is None:
         simulator.set_monitor(monitor)
     if station.visualizer is not None:

@@ -76,8 +76,9 @@ def clearance_along(times, positions, source) -> np.ndarray:
     return out
 
 
-def run_point_mass(scenario, meshcat=None, start_position=None) -> dict:
+def run_point_mass(scenario, meshcat=None, start_position=None, progress=None) -> dict:
     """Simulates the planner alone until it reaches the goal or ``scenario.duration``; returns metrics.
+    ``progress(t, position, best_agent)``, when given, is called as the run goes (runner.with_progress).
 
     Success = reached and no collision of the 5 cm control sphere. The largest excursion beyond the
     scenario's (soft) workspace limits is reported separately (``workspace_violation_m``,
@@ -103,6 +104,11 @@ def run_point_mass(scenario, meshcat=None, start_position=None) -> dict:
             return EventStatus.ReachedTermination(planner, "goal reached")
         return EventStatus.DidNothing()
 
+    if progress is not None:
+        from pmaf_drake.runner import with_progress
+
+        monitor = with_progress(monitor, progress, planner.GetOutputPort("reference"), planner_context,
+                                planner.GetOutputPort("best_agent"), planner_context)
     simulator.set_monitor(monitor)
     recording = False
     if meshcat is not None:
