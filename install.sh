@@ -33,4 +33,7 @@ if [ "${1:-}" = "--test" ]; then
 else
   .venv/bin/python -m pip install --quiet -e .
 fi
+# Compile the numba kernels now, into their caches: the first run is then as fast as the later ones.
+echo "install.sh: compiling the kernels (about a minute, once)"
+.venv/bin/python -m pmaf_drake.warm | sed 's/^/install.sh: /'
 echo "install.sh: done (.venv/bin/python)"

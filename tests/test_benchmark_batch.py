@@ -186,7 +186,8 @@ def test_progress_bar_eta():
     now[0] = 20.0
     p.update({"status": "error"})
     line = buf.getvalue().strip().splitlines()[-1]
-    assert "2/4" in line and "ok 1 fail 1" in line and "ETA 00:20" in line and "00:20 elapsed" in line
+    # tqdm's meter: done/total [elapsed<remaining, ...]; 2 runs in 20 s leave 2 more, 20 s
+    assert "2/4" in line and "ok=1, fail=1" in line and "[00:20<00:20" in line
 
 
 def test_cli_run_with_fake(tmp_path):
@@ -197,7 +198,7 @@ def test_cli_run_with_fake(tmp_path):
                        env={**os.environ, "PYTHONPATH": os.pathsep.join(
                            [str(REPO / "tests")] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])})
     assert r.returncode == 0, r.stderr
-    assert "10/10" in r.stderr and "ETA" in r.stderr
+    assert "10/10" in r.stderr and "<00:00" in r.stderr     # tqdm: done/total [elapsed<remaining]
     rows = batch.read_csv(out / "results.csv")
     assert len(rows) == 10 and {r["scene_set"] for r in rows} == {"dynamic", "static"}
     assert len(list((out / "scenes").glob("*.yaml"))) == 2

@@ -84,7 +84,7 @@ def test_static_1_along_its_controller_route_touches_nothing(tmp_path):
 
 def test_hold_still_scene_is_stable(tmp_path):
     """Planner 'none': the arms hold the start pose; nothing drifts, the tray and cup stay put."""
-    r = subprocess.run([sys.executable, str(REPO / "run_scenario.py"), "--no-meshcat", "--no-plots",
+    r = subprocess.run([sys.executable, str(REPO / "run_scenario.py"), "--no-meshcat", "--no-plots", "--json",
                         "--scenario_text", "{duration: 3.0, planner: {kind: none}}", "--output", str(tmp_path)],
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
@@ -95,7 +95,7 @@ def test_hold_still_scene_is_stable(tmp_path):
     assert m["max_joint_acceleration_ratio"] is None  # no controller ran
     assert m["success"] is False and m["reached_goal"] is False   # holding never reaches the goal
     assert m["tray_at_goal"] is False
-    summary = json.loads(r.stdout.splitlines()[0])                 # the line the CLI prints
+    summary = json.loads(r.stdout.splitlines()[-1])                # the line --json prints
     assert summary["tray_at_goal"] is False and "min_clearance_body" in summary
     assert summary["failure_reason"] == m["failure_reason"]
     for key in ("planner_cycle_us", "controller_step_us"):

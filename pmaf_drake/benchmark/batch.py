@@ -224,26 +224,17 @@ def _save_cost_log(logs, task) -> None:
 # ----------------------------------------------------------------------------------------------
 
 
-def _hms(seconds: float) -> str:
-    if seconds is None or not math.isfinite(seconds):
-        return "--:--"
-    s = int(round(seconds))
-    h, m, s = s // 3600, (s % 3600) // 60, s % 60
-    return f"{h}:{m:02d}:{s:02d}" if h else f"{m:02d}:{s:02d}"
-
-
 class Progress:
-    """``[#####.....] 12/40  30% | ok 10 fail 2 | 01:02 elapsed, ETA 02:25``.
+    """The batch's progress bar, drawn by tqdm: ``12/40 [01:02<02:25, ok=10, fail=2]``.
 
-    On a terminal the line is redrawn in place; otherwise a line is printed every ``every`` percent
-    (and at the end), so logs stay short.
+    On a terminal the bar is redrawn in place; otherwise a line is printed every ``every`` percent
+    (and at the end), so logs stay short. ``clock`` times the elapsed time and the ETA of those lines.
     """
 
-    def __init__(self, total: int, stream=None, width: int = 30, every: float = 10.0, enabled: bool = True,
+    def __init__(self, total: int, stream=None, every: float = 10.0, enabled: bool = True,
                  clock: Callable[[], float] = time.monotonic):
         self.total = int(total)
         self.stream = stream if stream is not None else sys.stderr
-        self.width = width
         self.every = every
         self.enabled = enabled
         self.clock = clock
@@ -251,6 +242,11 @@ class Progress:
         self.done = self.ok = self.failed = 0
         self._last_pct = -1e9
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.bar = None
+        if enabled and self.tty:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=self.total, file=self.stream, unit="run", dynamic_ncols=True)
 
     def eta(self) -> Optional[float]:
         if self.done == 0:
@@ -259,11 +255,10 @@ class Progress:
         return elapsed / self.done * (self.total - self.done)
 
     def line(self) -> str:
-        frac = self.done / self.total if self.total else 1.0
-        n = int(round(frac * self.width))
-        elapsed = self.clock() - self.t0
-        return (f"[{'#' * n}{'.' * (self.width - n)}] {self.done}/{self.total} {100 * frac:3.0f}% | "
-                f"ok {self.ok} fail {self.failed} | {_hms(elapsed)} elapsed, ETA {_hms(self.eta())}")
+        from tqdm import tqdm
+
+        return tqdm.format_meter(self.done, self.total, self.clock() - self.t0, unit="run",
+                                 postfix=f"ok={self.ok}, fail={self.failed}", ncols=100)
 
     def update(self, row: Optional[dict] = None) -> None:
         self.done += 1
@@ -274,15 +269,17 @@ class Progress:
                 self.failed += 1
         if not self.enabled:
             return
-        pct = 100.0 * self.done / max(self.total, 1)
-        if self.tty:
-            self.stream.write("\r" + self.line())
+        if self.bar is not None:
+            self.bar.set_postfix(ok=self.ok, fail=self.failed, refresh=False)
+            self.bar.update(1)
             if self.done >= self.total:
-                self.stream.write("\n")
-        elif pct - self._last_pct >= self.every or self.done >= self.total:
+                self.bar.close()
+            return
+        pct = 100.0 * self.done / max(self.total, 1)
+        if pct - self._last_pct >= self.every or self.done >= self.total:
             self.stream.write(self.line() + "\n")
             self._last_pct = pct
-        self.stream.flush()
+            self.stream.flush()
 
     def start(self) -> None:
         if self.enabled:
