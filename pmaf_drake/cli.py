@@ -31,8 +31,8 @@ class _Parser(argparse.ArgumentParser):
 
 def _refuse(message: str):
     line = f"{PROG}: error: {message}".replace("\n", " ")
-    if len(line) > MAX_ERROR_CHARS:
-        line = line[: MAX_ERROR_CHARS - 3] + "..."
+    if len(line) >= MAX_ERROR_CHARS:
+        line = line[: MAX_ERROR_CHARS - 4] + "..."
     print(line, file=sys.stderr)
     raise SystemExit(2)
 
@@ -162,7 +162,7 @@ def main(argv=None) -> int:
         return 0
     except ScenarioError as e:  # refused by a part of the build: say so in the folder too
         _write_failure(folder, scenario, args.mode, f"refused: {e}", metrics)
-        print(f"{PROG}: error: {e}"[:MAX_ERROR_CHARS], file=sys.stderr)
+        print(f"{PROG}: error: {e}"[:MAX_ERROR_CHARS - 1], file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         _write_failure(folder, scenario, args.mode, "interrupted", metrics)

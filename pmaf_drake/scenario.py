@@ -153,7 +153,9 @@ def overlay_text(options: Optional[str] = None, text: Optional[str] = None) -> O
 def scenario_path(name: str) -> Path:
     path = SCENARIO_DIR / f"{name}.yaml"
     if not path.exists():
-        raise ScenarioError("name", f"no shipped scenario '{name}'; shipped: {', '.join(shipped_scenarios())}")
+        close = difflib.get_close_matches(str(name), shipped_scenarios(), n=3)
+        hint = f"did you mean {', '.join(close)}?" if close else "--list names them"
+        raise ScenarioError("--scenario_name", f"no shipped scenario '{_cut(name, 60)}'; {hint}")
     return path
 
 
@@ -169,8 +171,10 @@ def _type_name(tp) -> str:
 # are far above any real scene and far below what costs a user a noticeable time to refuse.
 MAX_SCENARIO_BYTES = 1 << 20       # 1 MiB of text
 MAX_YAML_DEPTH = 32                # nested mappings / sequences (a scenario needs 4)
-MAX_YAML_NODES = 200_000           # nodes after alias expansion (a 10,000-point route is 40,000)
+MAX_YAML_NODES = 100_000           # nodes after alias expansion (a 2,000-point route is 8,000)
 MAX_YAML_ALIASES = 1_000           # alias uses (`*name`)
+# Entries of any one list (Drake's yaml_load_typed reads about 2,000 route points a second here).
+MAX_LIST_ITEMS = 2_000
 # Upper bounds on values that size memory or time (the planner's and perception's own bounds are
 # in their config's validate()).
 MAX_DURATION_S = 3600.0
@@ -202,8 +206,10 @@ def _is_number(v) -> bool:
 _FLOAT_12 = re.compile(r"""^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$""")
 
 
-# libyaml's parser when PyYAML has it (a 1 MiB file in a fraction of a second), else PyYAML's own.
+# libyaml's parser and emitter when PyYAML has them (a 1 MiB file in a fraction of a second), else
+# PyYAML's own.
 _BaseLoader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+_Dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
 
 
 class _ScenarioLoader(_BaseLoader):
@@ -240,24 +246,46 @@ _ScenarioLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, 
 
 
 def _check_yaml_size(text: str, source: str) -> None:
-    """Refuses text whose size, nesting depth or alias expansion is out of bounds, before any
-    object is built from it: the event stream is walked once, counting every alias at the size of
-    the node it names (a 9-level 'billion laughs' is refused after its first few lines)."""
+    """Refuses text whose size, nesting depth, list lengths or alias expansion is out of bounds,
+    before any object is built from it: the event stream is walked once, counting every alias at
+    the size of the node it names (a 9-level 'billion laughs' is refused after its first lines)."""
     if len(text) > MAX_SCENARIO_BYTES:
         raise ScenarioError("<yaml>", f"{source} is {len(text)} characters; a scenario may have at most "
                                       f"{MAX_SCENARIO_BYTES}")
     sizes = {}          # anchor -> expanded node count
-    stack = []          # per open collection: [count, anchor]
+    stack = []          # per open collection: _Open
     total = aliases = 0
 
-    def add(n):
+    def child_path() -> str:
+        """The field path of the node that starts now (for messages)."""
+        if not stack:
+            return ""
+        top = stack[-1]
+        if top.is_map:
+            return f"{top.path}.{top.key}" if top.path else str(top.key)
+        return f"{top.path}[{top.items}]"
+
+    def add(n, count_in_total=True):
         nonlocal total
-        total += n
+        if count_in_total:
+            total += n
         if stack:
-            stack[-1][0] += n
+            top = stack[-1]
+            top.count += n
+            top.items += 1
+            if not top.is_map and top.items > MAX_LIST_ITEMS:
+                raise ScenarioError(_cut(top.path or "<root>"), f"has more than {MAX_LIST_ITEMS} entries; a "
+                                                                "list may have at most that many")
         if total > MAX_YAML_NODES:
             raise ScenarioError("<yaml>", f"{source} expands to more than {MAX_YAML_NODES} nodes (aliases "
                                           "counted at their size); a scenario needs far fewer")
+
+    def key_or_value(event) -> bool:
+        """In a mapping, every other node is a key: remember a scalar key; True if this was one."""
+        if stack and stack[-1].is_map and stack[-1].items % 2 == 0:
+            stack[-1].key = _cut(getattr(event, "value", "?"), 60)
+            return True
+        return False
 
     try:
         for event in yaml.parse(text, Loader=_BaseLoader):
@@ -265,8 +293,10 @@ def _check_yaml_size(text: str, source: str) -> None:
                 aliases += 1
                 if aliases > MAX_YAML_ALIASES:
                     raise ScenarioError("<yaml>", f"{source} uses more than {MAX_YAML_ALIASES} aliases")
+                key_or_value(event)
                 add(sizes.get(event.anchor, 1))
             elif isinstance(event, yaml.ScalarEvent):
+                key_or_value(event)
                 add(1)
                 if event.anchor is not None:
                     sizes[event.anchor] = 1
@@ -274,14 +304,30 @@ def _check_yaml_size(text: str, source: str) -> None:
                 if len(stack) >= MAX_YAML_DEPTH:
                     raise ScenarioError("<yaml>", f"{source} nests deeper than {MAX_YAML_DEPTH} levels "
                                                   f"(line {event.start_mark.line + 1})")
-                stack.append([1, event.anchor])
+                path = child_path()
+                key_or_value(event)
+                add(1)
+                stack.append(_Open(isinstance(event, yaml.MappingStartEvent), path, event.anchor))
             elif isinstance(event, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
-                count, anchor = stack.pop()
-                if anchor is not None:
-                    sizes[anchor] = count
-                add(count)
+                done = stack.pop()
+                if done.anchor is not None:
+                    sizes[done.anchor] = done.count
+                if stack:  # its nodes are in the total already; only its parent's size grows
+                    stack[-1].count += done.count - 1
     except yaml.YAMLError as e:
         raise ScenarioError("<yaml>", f"{source} is not valid YAML: {_yaml_problem(e)}") from None
+
+
+@dataclasses.dataclass
+class _Open:
+    """An open mapping or sequence of the event walk in _check_yaml_size."""
+
+    is_map: bool
+    path: str
+    anchor: Optional[str]
+    count: int = 1       # expanded nodes in it so far, itself included
+    items: int = 0       # nodes directly in it (a mapping: keys and values)
+    key: str = "?"
 
 
 def _yaml_problem(e: yaml.YAMLError) -> str:
@@ -326,6 +372,8 @@ def _check_node(node, tp, path: str):
     if origin is list:
         if not isinstance(node, list):
             raise ScenarioError(path, f"expected a list, got {_short(node)}")
+        if len(node) > MAX_LIST_ITEMS:
+            raise ScenarioError(path, f"has {len(node)} entries; a list may have at most {MAX_LIST_ITEMS}")
         return [_check_node(item, args[0], f"{path}[{i}]") for i, item in enumerate(node)]
     if tp is float:
         if not _is_number(node):
@@ -369,7 +417,7 @@ def _parse_yaml(text: str, source: str):
 
 def _load_typed(text: str, source: str, defaults: Optional[Scenario]) -> Scenario:
     data = _parse_yaml(text, source)
-    normalised = yaml.safe_dump(data, sort_keys=False, default_flow_style=True, width=1 << 20)
+    normalised = yaml.dump(data, Dumper=_Dumper, sort_keys=False, default_flow_style=True, width=1 << 20)
     try:
         if defaults is None:
             return yaml_load_typed(schema=Scenario, data=normalised)

@@ -15,7 +15,7 @@ ROUTE_MODES = ("pursuit", "waypoints")
 # Upper bounds on what sizes the rollouts (see PlannerConfig.validate).
 MAX_AGENTS = 100
 MAX_PRED_STEPS = 20_000
-MAX_ROUTE_POINTS = 10_000
+MAX_ROUTE_POINTS = 2_000
 HEURISTIC_NAMES = ("goal_vector", "path_length", "obstacle_distance", "path_length_obstacle", "velocity",
                    "random")
 
