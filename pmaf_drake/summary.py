@@ -80,7 +80,7 @@ def human_summary(m: dict, output_dir: Path | None = None, files=()) -> str:
 
     path = f"{_f(m.get('path_length_m'), '.2f', ' m')} long"
     err = m.get("final_goal_error_m")
-    if err is not None:
+    if err is not None and not m.get("landing"):  # a landing scene's goal is only SLAC's approach point
         at = m.get("tray_at_goal")
         path += f"; the tray ended {100 * err:.1f} cm from the goal" + (" (at the goal)" if at else
                                                                         " (short of it)" if at is False else "")

@@ -35,7 +35,7 @@ def test_full_loop_succeeds(name, tmp_path):
     _check_paper_success(m)
     assert m["planner"] == "cfp"
     assert m["timing"]["controller_step_us"]["median"] > 0
-    # the commanded joint accelerations against the Panda's limits are reported (README, Controller)
+    # the commanded joint accelerations against the Panda's limits are reported (docs/controller.md)
     assert m["max_joint_acceleration_ratio"] > 0 and m["joint_acceleration_over_limit_s"] >= 0
     tm = m["timing"]
     assert 0 < tm["cpu_time_s"] <= tm["wall_time_s"] * 1.01  # one thread's CPU time, within the wall time
@@ -43,7 +43,7 @@ def test_full_loop_succeeds(name, tmp_path):
 
 
 def test_clearance_guard_keeps_the_whole_body_clear(tmp_path):
-    """dual_arm_trap touches an obstacle with the defaults (the tray, README's shipped-scene table);
+    """dual_arm_trap touches an obstacle with the defaults (the tray, docs/controller.md, the shipped scenes);
     with the clearance guard nothing does and the tray still reaches the goal with the cup."""
     sc = load_scenario(name="dual_arm_trap", text="{controller: {clearance_guard: true}}")
     m = run(sc, mode="full", output_dir=tmp_path, plots=False).metrics
@@ -58,7 +58,7 @@ def test_clearance_guard_keeps_the_whole_body_clear(tmp_path):
 
 def test_static_2_along_its_whole_body_carry_touches_nothing(tmp_path):
     """dual_arm_static_2 touches an obstacle with the defaults and stops 56 cm short with the guard
-    alone (README, the shipped-scene tables); along its whole-body carry (planner.route) with the
+    alone (docs/controller.md and docs/contact-free.md); along its whole-body carry (planner.route) with the
     guard the tray reaches the goal with the cup and nothing touches."""
     m = run(load_scenario(name="dual_arm_static_2_carry"), mode="full", output_dir=tmp_path, plots=False).metrics
     assert m["collision"] is False and m["contacts"] == {}
@@ -133,7 +133,7 @@ def test_a_generated_scene_keeps_its_cup_with_the_damped_absolute_projector(tmp_
 
 def test_the_control_sphere_guard_keeps_a_lagging_tray_out_of_the_obstacle(tmp_path):
     """gen_s1_084 (generator seed 1, scene 84) in full mode with `five_options`: the tray lags a plan
-    the arms cannot follow and carries its control sphere deep into an obstacle (README, Benchmark,
+    the arms cannot follow and carries its control sphere deep into an obstacle (docs/benchmark.md,
     "The control-sphere guard": 17.5 cm). With `six_options` (the clearance guard on the control
     sphere alone) the executed sphere stays clear by the metrics' own distance, and the run succeeds."""
     from pmaf_drake.benchmark.generator import generate_scene

@@ -45,7 +45,7 @@ def test_the_scenarios_cup_model_is_the_one_simulated():
         diagram, plant = plant_speed.build_replay(scenario, None, None, hold=True)
         assert _contacts_after(diagram, plant) == expected, cup
         # the station holding its start pose (the closed loop's start-up transient rocks the cup
-        # for its first 0.5 s, README Controller)
+        # for its first 0.5 s, docs/controller.md)
         station = build_station(load_scenario(text=f"{{planner: {{kind: none}}, {cup_text}}}" if cup
                                               else "{planner: {kind: none}}"))
         assert _contacts_after(station.diagram, station.plant) == expected, cup

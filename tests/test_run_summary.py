@@ -51,6 +51,7 @@ def test_the_summary_of_the_whole_task_and_of_a_landing_and_a_camera():
                                               "detection_rate": 0.82, "never_seen": [1, 2]}))
     assert "failed (the whole task): an obstacle touched; paper criterion: success" in text
     assert "landed: peak force 34.4 N, tilt error 0.013° at release" in text
+    assert "from the goal" not in text                   # the goal was only the landing's approach point
     assert "position error 1.7 mm median (p95 3.6 mm), detection rate 0.82" in text
     assert "never seen: obstacle(s) [1, 2]" in text
 

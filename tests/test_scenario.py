@@ -117,7 +117,7 @@ FIVE = ("{planner: {reach_penalty: 1000, w_reach: 100, obstacle_lead_time: 0.15,
 
 def test_option_sets_are_the_readme_commands():
     assert {"four_options", "five_options", "six_options"} <= set(shipped_options())
-    # the README's full-mode rows were run with these --scenario_text values
+    # docs/benchmark.md's full-mode rows were run with these --scenario_text values
     for name in PAPER_SCENES:
         assert load_scenario(name=name, text=overlay_text("five_options")) == load_scenario(name=name, text=FIVE)
     four = FIVE.replace(", joint_limit_margin: 0.02", "")

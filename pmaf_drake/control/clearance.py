@@ -2,7 +2,7 @@
 cup may come closer to an obstacle than a set clearance.
 
 The paper guards only the control point's 5 cm ball (§III). In the full loop the arms, the tray and
-the cup then pass through obstacles (README, Controller). This guard is a set-based task of the
+the cup then pass through obstacles (docs/contact-free.md). This guard is a set-based task of the
 controller's kind, d_i ≥ d_s for every pair i of (robot primitive, obstacle), placed just below the
 relative pose and the tray's tilt: after the task-priority step has produced q̇, the smallest
 change Δq̇ is added that

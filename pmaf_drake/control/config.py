@@ -137,7 +137,7 @@ class ControllerConfig:
     # blocked joints at their activation boundary instead of also centring every joint (the
     # authors' code centres, u = κ J_q#(-½ s)). Centring above the funnel pulls the tray off the
     # reference until the joints are back inside the release band, the funnel then drives them out
-    # again: a limit cycle at ≈ 10 Hz near a joint limit that shakes the cup off (README). Holding
+    # again: a limit cycle at ≈ 10 Hz near a joint limit that shakes the cup off (docs/controller.md). Holding
     # is the set-based view (the task kept at its boundary while active); the centring still acts
     # whenever the task is below the absolute one. Off with switching false (the fixed order).
     # What it buys is safety, not reach: on 100 generated scenes it keeps the cup on in 24 more runs,
@@ -204,7 +204,7 @@ class ControllerConfig:
     # (max_tray_acceleration) continues from the tray velocity the guard let through, so that the
     # task's correction ramps up when the guard lets go instead of jumping to what it accumulated.
     # Off: on the shipped scenes it cuts the commanded joint accelerations from 85-227 to 6-10 times
-    # the Panda's limits in five of six, but dyn 2 then ends short and dyn 3 loses its cup (README).
+    # the Panda's limits in five of six, but dyn 2 then ends short and dyn 3 loses its cup (docs/contact-free.md).
     guard_resets_tray_velocity: bool = False
 
     # --- prioritised resolution ---

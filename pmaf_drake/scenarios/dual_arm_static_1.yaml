@@ -41,7 +41,7 @@ planner:
   w_workspace: 1.0
   workspace_limits: [1.0, -1.0, 0.3, -0.3, 1.1, 0.2]
 # Where a camera sees all nine markers (perception: {source: camera}; an addition of ours, the
-# authors' scenes have no camera; README, Perception, "Static scenes"): behind the robots and
+# authors' scenes have no camera; docs/perception.md, "Static scenes"): behind the robots and
 # above, 8 cm markers, 1280 x 960. Unused with the default ground truth.
 perception:
   camera_position: [-2.2, 0.0, 1.6]

@@ -7,7 +7,7 @@
 # point as searched (route_mode: waypoints), the narrower joint-limit band it was searched with
 # (controller.joint_limit_margin 0.02, one of the five options: the cup then slides half as far and
 # the tray tilts within its 5 deg) and a longer duration.
-# README, Controller section: "Static 1 along a controller route".
+# docs/contact-free.md, "Static 1 along a controller route".
 name: dual_arm_static_1_carry
 description: 'Dual Arm Static 1 along a controller route (planner.route, route_mode: waypoints).'
 duration: 60.0
@@ -221,7 +221,7 @@ planner:
 controller:
   joint_limit_margin: 0.02
 # Where a camera sees all nine markers (perception: {source: camera}; an addition of ours, the
-# authors' scenes have no camera; README, Perception, "Static scenes"): behind the robots and
+# authors' scenes have no camera; docs/perception.md, "Static scenes"): behind the robots and
 # above, 8 cm markers, 1280 x 960. Unused with the default ground truth.
 perception:
   camera_position: [-2.2, 0.0, 1.6]

@@ -46,7 +46,7 @@ landing:
   target_xy: [0.5, 0.0]
   rough_height_m: 0.612
 # Where a camera sees all nine markers (perception: {source: camera}; an addition of ours, the
-# authors' scenes have no camera; README, Perception, "Static scenes"): behind the robots and
+# authors' scenes have no camera; docs/perception.md, "Static scenes"): behind the robots and
 # above, 8 cm markers, 1280 x 960. Unused with the default ground truth.
 perception:
   camera_position: [-2.2, 0.0, 1.6]

@@ -30,7 +30,7 @@ planner:
   w_workspace: 10.0
   workspace_limits: [1.0, -1.0, 0.1, -0.1, 1.4, 0.2]
 # Where a camera sees all four markers (perception: {source: camera}; an addition of ours, the
-# authors' scenes have no camera; README, Perception, "Static scenes"): the default place, 8 cm
+# authors' scenes have no camera; docs/perception.md, "Static scenes"): the default place, 8 cm
 # markers, 1280 x 960. Unused with the default ground truth.
 perception:
   marker_size: 0.08

@@ -6,7 +6,7 @@
 # it leaves the workspace limits, y +-0.1, to y -0.26), and the whole-body clearance guard, which keeps
 # the robot, tray and cup 1 cm clear where the controller's postures differ from the carry's
 # (with guard_resets_tray_velocity, below).
-# README, Controller section: "The carry in the loop".
+# docs/contact-free.md, "The carry in the loop".
 name: dual_arm_static_2_carry
 description: 'Dual Arm Static 2 along its whole-body carry (planner.route) with the clearance guard.'
 duration: 40.0
@@ -137,10 +137,10 @@ planner:
 controller:
   clearance_guard: true
   # the absolute task's rate limit continues from the tray velocity the guard let through: the
-  # commanded joint accelerations then reach 6 times the Panda's limits instead of 105 (README)
+  # commanded joint accelerations then reach 6 times the Panda's limits instead of 105 (docs/contact-free.md)
   guard_resets_tray_velocity: true
 # Where a camera sees all four markers (perception: {source: camera}; an addition of ours, the
-# authors' scenes have no camera; README, Perception, "Static scenes"): the default place, 8 cm
+# authors' scenes have no camera; docs/perception.md, "Static scenes"): the default place, 8 cm
 # markers, 1280 x 960. Unused with the default ground truth.
 perception:
   marker_size: 0.08

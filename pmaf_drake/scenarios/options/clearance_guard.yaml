@@ -1,4 +1,4 @@
-# The whole-body clearance guard (controller section of the README, "Whole-body clearance guard"):
+# The whole-body clearance guard (docs/contact-free.md, "The whole-body clearance guard"):
 # every collision shape of the arms, the tray and the cup, and the paper's control sphere, kept
 # 1 cm clear of every obstacle by a barrier condition on the controller's joint velocity, in the
 # nullspace of the relative pose and the tray's tilt.

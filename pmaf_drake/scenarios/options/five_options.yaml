@@ -1,6 +1,6 @@
-# The four options and a narrower joint-limit band: the best full-mode rows of the README
+# The four options and a narrower joint-limit band: the best full-mode rows of docs/benchmark.md
 # (seed 0: 98 % success, seed 1: 92 %, seed 2: 99 %; the defaults: 79 / 66 / 72 %); all six shipped
-# scenes end at the goal with the cup kept (README, "The planner's reach map down to the table").
+# scenes end at the goal with the cup kept (docs/planner.md, "Reach-aware cost").
 #   run_scenario.py --options five_options ...
 #   python -m pmaf_drake.benchmark run --options five_options ...
 # Not the default: none of it is the paper's method, and it is short of 97 % on seed 1.

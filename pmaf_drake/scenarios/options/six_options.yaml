@@ -1,9 +1,9 @@
-# The five options and a clearance guard on the paper's control sphere alone (README, Controller,
-# "Whole-body clearance guard", clearance_shapes): the controller keeps the tray's 5 cm control
+# The five options and a clearance guard on the paper's control sphere alone (docs/contact-free.md,
+# "The whole-body clearance guard", clearance_shapes): the controller keeps the tray's 5 cm control
 # sphere out of every obstacle even where the tray lags a plan the arms cannot follow, and leaves
 # the rest of the body to the planner, as the paper does. Full mode, 100 generated scenes: 100 %
 # success (seed 0), 98 % (seed 1), 99 % (seed 2); five_options 98 / 92 / 99 %, the defaults
-# 79 / 66 / 72 % (README, Benchmark, "The control-sphere guard").
+# 79 / 66 / 72 % (docs/benchmark.md, "The control-sphere guard").
 #   run_scenario.py --options six_options ...
 #   python -m pmaf_drake.benchmark run --options six_options ...
 # Not the default: none of it is the paper's method.
