@@ -86,7 +86,8 @@ def test_the_progress_line_shows_time_speed_distance_and_agent(monkeypatch):
 
 
 def test_a_run_reports_its_progress_every_tenth_of_a_second():
-    from pmaf_drake.runner import PROGRESS_PERIOD_S, run
+    from pmaf_drake.runner import run
+    from pmaf_drake.sim.progress import PROGRESS_PERIOD_S
 
     calls = []
     scenario = load_scenario(name="dual_arm_trap", text="{duration: 2.0}")

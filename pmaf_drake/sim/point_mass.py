@@ -78,7 +78,7 @@ def clearance_along(times, positions, source) -> np.ndarray:
 
 def run_point_mass(scenario, meshcat=None, start_position=None, progress=None) -> dict:
     """Simulates the planner alone until it reaches the goal or ``scenario.duration``; returns metrics.
-    ``progress(t, position, best_agent)``, when given, is called as the run goes (runner.with_progress).
+    ``progress(t, position, best_agent)``, when given, is called as the run goes (sim.progress.with_progress).
 
     Success = reached and no collision of the 5 cm control sphere. The largest excursion beyond the
     scenario's (soft) workspace limits is reported separately (``workspace_violation_m``,
@@ -105,7 +105,7 @@ def run_point_mass(scenario, meshcat=None, start_position=None, progress=None) -
         return EventStatus.DidNothing()
 
     if progress is not None:
-        from pmaf_drake.runner import with_progress
+        from pmaf_drake.sim.progress import with_progress
 
         monitor = with_progress(monitor, progress, planner.GetOutputPort("reference"), planner_context,
                                 planner.GetOutputPort("best_agent"), planner_context)
