@@ -1,6 +1,6 @@
 """Cooperative dual task space (paper §V) for the two Pandas, plain numpy.
 
-Conventions (binding; see also docs/readme-kinematics.md)
+Conventions (binding; see also docs/kinematics.md)
 --------------------------------------------------------
 * Joint vector ``q = [q_left(7), q_right(7)]``; robot 1 = left arm, robot 2 = right arm.  Every
   x14 Jacobian has its columns in this order.
@@ -48,7 +48,7 @@ Sign of the absolute frame: x_r and -x_r are the same relative pose but have dif
 roots (absolute frames 180 deg apart about the relative axis).  We follow DQ Robotics (no sign
 normalisation, continuous in q).  At the start joints w(x_r) = -0.1615, which gives a different
 absolute orientation / tilt reference than the numbers in reference facts §1.4 (those belong to
--x_r); the absolute position is the same.  See docs/readme-kinematics.md.
+-x_r); the absolute position is the same.  See docs/kinematics.md.
 * Error primitive (48): :func:`tilt_error` ``f = |l_d - l|^2``, ``J_f = -2 (l_d - l)^T J_l``.
 """
 from __future__ import annotations

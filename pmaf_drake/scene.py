@@ -54,7 +54,7 @@ CUP_URLS = {
 }
 """Cup models by ``simulation.cup_contact``: eight point contacts under the bottom (default; the plant
 step costs about 0.6x as much) or a compliant-hydroelastic cylinder (its contact surface with the tray
-has ~40 faces; a rocked cup stays put on it where the feet walk, README Models)."""
+has ~40 faces; a rocked cup stays put on it where the feet walk, docs/models.md)."""
 
 TIME_STEP = 1e-3
 """Plant step [s] (discrete plant; the weld constraints need one)."""

@@ -428,7 +428,7 @@ def test_joint_limit_band_sets_where_the_task_activates():
     """joint_limit_margin is the activation band: the joint-limit task comes on at the first step
     where a joint moving outward has reached |n| = 1 - margin of its half range (n the normalised
     offset from mid-range), not before, and the joint stays inside its limit. A narrower band lets
-    the joints go that much farther (what the README's fifth option uses)."""
+    the joints go that much farther (what the fifth option uses, docs/running.md)."""
     reach = {}
     for margin in (0.05, 0.02):
         q_max = Q_MAX.copy()

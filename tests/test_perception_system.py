@@ -325,7 +325,7 @@ def test_static_scenes_hidden_markers_are_named_and_the_scenes_cameras_see_them_
     camera (16 cm markers, 640 x 480) the plates of some of them are cut by their neighbours and
     never decode, and the run says so (``never_seen``; the planner and the guard did not know of
     them). The static scenes' own camera settings (8 cm markers at 1280 x 960; static 1's camera
-    behind the robots and above) see every marker (README, Perception, "Static scenes")."""
+    behind the robots and above) see every marker (docs/perception.md, "Static scenes")."""
     from pmaf_drake.runner import run
     from pmaf_drake.scenario import load_scenario
 

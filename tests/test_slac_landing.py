@@ -40,7 +40,7 @@ def test_internal_squeeze_does_not_trigger_contact():
     assert contact_detected(d_right, cfg.force_threshold_n, cfg.moment_threshold_nm)
     # combined: inside a fifth of the thresholds (measured 1.8 N, 0.03 N m). Known issue: held
     # longer, the combined estimate drifts (-8.7 N in x after 1.4 s) while the harness
-    # controller winds up against the welds; see docs/readme-landing.md.
+    # controller winds up against the welds; see docs/landing.md.
     assert np.max(np.abs(d_comb[:3])) < 2.0 and np.max(np.abs(d_comb[3:])) < 0.6
     sc = h.slac.GetMyContextFromRoot(root)
     assert h.slac.GetOutputPort("contact").Eval(sc)[0] == 0.0

@@ -131,7 +131,7 @@ class ControllerConfig:
     joint_limit_exponent: int = 1
     # rad/s cap on the centring velocity (inf-norm), applied before its projection into the
     # self-motion: near a limit it binds, so with the normalised centring a higher gain changes
-    # little unless this is raised too (docs/readme-benchmark.md, "a stronger joint-limit centring").
+    # little unless this is raised too (docs/experiments.md, "The stuck trays").
     joint_limit_max_speed: float = 5.0
     # While the joint-limit task is active (with switching: placed above the absolute task), hold the
     # blocked joints at their activation boundary instead of also centring every joint (the
@@ -171,7 +171,7 @@ class ControllerConfig:
     # while the joint-limit task is active (above the absolute one) the yaw stays last. Not the
     # default: on the 100 generated scenes it succeeds in 74 runs against 72 but brings the tray to
     # the goal in 57 against 55 (within the scenes' spread), and it loses the cup of the shipped
-    # `dual_arm_dyn_2` (31 mm slide; docs/readme-benchmark.md, 2026-12-20). False: the yaw last.
+    # `dual_arm_dyn_2` (31 mm slide; docs/controller.md). False: the yaw last.
     yaw_above_centring: bool = False
     yaw_damping: float = 0.01
 

@@ -138,7 +138,7 @@ class PlannerConfig:
     backend: str = "auto"
     # numba backend: roll the n_a predictive agents out on all cores (identical results). Off by
     # default: on this 2-core machine the worker threads slow the rest of the loop more than they
-    # save (static 1: real-time factor 0.64 with, 0.74 without; README Speed).
+    # save (static 1: real-time factor 0.64 with, 0.74 without; docs/performance.md).
     parallel: bool = False
     # Start each cycle's prediction at the end of the cycle before, in a worker thread, guessing that
     # the obstacles do not change; a cycle whose inputs differ recomputes, so results are identical
@@ -157,7 +157,7 @@ class PlannerConfig:
     # themselves, one after the other, each held until the measured tray is within route_tolerance
     # (m) of it, then the goal (an extension for static scenes: the fields and the agents' prediction
     # are not used; a route of python -m pmaf_drake.tools.controller_route, searched with the
-    # controller driven exactly so, README "Static 1 along a controller route").
+    # controller driven exactly so, docs/contact-free.md, "Static 1 along a controller route").
     route_mode: str = "pursuit"
     route_tolerance: float = 0.005
 

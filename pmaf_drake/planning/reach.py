@@ -46,7 +46,7 @@ Q_HALF = 0.5 * (Q_MAX - Q_MIN)
 # x (from, to, step), y, z of the planner's map: x and y the generated scenes' workspace limits, z
 # from the table up to their upper limit. Beyond it the map reads its nearest edge point; at the
 # sides (|y| > 0.3) that overstates the reach at the start yaw, which stands in for the few degrees
-# the arms turn the tray there (docs/readme-benchmark.md, "The reach map over a wider grid"). Below
+# the arms turn the tray there (docs/experiments.md, "The stuck trays"). Below
 # the workspace floor (z < 0.2) the map holds the arms' own reach (since 2026-12-21).
 DEFAULT_GRID = ((-1.0, 1.0, 0.05), (-0.3, 0.3, 0.1), (0.0, 1.1, 0.05))
 # The route check's grid (tools/feasibility.py); the planner's map is cut from it. Beyond the

@@ -2,7 +2,7 @@
 dual-arm controller, without the planner and without the CoSTP controller.
 
 It exists to test and measure SLAC on its own (the landing study of the paper, §X-C); the full
-task wires SLAC into ``CostpController`` instead (see docs/readme-landing.md). The harness
+task wires SLAC into ``CostpController`` instead (see docs/landing.md). The harness
 controller is a plain damped-least-squares resolved-rate controller of 12 stacked task rows on the
 commanded joints (as the authors' kinematic controller integrates its own q):
 

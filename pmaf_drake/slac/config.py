@@ -89,7 +89,7 @@ class LandingConfig:
     # Dead-zone half widths f_o (landing study: 6 N for forces, 1.5 N·m for moments).
     force_dead_zone_n: float = 6.0
     moment_dead_zone_nm: float = 1.5
-    # Damping gain k_ω (landing study: 0.5; see docs/readme-landing.md for why our default differs).
+    # Damping gain k_ω (landing study: 0.5; see docs/landing.md for why our default differs).
     k_omega: float = 20.0
     # Which ω Eq. (52) damps: "commanded" (the absolute angular velocity the admittance commands,
     # i.e. the controller's kinematic model, as in the authors' kinematic CoSTP) or "measured"
