@@ -14,7 +14,7 @@ from typing import Optional
 import numpy as np
 
 from pmaf_drake import metrics as M
-from pmaf_drake.scenario import CONTROL_POINT_RADIUS, MODES, Scenario, start_absolute_position
+from pmaf_drake.scenario import CONTROL_POINT_RADIUS, MODES, Scenario, start_absolute_position, validate_for_mode
 from pmaf_drake.sim.progress import with_progress
 
 # After the planner reports the goal reached, keep simulating this long so the tray settles.
@@ -65,12 +65,13 @@ def run(scenario: Scenario, mode: str = "full", meshcat=None, output_dir: Option
     """Runs ``scenario`` in ``mode``; writes plots and the Meshcat replay into ``output_dir`` (when
     given) and the diagram's Graphviz source to ``graphviz_file``. ``progress(t, position,
     best_agent)``, when given, is called every PROGRESS_PERIOD_S of simulated time."""
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+    validate_for_mode(scenario, mode)  # e.g. a landing in point-mass mode: refused, never dropped
     if output_dir is not None:
         Path(output_dir).mkdir(parents=True, exist_ok=True)
     if mode == "point_mass":
         return _run_point_mass(scenario, meshcat, output_dir, plots, progress)
-    if mode not in MODES:
-        raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
     return _run_full(scenario, meshcat, output_dir, graphviz_file, plots, kinematic=(mode == "kinematic"),
                      progress=progress)
 

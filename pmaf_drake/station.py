@@ -32,8 +32,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
-from pmaf_drake.errors import ScenarioError
-from pmaf_drake.scenario import Scenario, start_absolute_position
+from pmaf_drake.scenario import Scenario, start_absolute_position, validate_for_mode
 from pmaf_drake.scene import (add_dual_panda_scene, guard_primitives, planner_body_boxes, planner_reach_map,
                               start_desired_state, surface_pose)
 from pmaf_drake.slac.config import LandingConfig
@@ -363,14 +362,8 @@ def loggers_and_visualizers(scenario: Scenario, meshcat=None) -> Callable:
 
 
 def _check_mode(scenario: Scenario, kinematic: bool) -> None:
-    if not kinematic:
-        return
-    if scenario.landing is not None:
-        raise ScenarioError("landing", "a landing needs the plant's contact forces: run it in full mode, "
-                                       "not kinematic mode")
-    if scenario.planner.kind == "none":
-        raise ScenarioError("planner.kind", "'none' has no controller to drive the kinematic arms: "
-                                            "run it in full mode")
+    """The scenario's refusals for the mode (scenario.validate_for_mode, the one place they live)."""
+    validate_for_mode(scenario, "kinematic" if kinematic else "full")
 
 
 def build_station(scenario: Scenario, meshcat=None, kinematic: bool = False,

@@ -149,3 +149,6 @@ def test_kinematic_mode_refuses_what_needs_the_plant():
         run(load_scenario(name="dual_arm_static_1", text="{planner: {kind: none}}"), mode="kinematic", plots=False)
     with pytest.raises(ValueError, match="mode must be one of"):
         run(load_scenario(name="dual_arm_static_1"), mode="kinematics", plots=False)
+    # point-mass mode refuses a landing as kinematic mode does (it used to drop it silently)
+    with pytest.raises(ScenarioError, match="landing"):
+        run(load_scenario(name="dual_arm_landing"), mode="point_mass", plots=False)
