@@ -325,13 +325,44 @@ def add_loggers(builder, station: Station, period: float = LOG_PERIOD) -> None:
         station.loggers[name] = sink
 
 
-def add_visualizers(builder, station: Station, meshcat, publish_period: float, route=None) -> None:
-    """Meshcat: the scene, every agent's predicted path (``route``, an (N, 3) polyline, drawn too) and
-    the task stack as sliders."""
+def scene_view_points(plant, instances) -> np.ndarray:
+    """Where the bodies of ``instances`` are at the plant's default state (the start): what the
+    camera must frame."""
+    context = plant.CreateDefaultContext()
+    return np.array([plant.EvalBodyPoseInWorld(context, plant.get_body(i)).translation()
+                     for inst in instances for i in plant.GetBodyIndices(inst)])
+
+
+def add_visualizers(builder, station: Station, meshcat, publish_period: float, route=None, goal=None,
+                    obstacles=(), t_end: float = 0.0) -> None:
+    """Meshcat: the scene (MeshcatVisualizer), the camera framing the robots, the tray, the cup, the
+    goal and the obstacles until ``t_end`` (a three-quarter view), the goal marker (``goal``, the
+    scenario's goal section), no axes or grid, every agent's predicted path (``route``, an (N, 3)
+    polyline, drawn too) and the task-stack panel. Everything but the camera is also recorded for
+    the replay (:mod:`pmaf_drake.systems.meshcat_view`)."""
+    from pmaf_drake.systems import meshcat_view as mv
+
     meshcat.Delete()
+    meshcat.Delete(mv.HUD)
     station.meshcat = meshcat
     station.visualizer = MeshcatVisualizer.AddToBuilder(
         builder, station.scene_graph, meshcat, MeshcatVisualizerParams(publish_period=publish_period))
+    mv.hide_helpers(meshcat)
+    scene = station.scene
+    instances = [scene.left, scene.right, scene.tray, scene.cup] + (
+        [scene.landing_surface] if scene.landing_surface is not None else [])
+    core = [scene_view_points(station.plant, instances)]
+    context = station.plant.CreateDefaultContext()
+    targets = [station.plant.EvalBodyPoseInWorld(context, body).translation()
+               for body in (scene.tray_body, scene.cup_body)]
+    if goal is not None:
+        mv.draw_goal(meshcat, goal.position)
+        core.append(np.asarray(goal.position, float)[None])
+        targets.append(np.asarray(goal.position, float))
+    if route is not None:
+        core.append(np.asarray(route, float).reshape(-1, 3))
+    mv.frame_camera(meshcat, mv.framing_points(np.vstack(core), mv.obstacle_extent_points(obstacles, t_end)),
+                    targets=targets, obstacles=mv.obstacles_at_start(obstacles))
     planner, controller = station.systems.get("planner"), station.systems.get("controller")
     if planner is None:
         return
@@ -342,6 +373,7 @@ def add_visualizers(builder, station: Station, meshcat, publish_period: float, r
     station.systems["planner_visualizer"] = viz
     tviz = builder.AddNamedSystem("task_stack_visualizer", TaskStackVisualizer(meshcat))
     builder.Connect(controller.GetOutputPort("task_stack"), tviz.GetInputPort("task_stack"))
+    station.systems["task_stack_visualizer"] = tviz
 
 
 def planned_route(scenario: Scenario):
@@ -357,7 +389,8 @@ def loggers_and_visualizers(scenario: Scenario, meshcat=None) -> Callable:
         add_loggers(builder, station)
         if meshcat is not None:
             add_visualizers(builder, station, meshcat, scenario.simulation.publish_period,
-                            route=planned_route(scenario))
+                            route=planned_route(scenario), goal=scenario.goal, obstacles=scenario.obstacles,
+                            t_end=scenario.duration)
     return attach
 
 

@@ -21,6 +21,15 @@ CLEARANCE_SHAPES = ("all", "control_sphere")
 
 #: Task names, in the order used for every per-task array (activations, errors, logging).
 TASK_NAMES = ("relative_pose", "absolute_funnel", "tilt", "joint_limits", "singular_value")
+#: How the tasks are named and coloured in the plots and in Meshcat's task-stack panel (paper Fig. 7:
+#: blue relative pose, orange absolute distance, yellow tilt, purple joint limits), the extra tasks
+#: of the controller's ``task_stack`` output included.
+TASK_LABELS = {"relative_pose": "relative pose", "absolute_funnel": "absolute distance (funnel)",
+               "tilt": "tray tilt", "joint_limits": "joint limits", "singular_value": "sigma_min (singularity)",
+               "clearance_guard": "clearance guard", "tray_yaw": "tray yaw"}
+TASK_COLORS = {"relative_pose": "#1f77b4", "absolute_funnel": "#ff7f0e", "tilt": "#e6c619",
+               "joint_limits": "#8c4fbf", "singular_value": "#2ca02c", "clearance_guard": "#d62728",
+               "tray_yaw": "#17becf"}
 #: Short aliases accepted in `priority_order` / `fixed_order`.
 TASK_ALIASES = {
     "rel": "relative_pose", "relative": "relative_pose", "relative_pose": "relative_pose",

@@ -17,16 +17,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from pmaf_drake.control.config import TASK_NAMES  # noqa: E402
+from pmaf_drake.control.config import TASK_COLORS, TASK_LABELS, TASK_NAMES  # noqa: E402
 from pmaf_drake.control.costp import (ACT_SLICE, ERR_SLICE, RADIUS_IDX, RANK_SLICE,  # noqa: E402
                                       REL_ROT_IDX)
-
-# Colours of Fig. 7: blue relative pose, orange absolute distance, yellow tilt, purple joint limits.
-TASK_COLORS = {"relative_pose": "#1f77b4", "absolute_funnel": "#ff7f0e", "tilt": "#e6c619",
-               "joint_limits": "#8c4fbf", "singular_value": "#2ca02c"}
-TASK_LABELS = {"relative_pose": "relative pose", "absolute_funnel": "absolute distance (funnel)",
-               "tilt": "tray tilt", "joint_limits": "joint limits", "singular_value": "σ_min"}
-
 
 def _check(t, a, cols, name):
     t = np.asarray(t, float).reshape(-1)
