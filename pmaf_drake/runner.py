@@ -189,6 +189,10 @@ def _run_full(scenario, meshcat, output_dir, graphviz_file, plots, kinematic: bo
     wall, cpu = time.perf_counter() - t0, time.thread_time() - c0
     process_cpu = time.process_time() - pc0
     if station.visualizer is not None:
+        from pmaf_drake.systems.planner_viz import finish_drawing
+
+        finish_drawing(diagram, context, [station.systems.get("planner_visualizer"),
+                                          station.systems.get("task_stack_visualizer")])
         station.visualizer.StopRecording()
         station.visualizer.PublishRecording()
         if output_dir is not None:

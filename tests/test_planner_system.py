@@ -117,9 +117,10 @@ def test_visualizer_draws_every_agent_and_the_executed_path():
                                                                         np.full((2, 3), 0.1), np.zeros((2, 3))))
     diagram.GetInputPort("absolute_position").FixValue(context, [-0.6, 0.0, 0.7])
     Simulator(diagram, context).AdvanceTo(0.2)
+    # one snapshot per 0.05 s period (agents/<k>/<agent>_<heuristic>), one executed segment per period
     for i, h in enumerate(planner.heuristics):
-        assert meshcat.HasPath(f"planner/agent_{i:02d}_{h}")
-    assert meshcat.HasPath("planner/executed")
+        assert meshcat.HasPath(f"planner/agents/000004/{i:02d}_{h}")
+    assert meshcat.HasPath("planner/executed/000004")
 
 
 def test_joint_limit_guidance_through_the_input_ports():

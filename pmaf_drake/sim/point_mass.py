@@ -19,7 +19,10 @@ CONTROL_POINT_RADIUS = 0.05
 
 
 def build_point_mass_diagram(scenario, meshcat=None, timing_log=None, start_position=None):
-    """Returns (diagram, planner, obstacle_source, loggers dict)."""
+    """Returns (diagram, planner, obstacle_source, loggers dict, visualizer). With ``meshcat``: the
+    obstacles on a SceneGraph drawn by a ``MeshcatVisualizer`` (``visualizer``; None without
+    Meshcat, which records them for the replay), the start, the goal marker, the camera framing
+    them, and the planner's paths (:func:`add_point_mass_view`)."""
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import Demultiplexer, LogVectorOutput
 
@@ -30,7 +33,14 @@ def build_point_mass_diagram(scenario, meshcat=None, timing_log=None, start_posi
 
     p0 = start_absolute_position(scenario) if start_position is None else np.asarray(start_position, float)
     builder = DiagramBuilder()
-    source = builder.AddNamedSystem("obstacles", ObstacleSource(scenario.obstacles))
+    scene_graph = None
+    if meshcat is not None:
+        from pydrake.geometry import SceneGraph
+
+        scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
+    source = builder.AddNamedSystem("obstacles", ObstacleSource(scenario.obstacles, scene_graph))
+    if scene_graph is not None:
+        builder.Connect(source.GetOutputPort("geometry_pose"), scene_graph.get_source_pose_port(source.source_id))
     planner = builder.AddNamedSystem("planner", MultiAgentPlanner(
         scenario.planner, scenario.goal.position, len(scenario.obstacles), seed=scenario.seed,
         goal_tolerance=scenario.goal.tolerance, start_position=p0, timing_log=timing_log,
@@ -42,26 +52,40 @@ def build_point_mass_diagram(scenario, meshcat=None, timing_log=None, start_posi
     period = planner.period
     loggers = {name: LogVectorOutput(planner.GetOutputPort(name), builder, publish_period=period)
                for name in ("reference", "best_agent", "agent_costs", "status", "d_min")}
+    visualizer = None
     if meshcat is not None:
-        from pmaf_drake.systems.planner_viz import PlannerVisualizer
-
-        viz = builder.AddNamedSystem("planner_viz", PlannerVisualizer(meshcat, planner.heuristics))
-        builder.Connect(planner.GetOutputPort("predicted_paths"), viz.GetInputPort("predicted_paths"))
-        builder.Connect(planner.GetOutputPort("best_agent"), viz.GetInputPort("best_agent"))
-        builder.Connect(planner.GetOutputPort("reference"), viz.GetInputPort("reference"))
-        _draw_obstacles(meshcat, scenario)
-    return builder.Build(), planner, source, loggers
+        visualizer = add_point_mass_view(builder, scenario, meshcat, scene_graph, planner, p0)
+    return builder.Build(), planner, source, loggers, visualizer
 
 
-def _draw_obstacles(meshcat, scenario):
-    from pydrake.geometry import Ellipsoid, Rgba
+def add_point_mass_view(builder, scenario, meshcat, scene_graph, planner, start):
+    """Meshcat for the planner alone: the obstacles (MeshcatVisualizer on ``scene_graph``), the
+    start (a black dot), the goal marker, the camera on the start, the goal and the obstacles, no
+    axes or grid, and the planner's paths with the best agent and the legend on the heads-up panel.
+    Returns the visualizer."""
+    from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Rgba, Sphere
     from pydrake.math import RigidTransform
 
-    for i, o in enumerate(scenario.obstacles):
-        if any(v != 0.0 for v in o.velocity):
-            continue  # moving ones are drawn by a SceneGraph visualiser in the full mode
-        meshcat.SetObject(f"obstacles_static/{i}", Ellipsoid(*o.radii), Rgba(0.85, 0.25, 0.2, 0.4))
-        meshcat.SetTransform(f"obstacles_static/{i}", RigidTransform(np.asarray(o.center, float)))
+    from pmaf_drake.systems import meshcat_view as mv
+    from pmaf_drake.systems.planner_viz import PlannerVisualizer
+
+    meshcat.Delete()
+    meshcat.Delete(mv.HUD)
+    visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
+                                                MeshcatVisualizerParams(publish_period=scenario.simulation.publish_period))
+    mv.hide_helpers(meshcat)
+    mv.draw_goal(meshcat, scenario.goal.position)
+    meshcat.SetObject("start", Sphere(0.02), Rgba(0.1, 0.1, 0.1, 1.0))
+    meshcat.SetTransform("start", RigidTransform(np.asarray(start, float)))
+    core = np.vstack([start, scenario.goal.position])
+    mv.frame_camera(meshcat, mv.framing_points(core, mv.obstacle_extent_points(scenario.obstacles, scenario.duration),
+                                               pad=0.3),
+                    targets=core, obstacles=mv.obstacles_at_start(scenario.obstacles), left_reserve=0.18)
+    viz = builder.AddNamedSystem("planner_viz", PlannerVisualizer(meshcat, planner.heuristics))
+    builder.Connect(planner.GetOutputPort("predicted_paths"), viz.GetInputPort("predicted_paths"))
+    builder.Connect(planner.GetOutputPort("best_agent"), viz.GetInputPort("best_agent"))
+    builder.Connect(planner.GetOutputPort("reference"), viz.GetInputPort("reference"))
+    return visualizer
 
 
 def clearance_along(times, positions, source) -> np.ndarray:
@@ -93,7 +117,8 @@ def run_point_mass(scenario, meshcat=None, start_position=None, progress=None) -
     from pmaf_drake.planning.planner import STATUS_NAMES
 
     timing: list = []
-    diagram, planner, source, loggers = build_point_mass_diagram(scenario, meshcat, timing, start_position)
+    diagram, planner, source, loggers, visualizer = build_point_mass_diagram(scenario, meshcat, timing,
+                                                                             start_position)
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
     planner_context = planner.GetMyContextFromRoot(context)
@@ -110,17 +135,18 @@ def run_point_mass(scenario, meshcat=None, start_position=None, progress=None) -
         monitor = with_progress(monitor, progress, planner.GetOutputPort("reference"), planner_context,
                                 planner.GetOutputPort("best_agent"), planner_context)
     simulator.set_monitor(monitor)
-    recording = False
-    if meshcat is not None:
-        meshcat.StartRecording(set_visualizations_while_recording=True)
-        recording = True
+    if visualizer is not None:
+        visualizer.StartRecording()
     wall0 = time.perf_counter()
     simulator.Initialize()
     simulator.AdvanceTo(float(scenario.duration))
     wall = time.perf_counter() - wall0
-    if recording:
-        meshcat.StopRecording()
-        meshcat.PublishRecording()
+    if visualizer is not None:
+        from pmaf_drake.systems.planner_viz import finish_drawing
+
+        finish_drawing(diagram, context, [diagram.GetSubsystemByName("planner_viz")])
+        visualizer.StopRecording()
+        visualizer.PublishRecording()
     state = planner.get_planner_state(planner_context)
     logs = {k: v.FindLog(context) for k, v in loggers.items()}
     t = logs["reference"].sample_times()

@@ -12,7 +12,8 @@ Every ``period`` (default 0.2 s) of simulated time it draws
 - on the heads-up panel, which agent is the best (left, under the task stack) and the colour
   legend (along the bottom).
 
-Each snapshot and segment is also keyed into the Meshcat's recording (hidden at the start, shown
+A forced publish (:func:`finish_drawing`, at the end of a run) adds the moment since the last
+period. Each snapshot and segment is also keyed into the Meshcat's recording (hidden at the start, shown
 at its time; a snapshot hidden again when the next one comes), so ``replay.html`` shows the paths
 as the planner predicted them at each moment and an executed path that grows with the animation.
 Meshcat's recording cannot hold ``SetLine`` calls, only visibility and transforms: hence one object
@@ -131,12 +132,14 @@ class PlannerVisualizer(LeafSystem):
         return path[idx]
 
     def _draw_forced(self, context):
-        self._draw(context)
+        """A forced publish (e.g. at the end of a run, between two periods) draws the moment as the
+        next period's snapshot and segment."""
+        self._draw(context, forced=True)
         return EventStatus.Succeeded()
 
-    def _draw(self, context):
+    def _draw(self, context, forced: bool = False):
         m, t = self._meshcat, context.get_time()
-        k = int(round(t / self._period))
+        k = int(np.ceil(t / self._period - 1e-9)) if forced else int(round(t / self._period))
         paths = self._paths.Eval(context)
         best = int(round(self._best.Eval(context)[0]))
         snapshot = f"{self._prefix}/agents/{k:06d}"
@@ -163,3 +166,11 @@ class PlannerVisualizer(LeafSystem):
         if self._hud is not None:
             for i in range(len(self._heuristics)):
                 mv.set_visible(m, f"{self._hud}/best/{i:02d}", i == best, t)
+
+
+def finish_drawing(diagram, root_context, systems) -> None:
+    """Forced publishes of the visualisers among ``systems`` (e.g. at the end of a run, so that the
+    executed path reaches the final point): only theirs, not the whole diagram's."""
+    for system in systems:
+        if system is not None:
+            system.ForcedPublish(system.GetMyContextFromRoot(root_context))

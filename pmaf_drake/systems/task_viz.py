@@ -71,6 +71,7 @@ class TaskStackVisualizer(LeafSystem):
             self._add_row(name)
         self.DeclareAbstractInputPort("task_stack", AbstractValue.Make([]))
         self.DeclarePeriodicPublishEvent(publish_period, 0.0, self._publish)
+        self.DeclareForcedPublishEvent(self._publish)
 
     def _number(self, rank: int) -> None:
         """The priority number of a row, drawn once per row."""

@@ -2,8 +2,8 @@
 
 The browser is driven through the DevTools protocol over a pipe (``--remote-debugging-pipe``: JSON
 messages ended by a NUL byte on file descriptors 3 and 4), with the standard library only. This
-lets the caller wait until the page has drawn everything (the count of Meshcat scene-tree nodes
-stops changing) and run JavaScript before the picture (e.g. seek the replay's animation) instead of
+lets the caller wait until the page has drawn everything (no object of Meshcat's scene is
+still loading and their count has stopped changing) and run JavaScript before the picture (e.g. seek the replay's animation) instead of
 guessing a time: ``chromium --screenshot --virtual-time-budget`` hangs on about one Meshcat page
 in two on a loaded machine.
 
@@ -27,13 +27,23 @@ CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--enable-unsaf
                   "--disable-background-networking", "--disable-component-update", "--disable-sync",
                   "--disable-quic", "--no-first-run", "--hide-scrollbars", "--mute-audio")
 
-#: JavaScript: the number of nodes in Meshcat's scene tree (0 before the viewer exists).
-COUNT_NODES_JS = """(() => {
-  if (typeof viewer === 'undefined' || !viewer.scene_tree) return 0;
-  let n = 0;
-  const walk = (node) => { n += 1; for (const k in node.children) walk(node.children[k]); };
-  walk(viewer.scene_tree);
-  return n;
+#: JavaScript: [objects in Meshcat's three.js scene, objects still loading] ([0, 0] before the
+#: viewer exists). Meshcat parses a glTF mesh asynchronously and leaves the node's ``<object>`` an
+#: empty group until then; a texture not yet decoded has no image.
+COUNT_OBJECTS_JS = """(() => {
+  if (typeof viewer === 'undefined' || !viewer.scene || !viewer.scene_tree) return [0, 0];
+  let n = 0, pending = 0;
+  viewer.scene.traverse((o) => {
+    n += 1;
+    const ms = o.material ? (Array.isArray(o.material) ? o.material : [o.material]) : [];
+    for (const m of ms) if (m.map && !m.map.image) pending += 1;
+  });
+  const walk = (node, name) => {
+    if (name === '<object>' && node.object.type === 'Group' && node.object.children.length === 0) pending += 1;
+    for (const k in node.children) walk(node.children[k], k);
+  };
+  walk(viewer.scene_tree, '');
+  return [n, pending];
 })()"""
 
 
@@ -81,6 +91,7 @@ class Chromium:
         os.close(to_browser_r)
         os.close(from_browser_w)
         self._buffer = b""
+        self.messages: list = []   # the page's console messages and uncaught exceptions
         self._next_id = 0
         self._session = None
 
@@ -115,6 +126,8 @@ class Chromium:
         deadline = time.monotonic() + timeout
         while True:
             reply = self._read_message(deadline)
+            if reply.get("method") in ("Runtime.exceptionThrown", "Runtime.consoleAPICalled", "Log.entryAdded"):
+                self.messages.append(reply)
             if reply.get("id") == sent:
                 if "error" in reply:
                     raise BrowserError(f"{method}: {reply['error']}")
@@ -143,23 +156,26 @@ class Chromium:
                 time.sleep(0.1)
             self._session = self.call("Target.attachToTarget", {"targetId": pages[0]["targetId"], "flatten": True},
                                       page=False)["sessionId"]
+            self.call("Runtime.enable")
+            self.call("Log.enable")
             self.call("Emulation.setDeviceMetricsOverride", {"width": self.width, "height": self.height,
                                                              "deviceScaleFactor": 1, "mobile": False})
         self.call("Page.navigate", {"url": url}, timeout=timeout)
 
-    def wait_for_meshcat(self, timeout: float = 120.0, settle: float = 1.5) -> int:
-        """Waits until the page's Meshcat scene tree has stopped growing for ``settle`` seconds;
-        returns its node count."""
+    def wait_for_meshcat(self, timeout: float = 300.0, settle: float = 2.0) -> int:
+        """Waits until the page's Meshcat scene has had the same objects, none still loading, for
+        ``settle`` seconds; returns the object count."""
         deadline = time.monotonic() + timeout
-        last, since = -1, time.monotonic()
+        last, since = None, time.monotonic()
         while time.monotonic() < deadline:
-            n = self.evaluate(COUNT_NODES_JS) or 0
-            if n != last:
-                last, since = n, time.monotonic()
-            elif n > 0 and time.monotonic() - since >= settle:
+            n, pending = self.evaluate(COUNT_OBJECTS_JS) or (0, 0)
+            if (n, pending) != last:
+                last, since = (n, pending), time.monotonic()
+            elif n > 0 and pending == 0 and time.monotonic() - since >= settle:
                 return n
             time.sleep(0.25)
-        raise BrowserError(f"the Meshcat page did not finish loading in {timeout:.0f} s ({last} nodes)")
+        raise BrowserError(f"the Meshcat page did not finish loading in {timeout:.0f} s ({last} objects, "
+                           "still loading)")
 
     def render(self) -> None:
         """Makes Meshcat draw a frame and waits for two animation frames."""
@@ -200,7 +216,7 @@ class Chromium:
 
 
 def screenshot_meshcat(url: str, out, width: int = 1280, height: int = 800, before_js: Optional[str] = None,
-                       timeout: float = 120.0) -> Path:
+                       timeout: float = 300.0) -> Path:
     """Opens a Meshcat page (``http://...`` live, or ``file://.../replay.html``), waits until it has
     drawn everything, runs ``before_js`` (if any), and writes a screenshot to ``out``."""
     with Chromium(width, height) as browser:
