@@ -24,7 +24,7 @@ LAYERS = {
     "results": ({"metrics", "landing_metrics", "plots"}, {"core", "systems", "station"}),
     "sim": ({"sim"}, {"core", "systems", "station", "results"}),
     "tools": ({"tools"}, {"core", "systems", "station", "results", "sim"}),
-    "top": ({"runner", "cli", "output", "summary", "warm", "diagrams", "benchmark"}, {"core", "systems", "station", "results", "sim", "tools"}),
+    "top": ({"runner", "cli", "output", "summary", "warm", "diagrams", "benchmark", "pictures"}, {"core", "systems", "station", "results", "sim", "tools"}),
 }
 CORE_FORBIDDEN = ("pydrake", "matplotlib")
 LAYER_OF = {pkg: layer for layer, (pkgs, _) in LAYERS.items() for pkg in pkgs}

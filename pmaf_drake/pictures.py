@@ -1,6 +1,6 @@
 """Makes the Meshcat pictures of the README and docs/running.md from real runs.
 
-    python -m pmaf_drake.tools.readme_pictures [--out docs/img] [--only NAME[,NAME]]
+    python -m pmaf_drake.pictures [--out docs/img] [--only NAME[,NAME]]
 
 Each picture is a run of a shipped scene through :func:`pmaf_drake.runner.run` (Meshcat on, plots
 off) into a temporary folder, whose ``replay.html`` is opened in headless Chromium
@@ -54,7 +54,7 @@ def make_picture(picture: Picture, out_dir: Path) -> Path:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m pmaf_drake.tools.readme_pictures", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m pmaf_drake.pictures", description=__doc__.split("\n")[0])
     ap.add_argument("--out", default=str(OUT), help=f"folder of the pictures (default {OUT})")
     ap.add_argument("--only", help="comma-separated file names, e.g. full_run.png")
     a = ap.parse_args(argv)
