@@ -203,7 +203,7 @@ def _run_full(scenario, meshcat, output_dir, graphviz_file, plots, kinematic: bo
     if plots and output_dir is not None:
         from pmaf_drake.plots.full_run import write_full_plots
 
-        write_full_plots(scenario, logs, Path(output_dir))
+        write_full_plots(scenario, logs, Path(output_dir), tray_tilt=measured_tray_tilt(station, logs))
         if scenario.landing is not None and "slac" in station.systems:
             from pmaf_drake.plots.landing import plot_landing
 
@@ -218,6 +218,13 @@ def extract_logs(station, context) -> dict:
         log = sink.FindLog(context)
         logs[name] = (log.sample_times().copy(), log.data().T.copy())
     return logs
+
+
+def measured_tray_tilt(station, logs):
+    """(t, deg): the tray's tilt (its z axis against the world's) at every logged plant state."""
+    t, x = logs["plant_state"]
+    _, R_tray, _, _, _ = _kinematics_from_plant_log(station, x[:, :station.plant.num_positions()])
+    return t, M.tilt_deg(R_tray)
 
 
 def _kinematics_from_plant_log(station, plant_q):
