@@ -16,7 +16,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-OUT = Path(__file__).resolve().parents[2] / "docs" / "img"
+OUT = Path(__file__).resolve().parents[1] / "docs" / "img"
 
 
 @dataclass(frozen=True)

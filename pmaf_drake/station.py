@@ -340,6 +340,7 @@ def add_visualizers(builder, station: Station, meshcat, publish_period: float, r
     scenario's goal section), no axes or grid, every agent's predicted path (``route``, an (N, 3)
     polyline, drawn too) and the task-stack panel. Everything but the camera is also recorded for
     the replay (:mod:`pmaf_drake.systems.meshcat_view`)."""
+    from pmaf_drake.scenario import TABLE_TOP_Z
     from pmaf_drake.systems import meshcat_view as mv
 
     meshcat.Delete()
@@ -356,7 +357,7 @@ def add_visualizers(builder, station: Station, meshcat, publish_period: float, r
     targets = [station.plant.EvalBodyPoseInWorld(context, body).translation()
                for body in (scene.tray_body, scene.cup_body)]
     if goal is not None:
-        mv.draw_goal(meshcat, goal.position)
+        mv.draw_goal(meshcat, goal.position, TABLE_TOP_Z)
         core.append(np.asarray(goal.position, float)[None])
         targets.append(np.asarray(goal.position, float))
     if route is not None:

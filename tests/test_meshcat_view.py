@@ -144,7 +144,7 @@ def replay():
     """1.1 s of a planner and a task stack drawn into a recording Meshcat; the StaticHtml."""
     meshcat = Meshcat()
     mv.hide_helpers(meshcat)
-    mv.draw_goal(meshcat, [0.5, 0.0, 0.7])
+    mv.draw_goal(meshcat, [0.5, 0.0, 0.7], 0.07)
     builder = DiagramBuilder()
     planner = builder.AddSystem(_Planner())
     viz = builder.AddSystem(PlannerVisualizer(meshcat, ["goal_vector", "path_length"], period=0.2))

@@ -16,6 +16,9 @@ from pmaf_drake.metrics import min_reach_margin
 from pmaf_drake.planning.ellipsoid import closest_point
 
 CONTROL_POINT_RADIUS = 0.05
+# The point-mass view (no arms to keep apart): from the side of the start-goal line, which runs
+# along x in the shipped scenes, so that the path is not foreshortened.
+POINT_MASS_VIEWS = ((70, 35), (-70, 35), (50, 50), (-50, 50), (70, 60))
 
 
 def build_point_mass_diagram(scenario, meshcat=None, timing_log=None, start_position=None):
@@ -66,6 +69,7 @@ def add_point_mass_view(builder, scenario, meshcat, scene_graph, planner, start)
     from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Rgba, Sphere
     from pydrake.math import RigidTransform
 
+    from pmaf_drake.scenario import TABLE_TOP_Z
     from pmaf_drake.systems import meshcat_view as mv
     from pmaf_drake.systems.planner_viz import PlannerVisualizer
 
@@ -74,13 +78,13 @@ def add_point_mass_view(builder, scenario, meshcat, scene_graph, planner, start)
     visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
                                                 MeshcatVisualizerParams(publish_period=scenario.simulation.publish_period))
     mv.hide_helpers(meshcat)
-    mv.draw_goal(meshcat, scenario.goal.position)
+    mv.draw_goal(meshcat, scenario.goal.position, TABLE_TOP_Z)
     meshcat.SetObject("start", Sphere(0.02), Rgba(0.1, 0.1, 0.1, 1.0))
     meshcat.SetTransform("start", RigidTransform(np.asarray(start, float)))
     core = np.vstack([start, scenario.goal.position])
     mv.frame_camera(meshcat, mv.framing_points(core, mv.obstacle_extent_points(scenario.obstacles, scenario.duration),
                                                pad=0.3),
-                    targets=core, obstacles=mv.obstacles_at_start(scenario.obstacles), left_reserve=0.18)
+                    targets=core, obstacles=mv.obstacles_at_start(scenario.obstacles), candidates=POINT_MASS_VIEWS)
     viz = builder.AddNamedSystem("planner_viz", PlannerVisualizer(meshcat, planner.heuristics))
     builder.Connect(planner.GetOutputPort("predicted_paths"), viz.GetInputPort("predicted_paths"))
     builder.Connect(planner.GetOutputPort("best_agent"), viz.GetInputPort("best_agent"))

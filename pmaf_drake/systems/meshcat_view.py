@@ -44,8 +44,6 @@ HUD_DISTANCE = 0.05
 #: The panel's left edge in its units: visible in windows at least 1.45 times as wide as high.
 HUD_LEFT = -1.45
 GOAL_RGBA = (0.1, 0.75, 0.2, 1.0)
-#: Height of the table top (models/table.sdf), where the goal's line ends.
-TABLE_TOP_Z = 0.07
 
 
 def hide_helpers(meshcat) -> None:
@@ -180,10 +178,9 @@ def framing_points(core_points, obstacle_points, reach: float = 0.6, pad: float 
     return np.vstack([grown, np.clip(obs, lo, hi)])
 
 
-def draw_goal(meshcat, position, path: str = "goal", radius: float = 0.035,
-              floor_z: float = TABLE_TOP_Z) -> None:
-    """A green sphere at the goal and a thin green line straight down to the table, so that its
-    height reads in any view."""
+def draw_goal(meshcat, position, floor_z: float, path: str = "goal", radius: float = 0.035) -> None:
+    """A green sphere at the goal and a thin green line straight down to ``floor_z`` (the table
+    top), so that its height reads in any view."""
     p = np.asarray(position, float)
     meshcat.SetObject(f"{path}/marker", Sphere(radius), Rgba(*GOAL_RGBA))
     meshcat.SetTransform(f"{path}/marker", RigidTransform(p))
