@@ -309,10 +309,6 @@ def test_controller_system_guard_port_and_errors():
 def test_compiled_filter_equals_numpy(primitives):
     """The compiled filter (clearance_kernel.py) against the numpy reference on random joints and
     obstacles about the robot, approaching and receding, some at joint limits."""
-    from pmaf_drake.control.kernel import HAVE_NUMBA
-
-    if not HAVE_NUMBA:
-        pytest.skip("numba not installed")
     ref = cl.ClearanceGuard(primitives, backend="numpy")
     fast = cl.ClearanceGuard(primitives, backend="numba")
     assert fast.backend == "numba"

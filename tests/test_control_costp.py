@@ -162,7 +162,7 @@ def test_the_absolute_projector_damping_ends_the_wrist_chatter_of_gen_s0_086():
     from pmaf_drake.control import kernel as kn
 
     data = np.load(Path(__file__).parent / "data" / "costp_state_gen_s0_086_t4.995.npz")
-    backends = ["numpy"] + (["numba"] if kn.HAVE_NUMBA else [])
+    backends = ["numpy", "numba"]
     for backend in backends:
         jumps = {}
         for eps2 in (0.0, 1e-3):

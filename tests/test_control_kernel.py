@@ -15,7 +15,6 @@ from pmaf_drake.robot import Q_MAX, Q_MIN, START_Q
 from pmaf_drake.control.kinematics import DualArmKinematics
 from pmaf_drake.errors import ScenarioError
 
-assert kn.HAVE_NUMBA, "numba is a dependency of pmaf-drake (pyproject.toml)"
 
 GOAL = (0.5, 0.0, 0.7)
 REDUCED = [0.12, 0.12, 0.12, 0.12, 0.12, 0.05, 0.12]

@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parent.parent / "pmaf_drake"
 
 # layer -> (its packages / top-level modules under pmaf_drake, the lower layers it may import)
 LAYERS = {
-    "core": ({"__init__", "errors", "interfaces", "dq", "robot", "panda_kinematics", "cdts",
+    "core": ({"__init__", "errors", "interfaces", "backend", "dq", "robot", "panda_kinematics", "cdts",
               "planning", "control", "perception", "slac"}, set()),
     "systems": ({"systems"}, {"core"}),
     "station": ({"scenario", "scene", "station"}, {"core", "systems"}),

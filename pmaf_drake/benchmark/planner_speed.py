@@ -45,7 +45,6 @@ def main(argv=None) -> int:
     ap.add_argument("--json", help="also write the numbers to this file")
     args = ap.parse_args(argv)
 
-    from pmaf_drake.planning.kernel import HAVE_NUMBA
     from pmaf_drake.planning.planner import initial_state, make_consts, planner_step
     from pmaf_drake.sim.point_mass import run_point_mass
     from pmaf_drake.scenario import load_scenario, start_absolute_position
@@ -66,11 +65,11 @@ def main(argv=None) -> int:
     planner_step(consts, s0, src.obstacles_at(0.0))
 
     m = run_point_mass(sc)
-    out = {"scenario": sc.name, "backend": args.backend, "numba_installed": HAVE_NUMBA,
+    out = {"scenario": sc.name, "backend": args.backend,
            "n_agents": consts.n_agents, "max_pred_steps": sc.planner.max_pred_steps}
     out["in_simulation"] = {k: m["timing"]["planner_cycle_us"][k] for k in ("median", "p99", "max", "n")}
     out["in_simulation"]["reached_goal"] = m["reached_goal"]
-    print(f"scenario {sc.name}, {consts.n_agents} agents, backend {args.backend} (numba installed: {HAVE_NUMBA})")
+    print(f"scenario {sc.name}, {consts.n_agents} agents, backend {args.backend}")
     print(f"{'in_simulation (full cycles)':<34s} median {out['in_simulation']['median']:10.1f} us   "
           f"p99 {out['in_simulation']['p99']:10.1f} us   n {out['in_simulation']['n']}")
 

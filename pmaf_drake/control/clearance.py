@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pmaf_drake.backend import choose
 from pmaf_drake.control.kinematics import DualArmKinematics
 
 #: Primitive kinds.
@@ -206,14 +207,11 @@ class ClearanceGuard:
         cols = np.arange(14)
         self._mask = ((cols[None, :] // 7) == arm[:, None]) & ((cols[None, :] % 7) < k[:, None])
         self._frame_blocks = np.zeros((16, 4, 4))
-        # backend: 'auto' = the compiled filter (clearance_kernel.py) when numba is installed
+        # backend (the controller's): the compiled filter (clearance_kernel.py) or this module's numpy
+        # filter, its test oracle; the rule is pmaf_drake.backend.choose
         from pmaf_drake.control import kernel as _kn
 
-        if backend not in ("auto", "numpy", "numba"):
-            raise ValueError(f"ClearanceGuard: backend must be 'auto', 'numpy' or 'numba', got {backend!r}")
-        if backend == "numba" and not _kn.HAVE_NUMBA:
-            raise ValueError("ClearanceGuard: backend 'numba' requested but numba is not installed")
-        self.backend = "numba" if backend != "numpy" and _kn.HAVE_NUMBA else "numpy"
+        self.backend = choose(backend, "ClearanceGuard backend")
         if self.backend == "numba":
             self._M, self._D, self._bases = _kn.chain_params(self.kin)
             self._out = np.empty(14)

@@ -14,12 +14,13 @@ import math
 
 import numpy as np
 
-from pmaf_drake.control.kernel import _frames, _inv, _mm, _mmt, _mtm, _mtv, _mv, _njit, ee_from_frames, relative_rows
+from pmaf_drake.backend import njit
+from pmaf_drake.control.kernel import _frames, _inv, _mm, _mmt, _mtm, _mtv, _mv, ee_from_frames, relative_rows
 
 SPHERE, CAPSULE, BOX, CYLINDER = range(4)
 
 
-@_njit
+@njit
 def _closest(kind, X, size, c, out_p, out_n):
     """Signed distance from the point c to one primitive (pose X (4,4) in world); writes the
     surface point and the unit normal from c towards it (as clearance.closest_points)."""
@@ -95,7 +96,7 @@ def _closest(kind, X, size, c, out_p, out_n):
     return d
 
 
-@_njit
+@njit
 def filter_kernel(q, qd, ob, q_min, q_max, T, M, D, bases, frame, kind, Xl, size, bound_r,
                   clearance, activation, gain, joint_row_speed, max_speed, out_qd, report):
     """The guard's filter; ``ob`` (M, 10) the obstacles (rows with valid <= 0.5 skipped; ``report[3]``
@@ -269,7 +270,7 @@ def filter_kernel(q, qd, ob, q_min, q_max, T, M, D, bases, frame, kind, Xl, size
     return nb
 
 
-@_njit
+@njit
 def _min_norm(G, h, w):
     """clearance.min_norm_inequality (damping 1e-4) into w; returns whether every row holds."""
     m = G.shape[0]

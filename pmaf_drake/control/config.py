@@ -258,8 +258,9 @@ class ControllerConfig:
     target_buffer: int = 1024
 
     # --- implementation ---
-    # 'auto': the compiled step (numba, pmaf_drake/control/kernel.py) when numba is installed and
-    # the configuration is covered (resolution 'recursive', no singular_value task), else numpy;
+    # The control step and the clearance guard's filter (rule: pmaf_drake.backend.choose).
+    # 'auto': the compiled step (numba, pmaf_drake/control/kernel.py) when the configuration is
+    # covered (resolution 'recursive', no singular_value task), else the numpy step;
     # 'numba': the compiled step or an error; 'numpy': the numpy reference step (slow, ~0.3 ms).
     backend: str = "auto"
 

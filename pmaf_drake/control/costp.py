@@ -20,9 +20,11 @@ One step:
    `blend_time` after each mode switch;
 6. q <- q + q̇ T (clamped at the joint limits as a last resort).
 
-This module is the numpy reference implementation. The same step compiled with numba is
-`pmaf_drake/control/kernel.py`; ``ControllerConfig.backend`` selects it ('auto': compiled when
-numba is installed and the configuration is covered), ``CostpCore.backend`` says which one runs.
+This module is the numpy reference implementation: the test oracle of the same step compiled with
+numba (`pmaf_drake/control/kernel.py`) and the real fallback for the configurations the compiled
+step does not cover (resolution 'paper', the singular_value task). ``ControllerConfig.backend``
+chooses by the rule of :func:`pmaf_drake.backend.choose`; ``CostpCore.backend`` says which one runs.
+The same setting chooses the clearance guard's filter.
 """
 from __future__ import annotations
 
@@ -30,6 +32,7 @@ import math
 
 import numpy as np
 
+from pmaf_drake.backend import choose
 from pmaf_drake.control import tasks as tk
 from pmaf_drake.control._fastlinalg import inv_small
 from pmaf_drake.control.config import TASK_NAMES, ControllerConfig, canonical_task
@@ -244,16 +247,10 @@ class CostpCore:
 
             self.guard = ClearanceGuard(primitives, cfg.clearance_distance, cfg.clearance_activation,
                                         cfg.clearance_gain, kinematics=DualArmKinematics(*kin_bases(self.kin)),
-                                        max_speed=cfg.max_joint_speed)
+                                        max_speed=cfg.max_joint_speed, backend=cfg.backend)
         # --- backend: the compiled step (control/kernel.py) or this module's numpy step ---
         from pmaf_drake.control import kernel as _kn
-        why = _kn.kernel_supports(cfg)
-        if cfg.backend == "numba" and not _kn.HAVE_NUMBA:
-            raise ValueError("controller backend 'numba' requested but numba is not installed (pip install numba)")
-        if cfg.backend == "numba" and why:
-            raise ValueError(f"controller backend 'numba': {why}; use backend 'auto' or 'numpy'")
-        self.backend = "numba" if (cfg.backend == "numba" or (cfg.backend == "auto" and _kn.HAVE_NUMBA
-                                                               and not why)) else "numpy"
+        self.backend = choose(cfg.backend, "controller backend", _kn.kernel_supports(cfg))
         self._i_init = self.layout.initialized
         self._size = self.layout.size
         self._kernel = None

@@ -4,8 +4,8 @@ as scalar loops on the flat state vector.
 Used by :class:`pmaf_drake.control.costp.CostpCore` when ``ControllerConfig.backend`` is 'numba', or
 'auto' with numba installed and a configuration the kernel covers (recursive resolution, no σ_min
 task; see :func:`kernel_supports`). ``tests/test_control_kernel.py`` checks it against the numpy step
-over closed loops with task switches. Without numba the functions below run as plain Python (slow,
-but correct), so importing this module never fails.
+over closed loops with task switches. The numpy step is the test oracle of this kernel and the real
+fallback for the configurations it does not cover (the rule: :func:`pmaf_drake.backend.choose`).
 
 Linear algebra without LAPACK (numba's ``np.linalg`` needs SciPy, which is not a dependency): small
 inverses by Gauss-Jordan elimination with partial pivoting, symmetric eigen-decompositions (the
@@ -20,14 +20,9 @@ import math
 
 import numpy as np
 
+from pmaf_drake.backend import njit
 from pmaf_drake.control.tasks import line_basis
 
-try:  # pragma: no cover - depends on the environment
-    import numba
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover
-    numba = None
-    HAVE_NUMBA = False
 
 REL, ABS, TILT, JL, SV = 0, 1, 2, 3, 4
 
@@ -48,20 +43,17 @@ N_IP = 23
 N_OFF = 31
 
 
-def _njit(f):
-    if HAVE_NUMBA:
-        return numba.njit(cache=True, fastmath=False, error_model="numpy")(f)
-    return f
+_njit = njit  # the name the control kernels have used; pmaf_drake.backend.njit is the one decorator
 
 
-_line_basis = _njit(line_basis)  # the numpy step's own function, compiled
+_line_basis = njit(line_basis)  # the numpy step's own function, compiled
 
 
 # ----------------------------------------------------------------------------------------------
 # small dense linear algebra (numba's `@` needs SciPy's BLAS: explicit loops)
 # ----------------------------------------------------------------------------------------------
 
-@_njit
+@njit
 def _mm(A, B):
     m, k = A.shape
     n = B.shape[1]
@@ -75,7 +67,7 @@ def _mm(A, B):
     return C
 
 
-@_njit
+@njit
 def _mmt(A, B):
     """A @ B.T"""
     m, k = A.shape
@@ -90,7 +82,7 @@ def _mmt(A, B):
     return C
 
 
-@_njit
+@njit
 def _mtm(A, B):
     """A.T @ B"""
     k, m = A.shape
@@ -105,7 +97,7 @@ def _mtm(A, B):
     return C
 
 
-@_njit
+@njit
 def _mv(A, v):
     m, k = A.shape
     out = np.empty(m)
@@ -117,7 +109,7 @@ def _mv(A, v):
     return out
 
 
-@_njit
+@njit
 def _mtv(A, v):
     """A.T @ v"""
     k, m = A.shape
@@ -130,21 +122,21 @@ def _mtv(A, v):
 
 
 
-@_njit
+@njit
 def _axpy(y, a, x):
     """y += a * x (in place)."""
     for i in range(y.shape[0]):
         y[i] += a * x[i]
 
 
-@_njit
+@njit
 def _add(y, x):
     """y += x (in place)."""
     for i in range(y.shape[0]):
         y[i] += x[i]
 
 
-@_njit
+@njit
 def _msub(P, X):
     """P - X (new matrix)."""
     out = np.empty_like(P)
@@ -154,7 +146,7 @@ def _msub(P, X):
     return out
 
 
-@_njit
+@njit
 def _inv(A):
     """Inverse by Gauss-Jordan with partial pivoting; NaN-filled when a pivot is exactly 0."""
     n = A.shape[0]
@@ -192,7 +184,7 @@ def _inv(A):
     return X
 
 
-@_njit
+@njit
 def _sym_eig(A):
     """(w ascending, V) of a symmetric matrix by cyclic Jacobi rotations (columns of V = vectors)."""
     n = A.shape[0]
@@ -247,7 +239,7 @@ def _sym_eig(A):
     return w, Vs
 
 
-@_njit
+@njit
 def _project_out_rows(P, rows, rtol):
     """tasks.project_out_rows: projector of [J_prev; rows] from P = P(J_prev)."""
     m = rows.shape[0]
@@ -295,7 +287,7 @@ def _project_out_rows(P, rows, rtol):
 # kinematics (kinematics.DualArmKinematics)
 # ----------------------------------------------------------------------------------------------
 
-@_njit
+@njit
 def _frames(q, M, D, bases, F, z, o):
     """F (16,4,4): frame 8*arm + k in world (k = 0 base, 1..7 after link k); z, o (14,3): joint
     axes and a point on each axis."""
@@ -326,7 +318,7 @@ def _frames(q, M, D, bases, F, z, o):
                 o[7 * arm + i, r] = F[f0 + i + 1, r, 3]
 
 
-@_njit
+@njit
 def fk(q, M, D, bases, p, R, Jv, Jw):
     """Both arms: end-effector positions p (2,3), rotations R (2,3,3), geometric Jacobians Jv, Jw
     (3,14; arm 0 in columns 0-6). M (7,4,4) = Rx(alpha) Tx(a) per link, D (7) the d offsets."""
@@ -337,7 +329,7 @@ def fk(q, M, D, bases, p, R, Jv, Jw):
     ee_from_frames(F, z, o, D, p, R, Jv, Jw)
 
 
-@_njit
+@njit
 def ee_from_frames(F, z, o, D, p, R, Jv, Jw):
     """fk's outputs from the frames, joint axes and axis points of `_frames`."""
     for arm in range(2):
@@ -359,7 +351,7 @@ def ee_from_frames(F, z, o, D, p, R, Jv, Jw):
             Jw[2, col] = z[col, 2]
 
 
-@_njit
+@njit
 def relative_rows(p, Jv, Jw, J):
     """The relative pose's Jacobian in world axes (as CostpCore._relative_block) into J[:6]."""
     d0 = p[0, 0] - p[1, 0]
@@ -382,7 +374,7 @@ def relative_rows(p, Jv, Jw, J):
         J[5, c] = -w2
 
 
-@_njit
+@njit
 def absolute_outputs(q, M, D, bases, out_p, out_J):
     """Absolute (midpoint) position (3) and its Jacobian ½Jv (3x14, flattened row-major to 42)."""
     p = np.empty((2, 3))
@@ -400,7 +392,7 @@ def absolute_outputs(q, M, D, bases, out_p, out_J):
 # reference interpolation (reference.reference_step)
 # ----------------------------------------------------------------------------------------------
 
-@_njit
+@njit
 def _reference_step(x, b, nbuf, buf0, tx, ty, tz, T, T_p, v_max, ramp, filt):
     # offsets from b: lg 0, cg 3, dir 6, ng 9, ig 12, igf 15, igf_prev 18, last_input 21,
     # s 24, seg_len 25, v_goal 26, v_act 27, head 28, count 29, started 30; buffer at buf0
@@ -491,7 +483,7 @@ def _reference_step(x, b, nbuf, buf0, tx, ty, tz, T, T_p, v_max, ramp, filt):
 # activation (tasks.update_activation)
 # ----------------------------------------------------------------------------------------------
 
-@_njit
+@njit
 def _satisfied(e, e_dot, lo, hi, deadband):
     if lo < e < hi:
         return True
@@ -502,7 +494,7 @@ def _satisfied(e, e_dot, lo, hi, deadband):
     return False
 
 
-@_njit
+@njit
 def _update_activation(active, e, e_dot, lo, hi, lo_on, hi_on, lo_off, hi_off, deadband, dwell_done):
     if not active:
         return not _satisfied(e, e_dot, lo_on, hi_on, deadband)
@@ -517,7 +509,7 @@ def _update_activation(active, e, e_dot, lo, hi, lo_on, hi_on, lo_off, hi_off, d
 # one mode's joint velocity (CostpCore._recursive_velocity)
 # ----------------------------------------------------------------------------------------------
 
-@_njit
+@njit
 def _minus_rank_one(P, a, n2):
     """P − a aᵀ / n2: the projector once the row a = P J (aᵀa = n2) is stacked."""
     inv_n2 = 1.0 / n2
@@ -528,7 +520,7 @@ def _minus_rank_one(P, a, n2):
     return Pn
 
 
-@_njit
+@njit
 def _row_task(qd, P, J, target, damping):
     """One-row task in the nullspace P of the tasks above: q̇ += a (target − J q̇)/(aᵀa + λ), a = P J
     (P symmetric); returns (a, aᵀa) for the projector of the tasks below."""
@@ -542,7 +534,7 @@ def _row_task(qd, P, J, target, damping):
     return a, n2
 
 
-@_njit
+@njit
 def _row_task_q(qd, P, Q, J, target, damping):
     """`_row_task` below a damped absolute projector: in z coordinates (J Q for J, q̇ += Q Δz)."""
     a = _mtv(P, _mv(Q, J))
@@ -555,7 +547,7 @@ def _row_task_q(qd, P, Q, J, target, damping):
     return a, n2
 
 
-@_njit
+@njit
 def _lift(qd, Q, use_q, dz):
     """q̇ += Q Δz (below a damped absolute projector) or q̇ += Δz."""
     if use_q:
@@ -564,7 +556,7 @@ def _lift(qd, Q, use_q, dz):
         _add(qd, dz)
 
 
-@_njit
+@njit
 def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_rows_is_J, J_f, fdot,
                    nJ_f, rows_tilt, rows_line, edot_line, u_jl, nvec, fp, J_yaw, yaw_dot):
     qd = u_rel.copy()
@@ -706,7 +698,7 @@ def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_r
 # the step
 # ----------------------------------------------------------------------------------------------
 
-@_njit
+@njit
 def costp_step(x, tx, ty, tz, d_min, fp, ip, off, M, D, bases, lims, snap):
     """Advance the state x by one control period (CostpCore.step, recursive resolution)."""
     T = fp[F_T]

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pmaf_drake.backend import choose
 from pmaf_drake.planning import heuristics as H
 from pmaf_drake.planning.ellipsoid import closest_point
 from pmaf_drake.planning.fields import CLEARANCE_FLOOR, any_perpendicular
@@ -350,11 +351,9 @@ def rollout(P0, V0, known0, B0, obs: Obstacles, group: AgentGroup, rnd_valid, fp
 
 
 def use_kernel(fp: FieldParams) -> bool:
-    from pmaf_drake.planning.kernel import HAVE_NUMBA
-
-    if fp.backend == "numba" and not HAVE_NUMBA:
-        raise ValueError("planner backend 'numba' requested but numba is not installed (pip install numba)")
-    return fp.backend == "numba" or (fp.backend == "auto" and HAVE_NUMBA)
+    """Whether the rollouts run compiled (planning/kernel.py) or in this module's numpy step, its
+    test oracle (the rule: :func:`pmaf_drake.backend.choose`)."""
+    return choose(fp.backend, "planner backend") == "numba"
 
 
 _ZERO3 = np.zeros(3)
@@ -362,7 +361,7 @@ _ZERO3 = np.zeros(3)
 
 def _rollout_kernel(P0, V0, known0, B0, obs, group, rnd_valid, fp, goal, p_start, max_steps, goal_dist,
                     extra_force, manip):
-    from pmaf_drake.planning.kernel import rollout_kernel, rollout_kernel_parallel
+    from pmaf_drake.planning.kernel import pack_params, rollout_kernel, rollout_kernel_parallel
 
     A = P0.shape[0]
     kernel = rollout_kernel_parallel if (A > 1 and fp.parallel) else rollout_kernel
@@ -378,15 +377,12 @@ def _rollout_kernel(P0, V0, known0, B0, obs, group, rnd_valid, fp, goal, p_start
     sc = np.concatenate([fp.sc_centers, fp.sc_radii[:, None]], axis=1) if fp.sc_radii.size else np.zeros((0, 4))
     lam, w = (0.0, _ZERO3) if manip is None else (float(manip[0]), np.asarray(manip[1], float))
     extra = _ZERO3 if extra_force is None else np.asarray(extra_force, float)
+    fpar, ipar, vec = pack_params(fp, goal, p_start, extra, lam, w, max_steps, goal_dist)
     k = kernel(P, V, known, B, np.ascontiguousarray(obs.C, float), np.ascontiguousarray(obs.R, float),
-                       np.ascontiguousarray(obs.W, float), sphere, group.kinds.astype(np.int64), group.k_circ,
-                       group.v_max, group.radius, np.ascontiguousarray(rnd_valid, float),
-                       fp.k_attr, fp.k_damp, fp.k_repel, fp.r_d, fp.a_max, fp.mass, fp.dt, fp.approach_dist,
-                       bool(fp.start_gate), fp.v_min_factor, fp.goal_vicinity, fp.force_law == "code",
-                       fp.closeness == "code", fp.goal_switch == "code", sc, np.asarray(goal, float),
-                       np.asarray(p_start, float), extra, lam, w, int(max_steps), float(goal_dist),
-                       paths, lengths, cmin, collided, np.ascontiguousarray(fp.body_boxes, float).reshape(-1, 6),
-                       bool(fp.gate_moving), float(fp.gate_time))
+               np.ascontiguousarray(obs.W, float), sphere, group.kinds.astype(np.int64), group.k_circ,
+               group.v_max, group.radius, np.ascontiguousarray(rnd_valid, float), sc,
+               np.ascontiguousarray(fp.body_boxes, float).reshape(-1, 6), fpar, ipar, vec,
+               paths, lengths, cmin, collided)
     gd = np.linalg.norm(goal - P, axis=1)
     reached = gd < goal_dist * (1.0 + 1e-9)
     return Rollout(P, V, paths[: k + 1], lengths, cmin, known, B, reached, collided, k)

@@ -5,6 +5,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pmaf_drake.backend import njit
+
 
 @dataclass
 class CostWeights:
@@ -105,22 +107,12 @@ def _path_terms_loops(paths, lengths, upper, lower, pl, sq_sum, outside):
         outside[a] = out
 
 
-def _compiled(fn):
-    """fn compiled by numba (cached on disk), or None without numba (callers use the numpy version)."""
-    try:  # pragma: no cover - depends on the environment
-        import numba
-    except ImportError:  # pragma: no cover
-        return None
-    return numba.njit(cache=True)(fn)
-
-
-_path_terms_kernel = _compiled(_path_terms_loops)
+_path_terms_kernel = njit(_path_terms_loops)
 
 
 def path_terms(paths, lengths, upper, lower):
-    """:func:`path_terms_numpy` compiled when numba is installed (the cost of every cycle's rollouts)."""
-    if _path_terms_kernel is None:
-        return path_terms_numpy(paths, lengths, upper, lower)
+    """:func:`path_terms_numpy` compiled (the cost of every cycle's rollouts); the numpy version is its
+    test oracle."""
     A = paths.shape[1]
     pl, sq, out = np.empty(A), np.empty(A), np.empty(A, dtype=np.bool_)
     _path_terms_kernel(np.ascontiguousarray(paths, float), np.asarray(lengths, np.int64),
@@ -173,13 +165,11 @@ def _reach_terms_loops(paths, lengths, origin, spacing, values, margin, deficit,
         low[a] = below
 
 
-_reach_terms_kernel = _compiled(_reach_terms_loops)
+_reach_terms_kernel = njit(_reach_terms_loops)
 
 
 def reach_terms(paths, lengths, origin, spacing, values, margin):
-    """:func:`reach_terms_numpy` compiled when numba is installed."""
-    if _reach_terms_kernel is None:
-        return reach_terms_numpy(paths, lengths, origin, spacing, values, margin)
+    """:func:`reach_terms_numpy` compiled; the numpy version is its test oracle."""
     A = paths.shape[1]
     deficit, low = np.empty(A), np.empty(A, dtype=np.bool_)
     _reach_terms_kernel(np.ascontiguousarray(paths, float), np.asarray(lengths, np.int64), origin, spacing,

@@ -1,9 +1,14 @@
 """Compiled (numba) rollout kernel: the same step as :func:`agents.field_step`, as scalar loops.
 
-Used by :func:`agents.rollout` when numba is installed (optional dependency) and the backend is
-'auto' or 'numba'; ``tests/test_planning_kernel.py`` checks it against the numpy step. Agents are
-independent given the predicted obstacle motion, so each agent is rolled out on its own and stops
-at its own end condition.
+Used by :func:`agents.rollout` when the planner's backend is 'auto' or 'numba' (the rule:
+:func:`pmaf_drake.backend.choose`). The numpy step of ``agents.py`` covers the same configurations;
+it is this kernel's test oracle (``tests/test_planning_agents.py``, ``tests/test_planning_body.py``)
+and runs only when asked for (backend 'numpy'). Agents are independent given the predicted obstacle
+motion, so each agent is rolled out on its own and stops at its own end condition.
+
+The scalar parameters are packed by :func:`pack_params` into a float array (``F_*`` indices), an
+integer array (``I_*``) and a (4, 3) array of vectors (``V_*``). The rollout loop stays one long
+function: splitting it into calls per obstacle would cost the compiled loop its speed.
 """
 from __future__ import annotations
 
@@ -12,28 +17,57 @@ import types
 
 import numpy as np
 
-try:  # pragma: no cover - depends on the environment
-    import numba
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover
-    numba = None
-    HAVE_NUMBA = False
+from pmaf_drake.backend import njit, njit_parallel, prange
 
 # heuristic ids (keep in sync with heuristics.py)
 _GV, _PL, _OD, _PLO, _VEL, _RAND = 0, 1, 2, 3, 4, 5
 
+# float parameters (fpar[...])
+(F_KATTR, F_KDAMP, F_KREPEL, F_RD, F_AMAX, F_MASS, F_DT, F_APPROACH, F_VMINF, F_XI, F_MLAM, F_GOALDIST,
+ F_GATETIME) = range(13)
+N_FP = 13
+# integer parameters and flags (ipar[...])
+I_STARTGATE, I_LAWCODE, I_CLOSCODE, I_GSCODE, I_GATEMOVING, I_MAXSTEPS = range(6)
+N_IP = 6
+# vectors (vec[...])
+V_GOAL, V_PSTART, V_EXTRA, V_MW = range(4)
+N_VEC = 4
 
-def _njit(f):
-    # nogil: a rollout may run in a worker thread beside the simulation (planning/speculation.py).
-    if HAVE_NUMBA:
-        return numba.njit(cache=True, fastmath=False, nogil=True)(f)
-    return f
+
+def pack_params(fp, goal, p_start, extra, m_lam, m_w, max_steps, goal_dist):
+    """(fpar, ipar, vec) of :func:`rollout_kernel` from the field's constants ``fp``
+    (:class:`agents.FieldParams`) and one rollout's goal, start, extra force, manipulability push
+    (λ, w) and end condition."""
+    fpar = np.empty(N_FP)
+    fpar[F_KATTR] = fp.k_attr
+    fpar[F_KDAMP] = fp.k_damp
+    fpar[F_KREPEL] = fp.k_repel
+    fpar[F_RD] = fp.r_d
+    fpar[F_AMAX] = fp.a_max
+    fpar[F_MASS] = fp.mass
+    fpar[F_DT] = fp.dt
+    fpar[F_APPROACH] = fp.approach_dist
+    fpar[F_VMINF] = fp.v_min_factor
+    fpar[F_XI] = fp.goal_vicinity
+    fpar[F_MLAM] = m_lam
+    fpar[F_GOALDIST] = goal_dist
+    fpar[F_GATETIME] = fp.gate_time
+    ipar = np.empty(N_IP, dtype=np.int64)
+    ipar[I_STARTGATE] = bool(fp.start_gate)
+    ipar[I_LAWCODE] = fp.force_law == "code"
+    ipar[I_CLOSCODE] = fp.closeness == "code"
+    ipar[I_GSCODE] = fp.goal_switch == "code"
+    ipar[I_GATEMOVING] = bool(fp.gate_moving)
+    ipar[I_MAXSTEPS] = int(max_steps)
+    vec = np.empty((N_VEC, 3))
+    vec[V_GOAL] = goal
+    vec[V_PSTART] = p_start
+    vec[V_EXTRA] = extra
+    vec[V_MW] = m_w
+    return fpar, ipar, vec
 
 
-_prange = numba.prange if HAVE_NUMBA else range
-
-
-@_njit
+@njit
 def _perp(nx, ny, nz):
     ax, ay, az = abs(nx), abs(ny), abs(nz)
     if ax <= ay and ax <= az:
@@ -49,7 +83,7 @@ def _perp(nx, ny, nz):
     return cx / m, cy / m, cz / m
 
 
-@_njit
+@njit
 def _unit_fb(tx, ty, tz, nx, ny, nz):
     m = math.sqrt(tx * tx + ty * ty + tz * tz)
     if m < 1e-10:
@@ -57,7 +91,7 @@ def _unit_fb(tx, ty, tz, nx, ny, nz):
     return tx / m, ty / m, tz / m
 
 
-@_njit
+@njit
 def _ellipsoid(px, py, pz, cx, cy, cz, a0, a1, a2):
     """Signed distance and unit outward normal at the closest point (see ellipsoid.py), scalars only."""
     y0, y1, y2 = px - cx, py - cy, pz - cz
@@ -93,7 +127,7 @@ def _ellipsoid(px, py, pz, cx, cy, cz, a0, a1, a2):
     return d, n0 / nn, n1 / nn, n2 / nn
 
 
-@_njit
+@njit
 def _body_point(px, py, pz, tx, ty, tz, boxes):
     """The point of the body (union of boxes offset from p) closest to the target point t."""
     best = 1e300
@@ -111,7 +145,7 @@ def _body_point(px, py, pz, tx, ty, tz, boxes):
     return qx, qy, qz
 
 
-@_njit
+@njit
 def _entry_b(kind, gx, gy, gz, rx, ry, rz, nx, ny, nz, o, Cx, rb, O):
     """Unit field vector b at shell entry (heuristics.entry_field_vectors for one pair)."""
     bx, by, bz = 0.0, 0.0, 1.0
@@ -157,22 +191,37 @@ def _entry_b(kind, gx, gy, gz, rx, ry, rz, nx, ny, nz, o, Cx, rb, O):
     return _unit_fb(bx, by, bz, nx, ny, nz)
 
 
-def _rollout_impl(P0, V0, known, B, C0, R, W, sphere, kinds, kcirc, vmax_a, rad, rnd,
-                   k_attr, k_damp, k_repel, r_d, a_max, mass, dt, approach, start_gate, vmin_f, xi,
-                   law_code, clos_code, gs_code, sc, goal, pstart, extra, m_lam, m_w,
-                   max_steps, goal_dist, paths, lengths, cmin, collided, boxes, gate_moving, gate_time):
-    """Rolls out every agent (in place: known, B, paths, lengths, cmin, collided). Returns max steps.
+def _rollout_impl(P0, V0, known, B, C0, R, W, sphere, kinds, kcirc, vmax_a, rad, rnd, sc, boxes,
+                  fpar, ipar, vec, paths, lengths, cmin, collided):
+    """Rolls out every agent (in place: P0, V0, known, B, paths, lengths, cmin, collided). Returns
+    the largest number of steps.
 
+    Per agent a: P0, V0 (A, 3) its state, kinds/kcirc/vmax_a/rad its heuristic, circular gain, speed
+    limit and radius, rnd (A, O, 3) its random field vectors, known/B (A, O)/(A, O, 3) its field
+    vectors so far. Per obstacle o: C0, W (O, 3) centre and velocity (constant-velocity prediction),
+    R (O, 3) semi-axes, sphere (O,) whether R is round. sc (S, 4) self-collision spheres [c, r].
     boxes (K, 6): the agent's body as boxes [lo, hi] offset from its point (K = 0: a point, the paper).
     With a body, every obstacle acts on the body point closest to it (:func:`_body_point`).
+    fpar, ipar, vec: the scalars and vectors of :func:`pack_params`.
     """
+    k_attr, k_damp, k_repel, r_d = fpar[F_KATTR], fpar[F_KDAMP], fpar[F_KREPEL], fpar[F_RD]
+    a_max, mass, dt, approach = fpar[F_AMAX], fpar[F_MASS], fpar[F_DT], fpar[F_APPROACH]
+    vmin_f, xi, m_lam, goal_dist = fpar[F_VMINF], fpar[F_XI], fpar[F_MLAM], fpar[F_GOALDIST]
+    gate_time = fpar[F_GATETIME]
+    start_gate = ipar[I_STARTGATE] != 0
+    law_code = ipar[I_LAWCODE] != 0
+    clos_code = ipar[I_CLOSCODE] != 0
+    gs_code = ipar[I_GSCODE] != 0
+    gate_moving = ipar[I_GATEMOVING] != 0
+    max_steps = ipar[I_MAXSTEPS]
+    goal, pstart, extra, m_w = vec[V_GOAL], vec[V_PSTART], vec[V_EXTRA], vec[V_MW]
     A = P0.shape[0]
     O = C0.shape[0]
     S = sc.shape[0]
     K = boxes.shape[0]
     s_att = k_attr / k_damp
     gd2 = goal_dist * goal_dist
-    for a in _prange(A):  # agents are independent: parallel over agents in the parallel build
+    for a in prange(A):  # agents are independent: parallel over agents in the parallel build
         Ct = np.empty((O, 3))
         px, py, pz = P0[a, 0], P0[a, 1], P0[a, 2]
         vx, vy, vz = V0[a, 0], V0[a, 1], V0[a, 2]
@@ -364,13 +413,10 @@ def _rollout_impl(P0, V0, known, B, C0, R, W, sphere, kinds, kcirc, vmax_a, rad,
 # Serial build (one agent: the real agent's step every cycle, where threads cost more than they save)
 # and parallel build (the n_a predictive rollouts, spread over the machine's cores). Each agent's
 # arithmetic is the same in both, so the results are identical.
-rollout_kernel = _njit(_rollout_impl)
-if HAVE_NUMBA:  # pragma: no branch
-    # A copy under its own name: numba's on-disk cache is keyed by the function's name and
-    # signature, not by the parallel flag, so the same function object would load the serial build.
-    _rollout_impl_parallel = types.FunctionType(_rollout_impl.__code__, _rollout_impl.__globals__,
-                                                "_rollout_impl_parallel")
-    _rollout_impl_parallel.__qualname__ = "_rollout_impl_parallel"
-    rollout_kernel_parallel = numba.njit(cache=True, fastmath=False, parallel=True, nogil=True)(_rollout_impl_parallel)
-else:  # pragma: no cover
-    rollout_kernel_parallel = _rollout_impl
+rollout_kernel = njit(_rollout_impl)
+# A copy under its own name: numba's on-disk cache is keyed by the function's name and signature,
+# not by the parallel flag, so the same function object would load the serial build.
+_rollout_impl_parallel = types.FunctionType(_rollout_impl.__code__, _rollout_impl.__globals__,
+                                            "_rollout_impl_parallel")
+_rollout_impl_parallel.__qualname__ = "_rollout_impl_parallel"
+rollout_kernel_parallel = njit_parallel(_rollout_impl_parallel)

@@ -38,6 +38,8 @@ from pathlib import Path
 
 import numpy as np
 
+from pmaf_drake.backend import njit
+
 __all__ = ["Body", "Route", "sphere_distances", "grid_points", "free_cells", "widest_route", "posture_route", "route_clearance",
            "analyse", "check_scenario", "follow_route"]
 
@@ -169,12 +171,7 @@ def _widest_loops(free, value, shape, s, g, best, parent):
     return False
 
 
-try:  # pragma: no cover - depends on the environment
-    import numba as _numba
-
-    _widest_kernel = _numba.njit(cache=True)(_widest_loops)
-except ImportError:  # pragma: no cover
-    _widest_kernel = _widest_loops
+_widest_kernel = njit(_widest_loops)
 
 
 def widest_route(free: np.ndarray, value: np.ndarray, start, goal, axes) -> Route:
