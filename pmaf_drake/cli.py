@@ -48,8 +48,8 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument("--scenario_name", help=f"a shipped scenario (see --list); default {DEFAULT_SCENARIO}")
     p.add_argument("--scenario_text", help="YAML merged on top of the scenario, e.g. '{planner: {kind: cf}}'")
     p.add_argument("--options", metavar="NAME[,NAME]",
-                   help="shipped option sets merged on the scenario before --scenario_text, e.g. five_options "
-                        "(see --list)")
+                   help="shipped option sets merged on the scenario before --scenario_text, e.g. "
+                        "best_paper_criterion or reach_aware,obstacle_lead (see --list)")
     p.add_argument("--output", default="output",
                    help="output folder (default: ./output); the run replaces the files an earlier run wrote there")
     p.add_argument("--no-meshcat", dest="meshcat", action="store_false", help="run without Meshcat")
@@ -63,7 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-plots", dest="plots", action="store_false", help="skip the PNG plots")
     p.add_argument("--json", action="store_true",
                    help="print one machine-readable JSON line of the main metrics instead of the summary")
-    p.add_argument("--list", action="store_true", help="list the shipped scenarios and exit")
+    p.add_argument("--list", action="store_true", help="list the shipped scenarios and option sets, each with its description, and exit")
     return p
 
 
@@ -97,11 +97,10 @@ def main(argv=None) -> int:
         args = build_parser().parse_args(argv)
     except SystemExit as e:
         return int(e.code or 0)
-    from pmaf_drake.scenario import shipped_options, shipped_scenarios
+    from pmaf_drake.scenario import shipped_listing
 
     if args.list:
-        print("\n".join(shipped_scenarios()))
-        print("option sets (--options): " + ", ".join(shipped_options()))
+        print(shipped_listing())
         return 0
     try:
         scenario, folder = _check_inputs(args)

@@ -120,8 +120,59 @@ OPTIONS_DIR = SCENARIO_DIR / "options"
 
 
 def shipped_options() -> list[str]:
-    """Names of the shipped option sets (``--options NAME``): YAML overlays in ``scenarios/options``."""
+    """Names of the shipped option sets (``--options NAME``): YAML overlays in ``scenarios/options``.
+
+    An option set is one concern (``reach_aware``, ``whole_body_guard``, ...) or a composite that
+    lists others under ``include:`` (merged in that order, then its own sections on top). Its
+    ``description:`` is the line ``--list`` prints; neither key reaches the scenario."""
     return sorted(p.stem for p in OPTIONS_DIR.glob("*.yaml"))
+
+
+def _option_file(name: str) -> dict:
+    """The raw mapping of the shipped option set ``name`` (unknown names refused, naming --options)."""
+    if name not in shipped_options():  # a name, not a path
+        raise ScenarioError("--options", f"no shipped option set '{_cut(name, 60)}'; shipped: "
+                                         f"{', '.join(shipped_options())}")
+    return _read_yaml_mapping((OPTIONS_DIR / f"{name}.yaml").read_text(), f"option set '{name}'")
+
+
+def option_set(name: str, _chain: tuple = ()) -> dict:
+    """The overlay of the shipped option set ``name``: its ``include:`` sets merged in order, then its
+    own sections (checked against the scenario schema)."""
+    if name in _chain:
+        raise ScenarioError("--options", f"option set '{name}' includes itself ({' -> '.join(_chain + (name,))})")
+    data = dict(_option_file(name))
+    data.pop("description", None)
+    include = data.pop("include", [])
+    if not (isinstance(include, list) and all(isinstance(n, str) for n in include)):
+        raise ScenarioError("--options", f"option set '{name}': include must be a list of option set names, "
+                                         f"got {_short(include)}")
+    merged: dict = {}
+    for n in include:
+        merged = deep_merge(merged, option_set(n, _chain + (name,)))
+    return deep_merge(merged, _check_node(data, Scenario, ""))
+
+
+def option_description(name: str) -> str:
+    """The one-line ``description:`` of the shipped option set ``name``."""
+    return str(_option_file(name).get("description", "")).strip()
+
+
+def shipped_listing() -> str:
+    """The shipped scenarios and option sets, one line each with its description (``--list``)."""
+    scenes, options = shipped_scenarios(), shipped_options()
+    width = max(map(len, scenes + options))
+    lines = ["scenarios (--scenario_name NAME):"]
+    lines += [f"  {n:<{width}s}  {scenario_description(n)}" for n in scenes]
+    lines.append("option sets (--options NAME[,NAME], merged in that order):")
+    lines += [f"  {n:<{width}s}  {option_description(n)}" for n in options]
+    return "\n".join(lines)
+
+
+def scenario_description(name: str) -> str:
+    """The ``description:`` of the shipped scenario ``name``."""
+    data = _read_yaml_mapping(scenario_path(name).read_text(), f"scenario '{name}'")
+    return " ".join(str(data.get("description", "")).split())
 
 
 def deep_merge(base, top):
@@ -139,12 +190,8 @@ def overlay_text(options: Optional[str] = None, text: Optional[str] = None) -> O
     if not names:
         return text or None
     merged: dict = {}
-    shipped = shipped_options()
     for n in names:
-        if n not in shipped:  # a name, not a path
-            raise ScenarioError("--options", f"no shipped option set '{n}'; shipped: {', '.join(shipped)}")
-        path = OPTIONS_DIR / f"{n}.yaml"
-        merged = deep_merge(merged, _parse_yaml(path.read_text(), f"option set '{n}'"))
+        merged = deep_merge(merged, option_set(n))
     if text:
         merged = deep_merge(merged, _parse_yaml(text, "--scenario_text"))
     return yaml.safe_dump(merged, sort_keys=False, default_flow_style=True, width=1 << 20).strip()
@@ -400,6 +447,11 @@ def _check_node(node, tp, path: str):
 
 def _parse_yaml(text: str, source: str):
     """Reads scenario YAML text into plain data checked against the schema (see _check_node)."""
+    return _check_node(_read_yaml_mapping(text, source), Scenario, "")
+
+
+def _read_yaml_mapping(text: str, source: str) -> dict:
+    """YAML text read safely (bounded, duplicate keys refused) into a mapping, not yet checked."""
     _check_yaml_size(text, source)
     try:
         data = yaml.load(text, Loader=_ScenarioLoader)
@@ -412,7 +464,7 @@ def _parse_yaml(text: str, source: str):
         data = {}
     if not isinstance(data, dict):
         raise ScenarioError("<root>", f"{source} must be a mapping of scenario fields, got {_short(data)}")
-    return _check_node(data, Scenario, "")
+    return data
 
 
 def _load_typed(text: str, source: str, defaults: Optional[Scenario]) -> Scenario:

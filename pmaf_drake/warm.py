@@ -15,8 +15,8 @@ import time
 # (mode, --scenario_text, --options) of the short runs; 0.3 s simulated calls every kernel once.
 WARM_RUNS = (
     ("full", "{duration: 0.3}", None),
-    ("full", "{duration: 0.3}", "six_options"),
-    ("kinematic", "{duration: 0.3}", "clearance_guard"),
+    ("full", "{duration: 0.3}", "best_paper_criterion"),
+    ("kinematic", "{duration: 0.3}", "whole_body_guard"),
     ("point_mass", "{duration: 0.3}", None),
 )
 

@@ -147,7 +147,7 @@ def test_bad_scenario_is_an_error_row():
     # a named option set with a --scenario_text on top (the benchmark's --options): the text wins
     from pmaf_drake.scenario import overlay_text
     tasks = batch.make_tasks([s], ["cfp"], run_fn=fake_run,
-                             overrides=overlay_text("five_options", "{duration: 11.5}"))
+                             overrides=overlay_text("narrow_joint_band", "{duration: 11.5}"))
     row = batch.run_tasks(tasks, workers=0)[0]
     assert row["status"] == "ok" and row["duration_used"] == 11.5 and row["joint_limit_margin_used"] == 0.02
 

@@ -132,18 +132,20 @@ def test_a_generated_scene_keeps_its_cup_with_the_damped_absolute_projector(tmp_
 
 
 def test_the_control_sphere_guard_keeps_a_lagging_tray_out_of_the_obstacle(tmp_path):
-    """gen_s1_084 (generator seed 1, scene 84) in full mode with `five_options`: the tray lags a plan
-    the arms cannot follow and carries its control sphere deep into an obstacle (docs/benchmark.md,
-    "The control-sphere guard": 17.5 cm). With `six_options` (the clearance guard on the control
-    sphere alone) the executed sphere stays clear by the metrics' own distance, and the run succeeds."""
+    """gen_s1_084 (generator seed 1, scene 84) in full mode with the carrying options without a guard
+    (reach_aware, obstacle_lead, approaching_gate, tray_acceleration_cap, narrow_joint_band): the
+    tray lags a plan the arms cannot follow and carries its control sphere deep into an obstacle
+    (docs/benchmark.md, "The control-sphere guard": 17.5 cm). With `best_paper_criterion` (the same
+    and the clearance guard on the control sphere alone) the executed sphere stays clear by the
+    metrics' own distance, and the run succeeds."""
     from pmaf_drake.benchmark.generator import generate_scene
     from pmaf_drake.scenario import overlay_text, scenario_to_yaml
 
     f = tmp_path / "gen_s1_084.yaml"
     f.write_text(scenario_to_yaml(generate_scene(1, 84)))
-    five = run(load_scenario(file=f, text=overlay_text("five_options")), mode="full", plots=False).metrics
+    five = run(load_scenario(file=f, text=overlay_text("reach_aware,obstacle_lead,approaching_gate,tray_acceleration_cap,narrow_joint_band")), mode="full", plots=False).metrics
     assert five["control_point_clearance_m"] < -0.05 and not five["success"]
-    six = run(load_scenario(file=f, text=overlay_text("six_options")), mode="full", plots=False).metrics
+    six = run(load_scenario(file=f, text=overlay_text("best_paper_criterion")), mode="full", plots=False).metrics
     g = six["clearance_guard"]
     assert g["bound_s"] > 0.1                              # it acted
     assert six["control_point_clearance_m"] > 0.0          # the plant's tray, not the guard's model

@@ -1,4 +1,5 @@
 """Scenario loading and validation: every bad input names its field."""
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -113,33 +114,53 @@ def test_cli_bad_input_exits_2_without_traceback():
 
 FIVE = ("{planner: {reach_penalty: 1000, w_reach: 100, obstacle_lead_time: 0.15, gate: approaching}, "
         "controller: {tray_acceleration_cap: 3.0, joint_limit_margin: 0.02}}")
+FIVE_SETS = "reach_aware,obstacle_lead,approaching_gate,tray_acceleration_cap,narrow_joint_band"
+CONCERNS = {  # each option set: the one concern it changes, as docs/running.md gives it
+    "reach_aware": "{planner: {reach_penalty: 1000, w_reach: 100}}",
+    "obstacle_lead": "{planner: {obstacle_lead_time: 0.15}}",
+    "approaching_gate": "{planner: {gate: approaching}}",
+    "tray_acceleration_cap": "{controller: {tray_acceleration_cap: 3.0}}",
+    "narrow_joint_band": "{controller: {joint_limit_margin: 0.02}}",
+    "control_sphere_guard": "{controller: {clearance_guard: true, clearance_shapes: control_sphere}}",
+    "whole_body_guard": "{controller: {clearance_guard: true}}",
+}
 
 
-def test_option_sets_are_the_readme_commands():
-    assert {"four_options", "five_options", "six_options"} <= set(shipped_options())
+def test_each_option_set_is_its_one_concern():
+    d = load_scenario()
+    for name, text in CONCERNS.items():
+        s = load_scenario(text=overlay_text(name))
+        assert s == load_scenario(text=text), name
+        assert s != d, f"{name} changes nothing on the default scene"
+
+
+def test_composites_are_their_parts():
     # docs/benchmark.md's full-mode rows were run with these --scenario_text values
     for name in PAPER_SCENES:
-        assert load_scenario(name=name, text=overlay_text("five_options")) == load_scenario(name=name, text=FIVE)
-    four = FIVE.replace(", joint_limit_margin: 0.02", "")
-    assert load_scenario(text=overlay_text("four_options")) == load_scenario(text=four)
+        assert load_scenario(name=name, text=overlay_text(FIVE_SETS)) == load_scenario(name=name, text=FIVE)
+        six = FIVE.replace("joint_limit_margin: 0.02", "joint_limit_margin: 0.02, clearance_guard: true, "
+                           "clearance_shapes: control_sphere")
+        assert load_scenario(name=name, text=overlay_text("best_paper_criterion")) == load_scenario(name=name,
+                                                                                                    text=six)
+        assert load_scenario(name=name, text=overlay_text("nothing_touches")) == load_scenario(
+            name=name, text=overlay_text(FIVE_SETS + ",whole_body_guard"))
+
+
+def test_paper_is_the_defaults_and_takes_every_other_set_back():
+    """`paper` changes nothing on a scene at the defaults, and merged after any set it restores the
+    default of every field that set changed (so it names every field the other sets touch)."""
+    for name in PAPER_SCENES:
+        assert load_scenario(name=name, text=overlay_text("paper")) == load_scenario(name=name)
     d = load_scenario()
-    s = load_scenario(text=overlay_text("five_options"))
-    assert (s.planner.reach_penalty, s.controller.joint_limit_margin) != (d.planner.reach_penalty,
-                                                                          d.controller.joint_limit_margin)
-    for name in PAPER_SCENES:  # the clearance guard's rows: --scenario_text '{controller: {clearance_guard: true}}'
-        assert load_scenario(name=name, text=overlay_text("clearance_guard")) == load_scenario(
-            name=name, text="{controller: {clearance_guard: true}}")
-    assert not d.controller.clearance_guard
-    six = FIVE.replace("joint_limit_margin: 0.02", "joint_limit_margin: 0.02, clearance_guard: true, "
-                       "clearance_shapes: control_sphere")
-    for name in PAPER_SCENES:  # the control-sphere guard's rows: five_options and that --scenario_text
-        assert load_scenario(name=name, text=overlay_text("six_options")) == load_scenario(name=name, text=six)
-    assert d.controller.clearance_shapes == "all"
+    for name in shipped_options():
+        assert load_scenario(text=overlay_text(f"{name},paper")) == d, name
 
 
 def test_option_sets_merge_in_order_and_scenario_text_wins():
-    s = load_scenario(text=overlay_text("five_options,four_options", "{controller: {tray_acceleration_cap: 1.5}}"))
-    assert s.controller.joint_limit_margin == 0.02          # four_options does not set it: five's stays
+    s = load_scenario(text=overlay_text("narrow_joint_band,best_paper_criterion,whole_body_guard",
+                                        "{controller: {tray_acceleration_cap: 1.5}}"))
+    assert s.controller.joint_limit_margin == 0.02
+    assert s.controller.clearance_shapes == "all"           # whole_body_guard after control_sphere_guard
     assert s.controller.tray_acceleration_cap == 1.5        # --scenario_text last
     assert s.planner.gate == "approaching"
     assert overlay_text(None, None) is None and overlay_text("", "{duration: 3}") == "{duration: 3}"
@@ -148,17 +169,38 @@ def test_option_sets_merge_in_order_and_scenario_text_wins():
             load_scenario(name=scene, text=overlay_text(name))
 
 
+def test_every_scene_and_option_set_has_a_one_line_description():
+    from pmaf_drake.scenario import option_description, scenario_description, shipped_listing
+
+    for name in shipped_options():
+        text = option_description(name)
+        assert text and "\n" not in text, name
+        source = (scenario_module.OPTIONS_DIR / f"{name}.yaml").read_text()
+        assert not re.search(r"\d+ ?/ ?\d+ ?/ ?\d+|\d+ ?% success", source), f"{name}: no success rates"
+    for name in shipped_scenarios():
+        assert scenario_description(name), name
+    lines = shipped_listing().splitlines()
+    assert len(lines) == 2 + len(shipped_options()) + len(shipped_scenarios())
+
+
 def test_bad_option_sets_name_the_problem(tmp_path, monkeypatch):
-    with pytest.raises(ScenarioError, match=r"--options.*no shipped option set 'nope'.*five_options"):
-        overlay_text("five_options,nope")
+    with pytest.raises(ScenarioError, match=r"--options.*no shipped option set 'nope'.*reach_aware"):
+        overlay_text("reach_aware,nope")
     with pytest.raises(ScenarioError, match="no shipped option set '../dual_arm_dyn_1'"):
         overlay_text("../dual_arm_dyn_1")                   # a name, not a path
     with pytest.raises(ScenarioError, match="--scenario_text"):
-        overlay_text("five_options", "{planner: [")
+        overlay_text("reach_aware", "{planner: [")
     monkeypatch.setattr(scenario_module, "OPTIONS_DIR", tmp_path)
     (tmp_path / "typo.yaml").write_text("planner: {reach_penalty: lots}\n")
     with pytest.raises(ScenarioError, match="planner.reach_penalty"):
         overlay_text("typo")
+    (tmp_path / "loop.yaml").write_text("include: [loop2]\n")
+    (tmp_path / "loop2.yaml").write_text("include: [loop]\n")
+    with pytest.raises(ScenarioError, match="includes itself"):
+        overlay_text("loop")
+    (tmp_path / "badinc.yaml").write_text("include: reach_aware\n")
+    with pytest.raises(ScenarioError, match="include must be a list"):
+        overlay_text("badinc")
 
 
 def test_cli_options(tmp_path):
@@ -167,7 +209,7 @@ def test_cli_options(tmp_path):
     assert r.returncode == 2 and "no shipped option set 'nope'" in r.stderr and "Traceback" not in r.stderr
     r = subprocess.run([sys.executable, str(REPO / "run_scenario.py"), "--list"], capture_output=True, text=True,
                        timeout=120)
-    assert r.returncode == 0 and "five_options" in r.stdout
+    assert r.returncode == 0 and "best_paper_criterion" in r.stdout and "dual_arm_dyn_1" in r.stdout
     r = subprocess.run([sys.executable, "-m", "pmaf_drake.benchmark", "run", "--options", "nope", "--out",
                         str(tmp_path)], cwd=REPO, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "no shipped option set 'nope'" in r.stderr

@@ -1,4 +1,4 @@
-"""``python -m pmaf_drake.benchmark {generate,run,report,perf}``.
+"""``python -m pmaf_drake.benchmark {generate,run,report,perf,list}``.
 
     python -m pmaf_drake.benchmark generate --n 100 --seed 0 --out scenes/
     python -m pmaf_drake.benchmark run --planners cfp,cf,mfi,apf --mode point_mass --n 100 --seed 0 \\
@@ -7,6 +7,7 @@
     python -m pmaf_drake.benchmark report --out bench/            # remake report.md from results.csv
     python -m pmaf_drake.benchmark report --out joined/ --merge a/results.csv b/results.csv
     python -m pmaf_drake.benchmark perf --out perf.md
+    python -m pmaf_drake.benchmark list                           # shipped scenes and option sets
 
 Exit codes: 0 done (whatever the runs' success), 2 bad input, 1 internal error.
 """
@@ -85,8 +86,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="per-run wall-time limit in seconds (default 1800); a run past it is killed and recorded")
     r.add_argument("--scenario_text", help="YAML merged on top of every scene, e.g. '{duration: 20}'")
     r.add_argument("--options", metavar="NAME[,NAME]",
-                   help="shipped option sets merged on every scene before --scenario_text, e.g. five_options "
-                        "(pmaf_drake/scenarios/options)")
+                   help="shipped option sets merged on every scene before --scenario_text, e.g. "
+                        "best_paper_criterion (pmaf_drake/scenarios/options; 'list' names them)")
     r.add_argument("--run_fn", default="pmaf_drake.runner:run",
                    help="module:function that runs one scenario (default pmaf_drake.runner:run)")
     r.add_argument("--cost_scene", help="scene whose CFP per-agent costs are plotted (default: the first scene)")
@@ -106,6 +107,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="simulated seconds of the full run (default: the scene's, stopping 1 s after the goal)")
     pf.add_argument("--skip-full-run", dest="full_run", action="store_false",
                     help="only the component benchmarks (no full simulation)")
+    sub.add_parser("list", help="the shipped scenes and option sets (for --scenes / --options), each with its "
+                               "description")
     return p
 
 
@@ -261,6 +264,11 @@ def main(argv=None) -> int:
             return cmd_report(args)
         if args.command == "perf":
             return cmd_perf(args, argv)
+        if args.command == "list":
+            from pmaf_drake.scenario import shipped_listing
+
+            print(shipped_listing())
+            return 0
     except (ScenarioError, ValueError) as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2

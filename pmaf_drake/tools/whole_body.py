@@ -449,7 +449,7 @@ def route_overlay(scenario_name: str, points, margin: float) -> str:
     rows = ", ".join(f"[{x:.5f}, {y:.5f}, {z:.5f}]" for x, y, z in P)
     return (f"# the whole-body carry of {scenario_name} ({len(P)} way points, {margin} m clear with the carry's\n"
             "# postures) as planner.route; run it with the clearance guard:\n"
-            f"#   run_scenario.py --scenario_name {scenario_name} --options clearance_guard --scenario_text \"$(cat FILE)\"\n"
+            f"#   run_scenario.py --scenario_name {scenario_name} --options whole_body_guard --scenario_text \"$(cat FILE)\"\n"
             f"{{planner: {{route: [{rows}]}}}}\n")
 
 
