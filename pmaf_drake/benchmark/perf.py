@@ -2,7 +2,8 @@
 
     python -m pmaf_drake.benchmark perf [--scenario_name NAME] [--out perf.md] [--skip-full-run]
 
-Rows (median and p99 each, on this machine, with the date, command and load):
+Rows (median and p99 each, measured on the machine that runs it; the table records the date, the
+command and the load):
 
 * planner cycle (100 Hz discrete update) and controller step (1 kHz), from the full run's own
   timers (``station.timing``, else ``cycle_times`` / ``step_times`` of the systems);

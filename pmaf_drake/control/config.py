@@ -79,7 +79,7 @@ class ControllerConfig:
     # motion, and the centring and yaw tasks below it chattered at 500 Hz (±2 rad/s on the wrists;
     # the tray shook and the cup slid off). The tasks above are untouched either way, the tasks
     # below stay exactly prioritised among themselves, and the absolute task gives way only in a
-    # weak direction, by at most σ‖Δq̇‖. 0 = exact everywhere (the behaviour before 2026-12-21).
+    # weak direction, by at most σ‖Δq̇‖. 0 = the exact projector everywhere.
     absolute_projector_damping: float = 0.001
     tilt_damping: float = 0.1
     joint_limit_damping: float = 0.001

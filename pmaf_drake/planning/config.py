@@ -134,11 +134,12 @@ class PlannerConfig:
     manip_sigma_eps: float = 0.05
     k_jl: float = 0.0
     jl_range_fraction: float = 0.5
-    # Rollout implementation: 'auto' (numba when installed, else numpy), 'numpy' or 'numba'.
+    # Rollout implementation (rule: pmaf_drake.backend.choose): 'auto' or 'numba' = the compiled
+    # kernel (planning/kernel.py), 'numpy' = the numpy step, its test oracle.
     backend: str = "auto"
     # numba backend: roll the n_a predictive agents out on all cores (identical results). Off by
-    # default: on this 2-core machine the worker threads slow the rest of the loop more than they
-    # save (static 1: real-time factor 0.64 with, 0.74 without; docs/performance.md).
+    # default: on two cores the worker threads slow the rest of the loop more than they save
+    # (docs/performance.md).
     parallel: bool = False
     # Start each cycle's prediction at the end of the cycle before, in a worker thread, guessing that
     # the obstacles do not change; a cycle whose inputs differ recomputes, so results are identical

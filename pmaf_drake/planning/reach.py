@@ -47,7 +47,7 @@ Q_HALF = 0.5 * (Q_MAX - Q_MIN)
 # from the table up to their upper limit. Beyond it the map reads its nearest edge point; at the
 # sides (|y| > 0.3) that overstates the reach at the start yaw, which stands in for the few degrees
 # the arms turn the tray there (docs/experiments.md, "The stuck trays"). Below
-# the workspace floor (z < 0.2) the map holds the arms' own reach (since 2026-12-21).
+# the workspace floor (z < 0.2) the map holds the arms' own reach.
 DEFAULT_GRID = ((-1.0, 1.0, 0.05), (-0.3, 0.3, 0.1), (0.0, 1.1, 0.05))
 # The route check's grid (tools/feasibility.py); the planner's map is cut from it. Beyond the
 # planner's grid in y and at the top the arms hold the tray nowhere at |y| >= 0.4 or z >= 1.15
