@@ -1,4 +1,6 @@
 """Performance table: rows from measured numbers, TODO rows (never numbers) for what is missing."""
+import time
+
 import numpy as np
 import pytest
 
@@ -46,8 +48,13 @@ def test_missing_component_module():
 
 def test_cdts_ratio_is_measured():
     import dqrobotics  # noqa: F401  (a declared test dependency: fail, do not skip, when missing)
+    t0 = time.perf_counter()
     r = perf.cdts_perf(calls=300)
-    assert r["cdts_us"]["median"] > 0 and r["dqrobotics_us"]["median"] > 0
+    outer_us = 1e6 * (time.perf_counter() - t0)
+    # 300 timed calls of each, all inside the call that timed them
+    assert r["cdts_us"]["n"] == 300 and r["dqrobotics_us"]["n"] == 300
+    assert 300 * (r["cdts_us"]["median"] + r["dqrobotics_us"]["median"]) <= outer_us
+    assert 0 < r["cdts_us"]["median"] <= r["cdts_us"]["p99"]
     assert r["ratio_median"] == pytest.approx(r["dqrobotics_us"]["median"] / r["cdts_us"]["median"])
 
 

@@ -92,7 +92,9 @@ def test_extract_agent_costs_layouts():
     np.testing.assert_array_equal(got[2], [0, 0, 1, 1, 2])
     # dict of arrays
     got = R.extract_agent_costs({"time": t, "costs": c})
-    np.testing.assert_array_equal(got[0], t) and got[2] is None
+    np.testing.assert_array_equal(got[0], t)
+    np.testing.assert_array_equal(got[1], c)
+    assert got[2] is None
     assert R.extract_agent_costs({"x": 1}) is None
     assert R.extract_agent_costs(None) is None
 

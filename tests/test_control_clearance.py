@@ -2,6 +2,7 @@
 the shapes, its primitives against Drake's geometry poses, its rows against finite differences,
 its QP against the KKT conditions, and the guard in the controller system and the closed loop."""
 import math
+import time
 
 import numpy as np
 import pytest
@@ -383,9 +384,14 @@ def test_guard_speed_benchmark_runs_its_two_cases():
     """The benchmark's cases are what it says: nothing bound far away, the barrier bound near."""
     from pmaf_drake.benchmark.guard_speed import bench
 
+    t0 = time.perf_counter()
     out = bench(calls=3)
+    outer_us = 1e6 * (time.perf_counter() - t0)
     assert out["far/numpy"]["bound_pairs"] == 0 and out["near/numpy"]["bound_pairs"] >= 1
-    assert all(v["median"] > 0 for v in out.values())
+    assert set(out) == {"far/numpy", "far/numba", "near/numpy", "near/numba"}
+    # three timed calls of every case fit inside the call that timed them
+    assert sum(3 * v["median"] for v in out.values()) <= outer_us
+    assert all(0 < v["median"] <= v["p99"] for v in out.values())
 
 
 def test_control_sphere_only_guard_keeps_the_ball_and_ignores_the_body():

@@ -81,7 +81,8 @@ def test_follow_route_reaches_the_end_in_free_space():
 
 def test_densify():
     P = wb.densify([[0, 0, 0], [0.001, 0, 0], [0.1, 0, 0], [0.1, 0.05, 0]], 0.02)
-    np.testing.assert_allclose(P[0], 0) and np.testing.assert_allclose(P[-1], [0.1, 0.05, 0])
+    np.testing.assert_allclose(P[0], 0)
+    np.testing.assert_allclose(P[-1], [0.1, 0.05, 0])
     steps = np.linalg.norm(np.diff(P, axis=0), axis=1)
     assert steps.max() <= 0.02 + 1e-12 and steps.min() > 0.01     # the 1 mm point was dropped
     with pytest.raises(ValueError, match="spacing"):

@@ -1,5 +1,8 @@
 """The plant-step benchmark runs (hold, and a replayed motion) and reports plausible numbers."""
+import time
+
 import numpy as np
+import pytest
 
 from pmaf_drake.benchmark import plant_speed
 from pmaf_drake.scenario import load_scenario
@@ -7,8 +10,14 @@ from pmaf_drake.scenario import load_scenario
 
 def test_hold_and_replay_time_the_plant():
     scenario = load_scenario()
+    t0 = time.perf_counter()
     r = plant_speed.time_replay(scenario, None, None, 0.05, hold=True)
-    assert r["step_us"] > 0 and r["rtf"] > 0
+    outer = time.perf_counter() - t0
+    # the timed 0.05 s of simulation lie within the call, and the rates are those of 50 steps of 1 ms
+    assert 0 < r["wall_s"] <= outer
+    steps = 0.05 / scenario.simulation.time_step
+    assert r["step_us"] == pytest.approx(1e6 * r["wall_s"] / steps)
+    assert r["rtf"] == pytest.approx(scenario.simulation.time_step / (1e-6 * r["step_us"]))
     # a replayed motion: the start joints held through two samples
     q0 = np.r_[scenario.robot.q_left, scenario.robot.q_right]
     t = np.array([0.0, 1.0])

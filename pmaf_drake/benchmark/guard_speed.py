@@ -39,7 +39,6 @@ def bench(calls: int = 3000) -> dict:
     prim = robot_collision_primitives(START_Q[:7], START_Q[7:], control_sphere_radius=0.05)
     qmin, qmax = np.r_[Q_MIN, Q_MIN], np.r_[Q_MAX, Q_MAX]
     guards = {b: ClearanceGuard(prim, backend=b) for b in ("numba", "numpy")}
-    guards = {b: g for b, g in guards.items() if g.backend == b}
     qd = np.zeros(14)
     out = {}
     clock = time.perf_counter_ns
