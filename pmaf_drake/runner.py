@@ -256,6 +256,47 @@ def _kinematics_from_plant_log(station, plant_q):
     return p_a, R_tray, p_cup_T, R_cup, X_tray_hands
 
 
+def _paper_success(m: dict, kinematic: bool) -> list[str]:
+    """Sets ``m["success"]`` by the paper's criterion (goal reached, control sphere clear, joints
+    inside their limits, and with a plant the tray held and the cup kept) and ``m["failure_reason"]``;
+    returns the reasons (the landing adds its own)."""
+    m["success"] = bool(m["reached_goal"] and (m["control_point_clearance_m"] is None
+                                               or m["control_point_clearance_m"] >= 0.0)
+                        and not m["joint_limit_violation"]
+                        and (kinematic or (m["tray_held"] and m["cup_on_tray"])))
+    reasons = []
+    if not m["reached_goal"]:
+        reasons.append("timeout: goal not reached within duration")
+    if m["control_point_clearance_m"] is not None and m["control_point_clearance_m"] < 0:
+        reasons.append("control sphere entered an obstacle")
+    if m["joint_limit_violation"]:
+        reasons.append("joint limit violated")
+    if not kinematic and not m["tray_held"]:
+        reasons.append("tray not held")
+    if not kinematic and not m["cup_on_tray"]:
+        reasons.append("cup left the tray")
+    m["failure_reason"] = "; ".join(reasons) or None
+    return reasons
+
+
+def _timing(m: dict, station, context, wall_time, cpu_time) -> None:
+    """The run's timers into ``m["timing"]``: planner cycle, controller step, simulated and wall time."""
+    m["timing"]["planner_cycle_us"] = M.stats_us(station.timing.get("planner"))
+    m["timing"]["controller_step_us"] = M.stats_us(getattr(station.systems.get("controller"), "step_times", None))
+    speculation = getattr(station.systems.get("planner"), "speculation", None)
+    if speculation is not None:
+        m["timing"]["planner_predictions_started_early"] = {"hits": speculation.hits, "misses": speculation.misses}
+    sim_time = float(context.get_time())
+    m["timing"]["sim_time_s"] = sim_time
+    m["timing"]["wall_time_s"] = float(wall_time)
+    m["timing"]["real_time_factor"] = sim_time / wall_time if wall_time > 0 else None
+    # CPU time of the simulating thread: on a shared VM the wall time also counts the time the
+    # hypervisor gave the CPU to others (steal), which says nothing about the loop's cost
+    if cpu_time is not None and cpu_time > 0:
+        m["timing"]["cpu_time_s"] = float(cpu_time)
+        m["timing"]["cpu_real_time_factor"] = sim_time / cpu_time
+
+
 def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> dict:
     from pmaf_drake.robot import Q_MAX, Q_MIN
 
@@ -353,38 +394,8 @@ def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> 
         if guard is not None:
             m["clearance_guard"] = guard
 
-    m["success"] = bool(m["reached_goal"] and (m["control_point_clearance_m"] is None
-                                               or m["control_point_clearance_m"] >= 0.0)
-                        and not m["joint_limit_violation"]
-                        and (kinematic or (m["tray_held"] and m["cup_on_tray"])))
-    reasons = []
-    if not m["reached_goal"]:
-        reasons.append("timeout: goal not reached within duration")
-    if m["control_point_clearance_m"] is not None and m["control_point_clearance_m"] < 0:
-        reasons.append("control sphere entered an obstacle")
-    if m["joint_limit_violation"]:
-        reasons.append("joint limit violated")
-    if not kinematic and not m["tray_held"]:
-        reasons.append("tray not held")
-    if not kinematic and not m["cup_on_tray"]:
-        reasons.append("cup left the tray")
-    m["failure_reason"] = "; ".join(reasons) or None
-
-    # Timing.
-    m["timing"]["planner_cycle_us"] = M.stats_us(station.timing.get("planner"))
-    m["timing"]["controller_step_us"] = M.stats_us(getattr(station.systems.get("controller"), "step_times", None))
-    speculation = getattr(station.systems.get("planner"), "speculation", None)
-    if speculation is not None:
-        m["timing"]["planner_predictions_started_early"] = {"hits": speculation.hits, "misses": speculation.misses}
-    sim_time = float(context.get_time())
-    m["timing"]["sim_time_s"] = sim_time
-    m["timing"]["wall_time_s"] = float(wall_time)
-    m["timing"]["real_time_factor"] = sim_time / wall_time if wall_time > 0 else None
-    # CPU time of the simulating thread: on a shared VM the wall time also counts the time the
-    # hypervisor gave the CPU to others (steal), which says nothing about the loop's cost
-    if cpu_time is not None and cpu_time > 0:
-        m["timing"]["cpu_time_s"] = float(cpu_time)
-        m["timing"]["cpu_real_time_factor"] = sim_time / cpu_time
+    reasons = _paper_success(m, kinematic)
+    _timing(m, station, context, wall_time, cpu_time)
 
     if scenario.perception.source != "ground_truth" and "estimator" in station.systems:
         from pmaf_drake.perception.metrics import perception_metrics_from_logs

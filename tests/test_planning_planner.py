@@ -81,18 +81,31 @@ def test_reaches_goal_without_obstacles_and_latches():
 
 
 def test_switching_hysteresis():
-    # with hysteresis 1e-9 the planner never leaves agent 0; with 1.0 it takes the cheapest agent
+    """The best agent changes only to one whose cost is below switching_hysteresis times the current
+    agent's. The current agent is made the most expensive one (cost c_cur); the cheapest costs
+    c_min = r c_cur with r clearly below 1, and the factor is put 5 % either side of r: above it the
+    planner switches to the cheapest agent, below it it keeps the current one."""
+    import dataclasses
+
     obs = (np.array([[-0.2, 0.0, 0.65], [0.15, 0.0, 0.75]]), np.full((2, 3), 0.1), np.zeros((2, 3)),
            np.array([True, True]))
-    for hyst, expect_zero in ((1e-9, True), (1.0, False)):
+
+    def first_cycle(hyst, current):
         cfg = PlannerConfig(n_agents=6, max_pred_steps=400, backend="auto", switching_hysteresis=hyst)
         consts = make_consts(cfg, [0.5, 0.0, 0.7], 2)
-        s = initial_state(consts, [-0.6, 0.0063, 0.62])
-        s, out = planner_step(consts, s, obs)
-        if expect_zero:
-            assert out.best_agent == 0
-        else:
-            assert out.best_agent == int(np.argmin(out.agent_costs))
+        s = dataclasses.replace(initial_state(consts, [-0.6, -0.05, 0.7]), best=current)
+        return planner_step(consts, s, obs)[1]
+
+    probe = first_cycle(1e-9, 0)                       # never switches: only the costs are read
+    assert probe.best_agent == 0
+    costs = np.asarray(probe.agent_costs)
+    current, cheapest = int(np.argmax(costs)), int(np.argmin(costs))
+    r = costs[cheapest] / costs[current]
+    assert r < 0.95, "the scene must separate the agents' costs by more than the 5 % margin"
+    stay = first_cycle(r / 1.05, current)
+    np.testing.assert_array_equal(stay.agent_costs, costs)   # the costs do not depend on the factor
+    assert stay.best_agent == current
+    assert first_cycle(min(1.0, r * 1.05), current).best_agent == cheapest
 
 
 @pytest.mark.parametrize("field,value,msg", [

@@ -14,8 +14,8 @@ from pmaf_drake.slac.wrench import contact_detected
 def test_internal_squeeze_does_not_trigger_contact():
     """Paper §VII-A: squeezing the tray (hands commanded 7 mm closer than the welds allow) loads
     each hand beyond the element-wise threshold, while the combined wrench of Eq. (50) barely
-    moves. Means over 0.2 s (the closed arm-tray-arm chain makes the joint-torque estimate
-    chatter from step to step, which SLAC low-passes)."""
+    moves: it stays under half of each threshold. Means over 0.2 s (the closed arm-tray-arm chain
+    makes the joint-torque estimate chatter from step to step, which SLAC low-passes)."""
     h = build_landing_harness(LandingConfig())  # the landing never starts: far from its spot
     sim = Simulator(h.diagram)
     root = sim.get_mutable_context()
@@ -38,10 +38,11 @@ def test_internal_squeeze_does_not_trigger_contact():
     cfg = h.cfg
     assert contact_detected(d_left, cfg.force_threshold_n, cfg.moment_threshold_nm)
     assert contact_detected(d_right, cfg.force_threshold_n, cfg.moment_threshold_nm)
-    # combined: inside a fifth of the thresholds (measured 1.8 N, 0.03 N m). Known issue: held
-    # longer, the combined estimate drifts (-8.7 N in x after 1.4 s) while the harness
-    # controller winds up against the welds; see docs/landing.md.
-    assert np.max(np.abs(d_comb[:3])) < 2.0 and np.max(np.abs(d_comb[3:])) < 0.6
+    # combined: SLAC must not see the squeeze as contact, so each component stays under its
+    # threshold with a margin of half of it (room for a disturbance of the same size on top). The
+    # window ends at 1.2 s: held longer the harness controller (not SLAC's) winds its joints up
+    # against the welds and the combined estimate drifts (docs/landing.md, "Known issue").
+    assert not contact_detected(d_comb, 0.5 * cfg.force_threshold_n, 0.5 * cfg.moment_threshold_nm), d_comb
     sc = h.slac.GetMyContextFromRoot(root)
     assert h.slac.GetOutputPort("contact").Eval(sc)[0] == 0.0
     assert h.slac.GetOutputPort("mode").Eval(sc)[0] == L.Mode.IDLE

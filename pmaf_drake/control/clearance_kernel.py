@@ -101,7 +101,9 @@ def filter_kernel(q, qd, ob, q_min, q_max, T, M, D, bases, frame, kind, Xl, size
                   clearance, activation, gain, joint_row_speed, max_speed, out_qd, report):
     """The guard's filter; ``ob`` (M, 10) the obstacles (rows with valid <= 0.5 skipped; ``report[3]``
     indexes all rows). Returns the number of bound pairs;
-    out_qd the corrected q̇; report [pairs, d_min, primitive, obstacle, correction, feasible]."""
+    out_qd the corrected q̇; report [pairs, d_min, primitive, obstacle, correction, feasible].
+    Long on purpose: one pass over the pairs and the active-set solve without calls that would move
+    the rows between compiled functions."""
     P = frame.shape[0]
     nob = ob.shape[0]
     for j in range(14):

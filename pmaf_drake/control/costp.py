@@ -338,7 +338,10 @@ class CostpCore:
         return e, J, u_rel, P_rel
 
     def _lower_task_quantities(self, x, q, qd_prev, d_min):
-        """Errors, Jacobian rows and joint velocities of every task; updates activation flags."""
+        """Errors, Jacobian rows and joint velocities of every task; updates activation flags.
+
+        Kept in one piece, in the order of the compiled step (`control/kernel.py` ``costp_step``),
+        which it is the test oracle of: the two are compared task by task."""
         cfg, S, T = self.cfg, self.layout, self.T
         kin = self.kin
         p, R, Jv, Jw = kin.p, kin.R, kin.Jv, kin.Jw

@@ -700,7 +700,11 @@ def _mode_velocity(order, n, blocked, u_rel, P_rel, J_pa, v_abs, rows_abs, abs_r
 
 @njit
 def costp_step(x, tx, ty, tz, d_min, fp, ip, off, M, D, bases, lims, snap):
-    """Advance the state x by one control period (CostpCore.step, recursive resolution)."""
+    """Advance the state x by one control period (CostpCore.step, recursive resolution).
+
+    One long function on purpose: it follows the numpy step section by section (tasks, activation,
+    resolution, caps, integration) so the two can be read side by side, and calls between numba
+    functions with many array arguments would cost the 1 kHz step time."""
     T = fp[F_T]
     iT = fp[F_INVT]
     b = off[O_REF]

@@ -465,14 +465,11 @@ def random_postures(model: CarryModel, point, n: int, seed: int = 0, margin: flo
     return found
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
+def build_parser():
+    """The command line of ``python -m pmaf_drake.tools.whole_body``."""
     import argparse
-    import json
 
-    from pmaf_drake.errors import ScenarioError
-    from pmaf_drake.tools.feasibility import (add_scenario_arguments, check_scenario, scenario_from_arguments,
-                                                 static_obstacles)
-    from pmaf_drake.scenario import start_absolute_position
+    from pmaf_drake.tools.feasibility import add_scenario_arguments
 
     ap = argparse.ArgumentParser(description="Can the arms carry the tray along the carried-body route of a static "
                                              "scene with nothing of the robot, tray or cup touching an obstacle?")
@@ -509,7 +506,17 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                     help="run the scenario's controller (kinematic loop, 0.1 m/s) along the carry found and "
                          "measure the robot's clearance")
     ap.add_argument("--seed", type=int, default=0)
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    import json
+
+    from pmaf_drake.errors import ScenarioError
+    from pmaf_drake.tools.feasibility import check_scenario, scenario_from_arguments, static_obstacles
+    from pmaf_drake.scenario import start_absolute_position
+
+    args = build_parser().parse_args(argv)
     try:
         scenario = scenario_from_arguments(args)
         static_obstacles(scenario, "the whole-body check")
