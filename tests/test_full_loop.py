@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from pmaf_drake.runner import run
+from pmaf_drake.control.config import ControllerConfig
 from pmaf_drake.scenario import load_scenario
 
 REPO = Path(__file__).resolve().parents[1]
@@ -26,7 +27,7 @@ def _check_paper_success(m):
     assert m["final_goal_error_m"] < 0.02                 # the robot, not just the plan, got there
     assert m["tray_at_goal"] is True
     assert m["tracking_error_mm"]["mean"] < 5.0
-    assert m["max_tilt_deg"] < 6.0
+    assert m["max_tilt_deg"] < ControllerConfig().tilt_bound_deg   # the tray's measured tilt within the 5° set
 
 
 @pytest.mark.parametrize("name", ["dual_arm_dyn_1", "dual_arm_static_1"])
@@ -34,9 +35,16 @@ def test_full_loop_succeeds(name, tmp_path):
     m = run(load_scenario(name=name), mode="full", output_dir=tmp_path, plots=False).metrics
     _check_paper_success(m)
     assert m["planner"] == "cfp"
-    assert m["timing"]["controller_step_us"]["median"] > 0
-    # the commanded joint accelerations against the Panda's limits are reported (docs/controller.md)
-    assert m["max_joint_acceleration_ratio"] > 0 and m["joint_acceleration_over_limit_s"] >= 0
+    # every 1 kHz controller step of the run was timed
+    steps = m["timing"]["controller_step_us"]["n"]
+    assert abs(steps - 1000.0 * m["timing"]["sim_time_s"]) <= 2
+    # the commanded joint accelerations against the Panda's limits are reported (docs/controller.md):
+    # the arms moved, and time over the limit only where the peak ratio passed 1, never past the run
+    ratio, over = m["max_joint_acceleration_ratio"], m["joint_acceleration_over_limit_s"]
+    assert ratio > 0.01
+    assert 0.0 <= over <= m["timing"]["sim_time_s"]
+    assert over == 0.0 or ratio > 1.0
+    assert ratio <= 1.0 + 1e-6 or over > 0.0
     tm = m["timing"]
     assert 0 < tm["cpu_time_s"] <= tm["wall_time_s"] * 1.01  # one thread's CPU time, within the wall time
     assert tm["cpu_real_time_factor"] == pytest.approx(tm["sim_time_s"] / tm["cpu_time_s"])
@@ -116,7 +124,7 @@ def test_point_mass_mode_through_the_cli(tmp_path):
 def test_a_generated_scene_keeps_its_cup_with_the_damped_absolute_projector(tmp_path):
     """gen_s0_086 (generator seed 0, scene 86, the benchmark's run seed) in full mode with the four
     options of the best full-mode Table III row. With the exact absolute projector
-    (`absolute_projector_damping: 0`, the behaviour before 2026-12-21) the tilt task went above the
+    (`absolute_projector_damping: 0`) the tilt task went above the
     absolute one next to an algorithmic singularity at 4.2 s, the wrists chattered at 500 Hz and the
     cup slid 22 mm (lost); with the damped projector (the default) it stays within a few mm."""
     from pmaf_drake.benchmark.generator import generate_scene
