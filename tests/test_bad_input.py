@@ -193,6 +193,7 @@ MODE_CASES = [
     ("bad-mode", ["--mode", "dynamic"], "--mode"),
     ("unknown-scene", ["--scenario_name", "dual_arm_nowhere"], "--scenario_name"),
     ("unknown-option-set", ["--options", "seven_options"], "--options"),
+    ("unknown-option-set-in-a-list", ["--options", "reach_aware,six_options"], "--options"),
     ("name-and-file", ["--scenario_name", "dual_arm_trap", "--scenario_file", "x.yaml"], "--scenario_file"),
     ("unknown-argument", ["--fast"], "--fast"),
     ("argument-without-value", ["--scenario_text"], "--scenario_text"),
