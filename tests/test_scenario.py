@@ -264,3 +264,10 @@ def test_static_1_carry_is_static_1_with_its_controller_route():
     np.testing.assert_allclose(route[-1], carry.goal.position)
     C = np.array([o.center for o in carry.obstacles]); R = np.array([o.radii for o in carry.obstacles])
     assert ellipsoid_surface_distance(route, C, R).min() >= 0.055 - 1e-9
+
+
+def test_the_warm_up_runs_name_shipped_option_sets():
+    from pmaf_drake.warm import WARM_RUNS
+
+    for _, text, options in WARM_RUNS:
+        load_scenario(text=overlay_text(options, text))
