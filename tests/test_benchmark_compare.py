@@ -42,3 +42,15 @@ def test_not_a_results_file_is_bad_input(tmp_path, capsys):
     bad.write_text("a,b\n1,2\n")
     assert main([str(bad), str(bad)]) == 2
     assert "not a batch's results.csv" in capsys.readouterr().err
+
+
+def test_common_rows_only_and_ignored_columns(tmp_path):
+    a = _write(tmp_path / "a.csv", ["0,s1,gen,cfp,full,True,1.5,10.0,9.0,12.0,1200\n",
+                                    "1,s2,gen,cfp,full,True,1.7,10.0,9.0,12.0,1200\n"])
+    b = _write(tmp_path / "b.csv", ["5,s1,gen,cfp,full,True,1.5,10.0,9.0,12.0,1200\n"])
+    diffs, summary = compare(a, b, common=True, ignore=("task",))
+    assert diffs == [] and summary["rows"] == 1 and summary["rows_left_out"] == 1
+    assert compare(a, b, common=True)[0] == ["s1/gen/cfp/full: task: '0' -> '5'"]  # task compared unless ignored
+    c = _write(tmp_path / "c.csv", ["5,s1,gen,cfp,full,True,1.6,10.0,9.0,12.0,1200\n"])
+    assert compare(a, c, common=True, ignore=("task",))[0] == ["s1/gen/cfp/full: path_length_m: '1.5' -> '1.6'"]
+    assert main([str(a), str(b), "--common", "--ignore", "task"]) == 0

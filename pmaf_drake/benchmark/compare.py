@@ -1,12 +1,16 @@
 """Compares two batches' ``results.csv`` row by row, all columns but the clock's.
 
     python -m pmaf_drake.benchmark.compare BEFORE/results.csv AFTER/results.csv
+    python -m pmaf_drake.benchmark.compare BEFORE/results.csv AFTER/results.csv --common --ignore task
 
 Rows are matched by (scene, scene_set, planner, mode); every other column is compared as text (the
 CSV holds what the runs wrote, so equal runs give equal text), except the ones that measure the
 machine rather than the run: wall and CPU times, real-time factors and the per-cycle / per-step
 durations (``task_wall_s`` and ``timing.*`` but the simulated time and the counts). Prints each
 difference and a summary; exit 0 when the batches agree, 1 when they differ, 2 on bad input.
+``--common`` compares only the rows both batches ran (a batch of the first scenes of a larger one;
+the summary counts the rows left out), ``--ignore`` leaves named columns out (``task``, the run's
+index in its batch, differs between batches of different sizes).
 """
 from __future__ import annotations
 
@@ -45,10 +49,17 @@ def read_rows(path: Path) -> tuple[list[str], dict[tuple, dict]]:
     return columns, rows
 
 
-def compare(before: Path, after: Path) -> tuple[list[str], dict]:
-    """(difference lines, summary) of two results.csv files."""
+def compare(before: Path, after: Path, common: bool = False, ignore=()) -> tuple[list[str], dict]:
+    """(difference lines, summary) of two results.csv files; ``common``: only the rows in both,
+    ``ignore``: columns left out."""
     cols_a, rows_a = read_rows(before)
     cols_b, rows_b = read_rows(after)
+    left_out = 0
+    if common:
+        shared = set(rows_a) & set(rows_b)
+        left_out = len(set(rows_a) | set(rows_b)) - len(shared)
+        rows_a = {k: v for k, v in rows_a.items() if k in shared}
+        rows_b = {k: v for k, v in rows_b.items() if k in shared}
     diffs = []
     for c in cols_a:
         if c not in cols_b:
@@ -56,7 +67,7 @@ def compare(before: Path, after: Path) -> tuple[list[str], dict]:
     for c in cols_b:
         if c not in cols_a:
             diffs.append(f"column {c}: only in {after}")
-    compared = [c for c in cols_a if c in cols_b and c not in KEY and not is_clock_column(c)]
+    compared = [c for c in cols_a if c in cols_b and c not in KEY and not is_clock_column(c) and c not in ignore]
     for key in sorted(set(rows_a) | set(rows_b)):
         name = "/".join(k for k in key if k)
         if key not in rows_b:
@@ -70,7 +81,8 @@ def compare(before: Path, after: Path) -> tuple[list[str], dict]:
             if a[c] != b[c]:
                 diffs.append(f"{name}: {c}: {a[c]!r} -> {b[c]!r}")
     summary = {"rows": len(set(rows_a) & set(rows_b)), "columns_compared": len(compared),
-               "columns_ignored": sorted(c for c in cols_a if is_clock_column(c)), "differences": len(diffs)}
+               "columns_ignored": sorted(c for c in cols_a if is_clock_column(c)), "differences": len(diffs),
+               "rows_left_out": left_out, "columns_left_out": sorted(set(ignore) & set(cols_a))}
     return diffs, summary
 
 
@@ -79,9 +91,11 @@ def main(argv=None) -> int:
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("before", type=Path)
     ap.add_argument("after", type=Path)
+    ap.add_argument("--common", action="store_true", help="compare only the rows both batches ran")
+    ap.add_argument("--ignore", nargs="+", default=[], metavar="COLUMN", help="columns to leave out")
     args = ap.parse_args(argv)
     try:
-        diffs, summary = compare(args.before, args.after)
+        diffs, summary = compare(args.before, args.after, args.common, tuple(args.ignore))
     except (OSError, ValueError) as exc:
         print(f"compare: {exc}", file=sys.stderr)
         return 2
@@ -89,7 +103,9 @@ def main(argv=None) -> int:
         print(line)
     print(f"{summary['rows']} rows matched, {summary['columns_compared']} columns compared "
           f"(ignored, the clock's: {', '.join(summary['columns_ignored'])}): "
-          f"{summary['differences']} difference(s)")
+          f"{summary['differences']} difference(s)"
+          + (f"; left out: {summary['rows_left_out']} rows not in both" if args.common else "")
+          + (f", columns {', '.join(summary['columns_left_out'])}" if args.ignore else ""))
     return 1 if diffs else 0
 
 
