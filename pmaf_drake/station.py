@@ -8,7 +8,8 @@
       SceneGraph ◀──── MultibodyPlant (SAP, 1 ms) ◀── desired state ── CostpController (1 kHz)
           │                    ▲       ▲ actuation                      ▲ arm states
           │                    │       └────────── GravityFeedforward ──┘
-          └─ query ─▶ ClearanceMonitor          (and Slac, RgbdSensor when configured)
+          └─ query ─▶ ClearanceMonitor (10 ms logs), ContactMonitor (every step);
+             CommandLimitMonitor on the controller's commanded q (and Slac, RgbdSensor when configured)
 
 as a short sequence of ``add_<part>(builder, station, section, ...)`` steps, in the manner of Drake's
 ``examples/hardware_sim`` (``run()``) and ``manipulation/station.py`` (``MakeHardwareStation``). Each
@@ -40,7 +41,8 @@ from pmaf_drake.systems.controller import CostpController
 from pmaf_drake.systems.gravity import GravityFeedforward
 from pmaf_drake.systems.kinematic_robot import KinematicArms
 from pmaf_drake.systems.marker_geometry import obstacle_marker_geometry
-from pmaf_drake.systems.monitors import ClearanceMonitor, geometry_body_names, plant_proximity_geometries
+from pmaf_drake.systems.monitors import (ClearanceMonitor, CommandLimitMonitor, ContactMonitor, geometry_body_names,
+                                         plant_proximity_geometries)
 from pmaf_drake.systems.obstacles import ObstacleSource
 from pmaf_drake.systems.perception import add_obstacle_estimation
 from pmaf_drake.systems.planner import MultiAgentPlanner
@@ -291,6 +293,39 @@ def add_clearance_monitor(builder, station: Station):
     return monitor
 
 
+def add_contact_monitor(builder, station: Station, period: float):
+    """Whole-body contact with the obstacles at every plant step (``period``): the running minimum
+    clearance, each body's deepest penetration and the first contact (:class:`ContactMonitor`)."""
+    plant, scene_graph, scene = station.plant, station.scene_graph, station.scene
+    inspector = scene_graph.model_inspector()
+    body_geoms = plant_proximity_geometries(plant, inspector, [scene.left, scene.right, scene.tray, scene.cup])
+    arms = station.systems.get("kinematic_arms")
+    state_port = (arms.GetOutputPort("plant_positions") if arms is not None else plant.get_state_output_port())
+    source = station.systems["obstacles"]
+    monitor = builder.AddNamedSystem("contact_monitor", ContactMonitor(
+        plant, source.geometry_ids, body_geoms, period, state_port.size(),
+        body_names=geometry_body_names(plant, inspector, body_geoms), inspector=inspector))
+    builder.Connect(scene_graph.get_query_output_port(), monitor.GetInputPort("query_object"))
+    builder.Connect(source.GetOutputPort("obstacles"), monitor.GetInputPort("obstacles"))
+    builder.Connect(state_port, monitor.GetInputPort("plant_state"))
+    station.systems["contact_monitor"] = monitor
+    return monitor
+
+
+def add_command_limit_monitor(builder, station: Station, period: float):
+    """The controller's commanded joint positions (what reaches the arms' desired-state inputs)
+    against the Panda's velocity, acceleration and jerk limits at every control step
+    (:class:`CommandLimitMonitor`, limits from :mod:`pmaf_drake.robot`)."""
+    from pmaf_drake.robot import QD_MAX, QDD_MAX, QDDD_MAX
+
+    controller = station.systems["controller"]
+    monitor = builder.AddNamedSystem("command_limit_monitor", CommandLimitMonitor(
+        period, np.tile(QD_MAX, 2), np.tile(QDD_MAX, 2), np.tile(QDDD_MAX, 2)))
+    builder.Connect(controller.GetOutputPort("joint_positions"), monitor.GetInputPort("commanded_positions"))
+    station.systems["command_limits"] = monitor
+    return monitor
+
+
 def metric_log_ports(station: Station) -> dict:
     """Every signal the metrics read, by log name: what the steps recorded, then the plant (its
     positions only in kinematic mode), the obstacles, the clearances, the planner and the controller."""
@@ -441,7 +476,10 @@ def build_station(scenario: Scenario, meshcat=None, kinematic: bool = False,
         else:
             builder.Connect(planner.GetOutputPort("reference"), controller.GetInputPort("reference"))
         connect_planner_and_controller(builder, station)
+        add_command_limit_monitor(builder, station, scenario.controller.control_period)
     add_clearance_monitor(builder, station)
+    if scenario.obstacles:
+        add_contact_monitor(builder, station, scenario.simulation.time_step)
     if prebuild_callback is not None:
         prebuild_callback(builder, station)
     station.diagram = builder.Build()

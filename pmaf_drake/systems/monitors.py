@@ -137,3 +137,246 @@ def geometry_body_names(plant, scene_graph_inspector, geometry_ids) -> list[str]
 def all_proximity_geometries(scene_graph_inspector, exclude: Sequence = ()) -> list:
     excluded = set(exclude)
     return [g for g in scene_graph_inspector.GetAllGeometryIds(Role.kProximity) if g not in excluded]
+
+
+class ContactMonitor(LeafSystem):
+    """Whole-body contact with the obstacles, checked at every plant step (``period``, 1 ms).
+
+    Inputs: ``query_object`` (SceneGraph), ``obstacles`` (the true obstacle list, 10 per obstacle:
+    centre, radii, velocity, valid) and ``plant_state`` (the plant's positions first; only they are
+    read). Each periodic discrete update keeps, in this system's own discrete state:
+
+    * for each obstacle the running minimum over time of the signed distance between its ellipsoid
+      and any geometry in ``body_geometry_ids`` (negative = penetration), the geometry and the time;
+    * for each body geometry its deepest penetration so far (0 while it never touched);
+    * the first contact (signed distance ≤ 0): time, body geometry, obstacle, the velocity of the
+      body's witness point toward the obstacle's centre and the obstacle's velocity toward the body
+      (finite differences of the plant positions over the step, so kinematic mode gets them too);
+    * the number of steps with some contact.
+
+    Cost: a bounding-sphere prefilter (centre distance minus both bounding radii, a lower bound on
+    the signed distance, valid for penetration too) keeps the pairs that could be closer than
+    ``max(running minimum, 0)``; only those get an exact pair query. A pair that is not queried can
+    neither lower the minimum nor touch, so the minimum and every penetration are exact, with a
+    handful of pair queries per step once the minimum is small. Pair queries are needed because
+    contact between the obstacles and the plant is filtered out.
+    """
+
+    # Layout of the scalar part of the state (after the per-obstacle and per-body blocks).
+    FIRST_TIME, FIRST_BODY, FIRST_OBSTACLE, FIRST_BODY_SPEED, FIRST_OBSTACLE_SPEED, CONTACT_STEPS = range(6)
+    N_SCALARS = 6
+
+    def __init__(self, plant, obstacle_geometry_ids: Sequence, body_geometry_ids: Sequence, period: float,
+                 plant_state_size: int, body_names: Sequence[str] | None = None, max_distance: float = 10.0,
+                 inspector=None):
+        super().__init__()
+        self._plant = plant
+        self._plant_context = plant.CreateDefaultContext()
+        self._obstacles = list(obstacle_geometry_ids)
+        self._bodies = list(body_geometry_ids)
+        self._body_index = {g: k for k, g in enumerate(self._bodies)}
+        self.body_names = list(body_names) if body_names is not None else [f"geometry {k}" for k in
+                                                                           range(len(self._bodies))]
+        if len(self.body_names) != len(self._bodies):
+            raise ValueError(f"ContactMonitor: {len(self.body_names)} body_names for {len(self._bodies)} geometries")
+        self.period = float(period)
+        self._max = float(max_distance)
+        self._nq = plant.num_positions()
+        self._r_obs = None
+        if inspector is not None:
+            self._set_radii(inspector)
+        n_o, n_b = len(self._obstacles), len(self._bodies)
+        # State: [min (n_o), closest body (n_o), time of min (n_o), deepest per body (n_b), scalars, q_prev (nq)]
+        self._o_min, self._o_body, self._o_time = (slice(k * n_o, (k + 1) * n_o) for k in range(3))
+        self._b_deep = slice(3 * n_o, 3 * n_o + n_b)
+        self._s0 = 3 * n_o + n_b
+        self._q_prev = slice(self._s0 + self.N_SCALARS, self._s0 + self.N_SCALARS + self._nq)
+        x0 = np.zeros(self._q_prev.stop)
+        x0[self._o_min] = self._max
+        x0[self._o_body] = -1.0
+        x0[self._o_time] = -1.0
+        x0[self._s0 + self.FIRST_TIME] = -1.0
+        x0[self._s0 + self.FIRST_BODY] = -1.0
+        x0[self._s0 + self.FIRST_OBSTACLE] = -1.0
+        x0[self._s0 + self.FIRST_BODY_SPEED] = math.nan
+        x0[self._s0 + self.FIRST_OBSTACLE_SPEED] = math.nan
+        x0[self._q_prev] = plant.GetPositions(self._plant_context)
+        self._state = self.DeclareDiscreteState(x0)
+        self.DeclareAbstractInputPort("query_object", AbstractValue.Make(QueryObject()))
+        self.DeclareVectorInputPort("obstacles", 10 * n_o)
+        self.DeclareVectorInputPort("plant_state", int(plant_state_size))
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+        self.DeclareStateOutputPort("contact_state", self._state)
+
+    def _set_radii(self, inspector) -> None:
+        self._r_obs = np.array([bounding_radius(inspector.GetShape(g)) for g in self._obstacles])
+        self._r_bodies = np.array([bounding_radius(inspector.GetShape(g)) for g in self._bodies])
+
+    def _update(self, context, discrete_state):
+        x = discrete_state.get_mutable_vector(0).get_mutable_value()
+        q = self.get_input_port(2).Eval(context)[:self._nq]
+        if self._obstacles:
+            self._check(context, x, q)
+        x[self._q_prev] = q
+
+    def _check(self, context, x, q):
+        query = self.get_input_port(0).Eval(context)
+        if self._r_obs is None:
+            self._set_radii(query.inspector())
+        t = context.get_time()
+        obs = np.asarray(self.get_input_port(1).Eval(context)).reshape(-1, 10)
+        s0 = self._s0
+        touched = False
+        p_bodies = None
+        for i, g_obs in enumerate(self._obstacles):
+            p_obs = query.GetPoseInWorld(g_obs).translation()
+            if p_obs[2] < -50.0:  # parked: not in the scene yet
+                continue
+            if p_bodies is None:
+                p_bodies = np.array([query.GetPoseInWorld(g).translation() for g in self._bodies]).reshape(-1, 3)
+            # lower bound on each pair's signed distance (valid for penetration too)
+            lower = np.linalg.norm(p_bodies - p_obs, axis=1) - self._r_bodies - self._r_obs[i]
+            for k in np.flatnonzero(lower <= max(x[self._o_min.start + i], 0.0)):
+                result = query.ComputeSignedDistancePairClosestPoints(g_obs, self._bodies[k])
+                d = result.distance
+                if d < x[self._o_min.start + i]:
+                    x[self._o_min.start + i] = d
+                    x[self._o_body.start + i] = k
+                    x[self._o_time.start + i] = t
+                if d <= 0.0:
+                    touched = True
+                    if d < x[self._b_deep.start + k]:
+                        x[self._b_deep.start + k] = d
+                    if x[s0 + self.FIRST_TIME] < 0.0:
+                        x[s0 + self.FIRST_TIME] = t
+                        x[s0 + self.FIRST_BODY] = k
+                        x[s0 + self.FIRST_OBSTACLE] = i
+                        v_body, v_obs = self._approach_speeds(query, k, result.p_BCb, p_obs, obs[i, 6:9],
+                                                              x[self._q_prev], q)
+                        x[s0 + self.FIRST_BODY_SPEED] = v_body
+                        x[s0 + self.FIRST_OBSTACLE_SPEED] = v_obs
+        if touched:
+            x[s0 + self.CONTACT_STEPS] += 1.0
+
+    def _approach_speeds(self, query, k, p_GB, p_obs, v_obs, q_prev, q):
+        """(body speed toward the obstacle, obstacle speed toward the body) in m/s at first contact:
+        the witness point on body geometry k (``p_GB`` in its frame) moved over the last step, the
+        direction from it to the obstacle's centre."""
+        from pydrake.math import RigidTransform
+
+        inspector = query.inspector()
+        g = self._bodies[k]
+        body = self._plant.GetBodyFromFrameId(inspector.GetFrameId(g))
+        X_BG = inspector.GetPoseInFrame(g)
+        p_BQ = RigidTransform(X_BG).multiply(np.asarray(p_GB))
+        self._plant.SetPositions(self._plant_context, q_prev)
+        p_before = self._plant.EvalBodyPoseInWorld(self._plant_context, body).multiply(p_BQ)
+        self._plant.SetPositions(self._plant_context, q)
+        p_now = self._plant.EvalBodyPoseInWorld(self._plant_context, body).multiply(p_BQ)
+        u = np.asarray(p_obs) - p_now
+        norm = np.linalg.norm(u)
+        if norm < 1e-12:
+            return math.nan, math.nan
+        u /= norm
+        v_point = (p_now - p_before) / self.period
+        return float(v_point @ u), float(-np.asarray(v_obs) @ u)
+
+    def record(self, context) -> dict:
+        """The per-step record from this system's state: ``min_clearance_m`` (None without
+        obstacles), ``min_clearance_body``, ``min_clearance_time_s``, ``contacts`` ({body name:
+        deepest penetration, m ≤ 0}, deepest first), ``contact_s`` (time with some contact) and
+        ``first_contact`` (None, or time, body, obstacle and the two approach speeds)."""
+        x = context.get_discrete_state(self._state).get_value()
+        s0 = self._s0
+        out = {"min_clearance_m": None, "min_clearance_body": None, "min_clearance_time_s": None,
+               "contacts": {}, "contact_s": float(x[s0 + self.CONTACT_STEPS]) * self.period,
+               "first_contact": None}
+        if not self._obstacles or np.all(x[self._o_body] < 0):
+            return out
+        i = int(np.argmin(x[self._o_min]))
+        out["min_clearance_m"] = float(x[self._o_min][i])
+        k = int(x[self._o_body][i])
+        out["min_clearance_body"] = self.body_names[k] if k >= 0 else None
+        out["min_clearance_time_s"] = float(x[self._o_time][i])
+        deep = x[self._b_deep]
+        contacts = {}
+        for k in np.flatnonzero(deep < 0.0):
+            name = self.body_names[k]
+            contacts[name] = min(contacts.get(name, 0.0), float(deep[k]))
+        # a body touching at exactly 0 counts too
+        for i in range(len(self._obstacles)):
+            if x[self._o_min][i] <= 0.0 and x[self._o_body][i] >= 0:
+                name = self.body_names[int(x[self._o_body][i])]
+                contacts.setdefault(name, float(x[self._o_min][i]))
+        out["contacts"] = dict(sorted(contacts.items(), key=lambda kv: kv[1]))
+        if x[s0 + self.FIRST_TIME] >= 0.0:
+            b = int(x[s0 + self.FIRST_BODY])
+            out["first_contact"] = {
+                "time_s": float(x[s0 + self.FIRST_TIME]), "body": self.body_names[b],
+                "obstacle": int(x[s0 + self.FIRST_OBSTACLE]),
+                "body_speed_toward_obstacle_mps": _finite_or_none(x[s0 + self.FIRST_BODY_SPEED]),
+                "obstacle_speed_toward_body_mps": _finite_or_none(x[s0 + self.FIRST_OBSTACLE_SPEED])}
+        return out
+
+
+def _finite_or_none(v):
+    return float(v) if math.isfinite(v) else None
+
+
+class CommandLimitMonitor(LeafSystem):
+    """The commanded joint velocity, acceleration and jerk against limits, at every control step.
+
+    Input ``commanded_positions`` (n joints: the controller's commanded q). A periodic discrete update
+    every ``period`` samples it and forms backward finite differences: velocity from 2 samples,
+    acceleration from 3, jerk from 4. For each of the three it keeps in its discrete state the peak
+    over time and joints of |value| / limit and the number of steps over the limit (ratio above
+    ``1 + RTOL``: a command exactly at a limit is inside it despite round-off).
+    """
+
+    RTOL = 1e-6
+    NAMES = ("velocity", "acceleration", "jerk")
+
+    def __init__(self, period: float, qd_max, qdd_max, qddd_max):
+        super().__init__()
+        self.period = float(period)
+        self._limits = [np.asarray(a, float) for a in (qd_max, qdd_max, qddd_max)]
+        n = self._limits[0].size
+        if any(a.size != n for a in self._limits) or np.any(np.concatenate(self._limits) <= 0):
+            raise ValueError("CommandLimitMonitor: the three limits need one positive value per joint")
+        self.n = n
+        # State: [q_prev, qd_prev, qdd_prev (n each), samples, peak ratio (3), steps over (3)]
+        self._state = self.DeclareDiscreteState(np.zeros(3 * n + 7))
+        self.DeclareVectorInputPort("commanded_positions", n)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+        self.DeclareStateOutputPort("limit_state", self._state)
+
+    def _update(self, context, discrete_state):
+        n, dt = self.n, self.period
+        x = discrete_state.get_mutable_vector(0).get_mutable_value()
+        q = np.asarray(self.get_input_port(0).Eval(context))
+        samples = x[3 * n]
+        derivs = []
+        if samples >= 1:
+            qd = (q - x[:n]) / dt
+            derivs.append(qd)
+            if samples >= 2:
+                qdd = (qd - x[n:2 * n]) / dt
+                derivs.append(qdd)
+                if samples >= 3:
+                    derivs.append((qdd - x[2 * n:3 * n]) / dt)
+                x[2 * n:3 * n] = qdd
+            x[n:2 * n] = qd
+        x[:n] = q
+        x[3 * n] = samples + 1
+        for j, value in enumerate(derivs):
+            ratio = float(np.max(np.abs(value) / self._limits[j]))
+            x[3 * n + 1 + j] = max(x[3 * n + 1 + j], ratio)
+            if ratio > 1.0 + self.RTOL:
+                x[3 * n + 4 + j] += 1.0
+
+    def record(self, context) -> dict:
+        """{velocity|acceleration|jerk: {peak_ratio, over_s}} from this system's state."""
+        n = self.n
+        x = context.get_discrete_state(self._state).get_value()
+        return {name: {"peak_ratio": float(x[3 * n + 1 + j]), "over_s": float(x[3 * n + 4 + j]) * self.period}
+                for j, name in enumerate(self.NAMES)}
