@@ -20,8 +20,9 @@ PROG = "run_scenario.py"
 # The longest error line printed (the message itself is bounded where it is made; this is the net).
 MAX_ERROR_CHARS = 300
 # The machine line of --json: these keys of metrics.json.
-JSON_LINE_KEYS = ("scenario", "planner", "success", "failure_reason", "reached_goal", "tray_at_goal",
-                  "time_to_goal_s", "collision", "min_clearance_body", "path_length_m")
+JSON_LINE_KEYS = ("scenario", "planner", "success", "failure_reason", "paper_success", "within_limits",
+                  "reached_goal", "tray_at_goal", "time_to_goal_s", "collision", "min_clearance_body",
+                  "path_length_m")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -87,8 +88,9 @@ def _failure_metrics(scenario, mode: str, reason: str) -> dict:
     from pmaf_drake import metrics as M
 
     m = M.empty_metrics(scenario, mode)
-    m["success"] = False
+    m["success"] = m["task_success"] = False
     m["failure_reason"] = reason
+    m["failures"] = [reason]
     return m
 
 
@@ -180,7 +182,7 @@ def main(argv=None) -> int:
 
 
 def _write_failure(folder, scenario, mode: str, reason: str, metrics=None) -> None:
-    """metrics.json of a run that did not finish: every key null but success (false) and the reason."""
+    """metrics.json of a run that did not finish: every key null but success and task_success (false) and the reason."""
     try:
         m = _failure_metrics(scenario, mode, reason)
         folder.path.mkdir(parents=True, exist_ok=True)

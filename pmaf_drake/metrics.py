@@ -1,10 +1,19 @@
 """Run metrics (the keys of ``metrics.json``), computed from logged arrays.
 
-Definitions follow the paper and reference facts §8:
-- ``success``: the goal is reached (the planner's executed point within ``goal.tolerance``) within
-  ``duration``; the 5 cm control sphere at the executed absolute position never enters an obstacle;
-  no joint leaves its range; in full mode the tray stays held and the cup stays on it (kinematic
-  mode carries them rigidly: `tray_held`, `cup_on_tray` and `max_cup_shift_mm` are null there).
+The task's success and the paper's criterion (docs/task-success.md defines every key):
+- ``task_success`` (and ``success``, the same value): the whole task was done. The tray's measured
+  absolute position ended within ``goal.tolerance + TRAY_AT_GOAL_MARGIN`` of the goal and stayed
+  there for the run's last TRAY_SETTLE_S (``tray_settled``); the tray stayed held and the cup on it
+  (full mode); no collision shape of the arms, hands, fingers, tray or cup was ever at signed
+  distance ≤ 0 to an obstacle at any 1 ms plant step (``collision``, ``first_contact``); no joint
+  left its range; the commanded joint velocity, acceleration and jerk stayed inside the Panda's
+  limits at every control step (``within_limits``, ``command_limits``). ``failures`` lists every
+  failed condition as a sentence, in the order of TASK_CONDITIONS; ``failure_reason`` is the first.
+  Point-mass mode has no body: the whole-body keys are null and ``task_success`` is the point's
+  criterion (``paper_success``).
+- ``paper_success``: the authors' criterion. The planner's executed point within ``goal.tolerance``
+  within ``duration``; the 5 cm control sphere at the executed absolute position never enters an
+  obstacle; no joint leaves its range; in full mode the tray stays held and the cup stays on it.
 - ``collision``: anything of the robots, the tray or the cup touched an obstacle (whole body; the
   paper's planner guards only the control point).
 - ``path_length_m``: Σ‖Δp_a‖ of the executed absolute position until the goal is reached (or the end).
@@ -25,13 +34,21 @@ from typing import Optional
 import numpy as np
 
 METRIC_KEYS = (
-    "scenario", "planner", "mode", "success", "reached_goal", "time_to_goal_s", "final_goal_error_m", "tray_at_goal",
+    "scenario", "planner", "mode", "success", "task_success", "paper_success", "failure_reason", "failures",
+    "tray_settled", "first_contact", "contact_s", "command_limits", "within_limits", "reached_goal", "time_to_goal_s", "final_goal_error_m", "tray_at_goal",
     "absolute_position_drift_m",
     "collision", "min_clearance_m", "min_clearance_body", "contacts", "control_point_clearance_m", "joint_limit_violation", "path_length_m",
     "workspace_violation_m", "left_workspace", "min_reach_margin", "tracking_error_mm", "plan_lag_mm", "agent_switches", "max_tilt_deg", "max_yaw_deg", "cup_on_tray", "max_cup_shift_mm", "tray_held", "landed", "landing",
     "max_joint_acceleration_ratio", "joint_acceleration_over_limit_s",
-    "initial_absolute_position", "planner_status", "perception", "failure_reason", "timing",
+    "initial_absolute_position", "planner_status", "perception", "timing",
 )
+
+# The conditions of task success, in the order ``failures`` lists them and ``failure_reason`` picks
+# the first: where the tray ended, the tray in the hands, the cup, contact, joint range, commands.
+TASK_CONDITIONS = ("tray_at_goal", "tray_held", "cup_on_tray", "no_contact", "joints_in_range", "within_limits")
+
+# The tray has settled at the goal when it stayed within the goal radius for this long at the end.
+TRAY_SETTLE_S = 1.0
 
 
 # Full mode: the tray counts as at the goal when its final distance to it is within the goal
@@ -178,3 +195,87 @@ def min_reach_margin(positions, scenario) -> Optional[float]:
 def joint_limit_violation(q: np.ndarray, q_min: np.ndarray, q_max: np.ndarray, tol: float = 1e-3) -> bool:
     q = np.asarray(q)
     return bool(np.any(q < q_min - tol) or np.any(q > q_max + tol))
+
+
+def tray_settled(times, positions, goal, radius: float, settle_s: float = TRAY_SETTLE_S) -> bool:
+    """Whether the (N, 3) positions stayed within ``radius`` of ``goal`` over the last ``settle_s``
+    of the samples (the run lasted at least that long)."""
+    t = np.asarray(times, float).ravel()
+    p = np.asarray(positions, float).reshape(len(t), 3)
+    if t.size == 0 or t[-1] - t[0] < settle_s - 1e-9:
+        return False
+    last = t >= t[-1] - settle_s - 1e-9
+    return bool(np.all(np.linalg.norm(p[last] - np.asarray(goal, float), axis=1) <= radius))
+
+
+def commands_within_limits(command_limits: Optional[dict]) -> Optional[bool]:
+    """True when no commanded velocity, acceleration or jerk was ever over its limit."""
+    if command_limits is None:
+        return None
+    return bool(all(v["over_s"] == 0.0 for v in command_limits.values()))
+
+
+def _tray_failure(m: dict, stop_reason: Optional[str]) -> Optional[str]:
+    if m.get("landing") is not None or m.get("landed") is not None:  # a landing scene: the goal is SLAC's
+        return None if m.get("landed") else "the tray was not landed"
+    if m.get("tray_at_goal") and m.get("tray_settled"):
+        return None
+    if stop_reason:
+        return stop_reason
+    err = m.get("final_goal_error_m")
+    if m.get("tray_at_goal"):
+        return "the tray had not settled at the goal when the run ended"
+    short = f"the tray ended {err:.2f} m short of the goal" if err is not None else "the tray did not reach the goal"
+    if not m.get("reached_goal"):
+        return short + " (the plan did not reach the goal within the duration)"
+    return short
+
+
+def _contact_failure(m: dict) -> Optional[str]:
+    if not m.get("collision"):
+        return None
+    first = m.get("first_contact") or {}
+    contacts = m.get("contacts") or {}
+    deepest = min(contacts.values()) if contacts else m.get("min_clearance_m")
+    what = f"{first.get('body', m.get('min_clearance_body') or 'the robot')} touched obstacle {first.get('obstacle', '?')}"
+    if first.get("time_s") is not None:
+        what += f" at {first['time_s']:.2f} s"
+    if deepest is not None:
+        what += f" (deepest contact {100 * -deepest:.1f} cm)"
+    return what
+
+
+def _limit_failure(m: dict) -> Optional[str]:
+    limits = m.get("command_limits")
+    if limits is None or m.get("within_limits") is not False:
+        return None
+    over = [f"{name} {v['peak_ratio']:.2f} times its limit at the peak, {v['over_s']:.3f} s over"
+            for name, v in limits.items() if v["over_s"] > 0.0]
+    return "commanded joint " + "; ".join(over)
+
+
+def task_failures(m: dict, stop_reason: Optional[str] = None) -> list:
+    """Every failed task condition of the metrics ``m`` as a sentence, in TASK_CONDITIONS order.
+
+    ``stop_reason`` (the controller's own account of why it stopped, e.g. no contact-free passage)
+    explains a tray short of the goal. A condition whose key is null (not simulated in the mode) does
+    not fail."""
+    out = [_tray_failure(m, stop_reason)]
+    if m.get("tray_held") is False:
+        out.append("the tray slipped in the hands")
+    if m.get("cup_on_tray") is False:
+        shift = m.get("max_cup_shift_mm")
+        out.append("the cup left the tray" + (f" (slid {shift:.0f} mm)" if shift is not None else ""))
+    out.append(_contact_failure(m))
+    if m.get("joint_limit_violation"):
+        out.append("a joint left its range")
+    out.append(_limit_failure(m))
+    return [r for r in out if r]
+
+
+def set_task_outcome(m: dict, stop_reason: Optional[str] = None) -> None:
+    """Fills ``failures``, ``failure_reason``, ``task_success`` and ``success`` from the rest of ``m``."""
+    m["failures"] = task_failures(m, stop_reason)
+    m["failure_reason"] = m["failures"][0] if m["failures"] else None
+    m["task_success"] = not m["failures"]
+    m["success"] = m["task_success"]

@@ -18,7 +18,7 @@ from pmaf_drake.scenario import CONTROL_POINT_RADIUS, MODES, Scenario, start_abs
 from pmaf_drake.sim.progress import with_progress
 
 # After the planner reports the goal reached, keep simulating this long so the tray settles.
-SETTLE_AFTER_GOAL_S = 1.0
+SETTLE_AFTER_GOAL_S = M.TRAY_SETTLE_S
 
 
 
@@ -91,6 +91,9 @@ def _run_point_mass(scenario, meshcat, output_dir, plots, progress=None) -> RunR
     m["timing"].update({k: v for k, v in timing.items() if k in m["timing"]})
     m["timing"]["wall_time_s"] = m["timing"]["wall_time_s"] or wall
     m["initial_absolute_position"] = start_absolute_position(scenario).tolist()
+    # no body: the task is the point's (the paper's criterion); the whole-body keys stay null
+    m["paper_success"] = m["task_success"] = m["success"] = bool(m["success"])
+    m["failures"] = [m["failure_reason"]] if m.get("failure_reason") else []
     if output_dir is not None and meshcat is not None:
         _save_replay(meshcat, output_dir)
     if plots and output_dir is not None:
@@ -281,7 +284,9 @@ def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> 
     m["final_goal_error_m"] = float(np.linalg.norm(p_a[-1] - goal))
     # The authors' success counts the *planned* point reaching the goal; whether the tray followed
     # it there is reported beside (a joint held at its limit can stop the tray centimetres short).
-    m["tray_at_goal"] = bool(m["final_goal_error_m"] <= scenario.goal.tolerance + M.TRAY_AT_GOAL_MARGIN)
+    goal_radius = scenario.goal.tolerance + M.TRAY_AT_GOAL_MARGIN
+    m["tray_at_goal"] = bool(m["final_goal_error_m"] <= goal_radius)
+    m["tray_settled"] = M.tray_settled(t, p_a, goal, goal_radius)
     upto = t <= (t_goal if t_goal is not None else np.inf)
     m["path_length_m"] = M.path_length(p_a[upto])
     m["absolute_position_drift_m"] = float(np.max(np.linalg.norm(p_a - p_a[0], axis=1)))
@@ -303,8 +308,19 @@ def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> 
         if "closest_body" in logs:
             names = station.systems["clearance"].body_names
             m["min_clearance_body"], m["contacts"] = M.contact_summary(clear, logs["closest_body"][1], names)
+        contact = station.systems.get("contact_monitor")
+        if contact is not None:  # every plant step, not only the 10 ms log samples
+            rec = contact.record(contact.GetMyContextFromRoot(context))
+            if rec["min_clearance_m"] is not None:
+                m["min_clearance_m"] = rec["min_clearance_m"]
+                m["min_clearance_body"] = rec["min_clearance_body"]
+                m["collision"] = bool(rec["min_clearance_m"] <= 0.0)
+            m["contacts"] = rec["contacts"]
+            m["first_contact"] = rec["first_contact"]
+            m["contact_s"] = rec["contact_s"]
     else:
         m["collision"] = False
+        m["contact_s"] = 0.0
 
     # Joints.
     arm_q = np.hstack([plant_q[:, plant.GetJointByName(f"panda_joint{j + 1}", inst).position_start()][:, None]
@@ -352,8 +368,13 @@ def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> 
         guard = ctrl.guard_record(ctrl.GetMyContextFromRoot(context))
         if guard is not None:
             m["clearance_guard"] = guard
+    limits = station.systems.get("command_limits")
+    if limits is not None:
+        m["command_limits"] = limits.record(limits.GetMyContextFromRoot(context))
+        m["within_limits"] = M.commands_within_limits(m["command_limits"])
 
-    m["success"] = bool(m["reached_goal"] and (m["control_point_clearance_m"] is None
+    # The authors' criterion (the planned point at the goal, its sphere clear, joints, tray and cup).
+    m["paper_success"] = bool(m["reached_goal"] and (m["control_point_clearance_m"] is None
                                                or m["control_point_clearance_m"] >= 0.0)
                         and not m["joint_limit_violation"]
                         and (kinematic or (m["tray_held"] and m["cup_on_tray"])))
@@ -368,7 +389,6 @@ def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> 
         reasons.append("tray not held")
     if not kinematic and not m["cup_on_tray"]:
         reasons.append("cup left the tray")
-    m["failure_reason"] = "; ".join(reasons) or None
 
     # Timing.
     m["timing"]["planner_cycle_us"] = M.stats_us(station.timing.get("planner"))
@@ -407,6 +427,9 @@ def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> 
             reasons.append("tray not held")
         if not m["landed"]:
             reasons.append("not landed")
-        m["success"] = bool(m["success"] or not reasons) and not reasons
-        m["failure_reason"] = "; ".join(reasons) or None
+        m["paper_success"] = not reasons
+    stop = None
+    if ctrl is not None and hasattr(ctrl, "stop_record") and not (m["tray_at_goal"] and m["tray_settled"]):
+        stop = ctrl.stop_record(ctrl.GetMyContextFromRoot(context))  # e.g. no contact-free passage
+    M.set_task_outcome(m, stop)
     return m

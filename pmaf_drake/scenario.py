@@ -82,11 +82,12 @@ class SimulationConfig:
     publish_period: float = 0.02
     # Rate of the gravity feed-forward (a zero-order hold on the plant state); 0 = every plant step.
     gravity_feedforward_rate_hz: float = 100.0
-    # When to stop once the planner's point reached the goal. false (the authors' simulation): 1 s
-    # later, wherever the tray is. true (an extension): when the tray has been at the goal for 1 s
-    # (within the tolerance of tray_at_goal), or has moved less than 1 cm in 2 s, or at `duration`.
-    # A tray that lags the plan (held back by the clearance guard, say) then gets to finish its path.
-    wait_for_tray: bool = False
+    # When to stop once the planner's point reached the goal. true (the default, what task success
+    # needs): when the tray has been at the goal for 1 s (within the tolerance of tray_at_goal), or
+    # has moved less than 1 cm in 2 s (it clearly will not arrive), or at `duration`; a tray that lags
+    # the plan (held back by the clearance guard, say) gets to finish its path. false (the authors'
+    # simulation): 1 s later, wherever the tray is.
+    wait_for_tray: bool = True
 
 
 @dataclass

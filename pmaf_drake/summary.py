@@ -50,18 +50,30 @@ class RunProgress:
 
 
 def _result_line(m: dict) -> str:
+    """The task's result (``success`` = ``task_success``), the first failed condition and how many
+    more, and the paper's criterion beside it."""
     why = m.get("failure_reason")
-    if "task_success" in m:                       # the whole task, and the paper's criterion beside it
-        task = "success" if m["task_success"] else "failed"
-        line = f"{task} (the whole task)"
-        if not m["task_success"] and why:
-            line += f": {why}"
-        if m.get("paper_success") is not None:
-            line += f"; paper criterion: {'success' if m['paper_success'] else 'failed'}"
-        return line
-    if m.get("success"):
-        return "success (paper criterion)"
-    return "failed (paper criterion)" + (f": {why}" if why else "")
+    ok = m.get("task_success", m.get("success"))
+    line = f"{'success' if ok else 'failed'} (the whole task)"
+    if not ok and why:
+        line += f": {why}"
+        more = len(m.get("failures") or []) - 1
+        if more > 0:
+            line += f" (and {more} more failed condition{'s' if more > 1 else ''})"
+    if m.get("paper_success") is not None:
+        line += f"; paper criterion: {'success' if m['paper_success'] else 'failed'}"
+    return line
+
+
+def _limits_line(limits: dict) -> str:
+    """Peak |commanded| / limit of velocity, acceleration and jerk, with the time over each."""
+    parts = []
+    for name, v in limits.items():
+        part = f"{name} {v['peak_ratio']:.2f}"
+        if v["over_s"] > 0:
+            part += f" ({v['over_s']:.3f} s over)"
+        parts.append(part)
+    return "peak commanded " + ", ".join(parts) + " times the Panda's limits"
 
 
 def human_summary(m: dict, output_dir: Path | None = None, files=()) -> str:
@@ -95,10 +107,16 @@ def human_summary(m: dict, output_dir: Path | None = None, files=()) -> str:
         if contacts:
             touched = ", ".join(f"{b} ({100 * -d:.1f} cm)" for b, d in list(contacts.items())[:4])
             line += f"; touched: {touched}" + (f" and {len(contacts) - 4} more" if len(contacts) > 4 else "")
+        first = m.get("first_contact")
+        if first:
+            line += f"; first contact at {first['time_s']:.2f} s ({first['body']})"
         rows.append(("closest", line))
     cp = m.get("control_point_clearance_m")
     if cp is not None:
         rows.append(("control sphere", f"{100 * cp:.1f} cm clear" if cp >= 0 else f"{100 * -cp:.1f} cm into an obstacle"))
+
+    if m.get("command_limits"):
+        rows.append(("limits", _limits_line(m["command_limits"])))
 
     if m.get("cup_on_tray") is not None:
         cup = "on the tray" if m["cup_on_tray"] else "lost (slid or tipped)"

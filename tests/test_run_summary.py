@@ -12,7 +12,7 @@ from pmaf_drake.summary import RunProgress, human_summary
 
 def _metrics(**kw):
     m = {"scenario": "dual_arm_static_1", "mode": "full", "planner": "cfp", "success": True,
-         "failure_reason": None, "time_to_goal_s": 11.2, "path_length_m": 1.5019, "final_goal_error_m": 0.0098,
+         "task_success": True, "paper_success": True, "failure_reason": None, "failures": [], "time_to_goal_s": 11.2, "path_length_m": 1.5019, "final_goal_error_m": 0.0098,
          "tray_at_goal": True, "min_clearance_m": -0.049, "min_clearance_body": "cup/cup",
          "contacts": {"cup/cup": -0.049, "tray/tray": -0.013}, "control_point_clearance_m": 0.002,
          "cup_on_tray": True, "max_cup_shift_mm": 1.4, "max_tilt_deg": 0.7, "tray_held": True,
@@ -26,7 +26,7 @@ def test_the_summary_says_what_happened():
     text = human_summary(_metrics(), "output", ["metrics.json", "path.png"])
     lines = text.splitlines()
     assert lines[0] == "dual_arm_static_1: full mode, planner cfp"
-    assert "success (paper criterion)" in lines[1]
+    assert lines[1].split(None, 1)[1] == "success (the whole task); paper criterion: success"
     assert "11.2 s" in text and "12.2 s simulated in 9.4 s (real-time factor 1.30)" in text
     assert "1.50 m" in text and "1.0 cm from the goal (at the goal)" in text
     assert "cup/cup 4.9 cm into an obstacle" in text and "tray/tray (1.3 cm)" in text
@@ -36,16 +36,19 @@ def test_the_summary_says_what_happened():
 
 
 def test_the_summary_of_a_failure_says_why():
-    text = human_summary(_metrics(success=False, failure_reason="timeout: goal not reached within duration; "
-                                  "cup left the tray", time_to_goal_s=None, tray_at_goal=False,
-                                  final_goal_error_m=0.31, cup_on_tray=False))
-    assert "failed (paper criterion): timeout: goal not reached within duration; cup left the tray" in text
+    reasons = ["the tray ended 0.31 m short of the goal", "the cup left the tray (slid 40 mm)"]
+    text = human_summary(_metrics(success=False, task_success=False, paper_success=False,
+                                  failure_reason=reasons[0], failures=reasons, time_to_goal_s=None,
+                                  tray_at_goal=False, final_goal_error_m=0.31, cup_on_tray=False))
+    assert ("failed (the whole task): the tray ended 0.31 m short of the goal (and 1 more failed condition); "
+            "paper criterion: failed") in text
     assert "the plan did not reach the goal" in text and "31.0 cm from the goal (short of it)" in text
     assert "lost" in text
 
 
 def test_the_summary_of_the_whole_task_and_of_a_landing_and_a_camera():
-    text = human_summary(_metrics(task_success=False, paper_success=True, failure_reason="an obstacle touched",
+    text = human_summary(_metrics(success=False, task_success=False, paper_success=True,
+                                  failure_reason="an obstacle touched", failures=["an obstacle touched"],
                                   landed=True, landing={"peak_force_n": 34.4, "final_tilt_error_deg": 0.013},
                                   perception={"position_error_mm": {"median": 1.7, "p95": 3.6},
                                               "detection_rate": 0.82, "never_seen": [1, 2]}))
@@ -99,3 +102,13 @@ def test_a_run_reports_its_progress_every_tenth_of_a_second():
     # the point moves toward the goal
     goal = np.asarray(scenario.goal.position)
     assert np.linalg.norm(calls[-1][1] - goal) < np.linalg.norm(calls[0][1] - goal)
+
+
+def test_the_summary_gives_the_command_limits_and_the_first_contact():
+    limits = {"velocity": {"peak_ratio": 0.61, "over_s": 0.0}, "acceleration": {"peak_ratio": 5.95, "over_s": 0.023},
+              "jerk": {"peak_ratio": 11.59, "over_s": 0.012}}
+    text = human_summary(_metrics(command_limits=limits, within_limits=False,
+                                  first_contact={"time_s": 4.25, "body": "cup/cup", "obstacle": 1}))
+    assert ("peak commanded velocity 0.61, acceleration 5.95 (0.023 s over), jerk 11.59 (0.012 s over) times "
+            "the Panda's limits") in text
+    assert "first contact at 4.25 s (cup/cup)" in text
