@@ -25,7 +25,13 @@ A scene is rejected and re-drawn when it is infeasible from the start:
 * the goal is occupied (the 5 cm control sphere at the goal touches an obstacle) at t = 0, or during
   the last ``goal_final_window_s`` seconds of the run (an obstacle ending up on the goal), or for
   longer than ``max_goal_blocked_s`` in one stretch (the goal kept occupied);
-* the barrier does not block the straight path (see above).
+* the barrier does not block the straight path (see above);
+* an obstacle's motion sweeps through an arm's base or link 1 before the run can end (the parts that
+  cannot get out of the way): the obstacle's bounding sphere (its largest radius), moved along its
+  straight path from its start time to ``duration``, comes within ``base_link_radius`` of the
+  segment from a base (``robot.LEFT_BASE_POSITION`` / ``RIGHT_BASE_POSITION``) straight up to joint
+  2's axis (``robot.SHOULDER_HEIGHT`` above it), i.e. it touches that capsule (see
+  :func:`base_sweep_distances`; docs/task-success.md).
 
 Each scene ``i`` of a batch with ``seed`` is drawn from ``numpy.random.default_rng([seed, i])``, so
 scene ``i`` is the same whatever the batch size.
@@ -79,6 +85,9 @@ class GeneratorConfig:
     start_window_s: float = 1.0
     goal_final_window_s: float = 5.0
     max_goal_blocked_s: float = 5.0
+    # Radius of the capsule about each base's vertical axis, base to joint 2, that no obstacle may
+    # sweep through (panda_link0 and panda_link1 lie within it).
+    base_link_radius: float = 0.12
     check_dt: float = 0.05
     max_attempts: int = 1000
 
@@ -140,6 +149,56 @@ def start_body_points(scenario: Scenario) -> np.ndarray:
 
     return np.vstack([arm_link_points(scenario.robot.q_left, LEFT_BASE_POSITION, LEFT_BASE_YAW),
                       arm_link_points(scenario.robot.q_right, RIGHT_BASE_POSITION, RIGHT_BASE_YAW)])
+
+
+def segment_distance(p0, p1, q0, q1) -> float:
+    """Smallest distance between the segments p0-p1 and q0-q1 (either may be a point)."""
+    p0, p1, q0, q1 = (np.asarray(a, dtype=float) for a in (p0, p1, q0, q1))
+    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    a, e, f = d1 @ d1, d2 @ d2, d2 @ r
+    eps = 1e-15
+    if a <= eps and e <= eps:
+        return float(np.linalg.norm(r))
+    if a <= eps:
+        s_, t_ = 0.0, float(np.clip(f / e, 0.0, 1.0))
+    else:
+        c = d1 @ r
+        if e <= eps:
+            s_, t_ = float(np.clip(-c / a, 0.0, 1.0)), 0.0
+        else:
+            b = d1 @ d2
+            denom = a * e - b * b
+            s_ = float(np.clip((b * f - c * e) / denom, 0.0, 1.0)) if denom > eps else 0.0
+            t_ = (b * s_ + f) / e
+            if t_ < 0.0:
+                s_, t_ = float(np.clip(-c / a, 0.0, 1.0)), 0.0
+            elif t_ > 1.0:
+                s_, t_ = float(np.clip((b - c) / a, 0.0, 1.0)), 1.0
+    return float(np.linalg.norm((p0 + s_ * d1) - (q0 + t_ * d2)))
+
+
+def base_link_segments() -> dict:
+    """{arm: (bottom, top)}: each arm's base-to-joint-2 axis segment in world (robot.py's bases)."""
+    from pmaf_drake.robot import LEFT_BASE_POSITION, RIGHT_BASE_POSITION, SHOULDER_HEIGHT
+
+    return {arm: (np.asarray(p, float), np.asarray(p, float) + [0.0, 0.0, SHOULDER_HEIGHT])
+            for arm, p in (("left", LEFT_BASE_POSITION), ("right", RIGHT_BASE_POSITION))}
+
+
+def base_sweep_distances(scenario: Scenario) -> np.ndarray:
+    """(n_obstacles, 2): for each obstacle and arm (left, right) the smallest distance between the
+    obstacle's bounding sphere, swept along its path from its start time to ``duration``, and the
+    arm's base-to-joint-2 axis (surface to axis: negative when the sphere covers the axis)."""
+    c, r, v, t0 = _sphere_arrays(scenario.obstacles)
+    segments = list(base_link_segments().values())
+    out = np.empty((len(scenario.obstacles), 2))
+    for i in range(len(scenario.obstacles)):
+        t_a = max(float(t0[i]), 0.0)
+        t_b = max(float(scenario.duration), t_a)
+        a, b = c[i] + t_a * v[i], c[i] + t_b * v[i]
+        for j, (lo, hi) in enumerate(segments):
+            out[i, j] = segment_distance(a, b, lo, hi) - r[i]
+    return out
 
 
 def _sphere_arrays(obstacles: Sequence[ObstacleConfig]):
@@ -259,6 +318,12 @@ def scene_problems(scenario: Scenario, config: Optional[GeneratorConfig] = None,
     if blocked_s > cfg.max_goal_blocked_s:
         problems.append(f"the goal stays occupied for {blocked_s:.2f} s in one stretch "
                         f"(at most {cfg.max_goal_blocked_s} s)")
+    # The bases and links 1, which cannot get out of the way, over the whole run.
+    for i, row in enumerate(base_sweep_distances(scenario)):
+        for arm, d in zip(("left", "right"), row):
+            if d < cfg.base_link_radius:
+                problems.append(f"obstacle {i} sweeps through the {arm} arm's base or link 1 before the run ends "
+                                f"(its surface {d:.3f} m from the base axis, needs {cfg.base_link_radius} m)")
     # Barrier.
     if barrier_pair is not None:
         b = barrier_blocks(scenario, barrier_pair)
