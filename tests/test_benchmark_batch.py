@@ -36,7 +36,7 @@ def fake_run(scenario, mode="full", plots=True, **kwargs):
     n_a = 10 if scenario.planner.kind == "cfp" else 1
     return FakeResult(
         metrics={"scenario": name, "planner": scenario.planner.kind, "mode": mode,
-                 "success": bool(rng.random() < 0.8), "reached_goal": True, "collision": None,
+                 "success": bool(rng.random() < 0.8), "paper_success": True, "reached_goal": True, "collision": None,
                  "path_length_m": float(1.3 + rng.random()), "tracking_error_mm": {"mean": None, "max": None},
                  "agent_switches": int(rng.integers(0, 3)), "control_point_clearance_m": float(rng.random()),
                  "initial_absolute_position": [-0.757, 0.0063, 0.6185], "duration_used": scenario.duration,

@@ -9,9 +9,11 @@ from pmaf_drake.benchmark import report as R
 
 
 def _row(scene, planner, success, path=None, track=None, switches=None, collision=None, cp=0.1, status="ok",
-         scene_set="dynamic", mode="full", reached=True, reason=None):
+         scene_set="dynamic", mode="full", reached=True, reason=None, task=None):
+    """``success``: the paper's criterion (``paper_success``, what the paper's tables count);
+    ``task``: task success (``success``)."""
     return {"scene": scene, "scene_set": scene_set, "planner": planner, "mode": mode, "status": status,
-            "success": success, "path_length_m": path, "tracking_error_mm.mean": track, "agent_switches": switches,
+            "paper_success": success, "success": task, "path_length_m": path, "tracking_error_mm.mean": track, "agent_switches": switches,
             "collision": collision, "control_point_clearance_m": cp, "reached_goal": reached,
             "joint_limit_violation": False, "failure_reason": reason}
 

@@ -2,6 +2,9 @@
 
 Aggregation rules (stated in the report too):
 
+* the headline is task success (``success`` = ``task_success``, docs/task-success.md) with every
+  failure classified (:func:`failure_classes`); the tables that stand beside the paper's (Table III
+  and IV, the time limits, the per-scene table) count the paper's criterion (``paper_success``);
 * success rate = successful runs / all runs, a crashed or timed-out task counting as a failure;
 * path length, tracking error and best-agent switches are mean ± std (population std, as the
   paper's "1.99 ± 0.00" for APF's single success implies) **over the successful runs**;
@@ -91,10 +94,91 @@ def planner_order(rows) -> list[str]:
     return [p for p in PLANNER_ORDER if p in present] + [p for p in present if p not in PLANNER_ORDER]
 
 
+def _paper_ok(r: dict) -> bool:
+    """The run meets the paper's criterion (``paper_success``; a crashed task does not)."""
+    return r.get("status", "ok") == "ok" and _truthy(r.get("paper_success"))
+
+
+# The failure classes of the task, in the order a run is given its primary class.
+FAILURE_CLASSES = ("robot moved into an obstacle", "an obstacle struck a still or retreating part", "cup slid off",
+                   "tray short of the goal", "limits exceeded", "crashed or timed out")
+# A part counts as still or moving away when its speed toward the obstacle at first contact is at
+# most this (m/s): a robot standing still or retreating at 1 cm/s cannot have driven into it.
+STILL_SPEED_MPS = 0.01
+
+
+def failure_classes(r: dict) -> list:
+    """Every failure class of a (flattened) result row, in FAILURE_CLASSES order; [] for a success.
+
+    Contact: by the contacting body's speed toward the obstacle at first contact
+    (``first_contact.body_speed_toward_obstacle_mps``): above STILL_SPEED_MPS the robot moved into
+    the obstacle, otherwise the obstacle struck a part that was still or moving away. Limits: a
+    commanded velocity, acceleration or jerk over its limit, or a joint out of its range."""
+    if r.get("status", "ok") != "ok":
+        return [FAILURE_CLASSES[5]]
+    if _truthy(r.get("success")):
+        return []
+    out = []
+    if _truthy(r.get("collision")):
+        v = _num(r.get("first_contact.body_speed_toward_obstacle_mps"))
+        out.append(FAILURE_CLASSES[1] if v is not None and v <= STILL_SPEED_MPS else FAILURE_CLASSES[0])
+    if _falsy(r.get("cup_on_tray")):
+        out.append(FAILURE_CLASSES[2])
+    settled = r.get("tray_settled")
+    if _falsy(r.get("tray_at_goal")) or _falsy(settled) or _falsy(r.get("landed")):
+        out.append(FAILURE_CLASSES[3])
+    if _falsy(r.get("within_limits")) or _truthy(r.get("joint_limit_violation")):
+        out.append(FAILURE_CLASSES[4])
+    return out
+
+
+def _short_reasons(rows: Sequence[dict]) -> dict:
+    """{reason: runs} of the runs whose tray ended short, the reason their failure_reason gives."""
+    out = {}
+    for r in rows:
+        if FAILURE_CLASSES[3] in failure_classes(r):
+            failures = [r.get(f"failures.{k}") for k in range(16) if r.get(f"failures.{k}")]
+            why = next((f for f in failures if "tray" in str(f) or "passage" in str(f)), r.get("failure_reason"))
+            # the distance varies run to run: group by the words before the number
+            key = str(why).split(" 0.")[0].split(" 1.")[0] if why else "no reason given"
+            out[key] = out.get(key, 0) + 1
+    return dict(sorted(out.items(), key=lambda kv: -kv[1]))
+
+
+def table_task_success(rows: Sequence[dict]) -> str:
+    """Per mode and planner: task success, the paper's criterion, commands inside the Panda's limits,
+    and the failure classes (runs in each class, a run in every class it fails; primary = the first
+    class of FAILURE_CLASSES it falls in)."""
+    lines = ["| mode | planner | runs | task success [%] | paper criterion [%] | inside the Panda's limits [%] | "
+             + " | ".join(f"{c} (runs; primary)" for c in FAILURE_CLASSES) + " |",
+             "|---|---|---|---|---|---|" + "---|" * len(FAILURE_CLASSES)]
+    modes = [m for m in ("point_mass", "kinematic", "full") if any(r.get("mode") == m for r in rows)]
+    notes = []
+    for mode, p in [(m, p) for m in modes for p in planner_order(rows)]:
+        rs = [r for r in rows if r.get("planner") == p and r.get("mode") == mode]
+        if not rs:
+            continue
+        n = len(rs)
+        task = sum(1 for r in rs if r.get("status", "ok") == "ok" and _truthy(r.get("success")))
+        paper = sum(1 for r in rs if _paper_ok(r))
+        has_limits = any(r.get("within_limits") not in (None, "") for r in rs)
+        within = (f"{100.0 * sum(1 for r in rs if _truthy(r.get('within_limits'))) / n:.1f}" if has_limits else "–")
+        classes = [failure_classes(r) for r in rs]
+        cells = [f"{sum(c in cl for cl in classes)}; {sum(bool(cl) and cl[0] == c for cl in classes)}"
+                 for c in FAILURE_CLASSES]
+        lines.append(f"| {mode} | {PLANNER_LABEL.get(p, p)} | {n} | {100.0 * task / n:.1f} | {100.0 * paper / n:.1f} "
+                     f"| {within} | " + " | ".join(cells) + " |")
+        short = _short_reasons(rs)
+        if short:
+            notes.append(f"- {mode}, {PLANNER_LABEL.get(p, p)}, tray short of the goal: "
+                         + "; ".join(f"{why} ({k})" for why, k in short.items()))
+    return "\n".join(lines + ([""] + notes if notes else [])) + "\n"
+
+
 def _success_within_workspace(r: dict) -> bool:
     """Successful and never outside the scene's workspace limits (the paper's Fig. 2 counts leaving
-    them as failure; ``success`` itself follows the authors' criterion and reports them beside)."""
-    if r.get("status", "ok") != "ok" or not _truthy(r.get("success")):
+    them as failure; ``paper_success`` itself follows the authors' criterion and reports them beside)."""
+    if r.get("status", "ok") != "ok" or not _paper_ok(r):
         return False
     return not _truthy(r.get("left_workspace")) and not (_num(r.get("workspace_violation_m")) or 0.0) > 1e-3
 
@@ -121,7 +205,7 @@ def summarize(rows: Sequence[dict]) -> dict:
             rs = [r for r in rows if r.get("mode") == mode and r.get("planner") == p]
             if not rs:
                 continue
-            ok = [r for r in rs if _truthy(r.get("success"))]
+            ok = [r for r in rs if _paper_ok(r)]
             # Point-mass mode has no body: its `collision` is the control sphere's (counted apart).
             coll = [r.get("collision") for r in rs if r.get("mode") != "point_mass"]
             known = [c for c in coll if c is not None and c != ""]
@@ -163,8 +247,8 @@ def table_iii(rows: Sequence[dict]) -> str:
     if not dyn:
         return "_No dynamic scenes in this batch._\n"
     s = summarize(dyn)
-    lines = ["| mode | planner | runs | success [%] (paper) | success within workspace limits [%] "
-             "| success with the tray at the goal [%] "
+    lines = ["| mode | planner | runs | paper criterion [%] (paper) | paper criterion within workspace limits [%] "
+             "| paper criterion with the tray at the goal [%] "
              "| path length [m] (paper) | tracking error [mm] (paper) "
              "| best-agent switches (paper) | whole-body collision [%] | control-sphere hits | goal not reached "
              "| left workspace | joint limits | crashed/timeout |",
@@ -202,14 +286,14 @@ def table_carried(rows: Sequence[dict]) -> str:
     full = [r for r in rows if r.get("mode") in ROBOT_MODES]
     if not full:
         return "_No full-mode or kinematic-mode runs in this batch._\n"
-    lines = ["| mode | planner | runs | success with the tray at the goal [%] | goal reached, control sphere clear [%] "
-             "| success without any contact [%] | cup lost (runs) | successes with the tray short of the goal (runs) |",
+    lines = ["| mode | planner | runs | paper criterion with the tray at the goal [%] | goal reached, control sphere clear [%] "
+             "| paper criterion without any contact [%] | cup lost (runs) | paper successes with the tray short of the goal (runs) |",
              "|---|---|---|---|---|---|---|---|"]
     for mode, p in [(m, p) for m in ROBOT_MODES for p in planner_order(full)]:
         rs = [r for r in full if r.get("planner") == p and r.get("mode") == mode]
         if not rs:
             continue
-        ok = [r for r in rs if r.get("status", "ok") == "ok" and _truthy(r.get("success"))]
+        ok = [r for r in rs if r.get("status", "ok") == "ok" and _paper_ok(r)]
 
         def pct(runs, pred):
             return 100.0 * sum(1 for r in runs if pred(r)) / len(rs)
@@ -232,7 +316,7 @@ def table_iv(rows: Sequence[dict]) -> str:
     st = [r for r in rows if r.get("scene_set") == "static"]
     if not st:
         return "_No static scenes in this batch (add --static)._\n"
-    lines = ["| scene | mode | planner | success (paper) | within workspace limits | tray at the goal "
+    lines = ["| scene | mode | planner | paper criterion (paper) | within workspace limits | tray at the goal "
              "| path length [m] (paper) | tracking error [mm] (paper) | best-agent switches (paper) | failure reason |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     scenes = []
@@ -246,7 +330,7 @@ def table_iv(rows: Sequence[dict]) -> str:
                         key=lambda r: (r.get("mode"), list(PLANNER_ORDER + (r.get("planner"),)).index(r.get("planner")))):
             p = r.get("planner")
             pp = paper.get(p)
-            ok = _truthy(r.get("success"))
+            ok = _paper_ok(r)
 
             def cell(v, d):
                 return "–" if v is None else f"{v:.{d}f}"
@@ -280,7 +364,7 @@ def table_iv(rows: Sequence[dict]) -> str:
 
 def _solved(r: dict) -> bool:
     """A run that did the whole job: success, and in full or kinematic mode the tray at the goal."""
-    if r.get("status", "ok") != "ok" or not _truthy(r.get("success")):
+    if r.get("status", "ok") != "ok" or not _paper_ok(r):
         return False
     return r.get("mode") not in ROBOT_MODES or _truthy(r.get("tray_at_goal"))
 
@@ -331,7 +415,7 @@ def success_vs_time_limit(rows: Sequence[dict], limits=(10.0, 15.0, 20.0, 30.0, 
                 continue
             cells = []
             for T in limits:
-                ok = sum(1 for r in rs if _truthy(r.get("success")) and _num(r.get("time_to_goal_s")) is not None
+                ok = sum(1 for r in rs if _paper_ok(r) and _num(r.get("time_to_goal_s")) is not None
                          and _num(r.get("time_to_goal_s")) <= T)
                 cells.append(f"{100.0 * ok / len(rs):.1f}")
             lines.append(f"| {mode} | {PLANNER_LABEL.get(p, p)} | " + " | ".join(cells) + " |")
@@ -342,7 +426,7 @@ def failure_breakdown(rows: Sequence[dict], limit: int = 20) -> str:
     from collections import Counter
 
     c = Counter((r.get("planner"), str(r.get("failure_reason") or "(no reason recorded)"))
-                for r in rows if not _truthy(r.get("success")))
+                for r in rows if not _paper_ok(r))
     if not c:
         return "_No failures._\n"
     lines = ["| planner | failure reason | runs |", "|---|---|---|"]
@@ -375,9 +459,9 @@ def plot_success(rows: Sequence[dict], path: str | Path) -> Path:
                 ax.text(b.get_x() + b.get_width() / 2, v + 1, f"{v:.0f}", ha="center", fontsize=8)
     n = {p: s.get((modes[0], p), {}).get("runs", 0) for p in planners} if modes else {}
     ax.set_xticks(x, [f"{PLANNER_LABEL.get(p, p)}\n(n={n.get(p, 0)})" for p in planners])
-    ax.set_ylabel("success rate [%]")
+    ax.set_ylabel("paper criterion met [%]")
     ax.set_ylim(0, 110)
-    ax.set_title("Random dynamic scenes: success rate per planner")
+    ax.set_title("Random dynamic scenes: the paper's criterion per planner")
     ax.legend(fontsize=8)
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
@@ -521,9 +605,17 @@ def write_report(rows: Sequence[dict], out_dir: str | Path, command: str = "", w
         text.append(f"- wall time: {wall_s:.0f} s")
     text += [
         "",
+        "## Task success",
+        "",
+        "Task success (`success`): the tray at the goal and settled, the cup on it, nothing of the arms, hands, tray"
+        " or cup ever touching an obstacle (checked at every 1 ms plant step), the joints in range and every command"
+        " inside the Panda's velocity, acceleration and jerk limits; beside it the paper's criterion and every"
+        " failure by class (docs/task-success.md).",
+        "",
+        table_task_success(rows),
         "## Table III — random dynamic scenes",
         "",
-        "Ours next to the paper's (in parentheses: 30 scenes, the authors' simulator). Success rate over all runs;"
+        "The paper's criterion (`paper_success`) throughout this table, for comparison with the paper. Ours next to the paper's (in parentheses: 30 scenes, the authors' simulator). Success rate over all runs;"
         " path length, tracking error and switches are mean ± std over the successful runs; whole-body collision"
         " rate over all runs (the paper's planners guard only the 5 cm control sphere). Straight-line start-goal"
         f" distance of the generated scenes: {STRAIGHT_LINE_M['dynamic']} m.",
@@ -560,10 +652,16 @@ def write_report(rows: Sequence[dict], out_dir: str | Path, command: str = "", w
         failure_breakdown(rows),
         "## Definitions",
         "",
-        "- success: goal reached within the scene's duration, the control sphere never inside an obstacle, no joint"
+        "- task success (`success`): every condition of docs/task-success.md; the failure classes: the robot moved"
+        " into an obstacle (the contacting part moved toward it faster than 1 cm/s at first contact), an obstacle"
+        " struck a part that was still or moving away, the cup slid off, the tray ended short of the goal (the"
+        " reasons listed below the table), limits exceeded (a command over the Panda's limits or a joint out of"
+        " range), a crashed or timed-out task.",
+        "- paper criterion (`paper_success`, the tables beside the paper's): goal reached within the scene's"
+        " duration, the control sphere never inside an obstacle, no joint"
         " outside its range (full mode also: tray held, cup on the tray; kinematic mode carries them rigidly)"
         " — `pmaf_drake/metrics.py`;"
-        " a crashed or timed-out task is a failure (the authors' criterion, reference facts §8). \"success within"
+        " a crashed or timed-out task is a failure (the authors' criterion). \"success within"
         " workspace limits\" also requires the control point never to leave the scene's workspace limits by more"
         " than 1 mm, as the paper's Fig. 2 counts it.",
         "- tracking error: time mean of ‖p_ref − p_a‖ (the controller's absolute error); point-mass mode has no"

@@ -159,7 +159,8 @@ class ContactMonitor(LeafSystem):
     ``max(running minimum, 0)``; only those get an exact pair query. A pair that is not queried can
     neither lower the minimum nor touch, so the minimum and every penetration are exact, with a
     handful of pair queries per step once the minimum is small. Pair queries are needed because
-    contact between the obstacles and the plant is filtered out.
+    contact between the obstacles and the plant is filtered out. A pair query below the lower bound
+    is degenerate (see :meth:`_recheck`).
     """
 
     # Layout of the scalar part of the state (after the per-obstacle and per-body blocks).
@@ -239,6 +240,8 @@ class ContactMonitor(LeafSystem):
             for k in np.flatnonzero(lower <= max(x[self._o_min.start + i], 0.0)):
                 result = query.ComputeSignedDistancePairClosestPoints(g_obs, self._bodies[k])
                 d = result.distance
+                if d < lower[k] - 1e-9:  # impossible: a degenerate query (exactly touching pairs)
+                    d = self._recheck(query, g_obs, self._bodies[k], lower[k])
                 if d < x[self._o_min.start + i]:
                     x[self._o_min.start + i] = d
                     x[self._o_body.start + i] = k
@@ -257,6 +260,16 @@ class ContactMonitor(LeafSystem):
                         x[s0 + self.FIRST_OBSTACLE_SPEED] = v_obs
         if touched:
             x[s0 + self.CONTACT_STEPS] += 1.0
+
+    @staticmethod
+    def _recheck(query, g_obs, g_body, lower: float) -> float:
+        """A pair's signed distance when the first query returned less than the bounding-sphere
+        lower bound (Drake's ellipsoid query gives -1 for some exactly touching pairs): the query
+        in the other order, else touching (0) where the bound allows contact, else the bound."""
+        d = query.ComputeSignedDistancePairClosestPoints(g_body, g_obs).distance
+        if d >= lower - 1e-9:
+            return d
+        return 0.0 if lower <= 0.0 else lower
 
     def _approach_speeds(self, query, k, p_GB, p_obs, v_obs, q_prev, q):
         """(body speed toward the obstacle, obstacle speed toward the body) in m/s at first contact:
@@ -348,6 +361,7 @@ class CommandLimitMonitor(LeafSystem):
         self._state = self.DeclareDiscreteState(np.zeros(3 * n + 7))
         self.DeclareVectorInputPort("commanded_positions", n)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+        self.DeclareForcedDiscreteUpdateEvent(self._update)  # one step on demand (tests)
         self.DeclareStateOutputPort("limit_state", self._state)
 
     def _update(self, context, discrete_state):
