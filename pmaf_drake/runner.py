@@ -29,7 +29,7 @@ class TrayWait:
     (stuck). ``update(t, p)`` returns the reason to stop, or '' to go on. The duration still ends
     every run."""
 
-    def __init__(self, goal, radius: float, stall_distance: float = 0.01, stall_time: float = 2.0):
+    def __init__(self, goal, radius: float, stall_distance: float = M.TRAY_STALL_DISTANCE, stall_time: float = 2.0):
         self.goal = np.asarray(goal, float)
         self.radius = float(radius)
         self.stall_distance = float(stall_distance)
@@ -286,7 +286,7 @@ def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> 
     # it there is reported beside (a joint held at its limit can stop the tray centimetres short).
     goal_radius = scenario.goal.tolerance + M.TRAY_AT_GOAL_MARGIN
     m["tray_at_goal"] = bool(m["final_goal_error_m"] <= goal_radius)
-    m["tray_settled"] = M.tray_settled(t, p_a, goal, goal_radius)
+    m["tray_settled"] = M.tray_settled(t, p_a)
     upto = t <= (t_goal if t_goal is not None else np.inf)
     m["path_length_m"] = M.path_length(p_a[upto])
     m["absolute_position_drift_m"] = float(np.max(np.linalg.norm(p_a - p_a[0], axis=1)))

@@ -278,7 +278,7 @@ def test_the_controllers_stop_reason_explains_a_tray_short_of_the_goal():
 def test_a_tray_at_the_goal_that_had_not_settled_fails():
     m = _task_metrics(tray_settled=False)
     M.set_task_outcome(m)
-    assert m["failure_reason"] == "the tray had not settled at the goal when the run ended"
+    assert m["failure_reason"] == "the tray was still moving at the goal when the run ended"
 
 
 def test_null_conditions_do_not_fail_in_kinematic_mode():
@@ -287,15 +287,16 @@ def test_null_conditions_do_not_fail_in_kinematic_mode():
     assert m["task_success"] is True
 
 
-def test_tray_settled_needs_the_last_second_inside_the_radius():
+def test_tray_settled_needs_the_last_second_at_rest():
     t = np.arange(0.0, 3.0001, 0.01)
-    goal = np.array([0.5, 0.0, 0.6])
-    p = np.tile(goal, (t.size, 1))
-    p[:, 0] += np.where(t < 1.9, 0.2, 0.005)                    # arrives at 1.9 s, 1.1 s before the end
-    assert M.tray_settled(t, p, goal, 0.015)
-    p[t > 2.5, 0] = goal[0] + 0.02                               # leaves the radius at the end
-    assert not M.tray_settled(t, p, goal, 0.015)
-    assert not M.tray_settled(t[:50], p[:50], goal, 1.0)         # shorter than the settling time
+    p = np.zeros((t.size, 3))
+    p[:, 0] = np.minimum(t, 1.9) * 0.1                          # moves at 0.1 m/s, stops at 1.9 s
+    assert M.tray_settled(t, p)
+    p[:, 0] = np.minimum(t, 2.09) * 0.1                         # 0.9 cm in the last second: inside 1 cm
+    assert M.tray_settled(t, p)
+    p[:, 0] = np.minimum(t, 2.2) * 0.1                          # still 2 cm away 1 s before the end
+    assert not M.tray_settled(t, p)
+    assert not M.tray_settled(t[:50], p[:50])                   # shorter than the settling time
 
 
 def test_the_metric_keys_hold_the_task_and_the_papers_criterion():
