@@ -22,7 +22,7 @@ def _check_paper_success(m):
     assert m["control_point_clearance_m"] >= 0.0          # the 5 cm control sphere never touched
     assert not m["joint_limit_violation"]
     assert m["tray_held"] and m["cup_on_tray"]
-    assert m["success"]
+    assert m["paper_success"]
     assert m["final_goal_error_m"] < 0.02                 # the robot, not just the plan, got there
     assert m["tray_at_goal"] is True
     assert m["tracking_error_mm"]["mean"] < 5.0
@@ -52,7 +52,7 @@ def test_clearance_guard_keeps_the_whole_body_clear(tmp_path):
     g = m["clearance_guard"]
     assert g["bound_s"] > 0.5                             # it did act
     assert g["min_distance_m"] == pytest.approx(m["min_clearance_m"], abs=0.005)
-    assert m["success"] and m["tray_at_goal"] and m["cup_on_tray"] and m["tray_held"]
+    assert m["paper_success"] and m["tray_at_goal"] and m["cup_on_tray"] and m["tray_held"]
     assert not m["joint_limit_violation"]
 
 
@@ -64,7 +64,7 @@ def test_static_2_along_its_whole_body_carry_touches_nothing(tmp_path):
     assert m["collision"] is False and m["contacts"] == {}
     assert m["min_clearance_m"] > 0.005                   # SceneGraph's distance
     assert m["control_point_clearance_m"] > 0.0
-    assert m["success"] and m["tray_at_goal"] and m["final_goal_error_m"] < 0.02
+    assert m["paper_success"] and m["tray_at_goal"] and m["final_goal_error_m"] < 0.02
     assert m["cup_on_tray"] and m["tray_held"] and not m["joint_limit_violation"]
     assert m["max_tilt_deg"] < 5.0
 
@@ -78,7 +78,7 @@ def test_static_1_along_its_controller_route_touches_nothing(tmp_path):
     assert m["collision"] is False and m["contacts"] == {}
     assert m["min_clearance_m"] > 0.005                   # SceneGraph's distance (the search kept 1 cm)
     assert m["control_point_clearance_m"] > 0.0
-    assert m["success"] and m["tray_at_goal"] and m["final_goal_error_m"] < 0.02
+    assert m["paper_success"] and m["tray_at_goal"] and m["final_goal_error_m"] < 0.02
     assert m["cup_on_tray"] and m["tray_held"] and not m["joint_limit_violation"]
 
 
@@ -93,7 +93,7 @@ def test_hold_still_scene_is_stable(tmp_path):
     assert m["absolute_position_drift_m"] < 1e-3
     assert m["max_tilt_deg"] < 0.5
     assert m["max_joint_acceleration_ratio"] is None  # no controller ran
-    assert m["success"] is False and m["reached_goal"] is False   # holding never reaches the goal
+    assert m["paper_success"] is False and m["success"] is False and m["reached_goal"] is False   # holding never reaches the goal
     assert m["tray_at_goal"] is False
     summary = json.loads(r.stdout.splitlines()[-1])                # the line --json prints
     assert summary["tray_at_goal"] is False and "min_clearance_body" in summary
@@ -128,7 +128,7 @@ def test_a_generated_scene_keeps_its_cup_with_the_damped_absolute_projector(tmp_
                        "obstacle_lead_time: 0.15, gate: approaching}, controller: {tray_acceleration_cap: 3.0}}")
     m = run(sc, mode="full", plots=False).metrics
     assert m["cup_on_tray"] and m["max_cup_shift_mm"] < 5.0, m["max_cup_shift_mm"]
-    assert m["success"] and m["tray_at_goal"], m["failure_reason"]
+    assert m["paper_success"] and m["tray_at_goal"], m["failure_reason"]
 
 
 def test_the_control_sphere_guard_keeps_a_lagging_tray_out_of_the_obstacle(tmp_path):
@@ -142,12 +142,12 @@ def test_the_control_sphere_guard_keeps_a_lagging_tray_out_of_the_obstacle(tmp_p
     f = tmp_path / "gen_s1_084.yaml"
     f.write_text(scenario_to_yaml(generate_scene(1, 84)))
     five = run(load_scenario(file=f, text=overlay_text("five_options")), mode="full", plots=False).metrics
-    assert five["control_point_clearance_m"] < -0.05 and not five["success"]
+    assert five["control_point_clearance_m"] < -0.05 and not five["paper_success"]
     six = run(load_scenario(file=f, text=overlay_text("six_options")), mode="full", plots=False).metrics
     g = six["clearance_guard"]
     assert g["bound_s"] > 0.1                              # it acted
     assert six["control_point_clearance_m"] > 0.0          # the plant's tray, not the guard's model
-    assert six["success"] and six["cup_on_tray"], six["failure_reason"]
+    assert six["paper_success"] and six["cup_on_tray"], six["failure_reason"]
 
 
 def test_tray_wait_stop_rule():
@@ -180,5 +180,9 @@ def test_wait_for_tray_lets_a_held_back_tray_finish(tmp_path):
                        text="{controller: {clearance_guard: true}, simulation: {wait_for_tray: true}}")
     m = run(sc, mode="full", output_dir=tmp_path, plots=False).metrics
     assert m["reached_goal"] and not m["tray_at_goal"] and m["collision"] is False
+    # not the task: the tray is short, and that is the reason given first
+    assert m["success"] is False and m["task_success"] is False and m["failures"][0] == m["failure_reason"]
+    assert "short of the goal" in m["failure_reason"] or "passage" in m["failure_reason"]
+    assert set(m["command_limits"]) == {"velocity", "acceleration", "jerk"}
     # it waited for the stall (2 s), not the default 1 s settle
     assert m["timing"]["sim_time_s"] == pytest.approx(m["time_to_goal_s"] + 2.0, abs=0.05)

@@ -91,7 +91,7 @@ def test_kinematic_mode_runs_the_paper_setting_end_to_end(tmp_path):
     res = run(sc, mode="kinematic", output_dir=tmp_path, plots=False)
     m = res.metrics
     assert m["mode"] == "kinematic"
-    assert m["success"] and m["reached_goal"] and m["tray_at_goal"], m["failure_reason"]
+    assert m["paper_success"] and m["reached_goal"] and m["tray_at_goal"], m["failure_reason"]
     assert m["control_point_clearance_m"] >= 0.0 and not m["joint_limit_violation"]
     # nothing of the tray and cup is simulated: null, never a made-up value
     assert m["cup_on_tray"] is None and m["tray_held"] is None and m["max_cup_shift_mm"] is None
@@ -139,7 +139,7 @@ def test_the_approaching_gate_lets_the_plan_reach_a_goal_a_slow_sphere_drifts_pa
         res[gate] = run(sc, mode="kinematic", plots=False).metrics
     assert not res["static"]["reached_goal"]
     m = res["approaching"]
-    assert m["success"] and m["tray_at_goal"] and m["time_to_goal_s"] < 16.0, m["failure_reason"]
+    assert m["paper_success"] and m["tray_at_goal"] and m["time_to_goal_s"] < 16.0, m["failure_reason"]
 
 
 def test_kinematic_mode_refuses_what_needs_the_plant():

@@ -142,7 +142,7 @@ def _check_landed(m):
     assert lm["final_tilt_error_deg"] < 1.0  # tray vs surface at the release
     assert lm["cup_upright"] and lm["cup_on_tray"] and m["cup_on_tray"]
     assert lm["peak_force_n"] < 60.0
-    assert m["success"], m["failure_reason"]
+    assert m["paper_success"], m["failure_reason"]
 
 
 def test_flat_landing_through_the_runner():

@@ -107,7 +107,7 @@ def test_a_real_run_pair_in_point_mass_mode(tmp_path):
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     assert _files(out) == [MANIFEST, "agent_costs.png", "metrics.json", "planner_path.png"]
-    assert "success (paper criterion)" in r.stdout and "planner_path.png" in r.stdout
+    assert "success (the whole task); paper criterion: success" in r.stdout and "planner_path.png" in r.stdout
     assert "\r" not in r.stdout                                    # no progress line off a terminal
     r = subprocess.run(cmd + ["--no-plots", "--json"], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr

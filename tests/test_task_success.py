@@ -299,6 +299,12 @@ def test_tray_settled_needs_the_last_second_at_rest():
     assert not M.tray_settled(t[:50], p[:50])                   # shorter than the settling time
 
 
+def test_runs_wait_for_the_tray_by_default():
+    from pmaf_drake.scenario import load_scenario
+
+    assert load_scenario(name="dual_arm_static_1").simulation.wait_for_tray is True
+
+
 def test_the_metric_keys_hold_the_task_and_the_papers_criterion():
     for key in ("success", "task_success", "paper_success", "failure_reason", "failures", "tray_settled",
                 "first_contact", "contact_s", "command_limits", "within_limits"):
