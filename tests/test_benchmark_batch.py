@@ -105,7 +105,9 @@ def test_real_kinematic_mode_is_deterministic_serial_vs_pool(two_scenes):
         assert r["mode"] == "kinematic"
         assert r["cup_on_tray"] is None and r["tray_held"] is None
         assert r["tracking_error_mm.mean"] is not None and r["max_tilt_deg"] < 5.0 + 1e-6
-        assert r["reached_goal"] is False and r["failure_reason"] == "timeout: goal not reached within duration"
+        assert r["reached_goal"] is False and r["success"] is False
+        assert r["failure_reason"].startswith("the tray ended ")
+        assert r["failure_reason"].endswith(" m short of the goal (the plan did not reach the goal within the duration)")
 
 
 def test_crash_hang_and_dying_worker_are_recorded(two_scenes):

@@ -181,7 +181,8 @@ def cmd_run(args, argv) -> int:
                                                indent=1) + "\n")
     path = report.write_report(rows, out, command=command, wall_s=wall)
     n_ok = sum(1 for r in rows if r.get("success") is True)
-    print(f"{len(rows)} runs ({n_ok} successful) in {wall:.0f} s; wrote {out / 'results.csv'} and {path}",
+    n_paper = sum(1 for r in rows if r.get("paper_success") is True)
+    print(f"{len(rows)} runs ({n_ok} task successes, {n_paper} by the paper's criterion) in {wall:.0f} s; wrote {out / 'results.csv'} and {path}",
           file=sys.stderr)
     return 0
 
