@@ -14,8 +14,9 @@ The task's success and the paper's criterion (docs/task-success.md defines every
 - ``paper_success``: the authors' criterion. The planner's executed point within ``goal.tolerance``
   within ``duration``; the 5 cm control sphere at the executed absolute position never enters an
   obstacle; no joint leaves its range; in full mode the tray stays held and the cup stays on it.
-- ``collision``: anything of the robots, the tray or the cup touched an obstacle (whole body; the
-  paper's planner guards only the control point).
+- ``collision``: anything of the robots, the tray or the cup touched an obstacle (whole body, at
+  any 1 ms plant step, systems.monitors.ContactMonitor; the paper's planner guards only the control
+  point). ``min_clearance_m`` and ``contacts`` come from the same per-step check.
 - ``path_length_m``: Σ‖Δp_a‖ of the executed absolute position until the goal is reached (or the end).
 - ``tracking_error_mm``: time mean and max of ‖p_ref − p_a‖ between the controller's filtered
   reference and the measured absolute position (the controller's own absolute error).
