@@ -2,8 +2,8 @@
 
 The task's success and the paper's criterion (docs/task-success.md defines every key):
 - ``task_success`` (and ``success``, the same value): the whole task was done. The tray's measured
-  absolute position ended within ``goal.tolerance + TRAY_AT_GOAL_MARGIN`` of the goal and had come to
-  rest there (``tray_settled``: it moved at most TRAY_STALL_DISTANCE over the run's last TRAY_SETTLE_S); the tray stayed held and the cup on it
+  absolute position ended within ``goal.tolerance + TRAY_AT_GOAL_MARGIN`` of the goal and stayed
+  there over the run's last TRAY_SETTLE_S (``tray_settled``); the tray stayed held and the cup on it
   (full mode); no collision shape of the arms, hands, fingers, tray or cup was ever at signed
   distance ≤ 0 to an obstacle at any 1 ms plant step (``collision``, ``first_contact``); no joint
   left its range; the commanded joint velocity, acceleration and jerk stayed inside the Panda's
@@ -48,8 +48,9 @@ METRIC_KEYS = (
 # the first: where the tray ended, the tray in the hands, the cup, contact, joint range, commands.
 TASK_CONDITIONS = ("tray_at_goal", "tray_held", "cup_on_tray", "no_contact", "joints_in_range", "within_limits")
 
-# The tray has settled when it moved at most TRAY_STALL_DISTANCE over the run's last TRAY_SETTLE_S
-# (the stop rule of simulation.wait_for_tray waits that long at the goal, runner.TrayWait).
+# The tray has settled at the goal when it stayed within the goal radius over the run's last
+# TRAY_SETTLE_S (the stop rule of simulation.wait_for_tray, runner.TrayWait, waits for that); a tray
+# that moved less than TRAY_STALL_DISTANCE in 2 s has stalled (it will not arrive).
 TRAY_SETTLE_S = 1.0
 TRAY_STALL_DISTANCE = 0.01
 
@@ -200,15 +201,15 @@ def joint_limit_violation(q: np.ndarray, q_min: np.ndarray, q_max: np.ndarray, t
     return bool(np.any(q < q_min - tol) or np.any(q > q_max + tol))
 
 
-def tray_settled(times, positions, settle_s: float = TRAY_SETTLE_S, distance: float = TRAY_STALL_DISTANCE) -> bool:
-    """Whether the (N, 3) positions stayed within ``distance`` of the last one over the last
-    ``settle_s`` of the samples (and the samples span at least that long): the tray came to rest."""
+def tray_settled(times, positions, goal, radius: float, settle_s: float = TRAY_SETTLE_S) -> bool:
+    """Whether the (N, 3) positions stayed within ``radius`` of ``goal`` over the last ``settle_s``
+    of the samples (the samples span at least that long)."""
     t = np.asarray(times, float).ravel()
     p = np.asarray(positions, float).reshape(len(t), 3)
     if t.size == 0 or t[-1] - t[0] < settle_s - 1e-9:
         return False
-    last = t >= t[-1] - settle_s - 1e-9
-    return bool(np.all(np.linalg.norm(p[last] - p[-1], axis=1) <= distance))
+    last = t > t[-1] - settle_s + 1e-6
+    return bool(np.all(np.linalg.norm(p[last] - np.asarray(goal, float), axis=1) <= radius))
 
 
 def commands_within_limits(command_limits: Optional[dict]) -> Optional[bool]:
@@ -227,7 +228,7 @@ def _tray_failure(m: dict, stop_reason: Optional[str]) -> Optional[str]:
         return stop_reason
     err = m.get("final_goal_error_m")
     if m.get("tray_at_goal"):
-        return "the tray was still moving at the goal when the run ended"
+        return "the tray had not settled at the goal when the run ended"
     short = f"the tray ended {err:.2f} m short of the goal" if err is not None else "the tray did not reach the goal"
     if not m.get("reached_goal"):
         return short + " (the plan did not reach the goal within the duration)"

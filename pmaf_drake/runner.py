@@ -24,7 +24,7 @@ SETTLE_AFTER_GOAL_S = M.TRAY_SETTLE_S
 
 class TrayWait:
     """The stop rule of ``simulation.wait_for_tray``, once the planner's point reached the goal:
-    stop when the tray (the controller's absolute position) has been within ``radius`` of the goal
+    stop when the tray (its measured absolute position) has been within ``radius`` of the goal
     for SETTLE_AFTER_GOAL_S, or when it has moved less than ``stall_distance`` over ``stall_time``
     (stuck). ``update(t, p)`` returns the reason to stop, or '' to go on. The duration still ends
     every run."""
@@ -133,9 +133,7 @@ def _run_full(scenario, meshcat, output_dir, graphviz_file, plots, kinematic: bo
 
     wait_for_tray = bool(scenario.simulation.wait_for_tray) and planner is not None
     if wait_for_tray:
-        controller = station.systems["controller"]
-        controller_context = controller.GetMyContextFromRoot(context)
-        abs_port = controller.GetOutputPort("absolute_position")
+        tray_position = _measured_tray_position(station, context)
         tray_wait = TrayWait(scenario.goal.position, scenario.goal.tolerance + M.TRAY_AT_GOAL_MARGIN)
 
     slac = station.systems.get("slac")
@@ -163,7 +161,7 @@ def _run_full(scenario, meshcat, output_dir, graphviz_file, plots, kinematic: bo
             if reached_port.Eval(planner_context)[0] > 0.5:
                 state["t_reached"] = t
         elif wait_for_tray:
-            why = tray_wait.update(t, abs_port.Eval(controller_context))
+            why = tray_wait.update(t, tray_position())
             if why:
                 return EventStatus.ReachedTermination(diagram, why)
         elif t - state["t_reached"] >= SETTLE_AFTER_GOAL_S:
@@ -213,6 +211,21 @@ def _run_full(scenario, meshcat, output_dir, graphviz_file, plots, kinematic: bo
             # Like Fig. 14: wrench, position and surface-normal angle, contact instant marked.
             plot_landing(scenario.landing, station.plant, station.scene, logs, Path(output_dir) / "landing.png")
     return RunResult(metrics=m, logs=logs, station=station)
+
+
+def _measured_tray_position(station, context):
+    """A function giving the tray's measured absolute position now (the midpoint of the hands on the
+    plant, what the metrics' tray_at_goal and tray_settled read); kinematic mode: the controller's
+    absolute position (the arms are where it commands them)."""
+    controller = station.systems["controller"]
+    if station.kinematic:
+        controller_context = controller.GetMyContextFromRoot(context)
+        port = controller.GetOutputPort("absolute_position")
+        return lambda: port.Eval(controller_context)
+    plant_context = station.plant.GetMyContextFromRoot(context)
+    ee_l, ee_r = station.scene.left_ee, station.scene.right_ee
+    return lambda: 0.5 * (ee_l.CalcPoseInWorld(plant_context).translation()
+                          + ee_r.CalcPoseInWorld(plant_context).translation())
 
 
 def extract_logs(station, context) -> dict:
@@ -286,7 +299,7 @@ def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> 
     # it there is reported beside (a joint held at its limit can stop the tray centimetres short).
     goal_radius = scenario.goal.tolerance + M.TRAY_AT_GOAL_MARGIN
     m["tray_at_goal"] = bool(m["final_goal_error_m"] <= goal_radius)
-    m["tray_settled"] = M.tray_settled(t, p_a)
+    m["tray_settled"] = M.tray_settled(t, p_a, goal, goal_radius)
     upto = t <= (t_goal if t_goal is not None else np.inf)
     m["path_length_m"] = M.path_length(p_a[upto])
     m["absolute_position_drift_m"] = float(np.max(np.linalg.norm(p_a - p_a[0], axis=1)))

@@ -278,7 +278,7 @@ def test_the_controllers_stop_reason_explains_a_tray_short_of_the_goal():
 def test_a_tray_at_the_goal_that_had_not_settled_fails():
     m = _task_metrics(tray_settled=False)
     M.set_task_outcome(m)
-    assert m["failure_reason"] == "the tray was still moving at the goal when the run ended"
+    assert m["failure_reason"] == "the tray had not settled at the goal when the run ended"
 
 
 def test_null_conditions_do_not_fail_in_kinematic_mode():
@@ -287,16 +287,17 @@ def test_null_conditions_do_not_fail_in_kinematic_mode():
     assert m["task_success"] is True
 
 
-def test_tray_settled_needs_the_last_second_at_rest():
+def test_tray_settled_needs_the_last_second_inside_the_radius():
     t = np.arange(0.0, 3.0001, 0.01)
-    p = np.zeros((t.size, 3))
-    p[:, 0] = np.minimum(t, 1.9) * 0.1                          # moves at 0.1 m/s, stops at 1.9 s
-    assert M.tray_settled(t, p)
-    p[:, 0] = np.minimum(t, 2.09) * 0.1                         # 0.9 cm in the last second: inside 1 cm
-    assert M.tray_settled(t, p)
-    p[:, 0] = np.minimum(t, 2.2) * 0.1                          # still 2 cm away 1 s before the end
-    assert not M.tray_settled(t, p)
-    assert not M.tray_settled(t[:50], p[:50])                   # shorter than the settling time
+    goal = np.array([0.5, 0.0, 0.6])
+    p = np.tile(goal, (t.size, 1))
+    p[:, 0] += np.where(t < 1.9, 0.2, 0.005)                    # arrives at 1.9 s, 1.1 s before the end
+    assert M.tray_settled(t, p, goal, 0.015)
+    p[t > 2.5, 0] = goal[0] + 0.02                               # leaves the radius at the end
+    assert not M.tray_settled(t, p, goal, 0.015)
+    p[:, 0] = goal[0] + np.where(t < 2.1, 0.2, 0.005)           # arrives only 0.9 s before the end
+    assert not M.tray_settled(t, p, goal, 0.015)
+    assert not M.tray_settled(t[:50], p[:50], goal, 1.0)         # shorter than the settling time
 
 
 def test_runs_wait_for_the_tray_by_default():
@@ -358,4 +359,4 @@ def test_the_task_table_counts_the_classes_and_the_short_reasons():
     assert cells[2:6] == ["3", "33.3", "66.7", "66.7"]
     # moved into: 1 run, primary; struck: 0; cup: 0; short: 1, primary; limits: 1, not primary
     assert cells[6:11] == ["1; 1", "0; 0", "0; 0", "1; 1", "1; 0"]
-    assert "tray short of the goal: the tray ended (1)" in text
+    assert "tray short of the goal: the tray ended … m short of the goal (1)" in text

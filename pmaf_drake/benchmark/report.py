@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import math
+import re
 from pathlib import Path
 from typing import Optional, Sequence
 
@@ -139,8 +140,8 @@ def _short_reasons(rows: Sequence[dict]) -> dict:
         if FAILURE_CLASSES[3] in failure_classes(r):
             failures = [r.get(f"failures.{k}") for k in range(16) if r.get(f"failures.{k}")]
             why = next((f for f in failures if "tray" in str(f) or "passage" in str(f)), r.get("failure_reason"))
-            # the distance varies run to run: group by the words before the number
-            key = str(why).split(" 0.")[0].split(" 1.")[0] if why else "no reason given"
+            # the numbers vary run to run: group by the words around them
+            key = re.sub(r"\d+(\.\d+)?", "…", str(why)) if why else "no reason given"
             out[key] = out.get(key, 0) + 1
     return dict(sorted(out.items(), key=lambda kv: -kv[1]))
 
