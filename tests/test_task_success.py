@@ -166,6 +166,13 @@ def test_an_obstacle_striking_a_still_ball_is_caught_at_the_first_step_and_the_s
     assert rec["min_clearance_m"] == pytest.approx(gap - v * rec["min_clearance_time_s"], abs=1e-6)
 
 
+def test_a_fast_obstacle_from_afar_is_not_missed_while_the_monitor_looks_away():
+    # 0.3 m away at 2 m/s: the monitor skips the far obstacle for slack / MAX_SPEED at a time
+    v, gap = 2.0, 0.3005
+    rec = _contact_run(gap, obstacle_velocity=v, t_end=0.17)
+    assert gap / v - 1e-9 <= rec["first_contact"]["time_s"] <= gap / v + DT + 1e-9
+
+
 def test_a_ball_driven_into_a_still_obstacle_has_its_own_speed_at_first_contact():
     v, gap = 0.2, 0.0101
     rec = _contact_run(gap, ball_velocity=v, t_end=0.08)

@@ -154,11 +154,13 @@ class ContactMonitor(LeafSystem):
       (finite differences of the plant positions over the step, so kinematic mode gets them too);
     * the number of steps with some contact.
 
-    Cost: a bounding-sphere prefilter (centre distance minus both bounding radii, a lower bound on
-    the signed distance, valid for penetration too) keeps the pairs that could be closer than
-    ``max(running minimum, 0)``; only those get an exact pair query. A pair that is not queried can
-    neither lower the minimum nor touch, so the minimum and every penetration are exact, with a
-    handful of pair queries per step once the minimum is small. Pair queries are needed because
+    Cost: a prefilter (the signed distance between the obstacle's bounding ball and a capsule that
+    encloses the body geometry, a lower bound on the pair's signed distance, valid for penetration
+    too) keeps the pairs that could be closer than ``max(running minimum, 0)``; only those get an
+    exact pair query. A pair that is not queried can neither lower the minimum nor touch, so the
+    minimum and every penetration are exact. An obstacle whose bounds all exceed that threshold by s
+    is next looked at after s / MAX_SPEED (nothing moves that fast), and the body poses are only
+    read on a step where some obstacle is looked at. Pair queries are needed because
     contact between the obstacles and the plant is filtered out. A pair query below the lower bound
     is degenerate (see :meth:`_recheck`).
     """
@@ -166,6 +168,9 @@ class ContactMonitor(LeafSystem):
     # Layout of the scalar part of the state (after the per-obstacle and per-body blocks).
     FIRST_TIME, FIRST_BODY, FIRST_OBSTACLE, FIRST_BODY_SPEED, FIRST_OBSTACLE_SPEED, CONTACT_STEPS = range(6)
     N_SCALARS = 6
+    # Bound on how fast any body geometry and obstacle approach each other (m/s): an obstacle whose
+    # bound leaves slack s above the threshold is not looked at again for s / MAX_SPEED.
+    MAX_SPEED = 10.0
 
     def __init__(self, plant, obstacle_geometry_ids: Sequence, body_geometry_ids: Sequence, period: float,
                  plant_state_size: int, body_names: Sequence[str] | None = None, max_distance: float = 10.0,
@@ -187,10 +192,11 @@ class ContactMonitor(LeafSystem):
         if inspector is not None:
             self._set_radii(inspector)
         n_o, n_b = len(self._obstacles), len(self._bodies)
-        # State: [min (n_o), closest body (n_o), time of min (n_o), deepest per body (n_b), scalars, q_prev (nq)]
-        self._o_min, self._o_body, self._o_time = (slice(k * n_o, (k + 1) * n_o) for k in range(3))
-        self._b_deep = slice(3 * n_o, 3 * n_o + n_b)
-        self._s0 = 3 * n_o + n_b
+        # State: [min, closest body, time of min, next check time (n_o each), deepest per body (n_b),
+        # scalars, q_prev (nq)]
+        self._o_min, self._o_body, self._o_time, self._next = (slice(k * n_o, (k + 1) * n_o) for k in range(4))
+        self._b_deep = slice(4 * n_o, 4 * n_o + n_b)
+        self._s0 = 4 * n_o + n_b
         self._q_prev = slice(self._s0 + self.N_SCALARS, self._s0 + self.N_SCALARS + self._nq)
         x0 = np.zeros(self._q_prev.stop)
         x0[self._o_min] = self._max
@@ -210,8 +216,25 @@ class ContactMonitor(LeafSystem):
         self.DeclareStateOutputPort("contact_state", self._state)
 
     def _set_radii(self, inspector) -> None:
+        from pydrake.geometry import Capsule, Cylinder
+
         self._r_obs = np.array([bounding_radius(inspector.GetShape(g)) for g in self._obstacles])
-        self._r_bodies = np.array([bounding_radius(inspector.GetShape(g)) for g in self._bodies])
+        # each body geometry inside a capsule about its frame's z axis: (half length, radius)
+        self._half = np.zeros(len(self._bodies))
+        self._r_bodies = np.zeros(len(self._bodies))
+        for k, g in enumerate(self._bodies):
+            shape = inspector.GetShape(g)
+            if isinstance(shape, (Capsule, Cylinder)):
+                self._half[k], self._r_bodies[k] = 0.5 * shape.length(), shape.radius()
+            else:
+                self._r_bodies[k] = bounding_radius(shape)
+
+    def _lower_bounds(self, p_obs, r_obs, p_bodies, z_bodies):
+        """Lower bounds on the signed distance of each body geometry to an obstacle inside the ball
+        (p_obs, r_obs): the ball's signed distance to the geometry's enclosing capsule."""
+        d = p_obs - p_bodies
+        s = np.clip(np.einsum("ij,ij->i", d, z_bodies), -self._half, self._half)
+        return np.linalg.norm(d - s[:, None] * z_bodies, axis=1) - self._r_bodies - r_obs
 
     def _update(self, context, discrete_state):
         x = discrete_state.get_mutable_vector(0).get_mutable_value()
@@ -228,16 +251,23 @@ class ContactMonitor(LeafSystem):
         obs = np.asarray(self.get_input_port(1).Eval(context)).reshape(-1, 10)
         s0 = self._s0
         touched = False
-        p_bodies = None
+        p_bodies = z_bodies = None
         for i, g_obs in enumerate(self._obstacles):
-            p_obs = query.GetPoseInWorld(g_obs).translation()
-            if p_obs[2] < -50.0:  # parked: not in the scene yet
+            if obs[i, 9] < 0.5 or t < x[self._next.start + i] - 1e-9:  # absent, or too far to touch yet
                 continue
+            p_obs = obs[i, 0:3]
             if p_bodies is None:
-                p_bodies = np.array([query.GetPoseInWorld(g).translation() for g in self._bodies]).reshape(-1, 3)
+                poses = [query.GetPoseInWorld(g) for g in self._bodies]
+                p_bodies = np.array([X.translation() for X in poses]).reshape(-1, 3)
+                z_bodies = np.array([X.rotation().matrix()[:, 2] for X in poses]).reshape(-1, 3)
             # lower bound on each pair's signed distance (valid for penetration too)
-            lower = np.linalg.norm(p_bodies - p_obs, axis=1) - self._r_bodies - self._r_obs[i]
-            for k in np.flatnonzero(lower <= max(x[self._o_min.start + i], 0.0)):
+            lower = self._lower_bounds(p_obs, self._r_obs[i], p_bodies, z_bodies)
+            threshold = max(x[self._o_min.start + i], 0.0)
+            slack = float(np.min(lower)) - threshold
+            if slack > 0.0:  # nothing can come within the threshold before slack / MAX_SPEED
+                x[self._next.start + i] = t + slack / self.MAX_SPEED
+                continue
+            for k in np.flatnonzero(lower <= threshold):
                 result = query.ComputeSignedDistancePairClosestPoints(g_obs, self._bodies[k])
                 d = result.distance
                 if d < lower[k] - 1e-9:  # impossible: a degenerate query (exactly touching pairs)
