@@ -230,11 +230,13 @@ class ContactMonitor(LeafSystem):
                 self._r_bodies[k] = bounding_radius(shape)
 
     def _lower_bounds(self, p_obs, r_obs, p_bodies, z_bodies):
-        """Lower bounds on the signed distance of each body geometry to an obstacle inside the ball
-        (p_obs, r_obs): the ball's signed distance to the geometry's enclosing capsule."""
-        d = p_obs - p_bodies
-        s = np.clip(np.einsum("ij,ij->i", d, z_bodies), -self._half, self._half)
-        return np.linalg.norm(d - s[:, None] * z_bodies, axis=1) - self._r_bodies - r_obs
+        """(n_obs, n_bodies) lower bounds on the signed distance of each body geometry to each
+        obstacle inside the ball (p_obs (n_obs, 3), r_obs (n_obs,)): the ball's signed distance to
+        the geometry's enclosing capsule (centre p_bodies, axis z_bodies)."""
+        d = np.asarray(p_obs)[:, None, :] - p_bodies[None]
+        s = np.clip(np.einsum("ijk,jk->ij", d, z_bodies), -self._half, self._half)
+        return (np.linalg.norm(d - s[:, :, None] * z_bodies[None], axis=2) - self._r_bodies[None]
+                - np.asarray(r_obs)[:, None])
 
     def _update(self, context, discrete_state):
         x = discrete_state.get_mutable_vector(0).get_mutable_value()
@@ -244,24 +246,24 @@ class ContactMonitor(LeafSystem):
         x[self._q_prev] = q
 
     def _check(self, context, x, q):
-        query = self.get_input_port(0).Eval(context)
-        if self._r_obs is None:
-            self._set_radii(query.inspector())
         t = context.get_time()
         obs = np.asarray(self.get_input_port(1).Eval(context)).reshape(-1, 10)
         s0 = self._s0
         touched = False
-        p_bodies = z_bodies = None
-        for i, g_obs in enumerate(self._obstacles):
-            if obs[i, 9] < 0.5 or t < x[self._next.start + i] - 1e-9:  # absent, or too far to touch yet
-                continue
+        due = [i for i in range(len(self._obstacles))
+               if obs[i, 9] > 0.5 and t >= x[self._next.start + i] - 1e-9]  # present and near enough
+        if not due:
+            return
+        query = self.get_input_port(0).Eval(context)  # the geometry is only read on a step that needs it
+        if self._r_obs is None:
+            self._set_radii(query.inspector())
+        X = np.array([query.GetPoseInWorld(g).GetAsMatrix34() for g in self._bodies]).reshape(-1, 3, 4)
+        # lower bounds on every due pair's signed distance (valid for penetration too)
+        lower_all = self._lower_bounds(obs[due, 0:3], self._r_obs[due], X[:, :, 3], X[:, :, 2])
+        for row, i in enumerate(due):
+            g_obs = self._obstacles[i]
             p_obs = obs[i, 0:3]
-            if p_bodies is None:
-                poses = [query.GetPoseInWorld(g) for g in self._bodies]
-                p_bodies = np.array([X.translation() for X in poses]).reshape(-1, 3)
-                z_bodies = np.array([X.rotation().matrix()[:, 2] for X in poses]).reshape(-1, 3)
-            # lower bound on each pair's signed distance (valid for penetration too)
-            lower = self._lower_bounds(p_obs, self._r_obs[i], p_bodies, z_bodies)
+            lower = lower_all[row]
             threshold = max(x[self._o_min.start + i], 0.0)
             slack = float(np.min(lower)) - threshold
             if slack > 0.0:  # nothing can come within the threshold before slack / MAX_SPEED
