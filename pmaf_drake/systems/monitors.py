@@ -158,9 +158,9 @@ class ContactMonitor(LeafSystem):
     encloses the body geometry, a lower bound on the pair's signed distance, valid for penetration
     too) keeps the pairs that could be closer than ``max(running minimum, 0)``; only those get an
     exact pair query. A pair that is not queried can neither lower the minimum nor touch, so the
-    minimum and every penetration are exact. An obstacle whose bounds all exceed that threshold by s
-    is next looked at after s / MAX_SPEED (nothing moves that fast), and the body poses are only
-    read on a step where some obstacle is looked at. Pair queries are needed because
+    minimum and every penetration are exact. A pair whose bound exceeds that threshold by s is next
+    looked at after s / MAX_SPEED (nothing here moves that fast), and a body geometry's pose is only
+    read on a step where one of its pairs is looked at. Pair queries are needed because
     contact between the obstacles and the plant is filtered out. A pair query below the lower bound
     is degenerate (see :meth:`_recheck`).
     """
@@ -168,8 +168,8 @@ class ContactMonitor(LeafSystem):
     # Layout of the scalar part of the state (after the per-obstacle and per-body blocks).
     FIRST_TIME, FIRST_BODY, FIRST_OBSTACLE, FIRST_BODY_SPEED, FIRST_OBSTACLE_SPEED, CONTACT_STEPS = range(6)
     N_SCALARS = 6
-    # Bound on how fast any body geometry and obstacle approach each other (m/s): an obstacle whose
-    # bound leaves slack s above the threshold is not looked at again for s / MAX_SPEED.
+    # Bound on how fast any body geometry and obstacle approach each other (m/s): a pair whose bound
+    # leaves slack s above the threshold is not looked at again for s / MAX_SPEED.
     MAX_SPEED = 10.0
 
     def __init__(self, plant, obstacle_geometry_ids: Sequence, body_geometry_ids: Sequence, period: float,
@@ -192,11 +192,12 @@ class ContactMonitor(LeafSystem):
         if inspector is not None:
             self._set_radii(inspector)
         n_o, n_b = len(self._obstacles), len(self._bodies)
-        # State: [min, closest body, time of min, next check time (n_o each), deepest per body (n_b),
-        # scalars, q_prev (nq)]
-        self._o_min, self._o_body, self._o_time, self._next = (slice(k * n_o, (k + 1) * n_o) for k in range(4))
-        self._b_deep = slice(4 * n_o, 4 * n_o + n_b)
-        self._s0 = 4 * n_o + n_b
+        # State: [min, closest body, time of min (n_o each), deepest per body (n_b), next check time
+        # per pair (n_o x n_b), scalars, q_prev (nq)]
+        self._o_min, self._o_body, self._o_time = (slice(k * n_o, (k + 1) * n_o) for k in range(3))
+        self._b_deep = slice(3 * n_o, 3 * n_o + n_b)
+        self._next = slice(3 * n_o + n_b, 3 * n_o + n_b + n_o * n_b)
+        self._s0 = self._next.stop
         self._q_prev = slice(self._s0 + self.N_SCALARS, self._s0 + self.N_SCALARS + self._nq)
         x0 = np.zeros(self._q_prev.stop)
         x0[self._o_min] = self._max
@@ -229,13 +230,14 @@ class ContactMonitor(LeafSystem):
             else:
                 self._r_bodies[k] = bounding_radius(shape)
 
-    def _lower_bounds(self, p_obs, r_obs, p_bodies, z_bodies):
-        """(n_obs, n_bodies) lower bounds on the signed distance of each body geometry to each
+    def _lower_bounds(self, p_obs, r_obs, p_bodies, z_bodies, cols):
+        """(n_obs, len(cols)) lower bounds on the signed distance of body geometries ``cols`` to each
         obstacle inside the ball (p_obs (n_obs, 3), r_obs (n_obs,)): the ball's signed distance to
-        the geometry's enclosing capsule (centre p_bodies, axis z_bodies)."""
+        the geometry's enclosing capsule (centre p_bodies, axis z_bodies, one row per entry of cols)."""
+        half, radius = self._half[cols], self._r_bodies[cols]
         d = np.asarray(p_obs)[:, None, :] - p_bodies[None]
-        s = np.clip(np.einsum("ijk,jk->ij", d, z_bodies), -self._half, self._half)
-        return (np.linalg.norm(d - s[:, :, None] * z_bodies[None], axis=2) - self._r_bodies[None]
+        s = np.clip(np.einsum("ijk,jk->ij", d, z_bodies), -half, half)
+        return (np.linalg.norm(d - s[:, :, None] * z_bodies[None], axis=2) - radius[None]
                 - np.asarray(r_obs)[:, None])
 
     def _update(self, context, discrete_state):
@@ -250,25 +252,32 @@ class ContactMonitor(LeafSystem):
         obs = np.asarray(self.get_input_port(1).Eval(context)).reshape(-1, 10)
         s0 = self._s0
         touched = False
-        due = [i for i in range(len(self._obstacles))
-               if obs[i, 9] > 0.5 and t >= x[self._next.start + i] - 1e-9]  # present and near enough
-        if not due:
+        present = obs[:, 9] > 0.5
+        if not present.any():
+            return
+        next_check = x[self._next].reshape(len(self._obstacles), len(self._bodies))
+        due = (t >= next_check - 1e-9) & present[:, None]  # the pairs that could be near enough now
+        if not due.any():
             return
         query = self.get_input_port(0).Eval(context)  # the geometry is only read on a step that needs it
         if self._r_obs is None:
             self._set_radii(query.inspector())
-        X = np.array([query.GetPoseInWorld(g).GetAsMatrix34() for g in self._bodies]).reshape(-1, 3, 4)
-        # lower bounds on every due pair's signed distance (valid for penetration too)
-        lower_all = self._lower_bounds(obs[due, 0:3], self._r_obs[due], X[:, :, 3], X[:, :, 2])
-        for row, i in enumerate(due):
+        cols = np.flatnonzero(due.any(axis=0))
+        X = np.array([query.GetPoseInWorld(self._bodies[k]).GetAsMatrix34() for k in cols]).reshape(-1, 3, 4)
+        rows = np.flatnonzero(due.any(axis=1))
+        # lower bounds on those pairs' signed distances (valid for penetration too)
+        lower_all = self._lower_bounds(obs[rows, 0:3], self._r_obs[rows], X[:, :, 3], X[:, :, 2], cols)
+        for row, i in enumerate(rows):
             g_obs = self._obstacles[i]
             p_obs = obs[i, 0:3]
-            lower = lower_all[row]
             threshold = max(x[self._o_min.start + i], 0.0)
-            slack = float(np.min(lower)) - threshold
-            if slack > 0.0:  # nothing can come within the threshold before slack / MAX_SPEED
-                x[self._next.start + i] = t + slack / self.MAX_SPEED
-                continue
+            slack = lower_all[row] - threshold
+            # a pair with slack s cannot come within the threshold before s / MAX_SPEED
+            far = slack > 0.0
+            base = self._next.start + i * len(self._bodies)
+            x[base + cols[far]] = t + slack[far] / self.MAX_SPEED
+            lower = np.full(len(self._bodies), np.inf)
+            lower[cols[~far]] = lower_all[row][~far]
             for k in np.flatnonzero(lower <= threshold):
                 result = query.ComputeSignedDistancePairClosestPoints(g_obs, self._bodies[k])
                 d = result.distance
