@@ -266,39 +266,36 @@ class ContactMonitor(LeafSystem):
         X = np.array([query.GetPoseInWorld(self._bodies[k]).GetAsMatrix34() for k in cols]).reshape(-1, 3, 4)
         rows = np.flatnonzero(due.any(axis=1))
         # lower bounds on those pairs' signed distances (valid for penetration too)
-        lower_all = self._lower_bounds(obs[rows, 0:3], self._r_obs[rows], X[:, :, 3], X[:, :, 2], cols)
-        for row, i in enumerate(rows):
-            g_obs = self._obstacles[i]
-            p_obs = obs[i, 0:3]
-            threshold = max(x[self._o_min.start + i], 0.0)
-            slack = lower_all[row] - threshold
-            # a pair with slack s cannot come within the threshold before s / MAX_SPEED
-            far = slack > 0.0
-            base = self._next.start + i * len(self._bodies)
-            x[base + cols[far]] = t + slack[far] / self.MAX_SPEED
-            lower = np.full(len(self._bodies), np.inf)
-            lower[cols[~far]] = lower_all[row][~far]
-            for k in np.flatnonzero(lower <= threshold):
-                result = query.ComputeSignedDistancePairClosestPoints(g_obs, self._bodies[k])
-                d = result.distance
-                if d < lower[k] - 1e-9:  # impossible: a degenerate query (exactly touching pairs)
-                    d = self._recheck(query, g_obs, self._bodies[k], lower[k])
-                if d < x[self._o_min.start + i]:
-                    x[self._o_min.start + i] = d
-                    x[self._o_body.start + i] = k
-                    x[self._o_time.start + i] = t
-                if d <= 0.0:
-                    touched = True
-                    if d < x[self._b_deep.start + k]:
-                        x[self._b_deep.start + k] = d
-                    if x[s0 + self.FIRST_TIME] < 0.0:
-                        x[s0 + self.FIRST_TIME] = t
-                        x[s0 + self.FIRST_BODY] = k
-                        x[s0 + self.FIRST_OBSTACLE] = i
-                        v_body, v_obs = self._approach_speeds(query, k, result.p_BCb, p_obs, obs[i, 6:9],
-                                                              x[self._q_prev], q)
-                        x[s0 + self.FIRST_BODY_SPEED] = v_body
-                        x[s0 + self.FIRST_OBSTACLE_SPEED] = v_obs
+        lower = self._lower_bounds(obs[rows, 0:3], self._r_obs[rows], X[:, :, 3], X[:, :, 2], cols)
+        slack = lower - np.maximum(x[self._o_min][rows], 0.0)[:, None]
+        # a pair with slack s cannot come within the threshold before s / MAX_SPEED
+        n_b = len(self._bodies)
+        index = self._next.start + rows[:, None] * n_b + cols[None, :]
+        far = slack > 0.0
+        x[index[far]] = t + slack[far] / self.MAX_SPEED
+        for r, c in zip(*np.nonzero(~far)):
+            i, k = int(rows[r]), int(cols[c])
+            g_obs, p_obs = self._obstacles[i], obs[i, 0:3]
+            result = query.ComputeSignedDistancePairClosestPoints(g_obs, self._bodies[k])
+            d = result.distance
+            if d < lower[r, c] - 1e-9:  # impossible: a degenerate query (exactly touching pairs)
+                d = self._recheck(query, g_obs, self._bodies[k], lower[r, c])
+            if d < x[self._o_min.start + i]:
+                x[self._o_min.start + i] = d
+                x[self._o_body.start + i] = k
+                x[self._o_time.start + i] = t
+            if d <= 0.0:
+                touched = True
+                if d < x[self._b_deep.start + k]:
+                    x[self._b_deep.start + k] = d
+                if x[s0 + self.FIRST_TIME] < 0.0:
+                    x[s0 + self.FIRST_TIME] = t
+                    x[s0 + self.FIRST_BODY] = k
+                    x[s0 + self.FIRST_OBSTACLE] = i
+                    v_body, v_obs = self._approach_speeds(query, k, result.p_BCb, p_obs, obs[i, 6:9],
+                                                          x[self._q_prev], q)
+                    x[s0 + self.FIRST_BODY_SPEED] = v_body
+                    x[s0 + self.FIRST_OBSTACLE_SPEED] = v_obs
         if touched:
             x[s0 + self.CONTACT_STEPS] += 1.0
 
@@ -398,6 +395,8 @@ class CommandLimitMonitor(LeafSystem):
         if any(a.size != n for a in self._limits) or np.any(np.concatenate(self._limits) <= 0):
             raise ValueError("CommandLimitMonitor: the three limits need one positive value per joint")
         self.n = n
+        self._inverse_limits = 1.0 / np.array(self._limits)
+        self._needs = np.array([1.0, 2.0, 3.0])  # earlier samples each difference needs
         # State: [q_prev, qd_prev, qdd_prev (n each), samples, peak ratio (3), steps over (3)]
         self._state = self.DeclareDiscreteState(np.zeros(3 * n + 7))
         self.DeclareVectorInputPort("commanded_positions", n)
@@ -408,26 +407,21 @@ class CommandLimitMonitor(LeafSystem):
     def _update(self, context, discrete_state):
         n, dt = self.n, self.period
         x = discrete_state.get_mutable_vector(0).get_mutable_value()
-        q = np.asarray(self.get_input_port(0).Eval(context))
+        q = self.get_input_port(0).Eval(context)
         samples = x[3 * n]
-        derivs = []
-        if samples >= 1:
-            qd = (q - x[:n]) / dt
-            derivs.append(qd)
-            if samples >= 2:
-                qdd = (qd - x[n:2 * n]) / dt
-                derivs.append(qdd)
-                if samples >= 3:
-                    derivs.append((qdd - x[2 * n:3 * n]) / dt)
-                x[2 * n:3 * n] = qdd
-            x[n:2 * n] = qd
+        qd = (q - x[:n]) / dt
+        qdd = (qd - x[n:2 * n]) / dt
+        d = np.array([qd, qdd, (qdd - x[2 * n:3 * n]) / dt])
+        ratio = np.max(np.abs(d) * self._inverse_limits, axis=1)
+        ratio[self._needs > samples] = 0.0  # velocity from 2 samples, acceleration 3, jerk 4
+        x[3 * n + 1:3 * n + 4] = np.maximum(x[3 * n + 1:3 * n + 4], ratio)
+        x[3 * n + 4:3 * n + 7] += ratio > 1.0 + self.RTOL
         x[:n] = q
+        if samples >= 1:
+            x[n:2 * n] = qd
+            if samples >= 2:
+                x[2 * n:3 * n] = qdd
         x[3 * n] = samples + 1
-        for j, value in enumerate(derivs):
-            ratio = float(np.max(np.abs(value) / self._limits[j]))
-            x[3 * n + 1 + j] = max(x[3 * n + 1 + j], ratio)
-            if ratio > 1.0 + self.RTOL:
-                x[3 * n + 4 + j] += 1.0
 
     def record(self, context) -> dict:
         """{velocity|acceleration|jerk: {peak_ratio, over_s}} from this system's state."""
