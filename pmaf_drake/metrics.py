@@ -36,7 +36,7 @@ import numpy as np
 
 METRIC_KEYS = (
     "scenario", "planner", "mode", "success", "task_success", "paper_success", "failure_reason", "failures",
-    "tray_settled", "first_contact", "contact_s", "command_limits", "within_limits", "reached_goal", "time_to_goal_s", "final_goal_error_m", "tray_at_goal",
+    "tray_settled", "first_contact", "command_limits", "within_limits", "reached_goal", "time_to_goal_s", "final_goal_error_m", "tray_at_goal",
     "absolute_position_drift_m",
     "collision", "min_clearance_m", "min_clearance_body", "contacts", "control_point_clearance_m", "joint_limit_violation", "path_length_m",
     "workspace_violation_m", "left_workspace", "min_reach_margin", "tracking_error_mm", "plan_lag_mm", "agent_switches", "max_tilt_deg", "max_yaw_deg", "cup_on_tray", "max_cup_shift_mm", "tray_held", "landed", "landing",

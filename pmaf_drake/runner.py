@@ -330,10 +330,8 @@ def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> 
                 m["collision"] = bool(rec["min_clearance_m"] <= 0.0)
             m["contacts"] = rec["contacts"]
             m["first_contact"] = rec["first_contact"]
-            m["contact_s"] = rec["contact_s"]
     else:
         m["collision"] = False
-        m["contact_s"] = 0.0
 
     # Joints.
     arm_q = np.hstack([plant_q[:, plant.GetJointByName(f"panda_joint{j + 1}", inst).position_start()][:, None]

@@ -136,7 +136,7 @@ def test_a_ball_clear_of_a_still_obstacle_has_its_distance_and_no_contact():
     rec = _contact_run(0.02)
     assert rec["min_clearance_m"] == pytest.approx(0.02, abs=1e-6)
     assert rec["min_clearance_body"] == "ball"
-    assert rec["first_contact"] is None and rec["contacts"] == {} and rec["contact_s"] == 0.0
+    assert rec["first_contact"] is None and rec["contacts"] == {}
 
 
 def test_a_ball_one_millimetre_inside_is_in_contact_from_the_start():
@@ -144,7 +144,6 @@ def test_a_ball_one_millimetre_inside_is_in_contact_from_the_start():
     assert rec["min_clearance_m"] == pytest.approx(-0.001, abs=1e-6)
     assert rec["contacts"] == {"ball": pytest.approx(-0.001, abs=1e-6)}
     assert rec["first_contact"]["time_s"] == 0.0 and rec["first_contact"]["obstacle"] == 0
-    assert rec["contact_s"] > 0.04
 
 
 @pytest.mark.parametrize("gap, touching", [(-1e-6, True), (1e-6, False)])
@@ -315,7 +314,7 @@ def test_runs_wait_for_the_tray_by_default():
 
 def test_the_metric_keys_hold_the_task_and_the_papers_criterion():
     for key in ("success", "task_success", "paper_success", "failure_reason", "failures", "tray_settled",
-                "first_contact", "contact_s", "command_limits", "within_limits"):
+                "first_contact", "command_limits", "within_limits"):
         assert key in M.METRIC_KEYS
     from pmaf_drake.cli import JSON_LINE_KEYS
 

@@ -151,14 +151,14 @@ class ContactMonitor(LeafSystem):
     * for each body geometry its deepest penetration so far (0 while it never touched);
     * the first contact (signed distance ≤ 0): time, body geometry, obstacle, the velocity of the
       body's witness point toward the obstacle's centre and the obstacle's velocity toward the body
-      (finite differences of the plant positions over the step, so kinematic mode gets them too);
-    * the number of steps with some contact.
+      (finite differences of the plant positions over the step, so kinematic mode gets them too).
 
     Cost: a prefilter (the signed distance between the obstacle's bounding ball and a capsule that
     encloses the body geometry, a lower bound on the pair's signed distance, valid for penetration
     too) keeps the pairs that could be closer than ``max(running minimum, 0)``; only those get an
     exact pair query. A pair that is not queried can neither lower the minimum nor touch, so the
-    minimum and every penetration are exact. A pair whose bound exceeds that threshold by s is next
+    minimum and every body's deepest penetration are exact (a pair is queried while it could lower
+    its obstacle's minimum, deepen its body's penetration or be that body's first touch). A pair whose bound exceeds that threshold by s is next
     looked at after s / MAX_SPEED (nothing here moves that fast), and a body geometry's pose is only
     read on a step where one of its pairs is looked at. Pair queries are needed because
     contact between the obstacles and the plant is filtered out. A pair query below the lower bound
@@ -166,8 +166,8 @@ class ContactMonitor(LeafSystem):
     """
 
     # Layout of the scalar part of the state (after the per-obstacle and per-body blocks).
-    FIRST_TIME, FIRST_BODY, FIRST_OBSTACLE, FIRST_BODY_SPEED, FIRST_OBSTACLE_SPEED, CONTACT_STEPS = range(6)
-    N_SCALARS = 6
+    FIRST_TIME, FIRST_BODY, FIRST_OBSTACLE, FIRST_BODY_SPEED, FIRST_OBSTACLE_SPEED = range(5)
+    N_SCALARS = 5
     # Bound on how fast any body geometry and obstacle approach each other (m/s): a pair whose bound
     # leaves slack s above the threshold is not looked at again for s / MAX_SPEED.
     MAX_SPEED = 10.0
@@ -251,7 +251,6 @@ class ContactMonitor(LeafSystem):
         t = context.get_time()
         obs = np.asarray(self.get_input_port(1).Eval(context)).reshape(-1, 10)
         s0 = self._s0
-        touched = False
         present = obs[:, 9] > 0.5
         if not present.any():
             return
@@ -267,7 +266,9 @@ class ContactMonitor(LeafSystem):
         rows = np.flatnonzero(due.any(axis=1))
         # lower bounds on those pairs' signed distances (valid for penetration too)
         lower = self._lower_bounds(obs[rows, 0:3], self._r_obs[rows], X[:, :, 3], X[:, :, 2], cols)
-        slack = lower - np.maximum(x[self._o_min][rows], 0.0)[:, None]
+        # a pair matters while it could lower its obstacle's minimum, deepen its body's deepest
+        # penetration, or be that body's first touch (deepest 0 until it touches)
+        slack = lower - np.maximum(x[self._o_min][rows][:, None], x[self._b_deep][cols][None, :])
         # a pair with slack s cannot come within the threshold before s / MAX_SPEED
         n_b = len(self._bodies)
         index = self._next.start + rows[:, None] * n_b + cols[None, :]
@@ -285,7 +286,6 @@ class ContactMonitor(LeafSystem):
                 x[self._o_body.start + i] = k
                 x[self._o_time.start + i] = t
             if d <= 0.0:
-                touched = True
                 if d < x[self._b_deep.start + k]:
                     x[self._b_deep.start + k] = d
                 if x[s0 + self.FIRST_TIME] < 0.0:
@@ -296,8 +296,6 @@ class ContactMonitor(LeafSystem):
                                                           x[self._q_prev], q)
                     x[s0 + self.FIRST_BODY_SPEED] = v_body
                     x[s0 + self.FIRST_OBSTACLE_SPEED] = v_obs
-        if touched:
-            x[s0 + self.CONTACT_STEPS] += 1.0
 
     @staticmethod
     def _recheck(query, g_obs, g_body, lower: float) -> float:
@@ -335,13 +333,11 @@ class ContactMonitor(LeafSystem):
     def record(self, context) -> dict:
         """The per-step record from this system's state: ``min_clearance_m`` (None without
         obstacles), ``min_clearance_body``, ``min_clearance_time_s``, ``contacts`` ({body name:
-        deepest penetration, m ≤ 0}, deepest first), ``contact_s`` (time with some contact) and
-        ``first_contact`` (None, or time, body, obstacle and the two approach speeds)."""
+        deepest penetration, m ≤ 0}, deepest first) and ``first_contact`` (None, or time, body, obstacle and the two approach speeds)."""
         x = context.get_discrete_state(self._state).get_value()
         s0 = self._s0
         out = {"min_clearance_m": None, "min_clearance_body": None, "min_clearance_time_s": None,
-               "contacts": {}, "contact_s": float(x[s0 + self.CONTACT_STEPS]) * self.period,
-               "first_contact": None}
+               "contacts": {}, "first_contact": None}
         if not self._obstacles or np.all(x[self._o_body] < 0):
             return out
         i = int(np.argmin(x[self._o_min]))
