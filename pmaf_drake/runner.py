@@ -18,18 +18,18 @@ from pmaf_drake.scenario import CONTROL_POINT_RADIUS, MODES, Scenario, start_abs
 from pmaf_drake.sim.progress import with_progress
 
 # After the planner reports the goal reached, keep simulating this long so the tray settles.
-SETTLE_AFTER_GOAL_S = 1.0
+SETTLE_AFTER_GOAL_S = M.TRAY_SETTLE_S
 
 
 
 class TrayWait:
     """The stop rule of ``simulation.wait_for_tray``, once the planner's point reached the goal:
-    stop when the tray (the controller's absolute position) has been within ``radius`` of the goal
+    stop when the tray (its measured absolute position) has been within ``radius`` of the goal
     for SETTLE_AFTER_GOAL_S, or when it has moved less than ``stall_distance`` over ``stall_time``
     (stuck). ``update(t, p)`` returns the reason to stop, or '' to go on. The duration still ends
     every run."""
 
-    def __init__(self, goal, radius: float, stall_distance: float = 0.01, stall_time: float = 2.0):
+    def __init__(self, goal, radius: float, stall_distance: float = M.TRAY_STALL_DISTANCE, stall_time: float = 2.0):
         self.goal = np.asarray(goal, float)
         self.radius = float(radius)
         self.stall_distance = float(stall_distance)
@@ -91,6 +91,9 @@ def _run_point_mass(scenario, meshcat, output_dir, plots, progress=None) -> RunR
     m["timing"].update({k: v for k, v in timing.items() if k in m["timing"]})
     m["timing"]["wall_time_s"] = m["timing"]["wall_time_s"] or wall
     m["initial_absolute_position"] = start_absolute_position(scenario).tolist()
+    # no body: the task is the point's (the paper's criterion); the whole-body keys stay null
+    m["paper_success"] = m["task_success"] = m["success"] = bool(m["success"])
+    m["failures"] = [m["failure_reason"]] if m.get("failure_reason") else []
     if output_dir is not None and meshcat is not None:
         _save_replay(meshcat, output_dir)
     if plots and output_dir is not None:
@@ -130,9 +133,7 @@ def _run_full(scenario, meshcat, output_dir, graphviz_file, plots, kinematic: bo
 
     wait_for_tray = bool(scenario.simulation.wait_for_tray) and planner is not None
     if wait_for_tray:
-        controller = station.systems["controller"]
-        controller_context = controller.GetMyContextFromRoot(context)
-        abs_port = controller.GetOutputPort("absolute_position")
+        tray_position = _measured_tray_position(station, context)
         tray_wait = TrayWait(scenario.goal.position, scenario.goal.tolerance + M.TRAY_AT_GOAL_MARGIN)
 
     slac = station.systems.get("slac")
@@ -160,7 +161,7 @@ def _run_full(scenario, meshcat, output_dir, graphviz_file, plots, kinematic: bo
             if reached_port.Eval(planner_context)[0] > 0.5:
                 state["t_reached"] = t
         elif wait_for_tray:
-            why = tray_wait.update(t, abs_port.Eval(controller_context))
+            why = tray_wait.update(t, tray_position())
             if why:
                 return EventStatus.ReachedTermination(diagram, why)
         elif t - state["t_reached"] >= SETTLE_AFTER_GOAL_S:
@@ -212,6 +213,21 @@ def _run_full(scenario, meshcat, output_dir, graphviz_file, plots, kinematic: bo
     return RunResult(metrics=m, logs=logs, station=station)
 
 
+def _measured_tray_position(station, context):
+    """A function giving the tray's measured absolute position now (the midpoint of the hands on the
+    plant, what the metrics' tray_at_goal and tray_settled read); kinematic mode: the controller's
+    absolute position (the arms are where it commands them)."""
+    controller = station.systems["controller"]
+    if station.kinematic:
+        controller_context = controller.GetMyContextFromRoot(context)
+        port = controller.GetOutputPort("absolute_position")
+        return lambda: port.Eval(controller_context)
+    plant_context = station.plant.GetMyContextFromRoot(context)
+    ee_l, ee_r = station.scene.left_ee, station.scene.right_ee
+    return lambda: 0.5 * (ee_l.CalcPoseInWorld(plant_context).translation()
+                          + ee_r.CalcPoseInWorld(plant_context).translation())
+
+
 def extract_logs(station, context) -> dict:
     logs = {}
     for name, sink in station.loggers.items():
@@ -257,10 +273,10 @@ def _kinematics_from_plant_log(station, plant_q):
 
 
 def _paper_success(m: dict, kinematic: bool) -> list[str]:
-    """Sets ``m["success"]`` by the paper's criterion (goal reached, control sphere clear, joints
-    inside their limits, and with a plant the tray held and the cup kept) and ``m["failure_reason"]``;
-    returns the reasons (the landing adds its own)."""
-    m["success"] = bool(m["reached_goal"] and (m["control_point_clearance_m"] is None
+    """Sets ``m["paper_success"]`` by the authors' criterion (the planned point at the goal, its
+    sphere clear, joints inside their limits, and with a plant the tray held and the cup kept);
+    returns the reasons it failed (the landing adds its own)."""
+    m["paper_success"] = bool(m["reached_goal"] and (m["control_point_clearance_m"] is None
                                                or m["control_point_clearance_m"] >= 0.0)
                         and not m["joint_limit_violation"]
                         and (kinematic or (m["tray_held"] and m["cup_on_tray"])))
@@ -275,7 +291,6 @@ def _paper_success(m: dict, kinematic: bool) -> list[str]:
         reasons.append("tray not held")
     if not kinematic and not m["cup_on_tray"]:
         reasons.append("cup left the tray")
-    m["failure_reason"] = "; ".join(reasons) or None
     return reasons
 
 
@@ -322,7 +337,9 @@ def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> 
     m["final_goal_error_m"] = float(np.linalg.norm(p_a[-1] - goal))
     # The authors' success counts the *planned* point reaching the goal; whether the tray followed
     # it there is reported beside (a joint held at its limit can stop the tray centimetres short).
-    m["tray_at_goal"] = bool(m["final_goal_error_m"] <= scenario.goal.tolerance + M.TRAY_AT_GOAL_MARGIN)
+    goal_radius = scenario.goal.tolerance + M.TRAY_AT_GOAL_MARGIN
+    m["tray_at_goal"] = bool(m["final_goal_error_m"] <= goal_radius)
+    m["tray_settled"] = M.tray_settled(t, p_a, goal, goal_radius)
     upto = t <= (t_goal if t_goal is not None else np.inf)
     m["path_length_m"] = M.path_length(p_a[upto])
     m["absolute_position_drift_m"] = float(np.max(np.linalg.norm(p_a - p_a[0], axis=1)))
@@ -344,6 +361,15 @@ def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> 
         if "closest_body" in logs:
             names = station.systems["clearance"].body_names
             m["min_clearance_body"], m["contacts"] = M.contact_summary(clear, logs["closest_body"][1], names)
+        contact = station.systems.get("contact_monitor")
+        if contact is not None:  # every plant step, not only the 10 ms log samples
+            rec = contact.record(contact.GetMyContextFromRoot(context))
+            if rec["min_clearance_m"] is not None:
+                m["min_clearance_m"] = rec["min_clearance_m"]
+                m["min_clearance_body"] = rec["min_clearance_body"]
+                m["collision"] = bool(rec["min_clearance_m"] <= 0.0)
+            m["contacts"] = rec["contacts"]
+            m["first_contact"] = rec["first_contact"]
     else:
         m["collision"] = False
 
@@ -393,6 +419,10 @@ def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> 
         guard = ctrl.guard_record(ctrl.GetMyContextFromRoot(context))
         if guard is not None:
             m["clearance_guard"] = guard
+    limits = station.systems.get("command_limits")
+    if limits is not None:
+        m["command_limits"] = limits.record(limits.GetMyContextFromRoot(context))
+        m["within_limits"] = M.commands_within_limits(m["command_limits"])
 
     reasons = _paper_success(m, kinematic)
     _timing(m, station, context, wall_time, cpu_time)
@@ -418,6 +448,9 @@ def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> 
             reasons.append("tray not held")
         if not m["landed"]:
             reasons.append("not landed")
-        m["success"] = bool(m["success"] or not reasons) and not reasons
-        m["failure_reason"] = "; ".join(reasons) or None
+        m["paper_success"] = not reasons
+    stop = None
+    if ctrl is not None and hasattr(ctrl, "stop_record") and not (m["tray_at_goal"] and m["tray_settled"]):
+        stop = ctrl.stop_record(ctrl.GetMyContextFromRoot(context))  # e.g. no contact-free passage
+    M.set_task_outcome(m, stop)
     return m

@@ -36,7 +36,7 @@ def fake_run(scenario, mode="full", plots=True, **kwargs):
     n_a = 10 if scenario.planner.kind == "cfp" else 1
     return FakeResult(
         metrics={"scenario": name, "planner": scenario.planner.kind, "mode": mode,
-                 "success": bool(rng.random() < 0.8), "reached_goal": True, "collision": None,
+                 "success": bool(rng.random() < 0.8), "paper_success": True, "reached_goal": True, "collision": None,
                  "path_length_m": float(1.3 + rng.random()), "tracking_error_mm": {"mean": None, "max": None},
                  "agent_switches": int(rng.integers(0, 3)), "control_point_clearance_m": float(rng.random()),
                  "initial_absolute_position": [-0.757, 0.0063, 0.6185], "duration_used": scenario.duration,
@@ -105,7 +105,9 @@ def test_real_kinematic_mode_is_deterministic_serial_vs_pool(two_scenes):
         assert r["mode"] == "kinematic"
         assert r["cup_on_tray"] is None and r["tray_held"] is None
         assert r["tracking_error_mm.mean"] is not None and r["max_tilt_deg"] < 5.0 + 1e-6
-        assert r["reached_goal"] is False and r["failure_reason"] == "timeout: goal not reached within duration"
+        assert r["reached_goal"] is False and r["success"] is False
+        assert r["failure_reason"].startswith("the tray ended ")
+        assert r["failure_reason"].endswith(" m short of the goal (the plan did not reach the goal within the duration)")
 
 
 def test_crash_hang_and_dying_worker_are_recorded(two_scenes):
