@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Runs one pmaf-drake scenario and writes metrics, plots and a Meshcat replay.
 
-    python run_scenario.py                                  # default scene (dual_arm_static_1)
+    python run_scenario.py                                  # default scene (dual_arm_pick_and_place)
     python run_scenario.py --scenario_name dual_arm_dyn_1 --no-meshcat
     python run_scenario.py --scenario_file my.yaml --scenario_text '{planner: {kind: cf}}'
     python run_scenario.py --mode point_mass --scenario_name dual_arm_trap

@@ -1,7 +1,7 @@
 """Regenerates ``diagrams/``: the Graphviz source (and, with Graphviz installed, a PNG) of the
 default scenario's diagram.
 
-    python -m pmaf_drake.diagrams            # rewrite diagrams/dual_arm_static_1.dot (+ .png, .svg)
+    python -m pmaf_drake.diagrams            # rewrite diagrams/DEFAULT_SCENARIO.dot (+ .png, .svg)
     python -m pmaf_drake.diagrams --check    # exit 1 when the committed file is out of date
 
 Drake names subgraphs by global system ids, which depend on how many systems a process has built

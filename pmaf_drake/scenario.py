@@ -33,7 +33,7 @@ SCENARIO_DIR = Path(__file__).parent / "scenarios"
 # How a scenario runs (run_scenario.py --mode): the plant in the loop, kinematic arms (the paper's
 # simulation setting), or the planner alone on the control point.
 MODES = ("full", "kinematic", "point_mass")
-DEFAULT_SCENARIO = "dual_arm_static_1"
+DEFAULT_SCENARIO = "dual_arm_pick_and_place"
 
 # The paper's 5 cm control sphere around the absolute position.
 CONTROL_POINT_RADIUS = 0.05

@@ -115,13 +115,22 @@ def human_summary(m: dict, output_dir: Path | None = None, files=()) -> str:
     if landing:
         rows.append(("landing", f"{'landed' if m.get('landed') else 'not landed'}: peak force "
                                 f"{_f(landing.get('peak_force_n'), '.1f', ' N')}, tilt error "
-                                f"{_f(landing.get('final_tilt_error_deg'), '.3f', '°')} at release"))
+                                f"{_f(landing.get('final_tilt_error_deg'), '.3f', '°')} at release"
+                                + (f" on a surface tilted {landing['surface_tilt_deg']:.1f}°"
+                                   if landing.get("surface_tilt_deg") is not None else "")
+                                + ("" if landing.get("released") is None else
+                                   ", released" if landing.get("released") else ", not released")
+                                + ("" if landing.get("cup_upright") is None else
+                                   ", the cup upright" if landing.get("cup_upright") else ", the cup not upright")))
 
     perception = m.get("perception")
     if perception:
         pos = perception.get("position_error_mm") or {}
         line = (f"position error {_f(pos.get('median'), '.1f', ' mm')} median (p95 {_f(pos.get('p95'), '.1f', ' mm')}), "
                 f"detection rate {_f(perception.get('detection_rate'), '.2f')}")
+        by_obstacle = perception.get("position_error_mm_by_obstacle") or []
+        if len(by_obstacle) > 1:
+            line += "; median by obstacle " + ", ".join(_f(v, '.1f', '') for v in by_obstacle) + " mm"
         if perception.get("never_seen"):
             line += f"; never seen: obstacle(s) {perception['never_seen']} (the planner did not know of them)"
         rows.append(("perception", line))

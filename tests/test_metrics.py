@@ -8,7 +8,7 @@ from pmaf_drake.scenario import load_scenario
 def test_every_key_exists_and_is_null_until_computed():
     m = M.empty_metrics(load_scenario(), "full")
     assert set(M.METRIC_KEYS) <= set(m)
-    assert m["scenario"] == "dual_arm_static_1" and m["planner"] == "cfp"
+    assert m["scenario"] == "dual_arm_pick_and_place" and m["planner"] == "cfp"
     assert all(m[k] is None for k in ("success", "collision", "path_length_m", "landed"))
     assert all(v is None for v in m["timing"].values())
 

@@ -89,7 +89,7 @@ def test_a_failed_run_writes_metrics_json_with_the_failure(monkeypatch, tmp_path
     assert main(["--no-meshcat", "--output", str(out)]) == 1
     err = capsys.readouterr().err
     m = json.loads((out / "metrics.json").read_text())
-    assert m["success"] is False and m["scenario"] == "dual_arm_static_1"
+    assert m["success"] is False and m["scenario"] == "dual_arm_pick_and_place"
     if isinstance(error, RuntimeError):
         assert m["failure_reason"] == "internal error: RuntimeError: the plant diverged"
         assert "Traceback" in err and "metrics.json" in err        # the traceback is for a bug report

@@ -46,11 +46,15 @@ def test_the_summary_of_a_failure_says_why():
 
 def test_the_summary_of_the_whole_task_and_of_a_landing_and_a_camera():
     text = human_summary(_metrics(task_success=False, paper_success=True, failure_reason="an obstacle touched",
-                                  landed=True, landing={"peak_force_n": 34.4, "final_tilt_error_deg": 0.013},
+                                  landed=True, landing={"peak_force_n": 34.4, "final_tilt_error_deg": 0.013,
+                                           "surface_tilt_deg": 12.0, "released": True, "cup_upright": True},
                                   perception={"position_error_mm": {"median": 1.7, "p95": 3.6},
+                                              "position_error_mm_by_obstacle": [1.2, 2.5, None],
                                               "detection_rate": 0.82, "never_seen": [1, 2]}))
     assert "failed (the whole task): an obstacle touched; paper criterion: success" in text
-    assert "landed: peak force 34.4 N, tilt error 0.013° at release" in text
+    assert ("landed: peak force 34.4 N, tilt error 0.013° at release on a surface tilted 12.0°, released, "
+            "the cup upright") in text
+    assert "median by obstacle 1.2, 2.5, n/a mm" in text
     assert "from the goal" not in text                   # the goal was only the landing's approach point
     assert "position error 1.7 mm median (p95 3.6 mm), detection rate 0.82" in text
     assert "never seen: obstacle(s) [1, 2]" in text

@@ -22,7 +22,7 @@ def test_paper_scenes_are_shipped_and_valid():
         assert n in names
         s = load_scenario(name=n)
         assert s.name == n
-    assert DEFAULT_SCENARIO == "dual_arm_static_1"
+    assert DEFAULT_SCENARIO == "dual_arm_pick_and_place"
 
 
 def test_static1_matches_the_reference_facts():

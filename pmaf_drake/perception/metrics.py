@@ -24,6 +24,7 @@ def perception_metrics(true_positions, true_velocities, est_positions, est_veloc
 
     * ``position_error_mm``: median and p95 of ‖estimate − truth‖ over samples where the obstacle
       exists and its estimate is valid;
+    * ``position_error_mm_by_obstacle``: that median for each obstacle (None where it has none);
     * ``velocity_error_mps``: median of the velocity error over the same samples, once the filter
       has had ``settle_s`` since the obstacle was first seen;
     * ``detection_rate``: fraction of samples with the obstacle present in which it was seen;
@@ -41,7 +42,9 @@ def perception_metrics(true_positions, true_velocities, est_positions, est_veloc
     present = np.ones((T, n), bool) if true_valid is None else np.asarray(true_valid, bool).reshape(T, n)
     valid = seen if est_valid is None else np.asarray(est_valid, bool).reshape(T, n)
     use = present & valid
-    pos_err = np.linalg.norm(ep - tp, axis=2)[use] * 1000.0
+    err_mm = np.linalg.norm(ep - tp, axis=2) * 1000.0
+    pos_err = err_mm[use]
+    by_obstacle = [_stat(err_mm[use[:, i], i]) for i in range(n)]
     # First time each obstacle was seen.
     first = np.where(seen.any(axis=0), t[np.argmax(seen, axis=0)], np.inf)
     settled = use & (t[:, None] >= first[None, :] + settle_s)
@@ -49,6 +52,7 @@ def perception_metrics(true_positions, true_velocities, est_positions, est_veloc
     n_present = int(present.sum())
     return {
         "position_error_mm": {"median": _stat(pos_err), "p95": _stat(pos_err, 95)},
+        "position_error_mm_by_obstacle": by_obstacle,
         "velocity_error_mps": {"median": _stat(vel_err)},
         "detection_rate": float((seen & present).sum() / n_present) if n_present else None,
         "never_seen": [int(i) for i in np.flatnonzero(present.any(axis=0) & ~(seen & present).any(axis=0))],
@@ -64,7 +68,7 @@ def perception_metrics_from_logs(scenario, logs, settle_s: float = 1.0) -> dict:
     T = min(len(t), len(t2))
     t, true, est = np.asarray(t)[:T], np.asarray(true)[:T], np.asarray(est)[:T]
     if T == 0 or true.shape[1] == 0:
-        return {"position_error_mm": {"median": None, "p95": None},
+        return {"position_error_mm": {"median": None, "p95": None}, "position_error_mm_by_obstacle": [],
                 "velocity_error_mps": {"median": None}, "detection_rate": None, "never_seen": []}
     tc, tvl, tvalid = [], [], []
     ec, evl, evalid = [], [], []
