@@ -30,7 +30,7 @@ METRIC_KEYS = (
     "collision", "min_clearance_m", "min_clearance_body", "contacts", "control_point_clearance_m", "joint_limit_violation", "path_length_m",
     "workspace_violation_m", "left_workspace", "min_reach_margin", "tracking_error_mm", "plan_lag_mm", "agent_switches", "max_tilt_deg", "max_yaw_deg", "cup_on_tray", "max_cup_shift_mm", "tray_held", "landed", "landing",
     "max_joint_acceleration_ratio", "joint_acceleration_over_limit_s",
-    "initial_absolute_position", "planner_status", "perception", "failure_reason", "timing",
+    "initial_absolute_position", "planner_status", "perception", "unexpected_contact", "failure_reason", "timing",
 )
 
 

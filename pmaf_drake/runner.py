@@ -390,6 +390,10 @@ def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> 
         from pmaf_drake.perception.metrics import perception_metrics_from_logs
 
         m["perception"] = perception_metrics_from_logs(scenario, logs)
+    if "contact_observer" in station.systems:
+        from pmaf_drake.contact_metrics import unexpected_contact_from_logs
+
+        m["unexpected_contact"] = unexpected_contact_from_logs(logs)
     if scenario.landing is not None and "slac" in station.systems:
         from pmaf_drake.landing_metrics import landing_metrics_from_logs
 

@@ -87,6 +87,10 @@ class SimulationConfig:
     # (within the tolerance of tray_at_goal), or has moved less than 1 cm in 2 s, or at `duration`.
     # A tray that lags the plan (held back by the clearance guard, say) then gets to finish its path.
     wait_for_tray: bool = False
+    # Full mode: a momentum observer (docs/wrench.md) watches the arms' external wrench through the
+    # whole run; metrics.json's `unexpected_contact` reports a contact before the landing (time, body,
+    # peak force). Costs about three mass-matrix evaluations per arm and plant step.
+    contact_observer: bool = False
 
 
 @dataclass

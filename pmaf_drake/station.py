@@ -48,6 +48,7 @@ from pmaf_drake.systems.planner_viz import PlannerVisualizer
 from pmaf_drake.systems.sample_hold import SampleAndHold
 from pmaf_drake.systems.slac import Slac
 from pmaf_drake.systems.task_viz import TaskStackVisualizer
+from pmaf_drake.systems.momentum_observer import MomentumObserverWrenchEstimator
 from pmaf_drake.systems.wrench_estimator import WrenchEstimator
 
 LOG_PERIOD = 0.01
@@ -84,8 +85,12 @@ def add_slac(builder, plant, scene, cfg: LandingConfig, *, gravity=None, planner
     ``reference``, ``tilt_enabled``, ``admittance_omega`` / ``admittance_velocity`` to the
     controller, and the ``WeldRelease`` / ``advance_with_release`` run loop.
     """
-    est = builder.AddNamedSystem(name_prefix + "wrench_estimator",
-                                 WrenchEstimator(plant, {"left": scene.left, "right": scene.right}))
+    if cfg.wrench_estimate == "momentum_observer":
+        est = builder.AddNamedSystem(name_prefix + "wrench_estimator", MomentumObserverWrenchEstimator(
+            plant, {"left": scene.left, "right": scene.right}, period=plant.time_step()))
+    else:
+        est = builder.AddNamedSystem(name_prefix + "wrench_estimator",
+                                     WrenchEstimator(plant, {"left": scene.left, "right": scene.right}))
     slac = builder.AddNamedSystem(name_prefix + "slac", Slac(plant, cfg, scene.left, scene.right))
     for name, arm in (("left", scene.left), ("right", scene.right)):
         builder.Connect(plant.get_state_output_port(arm), est.GetInputPort(f"{name}_state"))
@@ -278,6 +283,23 @@ def add_landing(builder, station: Station, landing: LandingConfig, planner_perio
             station.log_ports[name] = port
 
 
+def add_contact_observer(builder, station: Station) -> None:
+    """The momentum observer on both arms for the whole run (``simulation.contact_observer``): its
+    per-arm and combined wrenches are logged for :mod:`pmaf_drake.contact_metrics`. A landing whose
+    SLAC already lands by the observer shares it."""
+    est = station.systems.get("wrench_estimator")
+    if not isinstance(est, MomentumObserverWrenchEstimator):
+        plant, scene = station.plant, station.scene
+        est = builder.AddNamedSystem("contact_observer", MomentumObserverWrenchEstimator(
+            plant, {"left": scene.left, "right": scene.right}, period=plant.time_step()))
+        for name, arm in (("left", scene.left), ("right", scene.right)):
+            builder.Connect(plant.get_state_output_port(arm), est.GetInputPort(f"{name}_state"))
+            builder.Connect(plant.get_net_actuation_output_port(arm), est.GetInputPort(f"{name}_actuation"))
+    station.systems["contact_observer"] = est
+    for name in ("left_wrench", "right_wrench", "combined_wrench"):
+        station.log_ports["observer_" + name] = est.GetOutputPort(name)
+
+
 def add_clearance_monitor(builder, station: Station):
     """Signed distances between the obstacles and every robot, tray and cup geometry."""
     plant, scene_graph, scene = station.plant, station.scene_graph, station.scene
@@ -441,6 +463,8 @@ def build_station(scenario: Scenario, meshcat=None, kinematic: bool = False,
         else:
             builder.Connect(planner.GetOutputPort("reference"), controller.GetInputPort("reference"))
         connect_planner_and_controller(builder, station)
+    if scenario.simulation.contact_observer and not kinematic:
+        add_contact_observer(builder, station)
     add_clearance_monitor(builder, station)
     if prebuild_callback is not None:
         prebuild_callback(builder, station)

@@ -123,6 +123,16 @@ def human_summary(m: dict, output_dir: Path | None = None, files=()) -> str:
                                 + ("" if landing.get("cup_upright") is None else
                                    ", the cup upright" if landing.get("cup_upright") else ", the cup not upright")))
 
+    contact = m.get("unexpected_contact")
+    if contact:
+        if contact.get("detected"):
+            rows.append(("contact", f"unexpected contact in the carry at {_f(contact.get('time_s'), '.2f', ' s')} on "
+                                    f"the {contact.get('body')}, peak {_f(contact.get('peak_force_n'), '.1f', ' N')}"))
+        else:
+            rows.append(("contact", f"none in the carry (momentum observer: at most "
+                                    f"{_f(contact.get('max_carry_force_n'), '.1f', ' N')} on the tray, "
+                                    f"{_f(contact.get('max_carry_arm_force_n'), '.1f', ' N')} on an arm)"))
+
     perception = m.get("perception")
     if perception:
         pos = perception.get("position_error_mm") or {}

@@ -21,7 +21,7 @@ LAYERS = {
               "planning", "control", "perception", "slac"}, set()),
     "systems": ({"systems"}, {"core"}),
     "station": ({"scenario", "scene", "station"}, {"core", "systems"}),
-    "results": ({"metrics", "landing_metrics", "plots"}, {"core", "systems", "station"}),
+    "results": ({"metrics", "landing_metrics", "contact_metrics", "plots"}, {"core", "systems", "station"}),
     "sim": ({"sim"}, {"core", "systems", "station", "results"}),
     "tools": ({"tools"}, {"core", "systems", "station", "results", "sim"}),
     "top": ({"runner", "cli", "output", "summary", "warm", "diagrams", "benchmark", "pictures"}, {"core", "systems", "station", "results", "sim", "tools"}),

@@ -197,3 +197,28 @@ def test_bad_settings_are_refused():
     sim, plant, arm, obs, qs, payload, ee = _build(t_end=1.0)
     with pytest.raises(ValueError, match="gain"):
         MomentumObserverWrenchEstimator(plant, {"arm": arm}, period=1e-3, gain=2000.0)
+
+
+def test_unexpected_contact_metric_on_hand_made_logs():
+    """A constant payload (tared away), then a 15 N push on the tray from 2.0 to 2.5 s in the carry,
+    and a larger one after the landing started (not counted)."""
+    from pmaf_drake.contact_metrics import unexpected_contact_from_logs
+
+    t = np.arange(0.0, 6.0, 0.01)
+    payload = np.array([0.0, 0.0, 20.0, 0.1, 0.0, 0.0])
+    wc = np.tile(payload, (t.size, 1))
+    push = (t >= 2.0) & (t < 2.5)
+    wc[push, 0] += 15.0
+    wc[t >= 4.5, 2] += 40.0                      # the landing's contact
+    half = wc * 0.5
+    mode = (t >= 4.0).astype(float)[:, None]
+    logs = {"observer_combined_wrench": (t, wc), "observer_left_wrench": (t, half),
+            "observer_right_wrench": (t, half), "slac_mode": (t, mode)}
+    c = unexpected_contact_from_logs(logs)
+    assert c["detected"] and c["body"] == "tray"
+    assert c["time_s"] == pytest.approx(2.0, abs=0.011)
+    assert c["peak_force_n"] == pytest.approx(15.0)
+    quiet = unexpected_contact_from_logs({**logs, "observer_combined_wrench": (t, np.tile(payload, (t.size, 1)))})
+    assert not quiet["detected"] and quiet["max_carry_force_n"] == pytest.approx(0.0)
+    assert quiet["max_carry_arm_force_n"] == pytest.approx(7.5)    # the push, seen on each arm's half
+    assert unexpected_contact_from_logs({}) is None

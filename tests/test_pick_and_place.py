@@ -65,7 +65,8 @@ def test_late_obstacle_detected_within_0p2_s_of_appearing():
 @pytest.mark.slow
 def test_the_whole_task_end_to_end(tmp_path):
     """Full mode, camera only: landed and released on the tilted surface within 1°, the cup upright
-    on the tray, nothing touching an obstacle, both obstacles estimated to a 5 mm median."""
+    on the tray, nothing touching an obstacle, no contact in the carry by the momentum observer
+    (at most 5 N), both obstacles estimated to a 5 mm median."""
     from pmaf_drake.runner import run
 
     m = run(load_scenario(name=NAME), output_dir=tmp_path, plots=False).metrics
@@ -74,6 +75,8 @@ def test_the_whole_task_end_to_end(tmp_path):
     assert landing["final_tilt_error_deg"] <= 1.0
     assert landing["cup_upright"] and landing["cup_on_tray"]
     assert m["collision"] is False and m["min_clearance_m"] > 0.0
+    contact = m["unexpected_contact"]
+    assert not contact["detected"] and contact["max_carry_force_n"] <= 5.0
     per = m["perception"]
     assert per["never_seen"] == []
     for i, median in enumerate(per["position_error_mm_by_obstacle"]):

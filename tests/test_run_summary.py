@@ -55,6 +55,12 @@ def test_the_summary_of_the_whole_task_and_of_a_landing_and_a_camera():
     assert ("landed: peak force 34.4 N, tilt error 0.013° at release on a surface tilted 12.0°, released, "
             "the cup upright") in text
     assert "median by obstacle 1.2, 2.5, n/a mm" in text
+    quiet = human_summary(_metrics(unexpected_contact={"detected": False, "max_carry_force_n": 4.06,
+                                                       "max_carry_arm_force_n": 3.28}))
+    assert "none in the carry (momentum observer: at most 4.1 N on the tray, 3.3 N on an arm)" in quiet
+    hit = human_summary(_metrics(unexpected_contact={"detected": True, "time_s": 6.123, "body": "left arm",
+                                                     "peak_force_n": 23.4}))
+    assert "unexpected contact in the carry at 6.12 s on the left arm, peak 23.4 N" in hit
     assert "from the goal" not in text                   # the goal was only the landing's approach point
     assert "position error 1.7 mm median (p95 3.6 mm), detection rate 0.82" in text
     assert "never seen: obstacle(s) [1, 2]" in text

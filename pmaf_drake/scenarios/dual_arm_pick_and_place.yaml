@@ -20,6 +20,9 @@ landing:
   surface_rpy_deg: [0.0, -12.0, 0.0]
   target_xy: [0.40, 0.0]
   rough_height_m: 0.49
+# The momentum observer watches the carry for unexpected contact (metrics.json unexpected_contact).
+simulation:
+  contact_observer: true
 perception:
   source: camera
   camera_position: [1.3, 0.0, 1.9]

@@ -96,6 +96,10 @@ class LandingConfig:
     # (from the arms' joint velocities). With stiff position-controlled arms pressed flat the
     # measured ω is ~0, which leaves the integral undamped; "commanded" keeps it damped.
     omega_source: str = "commanded"
+    # The wrench SLAC lands by: quasi_static (joint torques minus gravity and C v, M v̇ dropped) |
+    # momentum_observer (the generalized-momentum residual, docs/wrench.md: no M v̇ dropped, so the
+    # arms' own accelerations do not read as contact).
+    wrench_estimate: str = "quasi_static"
     # Damping of the pseudo-inverse of the rotational Jacobian (J^T (J J^T + λ² I)^-1).
     jacobian_damping: float = 0.01
     # Limit on the commanded angular velocity (norm of the integral of Eq. 52), rad/s.
@@ -153,6 +157,9 @@ class LandingConfig:
                      "wrench_filter_hz"):
             _finite(getattr(self, name), p + name, lo=0.0)
         _finite(self.start_tolerance_m, p + "start_tolerance_m")
+        if self.wrench_estimate not in ("quasi_static", "momentum_observer"):
+            raise ScenarioError(p + "wrench_estimate",
+                                f"must be 'quasi_static' or 'momentum_observer', got {self.wrench_estimate!r}")
         if self.omega_source not in ("commanded", "measured"):
             raise ScenarioError(p + "omega_source",
                                 f"must be 'commanded' or 'measured', got {self.omega_source!r}")

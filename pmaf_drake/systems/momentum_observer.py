@@ -83,6 +83,7 @@ class MomentumObserverWrenchEstimator(LeafSystem):
                 actuation=self.DeclareVectorInputPort(f"{name}_actuation", n),
                 xd=self.DeclareDiscreteState(ObserverState.empty(n).to_vector()),
             ))
+        self._all_v = np.concatenate([a["v_idx"] for a in self._arms])
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
         for a in self._arms:
             deps = {self.discrete_state_ticket(a["xd"])}
@@ -98,31 +99,46 @@ class MomentumObserverWrenchEstimator(LeafSystem):
             self.DeclareVectorOutputPort("absolute_position", 3, self._calc_absolute, prerequisites_of_calc=deps)
 
     # ------------------------------------------------------------------ update
-    def _arm_mass_matrix(self, a, q):
-        self._plant.SetPositions(self._ctx, a["instance"], q)
-        idx = a["v_idx"]
-        return self._plant.CalcMassMatrix(self._ctx)[np.ix_(idx, idx)]
+    def _mass_matrix_at(self, q_arms: np.ndarray) -> np.ndarray:
+        """The plant's mass matrix with every arm at its part of ``q_arms`` (their concatenation)."""
+        k = 0
+        for a in self._arms:
+            self._plant.SetPositions(self._ctx, a["instance"], q_arms[k:k + a["n"]])
+            k += a["n"]
+        return self._plant.CalcMassMatrix(self._ctx)[np.ix_(self._all_v, self._all_v)]
 
     def _update(self, context, discrete_state):
         plant, ctx = self._plant, self._ctx
+        xs, taus = [], []
         for a in self._arms:
             x = a["state"].Eval(context)
             tau_in = a["actuation"].Eval(context)
             if not (np.isfinite(x).all() and np.isfinite(tau_in).all()):
                 raise SensorError(f"MomentumObserverWrenchEstimator: arm {a['name']!r} state or actuation "
                                   "contains NaN/inf")
-            n, idx = a["n"], a["v_idx"]
-            q, v = x[:n], x[n:]
-            M_dot_v = mass_matrix_rate_times_v(lambda qq: self._arm_mass_matrix(a, qq), q, v)
+            xs.append(x)
+            taus.append(tau_in)
+        q = np.concatenate([x[:a["n"]] for x, a in zip(xs, self._arms)])
+        v = np.concatenate([x[a["n"]:] for x, a in zip(xs, self._arms)])
+        # The arms are separate trees: perturbing all of them at once gives each arm's Ṁ v.
+        M_dot_v = mass_matrix_rate_times_v(self._mass_matrix_at, q, v)
+        for x, a in zip(xs, self._arms):
             plant.SetPositionsAndVelocities(ctx, a["instance"], x)
-            M = plant.CalcMassMatrix(ctx)[np.ix_(idx, idx)]
-            C_v = plant.CalcBiasTerm(ctx)[idx]
-            tau_g = plant.CalcGravityGeneralizedForces(ctx)[idx]
+        M = plant.CalcMassMatrix(ctx)[np.ix_(self._all_v, self._all_v)]
+        C_v = plant.CalcBiasTerm(ctx)[self._all_v]
+        tau_g = plant.CalcGravityGeneralizedForces(ctx)[self._all_v]
+        p_all = M @ v
+        beta_all = tau_g + coriolis_transpose_term(M_dot_v, C_v)
+        k = 0
+        for x, tau_in, a in zip(xs, taus, self._arms):
+            n = a["n"]
+            sl = slice(k, k + n)
+            k += n
             tau = np.empty(n)
             tau[a["act_to_v"]] = tau_in
-            beta = tau - a["damping"] * v + tau_g + coriolis_transpose_term(M_dot_v, C_v)
+            beta = beta_all[sl] + tau - a["damping"] * x[n:]
             state = ObserverState.from_vector(context.get_discrete_state(a["xd"]).value(), n)
-            new = observer_step(state, M @ v, beta, self._gain, self._period)
+            new = observer_step(state, p_all[sl], beta, self._gain, self._period)
             discrete_state.get_mutable_vector(a["xd"]).SetFromVector(new.to_vector())
 
     # ------------------------------------------------------------------ outputs
