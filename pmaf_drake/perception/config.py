@@ -15,6 +15,22 @@ def _finite(v) -> bool:
         return False
 
 
+MAX_CAMERAS = 8
+
+
+@dataclasses.dataclass
+class CameraConfig:
+    """One calibrated camera of ``perception.cameras`` (the fields mean what the single-camera
+    fields of :class:`PerceptionConfig` with the same names mean)."""
+
+    camera_position: list[float] = dataclasses.field(default_factory=lambda: [2.3, 0.0, 0.65])
+    camera_target: list[float] = dataclasses.field(default_factory=lambda: [0.2, 0.0, 0.55])
+    image_width: int = 640
+    image_height: int = 480
+    fov_x_deg: float = 69.0
+    rate_hz: float = 30.0
+
+
 @dataclasses.dataclass
 class PerceptionConfig:
     """Where the planner's obstacle list comes from, and how it is estimated.
@@ -38,6 +54,11 @@ class PerceptionConfig:
     image_height: int = 480
     #: Horizontal field of view [deg] (D435 colour: 69°).
     fov_x_deg: float = 69.0
+
+    #: Several cameras (source = camera), each with its own pose, intrinsics and rate; their
+    #: detections are fused per obstacle (perception/fusion.py). Empty (default): the one camera
+    #: given by the fields above. Markers face the first camera (unless marker_facing is set).
+    cameras: list[CameraConfig] = dataclasses.field(default_factory=list)
 
     # --- markers ---
     #: Side of the black marker square [m] (the plate adds the white quiet zone).
@@ -99,8 +120,23 @@ class PerceptionConfig:
     dropout: float = 0.0
     seed: int = 0
 
+    def camera_configs(self) -> list["PerceptionConfig"]:
+        """One single-camera PerceptionConfig per camera (this one itself when ``cameras`` is
+        empty): the camera fields taken from each ``cameras`` entry, everything else shared."""
+        if not self.cameras:
+            return [self]
+        return [dataclasses.replace(self, cameras=[], camera_position=list(c.camera_position),
+                                    camera_target=list(c.camera_target), image_width=c.image_width,
+                                    image_height=c.image_height, fov_x_deg=c.fov_x_deg, rate_hz=c.rate_hz)
+                for c in self.cameras]
+
     def validate(self, prefix: str = "perception") -> None:
         """Raise ScenarioError naming the first bad field."""
+        if self.cameras:
+            if len(self.cameras) > MAX_CAMERAS:
+                raise ScenarioError(f"{prefix}.cameras", f"at most {MAX_CAMERAS} cameras, got {len(self.cameras)}")
+            for k, cam in enumerate(self.camera_configs()):
+                cam.validate(f"{prefix}.cameras[{k}]")
         from .markers import DICTIONARIES
 
         def bad(field, problem):

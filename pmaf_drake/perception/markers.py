@@ -217,7 +217,8 @@ def marker_facing(config, center) -> np.ndarray:
     ``config.marker_facing`` if set, else toward the camera."""
     if config.marker_facing:
         return _unit(config.marker_facing, "marker_facing")
-    return facing_toward(center, config.camera_position)
+    cameras = getattr(config, "cameras", None)
+    return facing_toward(center, cameras[0].camera_position if cameras else config.camera_position)
 
 
 def obstacle_list(obstacles) -> list:

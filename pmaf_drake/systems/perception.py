@@ -29,6 +29,7 @@ from pmaf_drake.errors import SensorError
 from pmaf_drake.interfaces import OBSTACLE_STRIDE, pack_obstacles, unpack_obstacles
 from pmaf_drake.perception.aruco import ObstacleMeasurer
 from pmaf_drake.perception.config import PerceptionConfig
+from pmaf_drake.perception.fusion import fuse_measurements, view_angle_scale
 from pmaf_drake.perception.kalman import ConstantVelocityTracker, TrackState
 from pmaf_drake.perception.markers import obstacle_list, scenario_marker_placements
 from pmaf_drake.systems.camera import add_camera, draw_camera_frustum
@@ -48,7 +49,7 @@ def _as_matrix4(X) -> np.ndarray:
 class _TrackingSystem(LeafSystem):
     """Shared part: the filter state, the periodic update, and the outputs."""
 
-    def __init__(self, config: PerceptionConfig, radii):
+    def __init__(self, config: PerceptionConfig, radii, rates=None):
         super().__init__()
         config.validate("perception")
         self._config = config
@@ -60,7 +61,10 @@ class _TrackingSystem(LeafSystem):
         self._tracker = ConstantVelocityTracker.from_config(config)
         self._period = 1.0 / config.rate_hz
         self._state_index = self.DeclareDiscreteState(TrackState.empty(n).to_vector())
-        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
+        # One periodic update per rate (``rates``: one per camera group; default the config's).
+        for group, rate in enumerate(rates or [config.rate_hz]):
+            self.DeclarePeriodicDiscreteUpdateEvent(
+                1.0 / rate, 0.0, lambda context, ds, group=group: self._update(context, ds, group))
         deps = {self.time_ticket(), self.xd_ticket()}
         self.DeclareVectorOutputPort("obstacles", OBSTACLE_STRIDE * n, self._calc_obstacles,
                                      prerequisites_of_calc=deps)
@@ -82,12 +86,13 @@ class _TrackingSystem(LeafSystem):
         """The filter state stored in ``context`` (this system's context)."""
         return TrackState.from_vector(context.get_discrete_state(self._state_index).value(), self._n)
 
-    def _measure(self, context):
-        """Return ``(t_measurement, seen, z, R)`` or None when there is nothing new."""
+    def _measure(self, context, group: int = 0):
+        """Return ``(t_measurement, seen, z, R)`` or None when there is nothing new (``group``: the
+        periodic update's index, one per rate)."""
         raise NotImplementedError
 
-    def _update(self, context, discrete_state):
-        meas = self._measure(context)
+    def _update(self, context, discrete_state, group: int = 0):
+        meas = self._measure(context, group)
         if meas is None:
             return
         t_meas, seen, z, R = meas
@@ -154,23 +159,39 @@ class ObstacleEstimator(_TrackingSystem):
     """
 
     def __init__(self, obstacles, perception: PerceptionConfig, camera_info, X_WC,
-                 image_delay_s: float = 0.0, placements=None):
+                 image_delay_s: float = 0.0, placements=None, rates=None):
         obstacles = obstacle_list(obstacles)
-        super().__init__(perception, _radii_of(obstacles))
+        infos = list(camera_info) if isinstance(camera_info, (list, tuple)) else [camera_info]
+        poses = list(X_WC) if isinstance(X_WC, (list, tuple)) else [X_WC]
+        if len(infos) != len(poses):
+            raise ValueError(f"got {len(infos)} camera infos for {len(poses)} camera poses")
+        if rates is None:
+            rates = [c.rate_hz for c in perception.camera_configs()] if len(infos) > 1 else [perception.rate_hz]
+        if len(rates) != len(infos):
+            raise ValueError(f"got {len(rates)} camera rates for {len(infos)} cameras")
+        # cameras of equal rate share one update (their detections of an instant are fused)
+        distinct = sorted(set(float(r) for r in rates))
+        super().__init__(perception, _radii_of(obstacles), rates=distinct)
+        self._groups = [[k for k, r in enumerate(rates) if float(r) == rate] for rate in distinct]
         config = perception
         if placements is None:
             placements = scenario_marker_placements(obstacles, config)
         if len(placements) != self._n:
             raise ValueError(f"got {len(placements)} marker placements for {self._n} obstacles")
-        K = np.asarray(camera_info.intrinsic_matrix())
-        self._image_size = (camera_info.width(), camera_info.height())
-        self._measurer = ObstacleMeasurer.from_config(placements, _as_matrix4(X_WC), K, config)
+        self._placements = list(placements)
+        self._image_sizes = [(info.width(), info.height()) for info in infos]
+        self._image_size = self._image_sizes[0]
+        self._measurers = [ObstacleMeasurer.from_config(placements, _as_matrix4(X), np.asarray(info.intrinsic_matrix()),
+                                                        config) for info, X in zip(infos, poses)]
+        self._measurer = self._measurers[0]
         self._image_delay = float(image_delay_s)
         if not (np.isfinite(self._image_delay) and self._image_delay >= 0):
             raise ValueError(f"image_delay_s must be >= 0, got {image_delay_s}")
         # Warn once per unknown id (logging de-duplication only; not system state).
         self._warned_ids: set[int] = set()
-        self.DeclareAbstractInputPort("color_image", AbstractValue.Make(ImageRgba8U()))
+        self._image_ports = [self.DeclareAbstractInputPort("color_image" if k == 0 else f"color_image_{k}",
+                                                           AbstractValue.Make(ImageRgba8U()))
+                             for k in range(len(infos))]
 
     @classmethod
     def from_placements(cls, perception: PerceptionConfig, radii, placements, X_WC, camera_info,
@@ -185,26 +206,47 @@ class ObstacleEstimator(_TrackingSystem):
     def measurer(self) -> ObstacleMeasurer:
         return self._measurer
 
-    def _measure(self, context):
-        t = context.get_time() - self._image_delay
-        if t < -1e-12:
-            return None
-        port = self.get_input_port(0)
+    @property
+    def num_cameras(self) -> int:
+        return len(self._measurers)
+
+    def measure_camera(self, context, k: int):
+        """Camera k's measurement (:class:`~pmaf_drake.perception.aruco.Measurement`) of its
+        current image, covariances scaled by each marker's viewing angle."""
+        port = self._image_ports[k]
         if not port.HasValue(context):
-            raise SensorError("ObstacleEstimator: input port 'color_image' is not connected")
+            raise SensorError(f"ObstacleEstimator: input port '{port.get_name()}' is not connected")
         image = port.Eval(context)
         w, h = image.width(), image.height()
-        if (w, h) != tuple(self._image_size):
-            raise SensorError(f"ObstacleEstimator: color_image is {w}x{h}, the calibrated camera "
-                              f"is {self._image_size[0]}x{self._image_size[1]}")
-        m = self._measurer.measure(np.asarray(image.data))
+        if (w, h) != tuple(self._image_sizes[k]):
+            raise SensorError(f"ObstacleEstimator: {port.get_name()} is {w}x{h}, the calibrated camera "
+                              f"is {self._image_sizes[k][0]}x{self._image_sizes[k][1]}")
+        measurer = self._measurers[k]
+        m = measurer.measure(np.asarray(image.data))
         for mid in m.unknown_ids:
             if mid not in self._warned_ids:
                 self._warned_ids.add(mid)
                 log.warning("ObstacleEstimator: marker id %d belongs to no scenario obstacle; ignored",
                             mid)
-        z = np.where(m.seen[:, None], m.centers, 0.0)
-        return t, m.seen, z, m.covariances
+        if len(self._measurers) > 1:
+            for i in np.flatnonzero(m.seen):
+                pl = self._placements[i]
+                m.covariances[i] = m.covariances[i] * view_angle_scale(
+                    measurer.p_WC, m.centers[i] + pl.p_OM, pl.R_OM[:, 2])
+        return m
+
+    def _measure(self, context, group: int = 0):
+        t = context.get_time() - self._image_delay
+        if t < -1e-12:
+            return None
+        ms = [self.measure_camera(context, k) for k in self._groups[group]]
+        if len(ms) == 1:
+            m = ms[0]
+            return t, m.seen, np.where(m.seen[:, None], m.centers, 0.0), m.covariances
+        seen, z, R = fuse_measurements(np.array([m.seen for m in ms]),
+                                       np.array([np.where(m.seen[:, None], m.centers, 0.0) for m in ms]),
+                                       np.array([m.covariances for m in ms]))
+        return t, seen, z, R
 
 
 class GroundTruthNoise(_TrackingSystem):
@@ -226,7 +268,7 @@ class GroundTruthNoise(_TrackingSystem):
         self.DeclareVectorInputPort("obstacles", OBSTACLE_STRIDE * self._n)
         self._std = max(perception.noise_std, 1e-4)
 
-    def _measure(self, context):
+    def _measure(self, context, group: int = 0):
         v = self.get_input_port(0).Eval(context)
         if not np.all(np.isfinite(v)):
             raise SensorError("GroundTruthNoise: input 'obstacles' contains NaN or inf")
@@ -302,13 +344,24 @@ def add_obstacle_estimation(builder, obstacles, perception: PerceptionConfig, tr
     else:
         if scene_graph is None:
             raise ValueError("perception.source 'camera' needs the scene_graph")
-        camera, info, X_WC = add_camera(builder, scene_graph, perception)
-        est = builder.AddSystem(ObstacleEstimator(obstacles, perception, info, X_WC))
+        configs = perception.camera_configs()
+        added = [add_camera(builder, scene_graph, c, name="camera" if k == 0 else f"camera_{k}")
+                 for k, c in enumerate(configs)]
+        cameras, infos, poses = zip(*added)
+        if len(configs) == 1:
+            est = builder.AddSystem(ObstacleEstimator(obstacles, perception, infos[0], poses[0]))
+        else:
+            est = builder.AddSystem(ObstacleEstimator(obstacles, perception, list(infos), list(poses),
+                                                      rates=[c.rate_hz for c in configs]))
         est.set_name("obstacle_estimator")
-        builder.Connect(camera.GetOutputPort("color_image"), est.GetInputPort("color_image"))
-        parts.update(camera=camera, X_WC=X_WC, camera_info=info)
+        for k, camera in enumerate(cameras):
+            builder.Connect(camera.GetOutputPort("color_image"),
+                            est.GetInputPort("color_image" if k == 0 else f"color_image_{k}"))
+        parts.update(camera=cameras[0], X_WC=poses[0], camera_info=infos[0], cameras=list(cameras),
+                     camera_poses=list(poses), camera_infos=list(infos))
         if meshcat is not None:
-            draw_camera_frustum(meshcat, X_WC, info)
+            for k, (X, info) in enumerate(zip(poses, infos)):
+                draw_camera_frustum(meshcat, X, info, path="/perception/camera" if k == 0 else f"/perception/camera_{k}")
     parts["estimator"] = est
     if meshcat is not None:
         vis = builder.AddSystem(EstimatedObstacleVisualizer(meshcat, radii, rate_hz=perception.rate_hz))
