@@ -112,6 +112,10 @@ TEXT_CASES = [
 
 
 def _refused(capsys, argv, field, out_dir: Path):
+    # The cases are written against dual_arm_static_1 (its goal (0.5, 0, 0.7) and obstacles, no
+    # landing), not whatever the default scene is.
+    if "--scenario_name" not in argv and "--scenario_file" not in argv:
+        argv = ["--scenario_name", "dual_arm_static_1"] + list(argv)
     t0 = time.perf_counter()
     rc = main(argv + ["--no-meshcat", "--output", str(out_dir)])
     elapsed = time.perf_counter() - t0
