@@ -5,8 +5,12 @@ The observer reads the payload (tray and cup, held by the hands) as an external 
 signal is tared, as a force/torque sensor is, by its mean over ``TARE_WINDOW_S`` (the observer has
 converged by then; the arms hold still at the start). The carry is the run before SLAC leaves IDLE
 (the whole run without a landing). A contact is ``CONTACT_FORCE_N`` or more of tared force for
-``CONTACT_SAMPLES`` log samples in a row: on the combined wrench (Eq. 50, what pushes the tray and
-both hands together) it is reported as the tray's, on one arm's wrench alone as that arm's.
+``CONTACT_SAMPLES`` log samples in a row on the combined wrench (Eq. 50), with the payload's
+inertial force m·a added back (:func:`payload_inertial_force`; the hands feel a shaken tray as
+force). Each arm's own wrench also carries the squeeze between the hands through the tray (equal and
+opposite, it cancels in the combined wrench), so it is only reported (``max_carry_arm_force_n``),
+not used to detect. A contact on an arm's links also shows in the combined wrench, mapped to the
+hands; it is reported as ``tray`` (telling the two apart needs the joint residual itself).
 """
 from __future__ import annotations
 
@@ -36,11 +40,35 @@ def _first_run(mask: np.ndarray, length: int) -> Optional[int]:
     return None
 
 
-def unexpected_contact_from_logs(logs: dict) -> Optional[dict]:
+def payload_inertial_force(plant, instances, t, plant_state, gain: float) -> np.ndarray:
+    """(T, 3) m·a of the payload's centre of mass (``instances``: the tray and the cup), from the
+    logged plant state by second differences, passed through the observer's own first-order lag
+    (gain K): what the hands feel of the payload's acceleration, to subtract from the combined
+    wrench (the weight is tared away)."""
+    t = np.asarray(t, float)
+    x = np.asarray(plant_state, float)
+    ctx = plant.CreateDefaultContext()
+    nq = plant.num_positions()
+    mass = sum(plant.CalcTotalMass(ctx, [i]) for i in instances)
+    com = np.empty((t.size, 3))
+    for k in range(t.size):
+        plant.SetPositions(ctx, x[k, :nq])
+        com[k] = plant.CalcCenterOfMassPositionInWorld(ctx, list(instances))
+    if t.size < 3:
+        return np.zeros((t.size, 3))
+    acc = np.gradient(np.gradient(com, t, axis=0), t, axis=0)
+    out = np.zeros_like(acc)
+    for k in range(1, t.size):
+        alpha = 1.0 - np.exp(-gain * (t[k] - t[k - 1]))
+        out[k] = out[k - 1] + alpha * (mass * acc[k] - out[k - 1])
+    return out
+
+
+def unexpected_contact_from_logs(logs: dict, payload_force=None) -> Optional[dict]:
     """``None`` without the observer's logs; else ``detected``, the contact's ``time_s``, ``body``
-    (``tray``, ``left arm``, ``right arm``) and ``peak_force_n`` (tared, over the carry, on that
-    signal), and ``max_carry_force_n`` / ``max_carry_arm_force_n``: the largest tared combined and
-    single-arm forces of the carry (how quiet the observer stayed)."""
+    (``tray``) and ``peak_force_n`` (tared, over the carry), and ``max_carry_force_n`` /
+    ``max_carry_arm_force_n``: the largest tared combined and single-arm forces of the carry (how
+    quiet the observer stayed). ``payload_force``: (T, 3) m·a of the payload at the log times."""
     if "observer_combined_wrench" not in logs:
         return None
     t, wc = (np.asarray(a) for a in logs["observer_combined_wrench"])
@@ -53,13 +81,18 @@ def unexpected_contact_from_logs(logs: dict) -> Optional[dict]:
         if started.size:
             carry = t < started[0]
     carry &= t >= TARE_WINDOW_S[1]
+    wc = np.array(wc, float)
+    if payload_force is not None:
+        # the payload pulls on the hands with −m·a (environment on robot): add m·a back
+        wc[:, :3] += np.asarray(payload_force, float)[:t.size]
     signals = {"tray": _tared_force(t, wc)}
+    arm_forces = {}
     for side in ("left", "right"):
         ts, ws = (np.asarray(a) for a in logs[f"observer_{side}_wrench"])
-        signals[f"{side} arm"] = _tared_force(ts, ws)[:t.size]
+        arm_forces[f"{side} arm"] = _tared_force(ts, ws)[:t.size]
     out = {"detected": False, "time_s": None, "body": None, "peak_force_n": None,
            "max_carry_force_n": float(signals["tray"][carry].max()) if carry.any() else None,
-           "max_carry_arm_force_n": (float(max(signals["left arm"][carry].max(), signals["right arm"][carry].max()))
+           "max_carry_arm_force_n": (float(max(arm_forces["left arm"][carry].max(), arm_forces["right arm"][carry].max()))
                                      if carry.any() else None)}
     first = None
     for body, f in signals.items():

@@ -391,9 +391,16 @@ def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> 
 
         m["perception"] = perception_metrics_from_logs(scenario, logs)
     if "contact_observer" in station.systems:
-        from pmaf_drake.contact_metrics import unexpected_contact_from_logs
+        from pmaf_drake.contact_metrics import payload_inertial_force, unexpected_contact_from_logs
 
-        m["unexpected_contact"] = unexpected_contact_from_logs(logs)
+        payload = None
+        if "plant_state" in logs and "observer_combined_wrench" in logs:
+            t_obs = np.asarray(logs["observer_combined_wrench"][0])
+            t_x, x = (np.asarray(a) for a in logs["plant_state"])
+            n = min(t_obs.size, t_x.size)
+            payload = payload_inertial_force(station.plant, [station.scene.tray, station.scene.cup], t_x[:n], x[:n],
+                                             station.systems["contact_observer"].gain)
+        m["unexpected_contact"] = unexpected_contact_from_logs(logs, payload)
     if scenario.landing is not None and "slac" in station.systems:
         from pmaf_drake.landing_metrics import landing_metrics_from_logs
 

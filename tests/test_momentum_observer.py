@@ -222,3 +222,15 @@ def test_unexpected_contact_metric_on_hand_made_logs():
     assert not quiet["detected"] and quiet["max_carry_force_n"] == pytest.approx(0.0)
     assert quiet["max_carry_arm_force_n"] == pytest.approx(7.5)    # the push, seen on each arm's half
     assert unexpected_contact_from_logs({}) is None
+    # a squeeze between the hands (equal and opposite, 30 N) is no contact; nor is the payload's
+    # own inertia once its m·a is added back
+    squeeze = np.zeros((t.size, 6))
+    squeeze[push, 1] = 30.0
+    shaken = np.tile(payload, (t.size, 1))
+    m_a = np.zeros((t.size, 3))
+    m_a[push, 0] = 15.0
+    shaken[:, :3] -= m_a
+    c = unexpected_contact_from_logs({"observer_combined_wrench": (t, shaken), "observer_left_wrench": (t, half + squeeze),
+                                      "observer_right_wrench": (t, half - squeeze), "slac_mode": (t, mode)}, m_a)
+    assert not c["detected"] and c["max_carry_force_n"] == pytest.approx(0.0)
+    assert c["max_carry_arm_force_n"] > 30.0

@@ -98,6 +98,11 @@ class MomentumObserverWrenchEstimator(LeafSystem):
             self.DeclareVectorOutputPort("combined_wrench", 6, self._calc_combined, prerequisites_of_calc=deps)
             self.DeclareVectorOutputPort("absolute_position", 3, self._calc_absolute, prerequisites_of_calc=deps)
 
+    @property
+    def gain(self) -> float:
+        """The observer gain K [1/s]."""
+        return self._gain
+
     # ------------------------------------------------------------------ update
     def _mass_matrix_at(self, q_arms: np.ndarray) -> np.ndarray:
         """The plant's mass matrix with every arm at its part of ``q_arms`` (their concatenation)."""
