@@ -48,6 +48,11 @@ def _timer(station, key, system, attr):
     return getattr(system, attr, None) or None
 
 
+#: The scene the performance figures are measured on (docs/performance.md): the paper's static 1,
+#: ground truth, no landing, so the loop's cost is not the camera's.
+PERF_SCENARIO = "dual_arm_static_1"
+
+
 def full_run_perf(scenario_name: Optional[str] = None, chunk_s: float = 0.5, settle_s: float = 1.0,
                   duration: Optional[float] = None) -> dict:
     """One full-mode run (no Meshcat): planner/controller timing and the real-time factor.
@@ -56,10 +61,10 @@ def full_run_perf(scenario_name: Optional[str] = None, chunk_s: float = 0.5, set
     (``duration`` overrides it, e.g. for a quick check)."""
     from pydrake.systems.analysis import Simulator
 
-    from pmaf_drake.scenario import DEFAULT_SCENARIO, load_scenario
+    from pmaf_drake.scenario import load_scenario
     from pmaf_drake.station import build_station, loggers_and_visualizers
 
-    scenario = load_scenario(name=scenario_name)
+    scenario = load_scenario(name=scenario_name or PERF_SCENARIO)
     if duration is not None:
         if not duration > 0:
             raise ValueError(f"duration must be > 0 s, got {duration}")
@@ -96,7 +101,7 @@ def full_run_perf(scenario_name: Optional[str] = None, chunk_s: float = 0.5, set
     p99_wall = float(np.percentile(wall[full_chunks], 99)) if full_chunks.any() else float(np.max(wall))
     to_us = lambda xs: None if xs is None else np.asarray(xs, dtype=float) * 1e6  # noqa: E731
     return {
-        "scenario": scenario.name or DEFAULT_SCENARIO,
+        "scenario": scenario.name or PERF_SCENARIO,
         "sim_time_s": float(t),
         "wall_time_s": float(wall_total),
         "reached_goal_at_s": t_reached,
