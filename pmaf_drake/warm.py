@@ -12,6 +12,8 @@ from __future__ import annotations
 import sys
 import time
 
+# A scene that runs in every mode (the default scene lands, which needs full mode).
+WARM_SCENARIO = "dual_arm_static_1"
 # (mode, --scenario_text, --options) of the short runs; 0.3 s simulated calls every kernel once.
 WARM_RUNS = (
     ("full", "{duration: 0.3}", None),
@@ -27,7 +29,7 @@ def main() -> int:
 
     t0 = time.perf_counter()
     for mode, text, options in WARM_RUNS:
-        run(load_scenario(text=overlay_text(options, text)), mode=mode, plots=False)
+        run(load_scenario(name=WARM_SCENARIO, text=overlay_text(options, text)), mode=mode, plots=False)
     print(f"compiled the kernels in {time.perf_counter() - t0:.0f} s (cached for every later run)")
     return 0
 

@@ -99,7 +99,7 @@ def main(argv=None) -> int:
     from pmaf_drake.scenario import load_scenario
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--scenario_name", default=None)
+    ap.add_argument("--scenario_name", default="dual_arm_static_1")
     ap.add_argument("--scenario_text", default=None, help="YAML merged on top of the scenario")
     ap.add_argument("--duration", type=float, default=8.0, help="simulated seconds timed")
     ap.add_argument("--repeats", type=int, default=3)
