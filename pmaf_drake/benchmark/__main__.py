@@ -100,7 +100,7 @@ def build_parser() -> argparse.ArgumentParser:
                           "OUT/results.csv first")
 
     pf = sub.add_parser("perf", help="performance table from one full run plus the component benchmarks")
-    pf.add_argument("--scenario_name", default=None, help="scene of the full run (default: the default scene)")
+    pf.add_argument("--scenario_name", default=None, help="scene of the full run (default: dual_arm_static_1, benchmark.perf.PERF_SCENARIO)")
     pf.add_argument("--out", default="perf.md", help="markdown file to write (default perf.md)")
     pf.add_argument("--duration", type=_positive_float, default=None,
                     help="simulated seconds of the full run (default: the scene's, stopping 1 s after the goal)")
