@@ -33,7 +33,7 @@ SCENARIO_DIR = Path(__file__).parent / "scenarios"
 # How a scenario runs (run_scenario.py --mode): the plant in the loop, kinematic arms (the paper's
 # simulation setting), or the planner alone on the control point.
 MODES = ("full", "kinematic", "point_mass")
-DEFAULT_SCENARIO = "dual_arm_static_1"
+DEFAULT_SCENARIO = "dual_arm_pick_and_place"
 
 # The paper's 5 cm control sphere around the absolute position.
 CONTROL_POINT_RADIUS = 0.05
@@ -88,6 +88,10 @@ class SimulationConfig:
     # the plan (held back by the clearance guard, say) gets to finish its path. false (the authors'
     # simulation): 1 s later, wherever the tray is.
     wait_for_tray: bool = True
+    # Full mode: a momentum observer (docs/wrench.md) watches the arms' external wrench through the
+    # whole run; metrics.json's `unexpected_contact` reports a contact before the landing (time, body,
+    # peak force). Costs about three mass-matrix evaluations per arm and plant step.
+    contact_observer: bool = False
 
 
 @dataclass
