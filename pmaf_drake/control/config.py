@@ -216,6 +216,15 @@ class ControllerConfig:
     # the Panda's limits in five of six, but dyn 2 then ends short and dyn 3 loses its cup (docs/contact-free.md).
     guard_resets_tray_velocity: bool = False
 
+    # --- the command stream a real Panda accepts (control/command_limits.py) ---
+    # After the task step and the guard, the commanded q̇ is shaped to the Panda's published joint
+    # velocity, acceleration and jerk limits (pmaf_drake.robot) and braked ahead of the joint range
+    # limits: uniformly where it can (the task directions and priorities kept), per joint where a
+    # joint must brake. False = the paper's controller, whose commands exceed the limits.
+    command_limits: bool = False
+    # the shaper's limits as this fraction of the published ones (margin for rounding and the plant)
+    command_limit_fraction: float = 0.95
+
     # --- prioritised resolution ---
     # "recursive": each task is resolved in the nullspace of the augmented Jacobian of the tasks
     # above and compensates what they already do (exact for feasible tasks);
@@ -277,9 +286,12 @@ class ControllerConfig:
                 and not isinstance(self.joint_limit_hold_centring, bool)
                 and 0.0 <= self.joint_limit_hold_centring <= 1.0):
             err("joint_limit_hold_centring", f"must be a fraction in [0, 1], got {self.joint_limit_hold_centring!r}")
-        for name in ("clearance_guard", "clearance_control_sphere", "guard_resets_tray_velocity"):
+        for name in ("clearance_guard", "clearance_control_sphere", "guard_resets_tray_velocity", "command_limits"):
             if not isinstance(getattr(self, name), bool):
                 err(name, f"must be true or false, got {getattr(self, name)!r}")
+        f = self.command_limit_fraction
+        if isinstance(f, bool) or not isinstance(f, (int, float)) or not (0.0 < f <= 1.0):
+            err("command_limit_fraction", f"must be a fraction in (0, 1], got {f!r}")
         if self.clearance_shapes not in CLEARANCE_SHAPES:
             err("clearance_shapes", f"must be one of {', '.join(CLEARANCE_SHAPES)}, got {self.clearance_shapes!r}")
         if self.clearance_shapes == "control_sphere" and not self.clearance_control_sphere:

@@ -93,7 +93,8 @@ class StateLayout:
     yaw0 (1)           yaw of the hand line p_1 - p_2 at the start (target of the tray yaw task)
     qdd_peak, qdd_over (1 each)   the largest ratio so far of a commanded joint acceleration |Δq̇|/T
                        to the Panda's published limit (panda_kinematics.QDD_MAX), and the number of
-                       steps above it (a report: nothing limits the accelerations)
+                       steps above it (with ``command_limits`` after the shaping)
+    qdd (14)           last commanded joint acceleration (command_limits: the jerk bound's start)
     reference (...)    see reference.ReferenceLayout
     """
 
@@ -142,6 +143,7 @@ class StateLayout:
         self.yaw0 = one()  # yaw of the hand-to-hand line at the start (yaw task's target)
         self.qdd_peak = one()  # largest commanded joint acceleration so far / the Panda's limit
         self.qdd_over = one()  # steps whose commanded joint acceleration exceeded the Panda's limit
+        self.qdd = take(14)  # last commanded joint acceleration (command_limits)
         self.ref = ReferenceLayout(o, buffer_size)
         self.size = self.ref.end
 
@@ -245,6 +247,14 @@ class CostpCore:
             self.guard = ClearanceGuard(primitives, cfg.clearance_distance, cfg.clearance_activation,
                                         cfg.clearance_gain, kinematics=DualArmKinematics(*kin_bases(self.kin)),
                                         max_speed=cfg.max_joint_speed)
+        # --- the command stream shaped to the Panda's limits (control/command_limits.py) ---
+        self.limits = None
+        if cfg.command_limits:
+            from pmaf_drake.control.command_limits import CommandLimits
+
+            self.limits = CommandLimits.panda(self.q_min, self.q_max, self.T, cfg.command_limit_fraction)
+            self._qd_shaped = np.zeros(14)
+            self._a_shaped = np.zeros(14)
         # --- backend: the compiled step (control/kernel.py) or this module's numpy step ---
         from pmaf_drake.control import kernel as _kn
         why = _kn.kernel_supports(cfg)
@@ -852,6 +862,38 @@ class CostpCore:
             # the task's correction then ramps up instead of jumping to what it had accumulated
             x[S.v_abs_prev] = 0.5 * (ko.Jv @ x[S.qd])
         return n_bound
+
+    def limit_command(self, x: np.ndarray, q_before: np.ndarray, qd_before: np.ndarray,
+                      record_before=None) -> float:
+        """Shape the command of the step just taken from joints ``q_before`` (whose command before
+        it was ``qd_before``) to the Panda's limits (control/command_limits.py) and integrate again
+        from ``q_before``. ``record_before``: the state's (qdd_peak, qdd_over) before the step, so
+        that the acceleration record counts the shaped command. Returns the uniform factor s (1:
+        the step's acceleration kept). No-op (returns 1) without ``command_limits``."""
+        if self.limits is None:
+            return 1.0
+        from pmaf_drake.control.command_limits import shape_joint_velocity
+
+        S, L = self.layout, self.limits
+        qd_target = (x[S.q] - q_before) * self._invT
+        s = shape_joint_velocity(qd_target, q_before, qd_before, x[S.qdd], L.v, L.a, L.j, L.q_min, L.q_max,
+                                 self.T, self._qd_shaped, self._a_shaped)
+        qd = self._qd_shaped
+        x[S.qdd] = self._a_shaped
+        x[S.qd] = qd
+        changed = not np.array_equal(qd, qd_target)
+        if changed:
+            q_new = q_before + qd * self.T
+            x[S.q] = q_new
+            ko = self._kin_out
+            ko.evaluate(q_new)
+            x[S.p_abs] = 0.5 * (ko.p[0] + ko.p[1])
+            x[S.J_abs] = (0.5 * ko.Jv).reshape(-1)
+        r = float(np.max(np.abs(qd - qd_before) / self.dqd_panda))
+        if record_before is not None:
+            x[S.qdd_peak] = max(record_before[0], r)
+            x[S.qdd_over] = record_before[1] + (1.0 if r > 1.0 + 1e-6 else 0.0)
+        return s
 
     @property
     def last(self) -> dict:

@@ -37,7 +37,7 @@ def run_kinematic_loop(core: CostpCore, q0, targets: Callable[[int], np.ndarray]
                        d_min: float | Callable[[int], float] = 1.0, log_every: int = 10, guard_obstacles=None):
     """``guard_obstacles``: the obstacle list (10 per obstacle) of a core built with the clearance
     guard's primitives; the guard then filters every step (:meth:`CostpCore.apply_guard`), as the
-    controller system does."""
+    controller system does; with ``command_limits`` the command is shaped last, as there."""
     x = core.new_state()
     core.initialize(x, q0)
     S = core.layout
@@ -58,12 +58,12 @@ def run_kinematic_loop(core: CostpCore, q0, targets: Callable[[int], np.ndarray]
             plog[k] = p
             k += 1
         dm = d_min(i) if callable(d_min) else d_min
-        if guard_obstacles is None:
-            core.step(x, targets(i), dm)
-        else:
-            q_before = x[S.q].copy()
-            core.step(x, targets(i), dm)
+        q_before, qd_before = x[S.q].copy(), x[S.qd].copy()
+        record = (float(x[S.qdd_peak]), float(x[S.qdd_over]))
+        core.step(x, targets(i), dm)
+        if guard_obstacles is not None:
             core.apply_guard(x, q_before, guard_obstacles)
+        core.limit_command(x, q_before, qd_before, record)  # no-op without controller.command_limits
     logs = {"task_activations": (t[:k], act[:k]), "tracking_error": (t[:k], err[:k]),
             "commanded_joints": (t[:k], qlog[:k]), "absolute_position": (t[:k], plog[:k])}
     return x, logs

@@ -200,7 +200,11 @@ class CostpController(LeafSystem):
         if d_min != d_min:
             raise SensorError(f"CostpController: d_min input is NaN at t={context.get_time():.3f}")
         direct = self._direct.HasValue(context) and self._direct.Eval(context)[0] > 0.5
-        q_before = xn[self._S.q].copy() if self._obstacles is not None else None
+        limits = self.core.limits is not None
+        q_before = xn[self._S.q].copy() if (self._obstacles is not None or limits) else None
+        if limits:
+            qd_before = xn[self._S.qd].copy()
+            record_before = (float(xn[self._S.qdd_peak]), float(xn[self._S.qdd_over]))
         if direct:
             # landing: SLAC's reference is tracked as it is (its motions are slow and
             # acceleration-limited; the queue and speed ramp of Eqs. 54-55 would add lag to its
@@ -237,8 +241,12 @@ class CostpController(LeafSystem):
         else:
             hold[9] = 0.0
             self.core.step_xyz(xn, rx, ry, rz, d_min)
-        if q_before is not None:
-            self._guard(context, discrete_state, xn, q_before, self.landing_core if (direct or tilt_off) else self.core)
+        core = self.landing_core if (direct or tilt_off) else self.core
+        if self._obstacles is not None:
+            self._guard(context, discrete_state, xn, q_before, core)
+        if limits:
+            # last: whatever the tasks, the guard and the admittance asked for, the command a Panda accepts
+            core.limit_command(xn, q_before, qd_before, record_before)
         if self.step_times is not None:
             self.step_times.append(time.perf_counter() - t0)
 
