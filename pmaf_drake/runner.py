@@ -351,6 +351,7 @@ def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> 
         m["joint_acceleration_over_limit_s"] = float(xc[S.qdd_over]) * ctrl.period
         guard = ctrl.guard_record(ctrl.GetMyContextFromRoot(context))
         if guard is not None:
+            guard["stop"] = ctrl.stop_record(ctrl.GetMyContextFromRoot(context))
             m["clearance_guard"] = guard
 
     m["success"] = bool(m["reached_goal"] and (m["control_point_clearance_m"] is None

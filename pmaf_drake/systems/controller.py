@@ -79,6 +79,12 @@ def _rotation_vector(R: np.ndarray) -> np.ndarray:
     return w * (math.atan2(sn, 0.5 * (np.trace(R) - 1.0)) / sn)
 
 
+#: the guard counts as holding the robot back (`CostpController.stop_record`) after binding for this
+#: long, with gaps of at most HOLD_GAP_S
+HELD_BACK_S = 0.5
+HOLD_GAP_S = 0.1
+
+
 class CostpController(LeafSystem):
     """Parameters: the controller section ``config`` (a :class:`ControllerConfig`, default one);
     ``v_max``, the planner's speed limit (m/s), which caps the reference's segment speed unless
@@ -139,9 +145,12 @@ class CostpController(LeafSystem):
         if cfg.clearance_guard:
             # the clearance guard's obstacles (10 per obstacle, the planner's format) and its record:
             # [steps in which it bound, smallest guarded distance seen (m), 1 if it bound in the
-            # last step, the smallest guarded distance of the last step (m)]
+            # last step, the smallest guarded distance of the last step (m), start of the current
+            # hold (s; -1 none), last time it bound (s), the held pair's primitive and obstacle
+            # indices and its distance (m)] -- a hold is binding with gaps of at most HOLD_GAP_S
             self._obstacles = self.DeclareVectorInputPort("obstacles", 10 * n_obstacles)
-            self._guard_index = self.DeclareDiscreteState(np.array([0.0, 10.0, 0.0, 10.0]))
+            self._guard_index = self.DeclareDiscreteState(
+                np.array([0.0, 10.0, 0.0, 10.0, -1.0, -1.0, -1.0, -1.0, 10.0]))
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         ticket = {self.xd_ticket()}
@@ -266,6 +275,13 @@ class CostpController(LeafSystem):
         rec[3] = min(d, 10.0)
         if d < rec[1]:
             rec[1] = d
+        if bound:
+            t = context.get_time()
+            if rec[4] < 0.0 or t - rec[5] > HOLD_GAP_S:
+                rec[4] = t
+            rec[5] = t
+            last = core.guard.last
+            rec[6], rec[7], rec[8] = last["primitive"], last["obstacle"], min(d, 10.0)
 
     def guard_record(self, context) -> Optional[dict]:
         """The clearance guard's record in ``context`` (None when the guard is off): steps in which
@@ -276,6 +292,24 @@ class CostpController(LeafSystem):
         rec = context.get_discrete_state(self._guard_index).get_value()
         return {"bound_steps": int(rec[0]), "bound_s": float(rec[0]) * self.period,
                 "min_distance_m": float(rec[1])}
+
+    def stop_record(self, context) -> Optional[str]:
+        """Why the tray stopped, when it stopped because no contact-free way was left: the clearance
+        guard is holding a part of the robot, the tray or the cup clear of an obstacle, and has
+        been for at least HELD_BACK_S at the time of ``context`` (None otherwise, and without the
+        guard). The robot then holds clear instead of pushing through; this names the part, the
+        obstacle and the distance kept."""
+        if self._obstacles is None:
+            return None
+        rec = context.get_discrete_state(self._guard_index).get_value()
+        t = context.get_time()
+        if rec[4] < 0.0 or t - rec[5] > HOLD_GAP_S or t - rec[4] < HELD_BACK_S:
+            return None
+        names = self.core.guard.prim.names
+        i = int(rec[6])
+        part = names[i] if 0 <= i < len(names) else ("the control sphere" if i >= len(names) else "a part")
+        return (f"no contact-free passage: the clearance guard has held {part} {1000 * rec[8]:.0f} mm "
+                f"from obstacle {int(rec[7])} for {t - rec[4]:.1f} s")
 
     def admittance_joint_velocity(self, x, omega) -> np.ndarray:
         """q̇ = (J_ω N)# ω: the absolute angular velocity ω (3, world) in the nullspace N of
