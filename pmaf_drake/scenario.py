@@ -86,7 +86,7 @@ class SimulationConfig:
     # later, wherever the tray is. true (an extension): when the tray has been at the goal for 1 s
     # (within the tolerance of tray_at_goal), or has moved less than 1 cm in 2 s, or at `duration`.
     # A tray that lags the plan (held back by the clearance guard, say) then gets to finish its path.
-    wait_for_tray: bool = False
+    wait_for_tray: bool = True  # the authors' simulation: false (--options paper)
 
 
 @dataclass

@@ -126,10 +126,10 @@ class ControllerConfig:
     # default: binding for long (a task chattering near a joint limit) it slows the tilt task past
     # its bound (static 1 without hold: 9.7°) and the tray falls centimetres behind; `joint_limit_hold` removes
     # that chatter instead. 0 = off.
-    tray_acceleration_cap: float = 0.0  # m/s² (off by default)
+    tray_acceleration_cap: float = 3.0  # m/s²; the paper: 0 = off (--options paper)
 
     # --- joint limits (set-based per joint; centring primitive s = ½Σ(q - q_c)², ṡ* = -½ κ s) ---
-    joint_limit_margin: float = 0.05  # activation band: fraction of the half range inside each limit
+    joint_limit_margin: float = 0.02  # activation band: fraction of the half range inside each limit (paper set: 0.05)
     joint_limit_hysteresis: float = 0.03  # fraction of the half range
     # Range reduction per joint (7 values, applied to both arms, or 14), fraction of the range.
     # Ablation of §IX-C: [0.12, 0.12, 0.12, 0.12, 0.12, 0.05, 0.12].
@@ -170,8 +170,8 @@ class ControllerConfig:
     # yaw_gain * error, capped at yaw_max_rate) in the nullspace of every task above it: just above
     # the joint-limit centring while that is inactive (`yaw_above_centring`), else the lowest
     # priority. 1/s; 0 = off.
-    yaw_gain: float = 2.0
-    yaw_max_rate: float = 0.5  # rad/s
+    yaw_gain: float = 8.0  # --options paper: 2.0
+    yaw_max_rate: float = 1.0  # rad/s; --options paper: 0.5
     # With the tilt line held below the absolute task (`tilt_line_below_absolute`), the joint-limit
     # centring below it turns the tray about the vertical instead (gen_s0_001: yaw 16° and the tray
     # 5 cm short of the goal). True: while the joint-limit task is below the absolute one, the yaw
@@ -190,7 +190,7 @@ class ControllerConfig:
     # shape of the arms, tray or cup; obstacle) within `clearance_activation` of contact obey
     # ḋ >= -clearance_gain (d - clearance_distance), and keeps the joints inside their limits.
     # Needs the controller's `obstacles` input (the station connects the planner's obstacles).
-    clearance_guard: bool = False
+    clearance_guard: bool = True  # the paper: false (--options paper)
     # also guard the paper's control sphere (the planner's agent_radius about the absolute
     # position), the ball of the authors' success criterion
     clearance_control_sphere: bool = True
@@ -221,7 +221,7 @@ class ControllerConfig:
     # velocity, acceleration and jerk limits (pmaf_drake.robot) and braked ahead of the joint range
     # limits: uniformly where it can (the task directions and priorities kept), per joint where a
     # joint must brake. False = the paper's controller, whose commands exceed the limits.
-    command_limits: bool = False
+    command_limits: bool = True  # the paper: false (--options paper)
     # the shaper's limits as this fraction of the published ones (margin for rounding and the plant)
     command_limit_fraction: float = 0.95
 

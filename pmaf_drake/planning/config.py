@@ -61,7 +61,7 @@ class PlannerConfig:
     # Which obstacles the approach and start gates switch off: 'all' (authors' code) or 'static'
     # (moving obstacles keep their fields: a sphere crossing the goal as the agent arrives is avoided
     # instead of hitting it; docs/paper-map-planner.md).
-    gate: str = "static"
+    gate: str = "approaching"  # the paper: "static" (--options paper)
     # 'approaching' (an extension): within the gates a moving obstacle keeps its fields only while,
     # at its closing speed on the agent, it would reach the agent within gate_time (s); one drifting
     # slowly past the goal then no longer holds the agent in orbit around it (gen_s0_070 times out
@@ -91,8 +91,8 @@ class PlannerConfig:
     # their joint limits the arms can hold the level tray at a point, 1 mid-range, 0 at a limit) read
     # along every rollout. w_reach * sum over the rollout's points of max(0, reach_margin - m(p)), plus
     # reach_penalty for a rollout with any point below reach_margin.
-    w_reach: float = 0.0
-    reach_penalty: float = 0.0
+    w_reach: float = 100.0  # the paper: 0 (--options paper)
+    reach_penalty: float = 1000.0  # the paper: 0
     reach_margin: float = 0.1
     # Planner rate 1/T_c (Hz) and prediction period T_p = prediction_multiple * T_c.
     rate_hz: float = 100.0
@@ -108,7 +108,7 @@ class PlannerConfig:
     # later than the plan did (the lock-step lead: max_lead / v_max = 0.15 s by default; metric
     # plan_lag_mm). d_min (the funnel's clearance) still uses the obstacles where they are. Point-mass
     # mode has no lag (the plan is the robot): leave it 0 there.
-    obstacle_lead_time: float = 0.0
+    obstacle_lead_time: float = 0.15  # the paper: 0 (--options paper)
     # Best-agent switching: off = always agent 0; hysteresis: switch only below factor * current cost.
     switching: bool = True
     switching_hysteresis: float = 0.9
