@@ -271,7 +271,7 @@ def test_controller_system_guard_port_and_errors():
 
     with pytest.raises(ValueError, match="guard_primitives"):  # no shapes to guard
         CostpController(ControllerConfig(clearance_guard=True))
-    plain = CostpController(load_scenario(name="dual_arm_dyn_1").controller)
+    plain = CostpController(load_scenario(name="dual_arm_dyn_1", text="{controller: {clearance_guard: false}}").controller)
     assert not plain.HasInputPort("obstacles")
     sc = load_scenario(name="dual_arm_dyn_1", text="{controller: {clearance_guard: true}}")
     ctrl = CostpController(sc.controller, v_max=sc.planner.v_max,

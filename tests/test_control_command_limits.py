@@ -111,7 +111,7 @@ def test_the_compiled_shaper_equals_the_uncompiled_code():
 
 @pytest.mark.parametrize("limits_on", [True, False])
 def test_the_controller_with_command_limits_reaches_its_goal_with_a_stream_a_panda_accepts(limits_on):
-    core = CostpCore(ControllerConfig(command_limits=limits_on))
+    core = CostpCore(ControllerConfig(command_limits=limits_on, clearance_guard=False))
     p0 = core.absolute_position(START_Q)
     goal = p0 + np.array([0.3, 0.2, -0.2])
     x, logs = run_kinematic_loop(core, START_Q, straight_line_targets(p0, goal), 6000, log_every=1)

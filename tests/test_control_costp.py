@@ -12,6 +12,7 @@ from pmaf_drake.control.costp import ABS, JL, REL, TILT, CostpCore
 from pmaf_drake.robot import Q_MAX, Q_MIN, START_Q
 from pmaf_drake.control.kinematics import DualArmKinematics
 from pmaf_drake.errors import ScenarioError
+from paper_settings import paper_controller
 
 GOAL = np.array([0.5, 0.0, 0.7])
 
@@ -95,7 +96,7 @@ def test_every_mode_keeps_the_tasks_above_each_task_unchanged(resolution, projec
     the directions where J_pa P (P: the tasks above it) has σ² above the damping, and in its weak
     directions disturbed by at most σ times the lower tasks' joint speed; at this configuration
     one direction is weak (σ ≈ 0.016 < √1e-3), so both parts are exercised."""
-    core = CostpCore(ControllerConfig(resolution=resolution, absolute_projector_damping=projector_damping))
+    core = CostpCore(paper_controller(resolution=resolution, absolute_projector_damping=projector_damping))
     x = core.new_state()
     core.initialize(x, START_Q)
     p0 = core.absolute_position(START_Q)
@@ -150,6 +151,16 @@ def test_damped_projector_root_is_exact_above_the_damping_and_continuous_below()
     np.testing.assert_allclose(root(eps2 * (1 - 1e-9))[1], root(eps2 * (1 + 1e-9))[1], atol=1e-8)
 
 
+def _recorded_state(core, x0):
+    """A state recorded before the layout gained ``qdd`` (14 entries just before the reference
+    buffer, the command shaper's last acceleration, unused here): the recorded entries around it."""
+    S = core.layout
+    if x0.size == S.size:
+        return x0.copy()
+    assert x0.size == S.size - 14 and S.qdd.stop == S.ref.lg.start, "unknown recorded layout"
+    return np.concatenate([x0[:S.qdd.start], np.zeros(14), x0[S.qdd.start:]])
+
+
 def test_the_absolute_projector_damping_ends_the_wrist_chatter_of_gen_s0_086():
     """The controller state at t = 4.995 s of gen_s0_086 (full mode, reach-aware cost + lead time +
     approaching gate + tray_acceleration_cap 3, code of d2382e3, exact projector), with the tilt task
@@ -166,10 +177,10 @@ def test_the_absolute_projector_damping_ends_the_wrist_chatter_of_gen_s0_086():
     for backend in backends:
         jumps = {}
         for eps2 in (0.0, 1e-3):
-            core = CostpCore(ControllerConfig(backend=backend, absolute_projector_damping=eps2,
+            core = CostpCore(paper_controller(backend=backend, absolute_projector_damping=eps2,
                                               tray_acceleration_cap=float(data["tray_acceleration_cap"])),
                              v_max=float(data["v_max"]))
-            x = data["x0"].copy()
+            x = _recorded_state(core, data["x0"])
             qd = np.array([core.step(x, r, dm).copy() for r, dm in zip(data["reference"], data["d_min"])])
             jumps[eps2] = np.abs(np.diff(qd, axis=0)).max(axis=1)[20:]  # rad/s per 1 ms step
         assert np.median(jumps[0.0]) > 1.0, backend
@@ -222,7 +233,7 @@ def test_tilt_activates_and_moves_above_tracking_then_returns_below():
     # the authors' order of the satisfied tasks: the joint-limit centring above the tilt drags the
     # tray to the tilt's activation threshold, again and again (with the defaults it stays level,
     # next test)
-    core = CostpCore(ControllerConfig(**authors_inactive_order()))
+    core = CostpCore(paper_controller(**authors_inactive_order()))
     x = core.new_state()
     core.initialize(x, START_Q)
     rec = []
@@ -246,7 +257,7 @@ def test_tray_stays_level_with_the_tilt_line_above_the_centring():
     tilt task never activates; with the authors' [rel, abs, jl, tilt] (or the scalar row in the
     default order) the centring turns it to the activation threshold (3°) and the tasks switch."""
     def run(**kw):
-        core = CostpCore(ControllerConfig(**kw))
+        core = CostpCore(paper_controller(**kw))
         x = core.new_state()
         core.initialize(x, START_Q)
         rec = []
@@ -268,7 +279,7 @@ def test_tilt_line_task_jacobian_against_finite_differences():
     """The line task's rows B^T J_l (B across l0) against central differences of its error B^T l
     along random joint directions that hold the relative pose, away from the start so the line is
     tilted."""
-    core = CostpCore()
+    core = CostpCore(paper_controller())
     x = core.new_state()
     core.initialize(x, START_Q)
     rng = np.random.default_rng(3)
@@ -299,7 +310,7 @@ def test_tilt_line_task_jacobian_against_finite_differences():
 def test_tilt_stays_inside_its_set_while_dragged_outward():
     """The centring self-motion drags the tray tilt outward (without a tilt task it leaves the
     5° set within a second); with the set-based tilt task it stays inside."""
-    cfg_off = ControllerConfig(switching=False, fixed_order=["rel", "abs", "jl"])
+    cfg_off = paper_controller(switching=False, fixed_order=["rel", "abs", "jl"])
     core = CostpCore(cfg_off)
     x = core.new_state()
     core.initialize(x, START_Q)
@@ -307,7 +318,7 @@ def test_tilt_stays_inside_its_set_while_dragged_outward():
     target = _line(core.absolute_position(START_Q), GOAL)
     _drive(core, x, 1000, target, record=rec)
     assert max(r[1] for r in rec) > math.radians(8.0)
-    core = CostpCore(ControllerConfig())
+    core = CostpCore(paper_controller())
     x = core.new_state()
     core.initialize(x, START_Q)
     rec = []
@@ -321,7 +332,7 @@ def test_blended_velocity_is_continuous_across_switches():
         kw = {} if defaults else dict(max_tray_acceleration=0.0, tray_acceleration_cap=0.0)
         # the authors' order of the satisfied tasks, whose centring drags the tilt to its
         # activation threshold: switches on the straight line
-        core = CostpCore(ControllerConfig(blend_time=blend_time, **kw, **authors_inactive_order()))
+        core = CostpCore(paper_controller(blend_time=blend_time, **kw, **authors_inactive_order()))
         x = core.new_state()
         core.initialize(x, START_Q)
         rec = []
@@ -354,7 +365,7 @@ def test_tray_acceleration_limit(backend):
 
     def drive(a_max, cap):
         # the authors' order of the satisfied tasks: tilt switches on the straight line
-        core = CostpCore(ControllerConfig(backend=backend, max_tray_acceleration=a_max,
+        core = CostpCore(paper_controller(backend=backend, max_tray_acceleration=a_max,
                                           tray_acceleration_cap=cap, **authors_inactive_order()))
         S = core.layout
         x = core.new_state()
@@ -392,7 +403,7 @@ def test_tray_acceleration_limit(backend):
 
 
 def test_fixed_order_never_switches():
-    cfg = ControllerConfig(switching=False, fixed_order=["rel", "jl", "abs", "tilt"])
+    cfg = paper_controller(switching=False, fixed_order=["rel", "jl", "abs", "tilt"])
     core = CostpCore(cfg)
     x = core.new_state()
     core.initialize(x, START_Q)
@@ -408,7 +419,7 @@ def test_joint_limits_are_set_based_and_respected():
     inside its (reduced) limit."""
     q_max = Q_MAX.copy()
     q_max[5] = START_Q[5] + 0.25
-    core = CostpCore(ControllerConfig(joint_limit_gain=1.0), q_min=Q_MIN, q_max=q_max)
+    core = CostpCore(paper_controller(joint_limit_gain=1.0), q_min=Q_MIN, q_max=q_max)
     x = core.new_state()
     core.initialize(x, START_Q)
     jl_active = []
@@ -433,7 +444,7 @@ def test_joint_limit_band_sets_where_the_task_activates():
     for margin in (0.05, 0.02):
         q_max = Q_MAX.copy()
         q_max[5] = START_Q[5] + 0.25
-        core = CostpCore(ControllerConfig(joint_limit_gain=1.0, joint_limit_margin=margin),
+        core = CostpCore(paper_controller(joint_limit_gain=1.0, joint_limit_margin=margin),
                          q_min=Q_MIN, q_max=q_max)
         x = core.new_state()
         core.initialize(x, START_Q)
@@ -463,7 +474,7 @@ def test_joint_limit_hold_slows_the_centring_only_while_above_the_funnel(hold):
     hold (the authors' code) it acts fully in both."""
     q_max = Q_MAX.copy()
     q_max[5] = START_Q[5] + 0.25
-    core = CostpCore(ControllerConfig(joint_limit_gain=1.0, joint_limit_hold=hold), q_min=Q_MIN,
+    core = CostpCore(paper_controller(joint_limit_gain=1.0, joint_limit_hold=hold), q_min=Q_MIN,
                      q_max=q_max)
     x = core.new_state()
     core.initialize(x, START_Q)
@@ -485,7 +496,7 @@ def test_joint_limit_hold_slows_the_centring_only_while_above_the_funnel(hold):
     below = [REL, ABS, JL, TILT]  # inactive: below it
     qd_above = core.mode_velocity(L, above, blocked)
     if hold:
-        centring = CostpCore(ControllerConfig(joint_limit_gain=1.0, joint_limit_hold=False),
+        centring = CostpCore(paper_controller(joint_limit_gain=1.0, joint_limit_hold=False),
                              q_min=Q_MIN, q_max=q_max)  # the authors' full centring
         np.testing.assert_allclose(qd_above, centring.mode_velocity(slow, above, blocked), atol=1e-12)
         assert np.abs(qd_above - core.mode_velocity(no_centring, above, blocked)).max() > 1e-9
@@ -499,7 +510,7 @@ def test_joint_limit_hold_slows_the_centring_only_while_above_the_funnel(hold):
 
 
 def test_reduced_joint_ranges():
-    core = CostpCore(ControllerConfig(joint_range_reduction=[0.12, 0.12, 0.12, 0.12, 0.12, 0.05, 0.12]))
+    core = CostpCore(paper_controller(joint_range_reduction=[0.12, 0.12, 0.12, 0.12, 0.12, 0.05, 0.12]))
     mid = 0.5 * (Q_MIN + Q_MAX)
     half = 0.5 * (Q_MAX - Q_MIN)
     np.testing.assert_allclose(core.q_max[:7] - mid, half * [0.88, 0.88, 0.88, 0.88, 0.88, 0.95, 0.88])
@@ -513,7 +524,7 @@ def test_reduced_joint_ranges():
 @pytest.mark.parametrize("a_max", [2.0, 0.0])
 def test_kinematic_closed_loop_straight_line(a_max):
     """Defaults (tray acceleration limit 2 m/s²) and the limit off (the paper's controller)."""
-    core = CostpCore(ControllerConfig(max_tray_acceleration=a_max))
+    core = CostpCore(paper_controller(max_tray_acceleration=a_max))
     x = core.new_state()
     core.initialize(x, START_Q)
     p0 = core.absolute_position(START_Q)
@@ -558,7 +569,7 @@ def _hand_line_yaw(kin, q):
 
 
 def test_yaw_jacobian_matches_finite_differences():
-    core = CostpCore(ControllerConfig(backend="numpy"))
+    core = CostpCore(paper_controller(backend="numpy"))
     x = core.new_state()
     core.initialize(x, START_Q)
     p0 = core.absolute_position(START_Q)
@@ -577,8 +588,8 @@ def test_yaw_jacobian_matches_finite_differences():
 
 @pytest.mark.parametrize("resolution,yaw_up", [("recursive", False), ("recursive", True), ("paper", False)])
 def test_yaw_task_leaves_every_task_above_unchanged(resolution, yaw_up):
-    on = CostpCore(ControllerConfig(resolution=resolution, backend="numpy", yaw_above_centring=yaw_up))
-    off = CostpCore(ControllerConfig(resolution=resolution, backend="numpy", yaw_gain=0.0))
+    on = CostpCore(paper_controller(resolution=resolution, backend="numpy", yaw_above_centring=yaw_up))
+    off = CostpCore(paper_controller(resolution=resolution, backend="numpy", yaw_gain=0.0))
     x = on.new_state()
     on.initialize(x, START_Q)
     p0 = on.absolute_position(START_Q)
@@ -619,7 +630,7 @@ def test_yaw_task_keeps_the_tray_yaw_through_a_detour():
     the centring (1.8°), and the goal is reached."""
     result = {}
     for gain, up in ((0.0, False), (2.0, False), (2.0, True)):
-        core = CostpCore(ControllerConfig(yaw_gain=gain, yaw_above_centring=up))
+        core = CostpCore(paper_controller(yaw_gain=gain, yaw_above_centring=up))
         x = core.new_state()
         core.initialize(x, START_Q)
         p0 = core.absolute_position(START_Q)
@@ -675,12 +686,12 @@ v_max: 0.3
     ]
     for kwargs, field in bad:
         with pytest.raises(ScenarioError) as info:
-            ControllerConfig(**kwargs).validate("controller")
+            paper_controller(**kwargs).validate("controller")
         assert info.value.field == field
 
 
 def test_step_rejects_bad_inputs():
-    core = CostpCore()
+    core = CostpCore(paper_controller())
     x = core.new_state()
     with pytest.raises(ValueError, match="not initialised"):
         core.step(x, np.zeros(3), 1.0)
@@ -704,7 +715,7 @@ def test_commanded_joint_accelerations_are_reported_against_the_panda_limits(bac
     bound = np.r_[QDD_MAX, QDD_MAX] * 1e-3
     peaks = {}
     for name, kw in (("authors", authors_inactive_order()), ("defaults", {})):
-        core = CostpCore(ControllerConfig(backend=backend, **kw))
+        core = CostpCore(paper_controller(backend=backend, **kw))
         S = core.layout
         x = core.new_state()
         core.initialize(x, START_Q)

@@ -14,6 +14,7 @@ from pmaf_drake.sim.kinematic_loop import straight_line_targets
 from pmaf_drake.robot import Q_MAX, Q_MIN, START_Q
 from pmaf_drake.control.kinematics import DualArmKinematics
 from pmaf_drake.errors import ScenarioError
+from paper_settings import paper_controller
 
 assert kn.HAVE_NUMBA, "numba is a dependency of pmaf-drake (pyproject.toml)"
 
@@ -50,7 +51,7 @@ def test_inverse_eigen_and_projector_match_numpy():
 
 
 def test_compiled_kinematics_matches_numpy():
-    core = CostpCore(ControllerConfig(backend="numba"))
+    core = CostpCore(paper_controller(backend="numba"))
     M, D, bases = core._kargs[3:6]
     kin = DualArmKinematics()
     rng = np.random.default_rng(7)
@@ -72,8 +73,8 @@ def test_compiled_kinematics_matches_numpy():
 # ----------------------------------------------------------------------------------------------
 
 def _pair(q_max=None, **kw):
-    a = CostpCore(ControllerConfig(backend="numpy", **kw), q_max=q_max)
-    b = CostpCore(ControllerConfig(backend="numba", **kw), q_max=q_max)
+    a = CostpCore(paper_controller(backend="numpy", **kw), q_max=q_max)
+    b = CostpCore(paper_controller(backend="numba", **kw), q_max=q_max)
     assert a.backend == "numpy" and b.backend == "numba"
     xa, xb = a.new_state(), b.new_state()
     a.initialize(xa, START_Q)
@@ -179,18 +180,18 @@ def test_last_step_quantities_are_available_with_the_compiled_step():
 
 
 def test_backend_selection_and_validation():
-    assert CostpCore(ControllerConfig()).backend == "numba"  # auto, numba installed
-    assert CostpCore(ControllerConfig(resolution="paper")).backend == "numpy"  # not covered: numpy
-    assert CostpCore(ControllerConfig(backend="numpy")).backend == "numpy"
+    assert CostpCore(paper_controller()).backend == "numba"  # auto, numba installed
+    assert CostpCore(paper_controller(resolution="paper")).backend == "numpy"  # not covered: numpy
+    assert CostpCore(paper_controller(backend="numpy")).backend == "numpy"
     for kwargs in (dict(backend="fortran"), dict(backend="numba", resolution="paper"),
                    dict(backend="numba", singular_value_task=True)):
         with pytest.raises(ScenarioError) as info:
-            ControllerConfig(**kwargs).validate("controller")
+            paper_controller(**kwargs).validate("controller")
         assert info.value.field == "controller.backend"
 
 
 def test_compiled_step_rejects_a_state_of_the_wrong_size():
-    core = CostpCore(ControllerConfig(backend="numba"))
+    core = CostpCore(paper_controller(backend="numba"))
     x = core.new_state()
     core.initialize(x, START_Q)
     with pytest.raises(ValueError, match="size"):

@@ -7,6 +7,7 @@ from pmaf_drake.control.config import ControllerConfig
 from pmaf_drake.control.costp import CostpCore
 from pmaf_drake.robot import START_Q
 from pmaf_drake.control.reference import ReferenceLayout, reference_initialize, reference_step
+from paper_settings import paper_controller
 
 T, TP, VMAX, RAMP = 0.001, 0.01, 0.2, 0.05
 
@@ -78,7 +79,7 @@ def test_feed_forward_moves_the_absolute_point_at_the_reference_velocity():
     alone apart from its own correction."""
     # (tiny damping: the start pose is close to a cooperative singularity, σ ≈ 0.02, where the
     # default λ = 0.01 bends the direction and the feedback has to correct it)
-    core = CostpCore(ControllerConfig(switching=False, fixed_order=["rel", "abs"], absolute_damping=1e-8))
+    core = CostpCore(paper_controller(switching=False, fixed_order=["rel", "abs"], absolute_damping=1e-8))
     x = core.new_state()
     core.initialize(x, START_Q)
     p0 = core.absolute_position(START_Q)

@@ -12,6 +12,7 @@ from pmaf_drake.control.config import ControllerConfig
 from pmaf_drake.control.costp import CostpCore
 from pmaf_drake.robot import Q_MAX, Q_MIN, START_Q
 from pmaf_drake.control.kinematics import DualArmKinematics
+from paper_settings import paper_controller
 
 
 @pytest.fixture(scope="module")
@@ -82,7 +83,7 @@ def test_relative_jacobian_finite_differences_and_dq_nullspace(kin, q):
     assert N.shape[1] == 8
     assert np.abs(J @ N).max() < 1e-9
     # the world-frame block used in the 1 kHz path has the same nullspace
-    core = CostpCore()
+    core = CostpCore(paper_controller())
     x = core.new_state()
     core.initialize(x, q)
     kin2 = core.kin
@@ -94,7 +95,7 @@ def test_relative_jacobian_finite_differences_and_dq_nullspace(kin, q):
 
 
 def test_relative_error_points_toward_start_pose(kin):
-    core = CostpCore()
+    core = CostpCore(paper_controller())
     x = core.new_state()
     core.initialize(x, START_Q)
     rng = np.random.default_rng(0)
@@ -115,7 +116,7 @@ def test_tilt_line_and_gradient(q):
     dual-quaternion CDTS (pmaf_drake.cdts picks the other square root of x_r, an absolute frame
     turned by a constant rotation, which leaves the angle unchanged); J_f is the gradient of
     f = |l - l0|² with the exact x_r^{1/2} along every motion that keeps the relative pose."""
-    core = CostpCore()
+    core = CostpCore(paper_controller())
     x = core.new_state()
     core.initialize(x, q)
     c0 = cdts.evaluate_cdts(q)
@@ -167,7 +168,7 @@ def test_joint_limit_primitive_gradient():
 
 
 def test_funnel_radius_tied_to_dmin():
-    c = ControllerConfig()
+    c = paper_controller()
     f = lambda d: tk.funnel_radius(d, c.funnel_radius_min, c.funnel_radius_max, c.funnel_dmin_near,
                                    c.funnel_dmin_far)
     assert f(0.0) == c.funnel_radius_min

@@ -10,6 +10,7 @@ from pmaf_drake.control.costp import ACTIVATION_SIZE
 from pmaf_drake.robot import START_Q
 from pmaf_drake.errors import SensorError
 from pmaf_drake.systems.controller import CostpController
+from paper_settings import paper_controller
 
 P0 = np.array([-0.75697312, 0.00630046, 0.61847404])
 
@@ -25,7 +26,7 @@ def _fixed(system, q=START_Q, ref=None, d_min=1.0):
 
 
 def test_ports_and_initialization():
-    c = CostpController()
+    c = CostpController(paper_controller())
     names_in = [c.get_input_port(i).get_name() for i in range(c.num_input_ports())]
     names_out = [c.get_output_port(i).get_name() for i in range(c.num_output_ports())]
     assert names_in == ["left_state", "right_state", "reference", "d_min", "tilt_enabled",
@@ -47,7 +48,7 @@ def test_ports_and_initialization():
 
 
 def test_discrete_updates_move_toward_the_reference():
-    c = CostpController()
+    c = CostpController(paper_controller())
     ctx = _fixed(c)
     sim = Simulator(c, ctx)
     sim.Initialize()
@@ -77,7 +78,7 @@ def test_discrete_updates_move_toward_the_reference():
 
 
 def test_forced_update_matches_the_core_step():
-    c = CostpController(ControllerConfig())
+    c = CostpController(paper_controller())
     ctx = _fixed(c)
     c.initialize_context(ctx)
     x0 = ctx.get_discrete_state(0).get_value().copy()
@@ -89,7 +90,7 @@ def test_forced_update_matches_the_core_step():
 
 
 def test_bad_inputs_are_reported():
-    c = CostpController()
+    c = CostpController(paper_controller())
     ctx = _fixed(c, ref=np.r_[np.nan, 0.0, 0.0, np.zeros(3)])
     c.initialize_context(ctx)
     with pytest.raises(SensorError, match="reference"):
@@ -105,10 +106,14 @@ def test_bad_inputs_are_reported():
 
 def test_built_from_a_scenario_uses_its_settings():
     from pmaf_drake.scenario import load_scenario
+    from pmaf_drake.scene import guard_primitives
 
     sc = load_scenario("dual_arm_static_1", text="{planner: {v_max: 0.15}}")
     sc.controller.tilt_bound_deg = 4.0
-    c = CostpController(sc.controller, v_max=sc.planner.v_max)
+    c = CostpController(sc.controller, v_max=sc.planner.v_max,
+                        guard_primitives=guard_primitives(sc.robot, sc.controller, sc.planner.agent_radius),
+                        n_obstacles=len(sc.obstacles))
+    assert c.core.guard is not None and c.core.limits is not None  # the shipped defaults
     assert c.core.cfg.tilt_bound_deg == 4.0
     assert c.core.v_max == pytest.approx(sc.planner.v_max)
 
@@ -143,7 +148,7 @@ def test_outputs_after_updates_against_independent_kinematics(backend):
     equal the dual-quaternion CDTS of the commanded joints, and the two backends agree."""
     outs = {}
     for be in ("numpy", backend):
-        c = CostpController(ControllerConfig(backend=be))
+        c = CostpController(paper_controller(backend=be))
         assert c.core.backend == be
         ctx = _fixed(c)
         sim = Simulator(c, ctx)

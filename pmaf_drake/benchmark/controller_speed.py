@@ -109,8 +109,27 @@ def build(duration_hint=None, qp=True, config: ControllerConfig | None = None):
     builder.Connect(gravity.GetOutputPort("right_actuation"), plant.get_actuation_input_port(scene.right))
     cfg = config or ControllerConfig()
     ctrl_cls = QpShadowController if qp else CostpController
-    controller = builder.AddNamedSystem("controller", ctrl_cls(cfg))
+    guard = {}
+    if cfg.clearance_guard:
+        from pmaf_drake.planning.config import PlannerConfig
+        from pmaf_drake.scenario import RobotConfig
+        from pmaf_drake.scene import guard_primitives
+
+        guard = {"guard_primitives": guard_primitives(RobotConfig(), cfg, PlannerConfig().agent_radius),
+                 "n_obstacles": 1}
+    controller = builder.AddNamedSystem("controller", ctrl_cls(cfg, **guard))
     p0 = controller.core.absolute_position(START_Q)
+    if guard:
+        # one obstacle beside the path, inside the guard's activation distance of the tray and the
+        # arms for most of the way: the guard computes its pairs every step, as in a scene
+        from pydrake.systems.primitives import ConstantVectorSource
+
+        from pmaf_drake.interfaces import pack_obstacles
+
+        centre = 0.5 * (p0 + np.asarray(GOAL)) + np.array([0.0, 0.0, 0.35])
+        obstacles = builder.AddNamedSystem("obstacles", ConstantVectorSource(
+            pack_obstacles([centre], [[0.1, 0.1, 0.1]], [np.zeros(3)])))
+        builder.Connect(obstacles.get_output_port(), controller.GetInputPort("obstacles"))
     ref = builder.AddNamedSystem("reference", StraightLineReference(p0, GOAL))
     builder.Connect(ref.GetOutputPort("reference"), controller.GetInputPort("reference"))
     builder.Connect(ref.GetOutputPort("d_min"), controller.GetInputPort("d_min"))

@@ -122,10 +122,10 @@ class ControllerConfig:
     max_tray_acceleration: float = 2.0  # m/s²
     # Optional hard cap on the commanded tray acceleration ‖J_a,p Δq̇‖/T whatever its source (a task
     # above the absolute one switching): the change of q̇ below the relative pose is scaled down
-    # (b = u_rel + P_rel q̇_prev, q̇ <- b + s (q̇ - b)), the relative task is never slowed. Off by
-    # default: binding for long (a task chattering near a joint limit) it slows the tilt task past
-    # its bound (static 1 without hold: 9.7°) and the tray falls centimetres behind; `joint_limit_hold` removes
-    # that chatter instead. 0 = off.
+    # (b = u_rel + P_rel q̇_prev, q̇ <- b + s (q̇ - b)), the relative task is never slowed. It keeps
+    # the cup on where a task switch would jerk the tray; binding for long (a task chattering near a
+    # joint limit) it would slow the tilt task past its bound, which `joint_limit_hold` prevents by
+    # removing that chatter. 0 = off (the paper).
     tray_acceleration_cap: float = 3.0  # m/s²; the paper: 0 = off (--options paper)
 
     # --- joint limits (set-based per joint; centring primitive s = ½Σ(q - q_c)², ṡ* = -½ κ s) ---
@@ -161,7 +161,7 @@ class ControllerConfig:
     # Last-resort clamp of the commanded joints at the (reduced) limits.
     clamp_joints: bool = True
 
-    # --- tray yaw (choice of this re-implementation; off = the paper's task set) ---
+    # --- tray yaw (choice of this re-implementation; 0 = the paper's task set) ---
     # The paper's tasks leave the tray's rotation about the vertical free (relative pose, absolute
     # position, tilt line): it is self-motion, and the joint-limit centring and the tasks' damped
     # inverses turn the tray about z during a detour (gen_s0_001: 91° -> 55°). A yawed tray moves
@@ -184,8 +184,8 @@ class ControllerConfig:
     yaw_above_centring: bool = False
     yaw_damping: float = 0.01
 
-    # --- whole-body clearance guard (extension; off = the paper, which guards only the control
-    # point's 5 cm ball) --- control/clearance.py: after the task-priority step the smallest change
+    # --- whole-body clearance guard (extension, on by default; off = the paper, which guards only
+    # the control point's 5 cm ball) --- control/clearance.py: after the task-priority step the smallest change
     # of q̇ that keeps the relative pose and the tray's tilt rates makes every pair of (collision
     # shape of the arms, tray or cup; obstacle) within `clearance_activation` of contact obey
     # ḋ >= -clearance_gain (d - clearance_distance), and keeps the joints inside their limits.
