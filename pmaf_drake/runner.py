@@ -144,7 +144,7 @@ def _run_full(scenario, meshcat, output_dir, graphviz_file, plots, kinematic: bo
         state["t_done"] = None
 
     def monitor(root_context):
-        if planner is None:
+        if planner is None or not scenario.simulation.stop_at_goal:
             return EventStatus.Succeeded()
         t = root_context.get_time()
         if slac is not None:

@@ -87,6 +87,9 @@ class SimulationConfig:
     # (within the tolerance of tray_at_goal), or has moved less than 1 cm in 2 s, or at `duration`.
     # A tray that lags the plan (held back by the clearance guard, say) then gets to finish its path.
     wait_for_tray: bool = True  # the authors' simulation: false (--options paper)
+    # false: the run lasts `duration` whatever the planner and the tray do (a robot holding its pose
+    # while obstacles move about it, say); true: it ends by the rules above.
+    stop_at_goal: bool = True
 
 
 @dataclass
@@ -554,6 +557,8 @@ def validate_scenario(s: Scenario) -> None:
     if s.simulation.contact_model not in ("hydroelastic_with_fallback", "point"):
         raise ScenarioError("simulation.contact_model",
                             f"must be hydroelastic_with_fallback or point, got '{s.simulation.contact_model}'")
+    if not isinstance(s.simulation.stop_at_goal, bool):
+        raise ScenarioError("simulation.stop_at_goal", f"must be true or false, got {s.simulation.stop_at_goal!r}")
     if not isinstance(s.simulation.wait_for_tray, bool):
         raise ScenarioError("simulation.wait_for_tray", f"must be true or false, got {s.simulation.wait_for_tray!r}")
     if s.simulation.cup_contact not in ("feet", "hydroelastic"):

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from pmaf_drake.runner import run
-from pmaf_drake.scenario import load_scenario
+from pmaf_drake.scenario import load_scenario, overlay_text
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -31,7 +31,9 @@ def _check_paper_success(m):
 
 @pytest.mark.parametrize("name", ["dual_arm_dyn_1", "dual_arm_static_1"])
 def test_full_loop_succeeds(name, tmp_path):
-    m = run(load_scenario(name=name), mode="full", output_dir=tmp_path, plots=False).metrics
+    """With the paper's settings (`--options paper`) the paper's criterion holds end to end."""
+    m = run(load_scenario(name=name, text=overlay_text("paper")), mode="full", output_dir=tmp_path,
+            plots=False).metrics
     _check_paper_success(m)
     assert m["planner"] == "cfp"
     assert m["timing"]["controller_step_us"]["median"] > 0
@@ -116,7 +118,7 @@ def test_point_mass_mode_through_the_cli(tmp_path):
 def test_a_generated_scene_keeps_its_cup_with_the_damped_absolute_projector(tmp_path):
     """gen_s0_086 (generator seed 0, scene 86, the benchmark's run seed) in full mode with the four
     options of the best full-mode Table III row. With the exact absolute projector
-    (`absolute_projector_damping: 0`, the behaviour before 2026-12-21) the tilt task went above the
+    (`absolute_projector_damping: 0`) the tilt task went above the
     absolute one next to an algorithmic singularity at 4.2 s, the wrists chattered at 500 Hz and the
     cup slid 22 mm (lost); with the damped projector (the default) it stays within a few mm."""
     from pmaf_drake.benchmark.generator import generate_scene
@@ -124,8 +126,9 @@ def test_a_generated_scene_keeps_its_cup_with_the_damped_absolute_projector(tmp_
 
     f = tmp_path / "gen_s0_086.yaml"
     f.write_text(scenario_to_yaml(generate_scene(0, 86)))
-    sc = load_scenario(file=f, text="{seed: 1826001726, planner: {reach_penalty: 1000, w_reach: 100, "
-                       "obstacle_lead_time: 0.15, gate: approaching}, controller: {tray_acceleration_cap: 3.0}}")
+    sc = load_scenario(file=f, text=overlay_text("paper", "{seed: 1826001726, planner: {reach_penalty: 1000, "
+                       "w_reach: 100, obstacle_lead_time: 0.15, gate: approaching}, "
+                       "controller: {tray_acceleration_cap: 3.0}}"))
     m = run(sc, mode="full", plots=False).metrics
     assert m["cup_on_tray"] and m["max_cup_shift_mm"] < 5.0, m["max_cup_shift_mm"]
     assert m["success"] and m["tray_at_goal"], m["failure_reason"]
@@ -141,9 +144,9 @@ def test_the_control_sphere_guard_keeps_a_lagging_tray_out_of_the_obstacle(tmp_p
 
     f = tmp_path / "gen_s1_084.yaml"
     f.write_text(scenario_to_yaml(generate_scene(1, 84)))
-    five = run(load_scenario(file=f, text=overlay_text("five_options")), mode="full", plots=False).metrics
+    five = run(load_scenario(file=f, text=overlay_text("paper,five_options")), mode="full", plots=False).metrics
     assert five["control_point_clearance_m"] < -0.05 and not five["success"]
-    six = run(load_scenario(file=f, text=overlay_text("six_options")), mode="full", plots=False).metrics
+    six = run(load_scenario(file=f, text=overlay_text("paper,six_options")), mode="full", plots=False).metrics
     g = six["clearance_guard"]
     assert g["bound_s"] > 0.1                              # it acted
     assert six["control_point_clearance_m"] > 0.0          # the plant's tray, not the guard's model
