@@ -87,7 +87,9 @@ def test_a_non_finite_command_is_a_sensor_error(arms):
 
 
 def test_kinematic_mode_runs_the_paper_setting_end_to_end(tmp_path):
-    sc = load_scenario(name="dual_arm_static_1")
+    from pmaf_drake.scenario import overlay_text
+
+    sc = load_scenario(name="dual_arm_static_1", text=overlay_text("paper"))
     res = run(sc, mode="kinematic", output_dir=tmp_path, plots=False)
     m = res.metrics
     assert m["mode"] == "kinematic"

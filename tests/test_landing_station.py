@@ -8,6 +8,7 @@ from pmaf_drake.control.costp import CostpCore
 from pmaf_drake.robot import START_Q
 from pmaf_drake.control.kinematics import DualArmKinematics
 from pmaf_drake.systems.controller import CostpController
+from paper_settings import paper_controller
 
 P0 = np.array([-0.75697312, 0.00630046, 0.61847404])
 REF = np.r_[P0 + [0.02, 0.0, -0.01], np.zeros(3)]
@@ -37,9 +38,9 @@ def test_unconnected_landing_inputs_behave_as_the_bare_core():
     """Unconnected tilt_enabled / admittance_omega = tilt on, no admittance: the system's state
     is bit-identical to stepping a CostpCore directly; tilt_enabled = 1 with an admittance
     velocity changes nothing either (the admittance acts only while the tilt task is off)."""
-    c1 = CostpController()
+    c1 = CostpController(paper_controller())
     x_unconnected = _run(c1, _fixed(c1), 0.3)
-    c2 = CostpController()
+    c2 = CostpController(paper_controller())
     x_tilt_on = _run(c2, _fixed(c2, tilt=1.0, adm=np.array([0.1, 0.2, 0.3])), 0.3)
     core = CostpCore()
     x = core.new_state()
@@ -71,7 +72,7 @@ def test_admittance_rotates_in_the_nullspace_of_relative_pose_and_absolute_posit
     omega = np.array([0.0, 0.1, 0.0])
     pa_start = _abs_and_rel(START_Q)[0]
     for with_admittance in (False, True):
-        c = CostpController()
+        c = CostpController(paper_controller())
         ctx = _fixed(c, tilt=0.0, adm=np.zeros(3))
         c.GetInputPort("reference").FixValue(ctx, np.r_[pa_start, np.zeros(3)])
         sim = Simulator(c, ctx)
@@ -174,7 +175,7 @@ def test_direct_reference_tracks_without_interpolation_and_holds_the_orientation
     target = pa0 + np.array([0.01, 0.0, -0.005])
     results = {}
     for direct in (False, True):
-        c = CostpController()
+        c = CostpController(paper_controller())
         ctx = _fixed(c, tilt=1.0)
         c.GetInputPort("reference").FixValue(ctx, np.r_[target, np.zeros(3)])
         if direct:
