@@ -42,7 +42,7 @@ def test_unconnected_landing_inputs_behave_as_the_bare_core():
     x_unconnected = _run(c1, _fixed(c1), 0.3)
     c2 = CostpController(paper_controller())
     x_tilt_on = _run(c2, _fixed(c2, tilt=1.0, adm=np.array([0.1, 0.2, 0.3])), 0.3)
-    core = CostpCore()
+    core = CostpCore(paper_controller())
     x = core.new_state()
     core.initialize(x, START_Q)
     for _ in range(300):  # updates at t = 0, 1 ms, ..., 0.299 s
