@@ -8,7 +8,9 @@ used on it: ``task_activations``, ``tracking_error`` (filtered goal − absolute
 """
 from __future__ import annotations
 
+
 import argparse
+import dataclasses
 import json
 import math
 from typing import Callable
@@ -95,8 +97,9 @@ def run_along_path(config, q0, points, speed: float = 0.2, settle_s: float = 5.0
 
 
 def straight_line_metrics(config=None, goal=(0.5, 0.0, 0.7), duration: float = 9.5) -> dict:
-    """Worst-case numbers of the kinematic loop on the straight line from the start pose."""
-    core = CostpCore(config)
+    """Worst-case numbers of the kinematic loop on the straight line from the start pose (no
+    obstacles: the clearance guard, if ``config`` has it, has nothing to guard and is left out)."""
+    core = CostpCore(dataclasses.replace(config or ControllerConfig(), clearance_guard=False))
     x = core.new_state()
     core.initialize(x, START_Q)
     S = core.layout
