@@ -8,7 +8,6 @@ used on it: ``task_activations``, ``tracking_error`` (filtered goal − absolute
 """
 from __future__ import annotations
 
-
 import argparse
 import dataclasses
 import json
