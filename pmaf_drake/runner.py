@@ -145,7 +145,7 @@ def _run_full(scenario, meshcat, output_dir, graphviz_file, plots, kinematic: bo
         state["t_done"] = None
 
     def monitor(root_context):
-        if planner is None:
+        if planner is None or not scenario.simulation.stop_at_goal:
             return EventStatus.Succeeded()
         t = root_context.get_time()
         if slac is not None:
@@ -418,6 +418,7 @@ def full_metrics(scenario, station, context, logs, wall_time, cpu_time=None) -> 
         m["joint_acceleration_over_limit_s"] = float(xc[S.qdd_over]) * ctrl.period
         guard = ctrl.guard_record(ctrl.GetMyContextFromRoot(context))
         if guard is not None:
+            guard["stop"] = ctrl.stop_record(ctrl.GetMyContextFromRoot(context))
             m["clearance_guard"] = guard
     limits = station.systems.get("command_limits")
     if limits is not None:

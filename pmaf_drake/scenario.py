@@ -87,11 +87,14 @@ class SimulationConfig:
     # has moved less than 1 cm in 2 s (it clearly will not arrive), or at `duration`; a tray that lags
     # the plan (held back by the clearance guard, say) gets to finish its path. false (the authors'
     # simulation): 1 s later, wherever the tray is.
-    wait_for_tray: bool = True
+    wait_for_tray: bool = True  # --options paper: false
     # Full mode: a momentum observer (docs/wrench.md) watches the arms' external wrench through the
     # whole run; metrics.json's `unexpected_contact` reports a contact before the landing (time, body,
     # peak force). Costs about three mass-matrix evaluations per arm and plant step.
     contact_observer: bool = False
+    # false: the run lasts `duration` whatever the planner and the tray do (a robot holding its pose
+    # while obstacles move about it, say); true: it ends by the rules above.
+    stop_at_goal: bool = True
 
 
 @dataclass
@@ -611,6 +614,8 @@ def validate_scenario(s: Scenario) -> None:
     if s.simulation.contact_model not in ("hydroelastic_with_fallback", "point"):
         raise ScenarioError("simulation.contact_model",
                             f"must be hydroelastic_with_fallback or point, got '{s.simulation.contact_model}'")
+    if not isinstance(s.simulation.stop_at_goal, bool):
+        raise ScenarioError("simulation.stop_at_goal", f"must be true or false, got {s.simulation.stop_at_goal!r}")
     if not isinstance(s.simulation.wait_for_tray, bool):
         raise ScenarioError("simulation.wait_for_tray", f"must be true or false, got {s.simulation.wait_for_tray!r}")
     if s.simulation.cup_contact not in ("feet", "hydroelastic"):

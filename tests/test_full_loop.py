@@ -13,7 +13,7 @@ import pytest
 
 from pmaf_drake.runner import run
 from pmaf_drake.control.config import ControllerConfig
-from pmaf_drake.scenario import load_scenario
+from pmaf_drake.scenario import load_scenario, overlay_text
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -32,7 +32,9 @@ def _check_paper_success(m):
 
 @pytest.mark.parametrize("name", ["dual_arm_dyn_1", "dual_arm_static_1"])
 def test_full_loop_succeeds(name, tmp_path):
-    m = run(load_scenario(name=name), mode="full", output_dir=tmp_path, plots=False).metrics
+    """With the paper's settings (`--options paper`) the paper's criterion holds end to end."""
+    m = run(load_scenario(name=name, text=overlay_text("paper")), mode="full", output_dir=tmp_path,
+            plots=False).metrics
     _check_paper_success(m)
     assert m["planner"] == "cfp"
     # every 1 kHz controller step of the run was timed
@@ -84,7 +86,9 @@ def test_static_1_along_its_controller_route_touches_nothing(tmp_path):
     inside its range, and nothing of the robot, tray or cup touches."""
     m = run(load_scenario(name="dual_arm_static_1_carry"), mode="full", output_dir=tmp_path, plots=False).metrics
     assert m["collision"] is False and m["contacts"] == {}
-    assert m["min_clearance_m"] > 0.005                   # SceneGraph's distance (the search kept 1 cm)
+    # SceneGraph's distance: nothing touches (the search kept 1 cm for the paper's commands; the
+    # command shaped to the Panda's limits follows the route a few mm off it)
+    assert m["min_clearance_m"] > 0.0
     assert m["control_point_clearance_m"] > 0.0
     assert m["paper_success"] and m["tray_at_goal"] and m["final_goal_error_m"] < 0.02
     assert m["cup_on_tray"] and m["tray_held"] and not m["joint_limit_violation"]
@@ -132,8 +136,9 @@ def test_a_generated_scene_keeps_its_cup_with_the_damped_absolute_projector(tmp_
 
     f = tmp_path / "gen_s0_086.yaml"
     f.write_text(scenario_to_yaml(generate_scene(0, 86)))
-    sc = load_scenario(file=f, text="{seed: 1826001726, planner: {reach_penalty: 1000, w_reach: 100, "
-                       "obstacle_lead_time: 0.15, gate: approaching}, controller: {tray_acceleration_cap: 3.0}}")
+    sc = load_scenario(file=f, text=overlay_text("paper", "{seed: 1826001726, planner: {reach_penalty: 1000, "
+                       "w_reach: 100, obstacle_lead_time: 0.15, gate: approaching}, "
+                       "controller: {tray_acceleration_cap: 3.0}}"))
     m = run(sc, mode="full", plots=False).metrics
     assert m["cup_on_tray"] and m["max_cup_shift_mm"] < 5.0, m["max_cup_shift_mm"]
     assert m["paper_success"] and m["tray_at_goal"], m["failure_reason"]
@@ -151,9 +156,11 @@ def test_the_control_sphere_guard_keeps_a_lagging_tray_out_of_the_obstacle(tmp_p
 
     f = tmp_path / "gen_s1_084.yaml"
     f.write_text(scenario_to_yaml(generate_scene(1, 84)))
-    five = run(load_scenario(file=f, text=overlay_text("reach_aware,obstacle_lead,approaching_gate,tray_acceleration_cap,narrow_joint_band")), mode="full", plots=False).metrics
+    five = run(load_scenario(file=f, text=overlay_text(
+        "paper,reach_aware,obstacle_lead,approaching_gate,tray_acceleration_cap,narrow_joint_band")),
+        mode="full", plots=False).metrics
     assert five["control_point_clearance_m"] < -0.05 and not five["paper_success"]
-    six = run(load_scenario(file=f, text=overlay_text("best_paper_criterion")), mode="full", plots=False).metrics
+    six = run(load_scenario(file=f, text=overlay_text("paper,best_paper_criterion")), mode="full", plots=False).metrics
     g = six["clearance_guard"]
     assert g["bound_s"] > 0.1                              # it acted
     assert six["control_point_clearance_m"] > 0.0          # the plant's tray, not the guard's model

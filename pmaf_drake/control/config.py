@@ -122,14 +122,14 @@ class ControllerConfig:
     max_tray_acceleration: float = 2.0  # m/s²
     # Optional hard cap on the commanded tray acceleration ‖J_a,p Δq̇‖/T whatever its source (a task
     # above the absolute one switching): the change of q̇ below the relative pose is scaled down
-    # (b = u_rel + P_rel q̇_prev, q̇ <- b + s (q̇ - b)), the relative task is never slowed. Off by
-    # default: binding for long (a task chattering near a joint limit) it slows the tilt task past
-    # its bound (static 1 without hold: 9.7°) and the tray falls centimetres behind; `joint_limit_hold` removes
-    # that chatter instead. 0 = off.
-    tray_acceleration_cap: float = 0.0  # m/s² (off by default)
+    # (b = u_rel + P_rel q̇_prev, q̇ <- b + s (q̇ - b)), the relative task is never slowed. It keeps
+    # the cup on where a task switch would jerk the tray; binding for long (a task chattering near a
+    # joint limit) it would slow the tilt task past its bound, which `joint_limit_hold` prevents by
+    # removing that chatter. 0 = off (the paper).
+    tray_acceleration_cap: float = 3.0  # m/s²; the paper: 0 = off (--options paper)
 
     # --- joint limits (set-based per joint; centring primitive s = ½Σ(q - q_c)², ṡ* = -½ κ s) ---
-    joint_limit_margin: float = 0.05  # activation band: fraction of the half range inside each limit
+    joint_limit_margin: float = 0.02  # activation band: fraction of the half range inside each limit (paper set: 0.05)
     joint_limit_hysteresis: float = 0.03  # fraction of the half range
     # Range reduction per joint (7 values, applied to both arms, or 14), fraction of the range.
     # Ablation of §IX-C: [0.12, 0.12, 0.12, 0.12, 0.12, 0.05, 0.12].
@@ -161,7 +161,7 @@ class ControllerConfig:
     # Last-resort clamp of the commanded joints at the (reduced) limits.
     clamp_joints: bool = True
 
-    # --- tray yaw (choice of this re-implementation; off = the paper's task set) ---
+    # --- tray yaw (choice of this re-implementation; 0 = the paper's task set) ---
     # The paper's tasks leave the tray's rotation about the vertical free (relative pose, absolute
     # position, tilt line): it is self-motion, and the joint-limit centring and the tasks' damped
     # inverses turn the tray about z during a detour (gen_s0_001: 91° -> 55°). A yawed tray moves
@@ -170,8 +170,8 @@ class ControllerConfig:
     # yaw_gain * error, capped at yaw_max_rate) in the nullspace of every task above it: just above
     # the joint-limit centring while that is inactive (`yaw_above_centring`), else the lowest
     # priority. 1/s; 0 = off.
-    yaw_gain: float = 2.0
-    yaw_max_rate: float = 0.5  # rad/s
+    yaw_gain: float = 8.0  # --options paper: 2.0
+    yaw_max_rate: float = 1.0  # rad/s; --options paper: 0.5
     # With the tilt line held below the absolute task (`tilt_line_below_absolute`), the joint-limit
     # centring below it turns the tray about the vertical instead (gen_s0_001: yaw 16° and the tray
     # 5 cm short of the goal). True: while the joint-limit task is below the absolute one, the yaw
@@ -184,13 +184,13 @@ class ControllerConfig:
     yaw_above_centring: bool = False
     yaw_damping: float = 0.01
 
-    # --- whole-body clearance guard (extension; off = the paper, which guards only the control
-    # point's 5 cm ball) --- control/clearance.py: after the task-priority step the smallest change
+    # --- whole-body clearance guard (extension, on by default; off = the paper, which guards only
+    # the control point's 5 cm ball) --- control/clearance.py: after the task-priority step the smallest change
     # of q̇ that keeps the relative pose and the tray's tilt rates makes every pair of (collision
     # shape of the arms, tray or cup; obstacle) within `clearance_activation` of contact obey
     # ḋ >= -clearance_gain (d - clearance_distance), and keeps the joints inside their limits.
     # Needs the controller's `obstacles` input (the station connects the planner's obstacles).
-    clearance_guard: bool = False
+    clearance_guard: bool = True  # the paper: false (--options paper)
     # also guard the paper's control sphere (the planner's agent_radius about the absolute
     # position), the ball of the authors' success criterion
     clearance_control_sphere: bool = True
@@ -215,6 +215,15 @@ class ControllerConfig:
     # Off: on the shipped scenes it cuts the commanded joint accelerations from 85-227 to 6-10 times
     # the Panda's limits in five of six, but dyn 2 then ends short and dyn 3 loses its cup (docs/contact-free.md).
     guard_resets_tray_velocity: bool = False
+
+    # --- the command stream a real Panda accepts (control/command_limits.py) ---
+    # After the task step and the guard, the commanded q̇ is shaped to the Panda's published joint
+    # velocity, acceleration and jerk limits (pmaf_drake.robot) and braked ahead of the joint range
+    # limits: uniformly where it can (the task directions and priorities kept), per joint where a
+    # joint must brake. False = the paper's controller, whose commands exceed the limits.
+    command_limits: bool = True  # the paper: false (--options paper)
+    # the shaper's limits as this fraction of the published ones (margin for rounding and the plant)
+    command_limit_fraction: float = 0.95
 
     # --- prioritised resolution ---
     # "recursive": each task is resolved in the nullspace of the augmented Jacobian of the tasks
@@ -278,9 +287,12 @@ class ControllerConfig:
                 and not isinstance(self.joint_limit_hold_centring, bool)
                 and 0.0 <= self.joint_limit_hold_centring <= 1.0):
             err("joint_limit_hold_centring", f"must be a fraction in [0, 1], got {self.joint_limit_hold_centring!r}")
-        for name in ("clearance_guard", "clearance_control_sphere", "guard_resets_tray_velocity"):
+        for name in ("clearance_guard", "clearance_control_sphere", "guard_resets_tray_velocity", "command_limits"):
             if not isinstance(getattr(self, name), bool):
                 err(name, f"must be true or false, got {getattr(self, name)!r}")
+        f = self.command_limit_fraction
+        if isinstance(f, bool) or not isinstance(f, (int, float)) or not (0.0 < f <= 1.0):
+            err("command_limit_fraction", f"must be a fraction in (0, 1], got {f!r}")
         if self.clearance_shapes not in CLEARANCE_SHAPES:
             err("clearance_shapes", f"must be one of {', '.join(CLEARANCE_SHAPES)}, got {self.clearance_shapes!r}")
         if self.clearance_shapes == "control_sphere" and not self.clearance_control_sphere:
