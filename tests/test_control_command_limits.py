@@ -128,3 +128,18 @@ def test_the_controller_with_command_limits_reaches_its_goal_with_a_stream_a_pan
 def test_the_fraction_is_checked():
     with pytest.raises(ValueError, match="fraction"):
         CommandLimits.panda(Q_MIN, Q_MAX, T, 1.5)
+
+
+def test_the_shaped_state_is_the_same_with_the_compiled_and_the_numpy_step():
+    """The compiled step and the numpy reference give the same shaped command and the same absolute
+    position and Jacobian outputs (recomputed after the shaper changed the command)."""
+    states = []
+    for backend in ("numba", "numpy"):
+        core = CostpCore(ControllerConfig(command_limits=True, clearance_guard=False, backend=backend))
+        p0 = core.absolute_position(START_Q)
+        x, _ = run_kinematic_loop(core, START_Q, straight_line_targets(p0, p0 + np.array([0.2, 0.1, -0.1])),
+                                  300, log_every=1)
+        S = core.layout
+        np.testing.assert_allclose(x[S.p_abs], core.absolute_position(x[S.q]), atol=1e-12)
+        states.append(np.r_[x[S.q], x[S.qd], x[S.qdd], x[S.p_abs], x[S.J_abs]])
+    np.testing.assert_allclose(states[0], states[1], atol=1e-9)

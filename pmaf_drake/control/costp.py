@@ -852,16 +852,27 @@ class CostpCore:
             q_new = np.minimum(np.maximum(q_new, self.q_min), self.q_max)
         x[S.q] = q_new
         x[S.qd] = (q_new - q_before) * self._invT
-        ko = self._kin_out
-        ko.evaluate(q_new)
-        x[S.p_abs] = 0.5 * (ko.p[0] + ko.p[1])
-        x[S.J_abs] = (0.5 * ko.Jv).reshape(-1)
+        self._absolute_outputs(x, q_new)
         if self.cfg.guard_resets_tray_velocity:
             # the absolute task's rate limit (max_tray_acceleration) continues from the tray velocity
             # the guard let through, not from the one the task asked for: when the guard lets go,
             # the task's correction then ramps up instead of jumping to what it had accumulated
             x[S.v_abs_prev] = 0.5 * (ko.Jv @ x[S.qd])
         return n_bound
+
+    def _absolute_outputs(self, x: np.ndarray, q: np.ndarray) -> None:
+        """The state's absolute position and Jacobian (the system's output ports) at joints ``q``,
+        after the guard or the command shaper changed them: compiled with the compiled step."""
+        S = self.layout
+        if self._kernel is not None:
+            from pmaf_drake.control.kernel import absolute_outputs
+
+            absolute_outputs(np.ascontiguousarray(q), *self._kargs[3:6], x[S.p_abs], x[S.J_abs])
+            return
+        ko = self._kin_out
+        ko.evaluate(q)
+        x[S.p_abs] = 0.5 * (ko.p[0] + ko.p[1])
+        x[S.J_abs] = (0.5 * ko.Jv).reshape(-1)
 
     def limit_command(self, x: np.ndarray, q_before: np.ndarray, qd_before: np.ndarray,
                       record_before=None) -> float:
@@ -885,10 +896,7 @@ class CostpCore:
         if changed:
             q_new = q_before + qd * self.T
             x[S.q] = q_new
-            ko = self._kin_out
-            ko.evaluate(q_new)
-            x[S.p_abs] = 0.5 * (ko.p[0] + ko.p[1])
-            x[S.J_abs] = (0.5 * ko.Jv).reshape(-1)
+            self._absolute_outputs(x, q_new)
         r = float(np.max(np.abs(qd - qd_before) / self.dqd_panda))
         if record_before is not None:
             x[S.qdd_peak] = max(record_before[0], r)
