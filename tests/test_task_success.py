@@ -139,6 +139,17 @@ def test_a_ball_clear_of_a_still_obstacle_has_its_distance_and_no_contact():
     assert rec["first_contact"] is None and rec["contacts"] == {}
 
 
+def test_a_ball_beyond_the_tracked_distance_has_no_minimum_of_its_own():
+    """Below ContactMonitor.TRACK_DISTANCE the minimum is exact; a ball that never comes that close
+    is not queried every step, and its record leaves the minimum to the 10 ms clearance log."""
+    from pmaf_drake.systems.monitors import ContactMonitor
+
+    near = _contact_run(ContactMonitor.TRACK_DISTANCE - 0.005)
+    assert near["min_clearance_m"] == pytest.approx(ContactMonitor.TRACK_DISTANCE - 0.005, abs=1e-6)
+    far = _contact_run(ContactMonitor.TRACK_DISTANCE + 0.03)
+    assert far["min_clearance_m"] is None and far["contacts"] == {} and far["first_contact"] is None
+
+
 def test_a_ball_one_millimetre_inside_is_in_contact_from_the_start():
     rec = _contact_run(-0.001)
     assert rec["min_clearance_m"] == pytest.approx(-0.001, abs=1e-6)

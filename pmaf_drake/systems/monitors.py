@@ -157,8 +157,9 @@ class ContactMonitor(LeafSystem):
     encloses the body geometry, a lower bound on the pair's signed distance, valid for penetration
     too) keeps the pairs that could be closer than ``max(running minimum, 0)``; only those get an
     exact pair query. A pair that is not queried can neither lower the minimum nor touch, so the
-    minimum and every body's deepest penetration are exact (a pair is queried while it could lower
-    its obstacle's minimum, deepen its body's penetration or be that body's first touch). A pair whose bound exceeds that threshold by s is next
+    minimum (below TRACK_DISTANCE) and every body's deepest penetration are exact (a pair is queried
+    while it could lower its obstacle's minimum below TRACK_DISTANCE, deepen its body's penetration
+    or be that body's first touch). A pair whose bound exceeds that threshold by s is next
     looked at after s / MAX_SPEED (nothing here moves that fast), and a body geometry's pose is only
     read on a step where one of its pairs is looked at. Pair queries are needed because
     contact between the obstacles and the plant is filtered out. A pair query below the lower bound
@@ -171,6 +172,10 @@ class ContactMonitor(LeafSystem):
     # Bound on how fast any body geometry and obstacle approach each other (m/s): a pair whose bound
     # leaves slack s above the threshold is not looked at again for s / MAX_SPEED.
     MAX_SPEED = 10.0
+    # The running minimum is tracked exactly below this distance (m); a pair whose lower bound stays
+    # above it is not queried, so a run that never comes this close reports no minimum of its own
+    # (the station's 10 ms clearance log gives it then). Contact, far below it, is exact at every step.
+    TRACK_DISTANCE = 0.05
 
     def __init__(self, plant, obstacle_geometry_ids: Sequence, body_geometry_ids: Sequence, period: float,
                  plant_state_size: int, body_names: Sequence[str] | None = None, max_distance: float = 10.0,
@@ -268,7 +273,8 @@ class ContactMonitor(LeafSystem):
         lower = self._lower_bounds(obs[rows, 0:3], self._r_obs[rows], X[:, :, 3], X[:, :, 2], cols)
         # a pair matters while it could lower its obstacle's minimum, deepen its body's deepest
         # penetration, or be that body's first touch (deepest 0 until it touches)
-        slack = lower - np.maximum(x[self._o_min][rows][:, None], x[self._b_deep][cols][None, :])
+        tracked = np.minimum(x[self._o_min][rows], self.TRACK_DISTANCE)
+        slack = lower - np.maximum(tracked[:, None], x[self._b_deep][cols][None, :])
         # a pair with slack s cannot come within the threshold before s / MAX_SPEED
         n_b = len(self._bodies)
         index = self._next.start + rows[:, None] * n_b + cols[None, :]
@@ -332,7 +338,7 @@ class ContactMonitor(LeafSystem):
 
     def record(self, context) -> dict:
         """The per-step record from this system's state: ``min_clearance_m`` (None without
-        obstacles), ``min_clearance_body``, ``min_clearance_time_s``, ``contacts`` ({body name:
+        obstacles, or when nothing came within TRACK_DISTANCE), ``min_clearance_body``, ``min_clearance_time_s``, ``contacts`` ({body name:
         deepest penetration, m ≤ 0}, deepest first) and ``first_contact`` (None, or time, body, obstacle and the two approach speeds)."""
         x = context.get_discrete_state(self._state).get_value()
         s0 = self._s0
@@ -341,6 +347,8 @@ class ContactMonitor(LeafSystem):
         if not self._obstacles or np.all(x[self._o_body] < 0):
             return out
         i = int(np.argmin(x[self._o_min]))
+        if x[self._o_min][i] >= self.TRACK_DISTANCE:  # nothing came within the tracked distance
+            return out
         out["min_clearance_m"] = float(x[self._o_min][i])
         k = int(x[self._o_body][i])
         out["min_clearance_body"] = self.body_names[k] if k >= 0 else None
