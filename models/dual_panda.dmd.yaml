@@ -1,7 +1,7 @@
 # Two Franka Pandas on a table holding a tray (the paper's dual-arm set-up). The cup is added by
 # pmaf_drake.scene.add_dual_panda_scene: cup.sdf (eight contact points) or cup_hydroelastic.sdf,
 # as the scenario's simulation.cup_contact says.
-# Bases: the authors' DQ base poses (reference facts 1.2); joints: the scenes' start values (1.4).
+# Bases: the authors' DQ base poses; joints: the scenes' start values (docs/authors-code.md, "Set-up").
 # The tray pose below is the start pose rounded; pmaf_drake.scene.add_dual_panda_scene
 # recomputes it exactly from the arms' forward kinematics and adds the two weld constraints.
 directives:

@@ -31,8 +31,8 @@ Jacobians provided by :class:`Cdts`
   ``d t_r/dq`` (frame 2 axes).
 * Translation Jacobians (43) as 4-row quaternion Jacobians: :func:`translation_jacobian`.
 
-Tilt (paper §V-D and reference facts §5.3 / §9.2 item 21)
---------------------------------------------------------
+Tilt (paper §V-D and the authors' code, docs/authors-code.md)
+-------------------------------------------------------------
 * **Code variant** (what the authors' controller does, used by default): ``l = r_a* k r_a`` =
   ``R_a^T e_z``, the world vertical seen from the absolute frame, ``Cdts.tilt_l`` and
   ``Cdts.J_tilt_l`` = ``R_a^T [e_z]x J_wa`` (3x14).  Keeping ``l`` at its start value limits the tray
@@ -47,7 +47,7 @@ Tilt (paper §V-D and reference facts §5.3 / §9.2 item 21)
 Sign of the absolute frame: x_r and -x_r are the same relative pose but have different square
 roots (absolute frames 180 deg apart about the relative axis).  We follow DQ Robotics (no sign
 normalisation, continuous in q).  At the start joints w(x_r) = -0.1615, which gives a different
-absolute orientation / tilt reference than the numbers in reference facts §1.4 (those belong to
+absolute orientation / tilt reference than the authors' numbers (docs/authors-code.md; those belong to
 -x_r); the absolute position is the same.  See docs/kinematics.md.
 * Error primitive (48): :func:`tilt_error` ``f = |l_d - l|^2``, ``J_f = -2 (l_d - l)^T J_l``.
 """
@@ -438,7 +438,7 @@ _DEFAULT_EVALUATOR: CdtsEvaluator | None = None
 
 
 def evaluate_cdts(q, evaluator: CdtsEvaluator | None = None) -> Cdts:
-    """CDTS of the default dual-arm set-up (bases of reference facts §1.2) at ``q`` (14,)."""
+    """CDTS of the default dual-arm set-up (the authors' bases, docs/authors-code.md) at ``q`` (14,)."""
     global _DEFAULT_EVALUATOR
     if evaluator is None:
         if _DEFAULT_EVALUATOR is None:
@@ -513,7 +513,7 @@ def paper_tilt_line_jacobian(r, J_P):
 
 
 def code_tilt_line_jacobian(r, J_P):
-    """Reference facts §5.3 (the authors' code): l = r* k r,
+    """The authors' code (docs/authors-code.md, "Tasks and tilt"): l = r* k r,
     J_l = H-(k r) C4 J_P + H+(r* k) J_P (4 rows)."""
     r = np.asarray(r, dtype=float)
     l = _dq.quat_mul(_dq.quat_mul(_dq.quat_conj(r), _K), r)

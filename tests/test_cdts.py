@@ -119,7 +119,7 @@ def test_tilt_lines_match_finite_differences_and_literal_forms(qs):
         l4, J4 = cdts.code_tilt_line_jacobian(c.xa[:4], c.Ja[:4])
         assert np.allclose(l4[1:], c.tilt_l, atol=1e-13) and np.allclose(J4[1:], c.J_tilt_l,
                                                                             atol=1e-12)
-        # the authors' form: reference facts §5.3 formula on the first 4 rows of DQ Robotics' Ja
+        # the authors' form (docs/authors-code.md) on the first 4 rows of DQ Robotics' Ja
         _, J4d = cdts.code_tilt_line_jacobian(c.xa[:4], c.Ja_dqrobotics[:4])
         assert np.allclose(J4d[1:], c.J_tilt_l_dqrobotics, atol=1e-12)
         # paper (46)-(47): absolute z axis in world and its Pluecker moment
@@ -181,12 +181,12 @@ def test_min_singular_value_primitive(qs):
 
 def test_start_configuration_matches_reference_facts():
     c = E(robot.START_Q)
-    # reference facts §1.2/§1.4: absolute position (-0.7570, 0.0063, 0.6185), hands 0.4275 m apart
+    # the authors' start (docs/authors-code.md): absolute position (-0.7570, 0.0063, 0.6185), hands 0.4275 m apart
     assert np.allclose(c.p_a, [-0.7570, 0.0063, 0.6185], atol=1e-3)
     assert abs(np.linalg.norm(c.p1 - c.p2) - 0.4275) < 1e-3
     # left EE seen from the right EE frame (-0.0384, -0.0819, 0.4178)
     assert np.allclose(c.t_r, [-0.0384, -0.0819, 0.4178], atol=1e-3)
-    # The facts' absolute orientation (0.7334, -0.0030, -0.6798, -0.0032), relative angle 161.4 deg
+    # The authors' absolute orientation (0.7334, -0.0030, -0.6798, -0.0032), relative angle 161.4 deg
     # and tilt reference (0.9971, 0, 0.0758) belong to the other sign of x_r (w_r >= 0).  With the
     # DQ Robotics sign used here w_r < 0 (angle 198.6 deg = 360 - 161.4) and the absolute frame is
     # turned by 180 deg about the relative axis.  Check that relation explicitly:

@@ -1,5 +1,5 @@
 """Controller kinematics and task primitives (paper §V, Table II) against independent computations:
-central finite differences, the reference start position (reference facts §1.4) and the dual-
+central finite differences, the reference start position (docs/authors-code.md) and the dual-
 quaternion CDTS of pmaf_drake.cdts (Eqs. 38-48 written literally)."""
 import math
 
@@ -34,7 +34,7 @@ def _fd(f, q, h=1e-6):
 def test_start_absolute_position_matches_reference(kin):
     kin.evaluate(START_Q)
     p_a = 0.5 * (kin.p[0] + kin.p[1])
-    # reference facts §1.4 / Fig. 10: (-0.7570, 0.0063, 0.6185); hands 0.4275 m apart
+    # docs/authors-code.md, "Set-up" / Fig. 10: (-0.7570, 0.0063, 0.6185); hands 0.4275 m apart
     np.testing.assert_allclose(p_a, [-0.7570, 0.0063, 0.6185], atol=6e-5)
     assert abs(np.linalg.norm(kin.p[0] - kin.p[1]) - 0.4275) < 1e-4
 

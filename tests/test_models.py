@@ -1,7 +1,7 @@
 """Model files: they parse, carry the published Panda numbers, and Drake's kinematics of the
-``panda_ee`` frame equals an independent modified-DH computation (reference facts 1.2-1.4).
+``panda_ee`` frame equals an independent modified-DH computation (docs/authors-code.md, "Set-up").
 
-The expected numbers below are typed from panda-parameters.md / pmaf-reference-facts.md, not read
+The expected numbers below are typed from panda-parameters.md and docs/authors-code.md, not read
 from our model files or code.
 """
 
@@ -36,7 +36,7 @@ LINKS = {
     "panda_hand": (0.73, (-0.01, 0.0, 0.03), (0.001, 0.0025, 0.0017, 0.0, 0.0, 0.0)),
 }
 
-# --- independent modified-DH model (reference facts 1.3) ------------------------------------
+# --- independent modified-DH model (docs/authors-code.md, "Set-up") -----------------------
 DH_D = [0.333, 0.0, 0.316, 0.0, 0.384, 0.0, 0.2104]
 DH_A = [0.0, 0.0, 0.0, 0.0825, -0.0825, 0.0, 0.088]
 DH_ALPHA = [0.0, -np.pi / 2, np.pi / 2, np.pi / 2, -np.pi / 2, np.pi / 2, np.pi / 2]

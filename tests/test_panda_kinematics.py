@@ -111,13 +111,13 @@ def test_batch_shapes_and_dual_chain_agree():
 
 
 def test_start_configuration_matches_reference_facts():
-    # reference facts §1.4: left EE (-0.7523, -0.2074, 0.6185), right EE (-0.7617, 0.2200, 0.6185)
+    # the authors' start (docs/authors-code.md): left EE (-0.7523, -0.2074, 0.6185), right EE (-0.7617, 0.2200, 0.6185)
     res = pk.PandaChain([pk.LEFT_BASE, pk.RIGHT_BASE]).compute(robot.START_Q)
     assert np.allclose(res.p[0], [-0.7523, -0.2074, 0.6185], atol=1e-3)
     assert np.allclose(res.p[1], [-0.7617, 0.2200, 0.6185], atol=1e-3)
     assert abs(np.linalg.norm(res.p[0] - res.p[1]) - 0.4275) < 1e-3
     # EE z axes point roughly at each other (left ~ +y, right ~ -y), ~5 deg out of the horizontal
-    # (the facts call it "downward"; the inline DH chain and DQ Robotics both give +z components)
+    # (the authors' numbers call it "downward"; the inline DH chain and DQ Robotics both give +z components)
     zl, zr = res.R[0][:, 2], res.R[1][:, 2]
     assert zl[1] > 0.98 and zr[1] < -0.98
     assert np.allclose(np.degrees(np.arcsin(np.abs([zl[2], zr[2]]))), 5.0, atol=0.5)

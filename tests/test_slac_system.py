@@ -59,7 +59,7 @@ def test_absolute_kinematics_match_numpy_dh_model(plant_and_scene):
     np.testing.assert_allclose(J, 0.5 * np.hstack([kl.J_w, kr.J_w]), atol=1e-9)
     np.testing.assert_allclose(w, J @ v, atol=1e-12)
     p0, _, _ = slac.absolute_kinematics(np.r_[START_Q_LEFT, np.zeros(7)], np.r_[START_Q_RIGHT, np.zeros(7)])
-    np.testing.assert_allclose(p0, [-0.75697, 0.00630, 0.61847], atol=1e-4)  # reference facts §1.4
+    np.testing.assert_allclose(p0, [-0.75697, 0.00630, 0.61847], atol=1e-4)  # docs/authors-code.md
 
 
 def test_idle_passes_planner_reference_and_approach_moves_at_speed(plant_and_scene):

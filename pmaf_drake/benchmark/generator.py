@@ -1,8 +1,8 @@
 """Random dynamic scenes like the paper's Table III set (§IX-B): three moving spheres, two of which
 form a moving barrier between the start and the goal.
 
-The authors published no generator (reference facts §8, §10); their three examples
-(``dual_arm_dyn_1..3``, facts §2.3) fix the pattern this one follows:
+The authors published no generator (docs/authors-code.md, "What the public code lacks"); their three examples
+(``dual_arm_dyn_1..3``, docs/authors-code.md) fix the pattern this one follows:
 
 * **barrier**: two spheres stacked along z (radii around 0.2 / 0.225 m, surface gap around 0.175 m)
   sharing one constant velocity (0.04-0.05 m/s, vertical or along x). It is placed between start
@@ -12,7 +12,7 @@ The authors published no generator (reference facts §8, §10); their three exam
 * **crosser**: a smaller sphere (r ≈ 0.1 m) that crosses the straight path at a random point and time
   with 0.05-0.15 m/s (dyn1 rises from under the table, dyn3 comes in from beyond the goal).
 
-Obstacles move with constant velocity from t = 0, never reversing (facts §2.4; our
+Obstacles move with constant velocity from t = 0, never reversing (docs/authors-code.md; our
 ``ObstacleSource`` starts them at simulation start). Everything else (robot, goal, planner and
 controller gains, duration) is copied from a template scene, by default ``dual_arm_dyn_1`` whose
 gains are the paper's common set.

@@ -5,7 +5,7 @@
 
 ``speed``: renders the dyn1 obstacles (moving) with the default camera and times, per image, the
 render alone (RgbdSensor colour output) and detection + pose + centre mapping; prints median/p99.
-``accuracy``: simulates the obstacles of a dyn scene (the authors' tracks, reference facts §2.3;
+``accuracy``: simulates the obstacles of a dyn scene (the authors' tracks, docs/authors-code.md;
 table slab included, no robots) with the camera and the ObstacleEstimator in the loop at 30 Hz and
 prints the perception metrics (position error median/p95, velocity error after 1 s of tracking,
 detection rate) and the real-time factor.
@@ -20,7 +20,7 @@ import numpy as np
 
 from pmaf_drake.perception.config import PerceptionConfig
 
-# Authors' dynamic scenes (reference facts §2.3): (centre, radius, velocity) of O1, O2, O3.
+# Authors' dynamic scenes (docs/authors-code.md): (centre, radius, velocity) of O1, O2, O3.
 DYN_SCENES = {
     "dyn1": [((-0.2, 0, 0.9), 0.2, (0, 0, 0.04)), ((-0.2, 0, 0.3), 0.225, (0, 0, 0.04)),
              ((0.2, 0, -0.25), 0.1, (0, 0, 0.10))],

@@ -42,7 +42,7 @@ PAPER_TABLE_IV = {
                       "cf": (True, 1.67, 2.2, None), "mfi": (True, 2.35, 0.9, None),
                       "apf": (False, None, None, None)},
 }
-# Straight-line start-goal distances (reference facts §2.3), for reading path lengths.
+# Straight-line start-goal distances (the authors' scenes, docs/authors-code.md), for reading path lengths.
 STRAIGHT_LINE_M = {"static": 1.2596, "dynamic": 1.2700}
 
 

@@ -1,6 +1,7 @@
 """`ControllerConfig`: settings of the funnel / CoSTP controller (scenario section `controller`).
 
-Defaults are the paper's and the authors' code's values (reference facts §2.2, §5) where those exist;
+Defaults are the paper's and the authors' code's values (docs/authors-code.md) where those exist,
+except the task-success settings that ``--options paper`` sets back (docs/task-success-control.md);
 choices of this re-implementation are marked as such.  Units: s, m, rad unless a name says `_deg`.
 
 Gain semantics (see docs/paper-map-control.md):
@@ -59,7 +60,7 @@ class ControllerConfig:
     control_period: float = 0.001  # T_c, s (1 kHz)
     planner_period: float = 0.01  # T of Eq. 55 (segment speed = |Δp_d| / T), s
 
-    # --- gains (reference facts §2.2: rel 0.005, tilt 0.1, jl 3.0 (static1), abs 1.0) ---
+    # --- gains (authors' task files, docs/authors-code.md: rel 0.005, tilt 0.1, jl 3.0 (static1), abs 1.0) ---
     relative_gain: float = 0.005  # per step
     absolute_gain: float = 1.0  # per step (1 = dead-beat, as the code)
     tilt_gain: float = 0.02  # per step (20 1/s; the code file value 0.1 is per second, see docs)
@@ -243,7 +244,7 @@ class ControllerConfig:
     # joint-limit avoidance "in the augmented nullspace of the three main tasks", §VIII): all
     # satisfied -> [rel, abs, tilt, jl]; tilt active -> [rel, tilt, abs, jl]; joint limits active ->
     # [rel, jl, abs, tilt]; both -> [rel, tilt, jl, abs]. The authors' code has [rel, abs, jl, tilt]
-    # when all are satisfied (reference facts §5.5; `authors_inactive_order()`), the other three alike.
+    # when all are satisfied (docs/authors-code.md; `authors_inactive_order()`), the other three alike.
     inactive_order: list[str] = field(
         default_factory=lambda: ["absolute_funnel", "tilt", "joint_limits"])
     # Order used when switching is false (the ablation Exp. 2: rel, jl, abs, tilt).

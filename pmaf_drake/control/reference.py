@@ -1,4 +1,4 @@
-"""Reference interpolation of paper §VIII, Eqs. (54)-(55), as the authors' code does it (ref. facts §5.2).
+"""Reference interpolation of paper §VIII, Eqs. (54)-(55), as the authors' code does it (docs/authors-code.md).
 
 Three layers turn the planner's 100 Hz targets into a smooth 1 kHz reference:
 - the targets are queued (FIFO, so no planner point is skipped, like the code's lock-step);

@@ -120,7 +120,7 @@ class PlannerConfig:
     # 'code' = the velocity points away from the goal (v . (p_g - p) <= 0).
     goal_switch: str = "paper"
     # Cost details: 'paper' = Eqs. (35)-(37) as printed; 'code' = weight inside the workspace square and
-    # the goal term only beyond approach_dist (reference facts §4.3).
+    # the goal term only beyond approach_dist (the authors' code: docs/authors-code.md, "Cost").
     cost: str = "paper"
     # What the real agent takes over from the best agent: 'paper' = its whole parameter set, including
     # its field vectors b_i; 'code' = only its heuristic rule (the real agent keeps its own b_i).

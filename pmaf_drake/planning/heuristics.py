@@ -1,6 +1,6 @@
 """Artificial-current heuristics of paper §IV-G, Eqs. (23)-(34), vectorised over (agents, obstacles).
 
-Two kinds (reference facts §3.8):
+Two kinds (the authors' code, docs/authors-code.md, "Heuristics"):
 * per-step heuristics recompute the current c from the state at every step:
   (a) velocity (Eq. 23) and (b) path length (Eq. 24);
 * fixed heuristics compute a magnetic-field vector b once, when the agent first enters the obstacle's

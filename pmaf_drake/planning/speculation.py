@@ -1,6 +1,6 @@
 """Start the next planning cycle's prediction early, on the other core, without changing any result.
 
-The authors' planner runs its agents' rollouts in threads between two cycles (reference facts §4.2).
+The authors' planner runs its agents' rollouts in threads between two cycles (docs/authors-code.md).
 :class:`SpeculativePredictor` does the same, exactly: at the end of cycle k it starts, in a worker
 thread, the rollout that cycle k+1 would run if its inputs (obstacles, guidance) were those of cycle
 k; the planner state it starts from is already known. Cycle k+1 then asks for its rollout with the

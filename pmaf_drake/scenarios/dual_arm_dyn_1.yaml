@@ -1,5 +1,5 @@
 # Authors' example 1 of the random dynamic set (Table III): a moving two-sphere barrier and a third sphere.
-# Obstacles and gains: reference facts §2.2-2.3 (the authors' task file).
+# Obstacles and gains: the authors' task file (docs/authors-code.md, "Task files").
 name: dual_arm_dyn_1
 description: 'Authors'' example 1 of the random dynamic set (Table III): a moving two-sphere barrier and a third
   sphere.'

@@ -1,5 +1,5 @@
 # Paper Fig. 9a / 10 (Dual Arm Static 1): two walls of spheres, a 0.1 m passage between the rows of the second wall.
-# Obstacles and gains: reference facts §2.2-2.3 (the authors' task file).
+# Obstacles and gains: the authors' task file (docs/authors-code.md, "Task files").
 name: dual_arm_static_1
 description: 'Paper Fig. 9a / 10 (Dual Arm Static 1): two walls of spheres, a 0.1 m passage between the rows of
   the second wall.'

@@ -1,5 +1,5 @@
 # Paper Fig. 9b (Dual Arm Static 2): two pairs of overlapping spheres.
-# Obstacles and gains: reference facts §2.2-2.3 (the authors' task file).
+# Obstacles and gains: the authors' task file (docs/authors-code.md, "Task files").
 name: dual_arm_static_2
 description: 'Paper Fig. 9b (Dual Arm Static 2): two pairs of overlapping spheres.'
 duration: 40.0

@@ -1,5 +1,5 @@
 # Paper Fig. 9c (Dual Arm Static 3, trap): a cup of spheres opening toward the start.
-# Obstacles and gains: reference facts §2.2-2.3 (the authors' task file).
+# Obstacles and gains: the authors' task file (docs/authors-code.md, "Task files").
 name: dual_arm_trap
 description: 'Paper Fig. 9c (Dual Arm Static 3, trap): a cup of spheres opening toward the start.'
 duration: 40.0
