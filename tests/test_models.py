@@ -1,8 +1,8 @@
 """Model files: they parse, carry the published Panda numbers, and Drake's kinematics of the
 ``panda_ee`` frame equals an independent modified-DH computation (docs/authors-code.md, "Set-up").
 
-The expected numbers below are typed from panda-parameters.md and docs/authors-code.md, not read
-from our model files or code.
+The expected numbers below are typed from Franka's published `franka_description` values and
+docs/authors-code.md, not read from our model files or code.
 """
 
 import numpy as np
@@ -15,7 +15,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from pmaf_drake import robot, scene
 
-# --- published facts (panda-parameters.md) --------------------------------------------------
+# --- published facts (Franka's franka_description) -----------------------------------------
 LOWER = [-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973]
 UPPER = [2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973]
 VELOCITY = [2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61]

@@ -2,7 +2,8 @@
 
 Our own SDFormat description of a Franka Emika Panda with a simple primitive hand. The numbers
 (joint origins, axes, limits, masses, inertias and Franka's collision capsules) are the published
-facts listed in the project's reference notes; the geometry is drawn with primitives only (no meshes).
+values of Franka's `franka_description` (no file of it is copied; docs/models.md); the geometry is
+drawn with primitives only (no meshes).
 
 Run ``python models/panda/make_panda_sdf.py`` after changing anything here; the generated
 ``panda.sdf`` is committed so that loading the model needs nothing but Drake.
