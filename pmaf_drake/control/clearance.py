@@ -1,4 +1,4 @@
-"""Whole-body clearance guard (an extension; off by default): no part of the robots, the tray or the
+"""Whole-body clearance guard (an extension; on by default, off with --options paper): no part of the robots, the tray or the
 cup may come closer to an obstacle than a set clearance.
 
 The paper guards only the control point's 5 cm ball (§III). In the full loop the arms, the tray and
