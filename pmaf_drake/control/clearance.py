@@ -1,5 +1,5 @@
-"""Whole-body clearance guard (an extension; on by default, off with --options paper): no part of the robots, the tray or the
-cup may come closer to an obstacle than a set clearance.
+"""Whole-body clearance guard (an extension; on by default, off with --options paper): no part of
+the robots, the tray or the cup may come closer to an obstacle than a set clearance.
 
 The paper guards only the control point's 5 cm ball (§III). In the full loop the arms, the tray and
 the cup then pass through obstacles (docs/contact-free.md). This guard is a set-based task of the
