@@ -127,11 +127,13 @@ CONCERNS = {  # each option set: the one concern it changes, as docs/running.md 
 
 
 def test_each_option_set_is_its_one_concern():
-    d = load_scenario()
+    """Each set is its one concern: on the paper's settings it sets exactly its fields, and it
+    changes something there (the shipped defaults already include most of them)."""
+    paper = load_scenario(text=overlay_text("paper"))
     for name, text in CONCERNS.items():
-        s = load_scenario(text=overlay_text(name))
-        assert s == load_scenario(text=text), name
-        assert s != d, f"{name} changes nothing on the default scene"
+        s = load_scenario(text=overlay_text(f"paper,{name}"))
+        assert s == load_scenario(text=overlay_text("paper", text)), name
+        assert s != paper, f"{name} changes nothing on the paper's settings"
 
 
 def test_composites_are_their_parts():
@@ -146,14 +148,13 @@ def test_composites_are_their_parts():
             name=name, text=overlay_text(FIVE_SETS + ",whole_body_guard"))
 
 
-def test_paper_is_the_defaults_and_takes_every_other_set_back():
-    """`paper` changes nothing on a scene at the defaults, and merged after any set it restores the
-    default of every field that set changed (so it names every field the other sets touch)."""
-    for name in PAPER_SCENES:
-        assert load_scenario(name=name, text=overlay_text("paper")) == load_scenario(name=name)
-    d = load_scenario()
-    for name in shipped_options():
-        assert load_scenario(text=overlay_text(f"{name},paper")) == d, name
+def test_paper_takes_every_other_set_back():
+    """Merged after any set, `paper` restores the paper's value of every field that set changed (so
+    it names every field the other sets touch); tests/test_paper_option_set.py pins the values."""
+    for scene in PAPER_SCENES:
+        paper = load_scenario(name=scene, text=overlay_text("paper"))
+        for name in shipped_options():
+            assert load_scenario(name=scene, text=overlay_text(f"{name},paper")) == paper, (scene, name)
 
 
 def test_option_sets_merge_in_order_and_scenario_text_wins():
@@ -223,12 +224,13 @@ def test_static_2_carry_is_static_2_with_its_route_and_the_guard():
     import dataclasses
 
     base, carry = load_scenario(name="dual_arm_static_2"), load_scenario(name="dual_arm_static_2_carry")
-    assert carry.controller.clearance_guard and not base.controller.clearance_guard
+    assert carry.controller.clearance_guard and carry.controller.guard_resets_tray_velocity  # (the guard is a default too)
     route = np.asarray(carry.planner.route)
     assert len(route) > 50 and not base.planner.route
     same = dataclasses.replace(carry, name=base.name, description=base.description,
                                planner=dataclasses.replace(carry.planner, route=[], route_lookahead=base.planner.route_lookahead),
-                               controller=dataclasses.replace(carry.controller, clearance_guard=False,
+                               controller=dataclasses.replace(carry.controller,
+                                                              clearance_guard=base.controller.clearance_guard,
                                                               guard_resets_tray_velocity=False))
     assert dataclasses.asdict(same) == dataclasses.asdict(base)
     P = np.vstack([start_absolute_position(carry), route])
@@ -249,7 +251,7 @@ def test_static_1_carry_is_static_1_with_its_controller_route():
     base, carry = load_scenario(name="dual_arm_static_1"), load_scenario(name="dual_arm_static_1_carry")
     assert carry.planner.route_mode == "waypoints" and base.planner.route_mode == "pursuit"
     route = np.asarray(carry.planner.route)
-    assert carry.controller.joint_limit_margin == 0.02 != base.controller.joint_limit_margin
+    assert carry.controller.joint_limit_margin == 0.02  # (the shipped default too)
     same = dataclasses.replace(carry, name=base.name, description=base.description, duration=base.duration,
                                planner=dataclasses.replace(carry.planner, route=[], route_mode="pursuit",
                                                            route_tolerance=base.planner.route_tolerance),
