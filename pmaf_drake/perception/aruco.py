@@ -14,7 +14,8 @@ import logging
 import cv2
 import numpy as np
 
-from .markers import MarkerPlacement, get_dictionary, marker_object_points
+from .fusion import fuse_measurements, view_angle_scale
+from .markers import MarkerPlacement, get_dictionary, marker_object_points, placements_of
 
 log = logging.getLogger(__name__)
 
@@ -158,14 +159,20 @@ class Measurement:
 class ObstacleMeasurer:
     """Maps detected markers to obstacle centres in world coordinates.
 
-    ``placements[i]`` is where obstacle i's marker sits (``None``: obstacle i has no marker);
+    ``placements[i]`` is where obstacle i's marker sits: a :class:`MarkerPlacement`, a list of
+    them (markers on several faces, each with its own id) or ``None`` (no marker). Every id maps
+    back to its obstacle and its own offset to the centre; markers of one obstacle seen in the same
+    image are fused (information form, :func:`~pmaf_drake.perception.fusion.fuse_measurements`).
     ``X_WC`` is the calibrated camera pose as a 4x4 matrix, ``K`` the 3x3 intrinsics.
+    ``view_angle_weighting``: each marker's covariance scaled by 1 / cos² of its viewing angle
+    (:func:`~pmaf_drake.perception.fusion.view_angle_scale`; used when measurements of several
+    markers or cameras are fused).
     """
 
     def __init__(self, placements, X_WC: np.ndarray, K: np.ndarray, dictionary: str = "DICT_4X4_50",
                  min_marker_distance_rate: float = 0.05, use_marker_rotation: bool = False,
                  corner_noise_px: float = 0.2, corner_refinement: str = "apriltag",
-                 max_corner_residual_px: float = 0.4):
+                 max_corner_residual_px: float = 0.4, view_angle_weighting: bool = False):
         X_WC = np.asarray(X_WC, dtype=float)
         if X_WC.shape != (4, 4):
             raise ValueError(f"X_WC must be a 4x4 matrix, got shape {X_WC.shape}")
@@ -174,28 +181,36 @@ class ObstacleMeasurer:
         self.K = np.asarray(K, dtype=float).reshape(3, 3)
         self.placements: list[MarkerPlacement | None] = list(placements)
         self.n = len(self.placements)
-        self._index = {}
-        for i, pl in enumerate(self.placements):
-            if pl is None:
-                continue
-            if pl.marker_id in self._index:
-                raise ValueError(f"marker id {pl.marker_id} is used by obstacles "
-                                 f"{self._index[pl.marker_id]} and {i}")
-            self._index[pl.marker_id] = i
+        self._index: dict[int, tuple[int, MarkerPlacement]] = {}
+        for i, entry in enumerate(self.placements):
+            for pl in placements_of(entry):
+                if pl.marker_id in self._index:
+                    raise ValueError(f"marker id {pl.marker_id} is used by obstacles "
+                                     f"{self._index[pl.marker_id][0]} and {i}")
+                self._index[pl.marker_id] = (i, pl)
+        self.view_angle_weighting = bool(view_angle_weighting)
         self.detector = MarkerDetector(dictionary, min_marker_distance_rate, corner_refinement)
         self.use_marker_rotation = bool(use_marker_rotation)
         self.corner_noise_px = float(corner_noise_px)
         self.max_corner_residual_px = float(max_corner_residual_px)
 
     @classmethod
-    def from_config(cls, placements, X_WC: np.ndarray, K: np.ndarray, config) -> "ObstacleMeasurer":
+    def from_config(cls, placements, X_WC: np.ndarray, K: np.ndarray, config,
+                    view_angle_weighting: bool = False) -> "ObstacleMeasurer":
         """Detector and measurement settings from a PerceptionConfig."""
         return cls(placements, X_WC, K, config.marker_dictionary, config.min_marker_distance_rate,
                    config.use_marker_rotation, config.corner_noise_px, config.corner_refinement,
-                   config.max_corner_residual_px)
+                   config.max_corner_residual_px, view_angle_weighting)
 
     def obstacle_of(self, marker_id: int):
-        return self._index.get(int(marker_id))
+        """Index of the obstacle carrying marker ``marker_id`` (None: no obstacle)."""
+        hit = self._index.get(int(marker_id))
+        return None if hit is None else hit[0]
+
+    def placement_of(self, marker_id: int):
+        """The :class:`MarkerPlacement` of marker ``marker_id`` (None: no obstacle carries it)."""
+        hit = self._index.get(int(marker_id))
+        return None if hit is None else hit[1]
 
     def measure_corners(self, detections: dict[int, np.ndarray], image_size=None) -> Measurement:
         """Obstacle centres from already detected corners ``{id: (4, 2)}``. With ``image_size``
@@ -208,12 +223,13 @@ class ObstacleMeasurer:
         unknown = []
         distorted = []
         f = 0.5 * (self.K[0, 0] + self.K[1, 1])
+        several: dict[int, list] = {}  # obstacle -> [(centre, covariance)] of each of its markers
         for mid, corners in detections.items():
-            i = self._index.get(int(mid))
-            if i is None:
+            hit = self._index.get(int(mid))
+            if hit is None:
                 unknown.append(int(mid))
                 continue
-            pl = self.placements[i]
+            i, pl = hit
             if image_size is not None:
                 c = np.asarray(corners)
                 side = np.sqrt(max(cv2.contourArea(c.astype(np.float32)), 0.0))
@@ -241,8 +257,7 @@ class ObstacleMeasurer:
                 distorted.append(int(mid))
                 continue
             p_CO = p_CM + R_CM @ pl.p_MO
-            centers[i] = self.R_WC @ p_CO + self.p_WC
-            seen[i] = True
+            center = self.R_WC @ p_CO + self.p_WC
             # Corner noise σ px → lateral σ ≈ Z σ / (2 f) (mean of 4 corners); depth from the
             # apparent size, σ ≈ k Z² σ / (f s), with k = 0.25 measured on rendered frames (the
             # refined corners' errors are strongly correlated, so the size is better than the
@@ -254,7 +269,18 @@ class ObstacleMeasurer:
                 s_lat *= 3.0  # rotation error times the marker→centre lever arm
                 s_dep *= 4.0
             Rc = np.diag([s_lat**2, s_lat**2, s_dep**2])
-            covs[i] = self.R_WC @ Rc @ self.R_WC.T
+            cov = self.R_WC @ Rc @ self.R_WC.T
+            if self.view_angle_weighting:
+                cov = cov * view_angle_scale(self.p_WC, center + pl.p_OM, pl.R_OM[:, 2])
+            several.setdefault(i, []).append((center, cov))
+        for i, found in several.items():
+            seen[i] = True
+            if len(found) == 1:
+                centers[i], covs[i] = found[0]
+                continue
+            _, z, R = fuse_measurements(np.ones((len(found), 1), bool), np.array([[c] for c, _ in found]),
+                                        np.array([[R] for _, R in found]))
+            centers[i], covs[i] = z[0], R[0]
         return Measurement(seen, centers, covs, unknown, distorted)
 
     def measure(self, image: np.ndarray) -> Measurement:

@@ -16,6 +16,8 @@ def _finite(v) -> bool:
 
 
 MAX_CAMERAS = 8
+#: Choices of ``PerceptionConfig.marker_faces``.
+MARKER_FACES = ("first_camera", "each_camera")
 
 
 @dataclasses.dataclass
@@ -69,6 +71,12 @@ class PerceptionConfig:
     #: Outward normal of every marker plate (world, unit not required). Empty: each marker faces
     #: the camera from its obstacle's initial centre.
     marker_facing: list[float] = dataclasses.field(default_factory=list)
+    #: How many markers each obstacle carries: ``first_camera`` (default) one, facing the first
+    #: camera (or ``marker_facing``); ``each_camera`` one per camera of ``cameras``, each facing its
+    #: camera from the obstacle's scenario centre, with its own id (docs/perception.md, "Markers on
+    #: several faces"). A face whose normal is closer to an earlier face's than its plate allows
+    #: (the plates would cut each other) is left out; the earlier marker serves both cameras.
+    marker_faces: str = "first_camera"
     #: In-plane turn of each marker about its normal [deg] (edges off the pixel grid → sub-pixel
     #: corners; the renderer does no anti-aliasing).
     marker_roll_deg: float = 20.0
@@ -180,6 +188,8 @@ class PerceptionConfig:
                 bad("marker_facing", f"must be empty or 3 finite numbers, got {self.marker_facing!r}")
             if math.sqrt(sum(x * x for x in self.marker_facing)) < 1e-9:
                 bad("marker_facing", "must not be the zero vector")
+        if self.marker_faces not in MARKER_FACES:
+            bad("marker_faces", f"unknown choice {self.marker_faces!r}; choose one of {', '.join(MARKER_FACES)}")
         from .aruco import CORNER_REFINEMENTS
 
         if self.corner_refinement not in CORNER_REFINEMENTS:

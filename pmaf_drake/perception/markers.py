@@ -1,6 +1,7 @@
 """ArUco marker textures and marker plates fixed to the obstacles.
 
-Every obstacle carries one square ArUco marker on a thin plate that touches the obstacle's ellipsoid
+Every obstacle carries one square ArUco marker (or, with ``marker_faces: each_camera``, one per
+camera, each with its own id) on a thin plate that touches the obstacle's ellipsoid
 surface at the point where the outward direction is ``facing`` (a unit vector in world; obstacles only
 translate, so world and obstacle-frame directions coincide).
 
@@ -235,20 +236,80 @@ def resolve_marker_ids(obstacles) -> list:
     return ids
 
 
+def face_normals(config, center, radii) -> list:
+    """Outward normals of an obstacle's marker faces under ``config.marker_faces``.
+
+    ``first_camera``: one face, :func:`marker_facing`. ``each_camera``: face k toward camera k of
+    ``config.cameras`` (the single camera when the list is empty) from ``center``; ``None`` for a
+    face left out because its normal is within ``2 atan(plate half-side / smallest radius)`` of an
+    earlier face's (two plates that close would cut each other; the earlier one serves camera k
+    too). The list keeps one slot per camera, so face k always has the id of slot k."""
+    if getattr(config, "marker_faces", "first_camera") != "each_camera":
+        return [marker_facing(config, center)]
+    cameras = getattr(config, "cameras", None) or [config]
+    half = 0.5 * plate_side(config.marker_size, config.marker_dictionary, config.marker_quiet_zone_cells)
+    min_angle = 2.0 * np.arctan(half / float(np.min(radii)))
+    normals: list = []
+    for cam in cameras:
+        n = facing_toward(center, cam.camera_position)
+        close = any(m is not None and np.arccos(np.clip(n @ m, -1.0, 1.0)) < min_angle for m in normals)
+        normals.append(None if close else n)
+    return normals
+
+
+def face_marker_id(base_id: int, face: int, id_stride: int) -> int:
+    """Id of face ``face`` of the obstacle whose first marker has id ``base_id``: face k carries
+    ``base_id + k * id_stride``, ``id_stride`` being one more than the largest first-face id, so
+    the ids of all faces of all obstacles differ."""
+    return int(base_id) + int(face) * int(id_stride)
+
+
 def marker_placements(config, centers, radii, marker_ids=None) -> list:
-    """The :class:`MarkerPlacement` of every obstacle (id ``marker_ids[i]``, default i).
+    """The markers of every obstacle: a :class:`MarkerPlacement` per obstacle (id
+    ``marker_ids[i]``, default i) when ``config.marker_faces`` is ``first_camera``, a list of them
+    (one per face, ids :func:`face_marker_id`) when it is ``each_camera``. ``marker_ids[i]`` None:
+    obstacle i carries no marker (its entry is None).
 
     ``centers`` are the obstacles' scenario centres (they fix which way each marker faces). The
-    estimator needs exactly these placements; :func:`pmaf_drake.systems.marker_geometry.obstacle_marker_instances`
+    estimator needs exactly these placements; :func:`pmaf_drake.systems.marker_geometry.placement_geometry_instances`
     builds the matching geometry.
     """
     centers = np.asarray(centers, float).reshape(-1, 3)
     n = centers.shape[0]
     radii = np.asarray(radii, float).reshape(n, 3)
     ids = list(range(n)) if marker_ids is None else list(marker_ids)
-    return [marker_placement(ids[i], radii[i], config.marker_size, marker_facing(config, centers[i]),
-                             roll_deg=config.marker_roll_deg)
-            for i in range(n)]
+    if getattr(config, "marker_faces", "first_camera") != "each_camera":
+        return [None if ids[i] is None else
+                marker_placement(ids[i], radii[i], config.marker_size, marker_facing(config, centers[i]),
+                                 roll_deg=config.marker_roll_deg)
+                for i in range(n)]
+    stride = max([int(m) for m in ids if m is not None], default=-1) + 1
+    faces = [face_normals(config, centers[i], radii[i]) for i in range(n)]
+    n_faces = max((len(f) for f in faces), default=0)
+    size = dictionary_size(config.marker_dictionary)
+    if n and face_marker_id(stride - 1, n_faces - 1, stride) >= size:
+        from pmaf_drake.errors import ScenarioError
+
+        raise ScenarioError("perception.marker_dictionary",
+                            f"marker_faces each_camera needs ids up to {face_marker_id(stride - 1, n_faces - 1, stride)}"
+                            f" ({stride} first-face ids x {n_faces} cameras); {config.marker_dictionary} has "
+                            f"{size}: choose a larger dictionary (e.g. DICT_4X4_250)")
+    out = []
+    for i in range(n):
+        if ids[i] is None:
+            out.append(None)
+            continue
+        out.append([marker_placement(face_marker_id(ids[i], k, stride), radii[i], config.marker_size, normal,
+                                     roll_deg=config.marker_roll_deg)
+                    for k, normal in enumerate(faces[i]) if normal is not None])
+    return out
+
+
+def placements_of(entry) -> list:
+    """The markers of one obstacle's entry of :func:`marker_placements` as a list (None: none)."""
+    if entry is None:
+        return []
+    return list(entry) if isinstance(entry, (list, tuple)) else [entry]
 
 
 def scenario_marker_placements(obstacles, config) -> list:

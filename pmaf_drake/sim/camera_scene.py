@@ -13,7 +13,7 @@ from pmaf_drake.interfaces import pack_obstacles
 
 from pmaf_drake.perception.config import PerceptionConfig
 from pmaf_drake.perception.markers import marker_placements
-from pmaf_drake.systems.marker_geometry import obstacle_marker_instances
+from pmaf_drake.systems.marker_geometry import placement_geometry_instances
 
 PARKED = np.array([0.0, 0.0, -50.0])
 
@@ -43,6 +43,7 @@ def _make_source_class():
             self._t0 = np.zeros(n) if start_times is None else np.asarray(start_times, float).reshape(n)
             self._source_id = scene_graph.RegisterSource("moving_marked_obstacles")
             self._frames = []
+            placements = marker_placements(config, self._c0, self._r, marker_ids)
             for i in range(n):
                 fid = scene_graph.RegisterFrame(self._source_id, GeometryFrame(f"obstacle_{i}"))
                 self._frames.append(fid)
@@ -54,10 +55,7 @@ def _make_source_class():
                 illustration.AddProperty("phong", "diffuse", Rgba(*color))
                 inst.set_illustration_properties(illustration)
                 scene_graph.RegisterGeometry(self._source_id, fid, inst)
-                if marker_ids is not None and marker_ids[i] is None:
-                    continue
-                mid = i if marker_ids is None else marker_ids[i]
-                for _, plate in obstacle_marker_instances(config, i, self._c0[i], self._r[i], mid):
+                for _, plate in placement_geometry_instances(config, i, placements[i]):
                     scene_graph.RegisterGeometry(self._source_id, fid, plate)
             self.DeclareAbstractOutputPort("geometry_pose",
                                            lambda: AbstractValue.Make(FramePoseVector()),

@@ -29,7 +29,7 @@ from pmaf_drake.errors import SensorError
 from pmaf_drake.interfaces import OBSTACLE_STRIDE, pack_obstacles, unpack_obstacles
 from pmaf_drake.perception.aruco import ObstacleMeasurer
 from pmaf_drake.perception.config import PerceptionConfig
-from pmaf_drake.perception.fusion import fuse_measurements, view_angle_scale
+from pmaf_drake.perception.fusion import fuse_measurements
 from pmaf_drake.perception.kalman import ConstantVelocityTracker, TrackState
 from pmaf_drake.perception.markers import obstacle_list, scenario_marker_placements
 from pmaf_drake.systems.camera import add_camera, draw_camera_frustum
@@ -181,8 +181,12 @@ class ObstacleEstimator(_TrackingSystem):
         self._placements = list(placements)
         self._image_sizes = [(info.width(), info.height()) for info in infos]
         self._image_size = self._image_sizes[0]
+        # Covariances scaled by the viewing angle where measurements are fused: several cameras,
+        # or several markers per obstacle (one camera keeps the single-marker code path).
+        several_markers = any(isinstance(p, (list, tuple)) and len(p) > 1 for p in placements)
+        weighting = len(infos) > 1 or several_markers
         self._measurers = [ObstacleMeasurer.from_config(placements, _as_matrix4(X), np.asarray(info.intrinsic_matrix()),
-                                                        config) for info, X in zip(infos, poses)]
+                                                        config, weighting) for info, X in zip(infos, poses)]
         self._measurer = self._measurers[0]
         self._image_delay = float(image_delay_s)
         if not (np.isfinite(self._image_delay) and self._image_delay >= 0):
@@ -228,11 +232,6 @@ class ObstacleEstimator(_TrackingSystem):
                 self._warned_ids.add(mid)
                 log.warning("ObstacleEstimator: marker id %d belongs to no scenario obstacle; ignored",
                             mid)
-        if len(self._measurers) > 1:
-            for i in np.flatnonzero(m.seen):
-                pl = self._placements[i]
-                m.covariances[i] = m.covariances[i] * view_angle_scale(
-                    measurer.p_WC, m.centers[i] + pl.p_OM, pl.R_OM[:, 2])
         return m
 
     def _measure(self, context, group: int = 0):
