@@ -75,7 +75,8 @@ class PerceptionConfig:
     #: camera (or ``marker_facing``); ``each_camera`` one per camera of ``cameras``, each facing its
     #: camera from the obstacle's scenario centre, with its own id (docs/perception.md, "Markers on
     #: several faces"). A face whose normal is closer to an earlier face's than its plate allows
-    #: (the plates would cut each other) is left out; the earlier marker serves both cameras.
+    #: (the plates would cut each other) is left out, the earlier marker serving both cameras, and
+    #: so is a face whose marker lies inside another obstacle (at the scenario centres).
     marker_faces: str = "first_camera"
     #: In-plane turn of each marker about its normal [deg] (edges off the pixel grid → sub-pixel
     #: corners; the renderer does no anti-aliasing).

@@ -267,7 +267,10 @@ def face_marker_id(base_id: int, face: int, id_stride: int) -> int:
 def marker_placements(config, centers, radii, marker_ids=None) -> list:
     """The markers of every obstacle: a :class:`MarkerPlacement` per obstacle (id
     ``marker_ids[i]``, default i) when ``config.marker_faces`` is ``first_camera``, a list of them
-    (one per face, ids :func:`face_marker_id`) when it is ``each_camera``. ``marker_ids[i]`` None:
+    (one per face, ids :func:`face_marker_id`) when it is ``each_camera``; there a face whose
+    marker (its centre or a corner) lies inside another obstacle at the scenario centres is left out:
+    it could never be read whole, and its plate's edges, sticking out of the neighbour, would cut
+    the markers around it. ``marker_ids[i]`` None:
     obstacle i carries no marker (its entry is None).
 
     ``centers`` are the obstacles' scenario centres (they fix which way each marker faces). The
@@ -299,10 +302,21 @@ def marker_placements(config, centers, radii, marker_ids=None) -> list:
         if ids[i] is None:
             out.append(None)
             continue
-        out.append([marker_placement(face_marker_id(ids[i], k, stride), radii[i], config.marker_size, normal,
-                                     roll_deg=config.marker_roll_deg)
-                    for k, normal in enumerate(faces[i]) if normal is not None])
+        placed = [marker_placement(face_marker_id(ids[i], k, stride), radii[i], config.marker_size, normal,
+                                   roll_deg=config.marker_roll_deg)
+                  for k, normal in enumerate(faces[i]) if normal is not None]
+        others = [j for j in range(n) if j != i]
+        out.append([pl for pl in placed
+                    if not _inside_any(centers[i] + np.vstack([pl.p_OM, pl.corners_O()]), centers[others], radii[others])])
     return out
+
+
+def _inside_any(points, centers, radii) -> bool:
+    """Whether any of ``points`` (m, 3) lies inside any of the ellipsoids (centres, semi-axes)."""
+    if len(centers) == 0:
+        return False
+    q = (np.asarray(points)[:, None, :] - centers[None]) / radii[None]
+    return bool(np.any(np.sum(q * q, axis=2) < 1.0))
 
 
 def placements_of(entry) -> list:
