@@ -222,3 +222,14 @@ def test_static_1_carry_is_static_1_with_its_controller_route():
     np.testing.assert_allclose(route[-1], carry.goal.position)
     C = np.array([o.center for o in carry.obstacles]); R = np.array([o.radii for o in carry.obstacles])
     assert ellipsoid_surface_distance(route, C, R).min() >= 0.055 - 1e-9
+
+
+def test_trap_cameras_is_the_trap_seen_by_its_camera_set():
+    """dual_arm_trap_cameras differs from dual_arm_trap only in its name, its description and its
+    perception block (three cameras, a marker per camera on every sphere)."""
+    import dataclasses
+
+    base, cams = load_scenario(name="dual_arm_trap"), load_scenario(name="dual_arm_trap_cameras")
+    assert cams.perception.source == "camera" and cams.perception.marker_faces == "each_camera"
+    same = dataclasses.replace(cams, name=base.name, description=base.description, perception=base.perception)
+    assert dataclasses.asdict(same) == dataclasses.asdict(base)
