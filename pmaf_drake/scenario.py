@@ -647,5 +647,9 @@ def validate_scenario(s: Scenario) -> None:
                 field_name = f"obstacles[{i}].marker_id" if s.obstacles[i].marker_id >= 0 else "obstacles"
                 raise ScenarioError(field_name, f"marker id {marker} (obstacle {i}) is not in "
                                                 f"{s.perception.marker_dictionary}, which has ids 0-{n_ids - 1}")
+        if s.perception.marker_faces == "each_camera":
+            from pmaf_drake.perception.markers import scenario_marker_placements
+
+            scenario_marker_placements(s.obstacles, s.perception)   # names the dictionary if too small
     if s.landing is not None:
         s.landing.validate("landing")

@@ -40,6 +40,9 @@ TEXT_CASES = [
     ("scalar-null", "{duration: null}", "duration"),
     ("vector-item-null", "{goal: {position: [null, 0, 0.7]}}", "goal.position[0]"),
     ("seed-negative", "{seed: -1}", "seed"),
+    ("marker-faces-unknown", "{perception: {marker_faces: every}}", "perception.marker_faces"),
+    ("marker-faces-too-many-ids", "{perception: {source: camera, marker_faces: each_camera, "
+     "cameras: [{}, {}, {}, {}, {}, {}]}}", "perception.marker_dictionary"),
     ("seed-too-large", "{seed: 4294967296}", "seed"),
     ("seed-fraction", "{seed: 1.5}", "seed"),
     ("seed-infinite", "{seed: .inf}", "seed"),
