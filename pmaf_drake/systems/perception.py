@@ -200,7 +200,8 @@ class ObstacleEstimator(_TrackingSystem):
     @classmethod
     def from_placements(cls, perception: PerceptionConfig, radii, placements, X_WC, camera_info,
                         image_delay_s: float = 0.0) -> "ObstacleEstimator":
-        """Explicit form: obstacle radii (n, 3) and a MarkerPlacement (or None) per obstacle."""
+        """Explicit form: obstacle radii (n, 3) and per obstacle a MarkerPlacement, a list of them
+        (markers on several faces) or None."""
         radii = np.asarray(radii, dtype=float).reshape(-1, 3)
         obstacles = [SimpleNamespace(center=[0.0, 0.0, 0.0], radii=r.tolist(), marker_id=-1)
                      for r in radii]
