@@ -273,3 +273,14 @@ def test_the_warm_up_runs_name_shipped_option_sets():
 
     for _, text, options in WARM_RUNS:
         load_scenario(text=overlay_text(options, text))
+
+
+def test_trap_cameras_is_the_trap_seen_by_its_camera_set():
+    """dual_arm_trap_cameras differs from dual_arm_trap only in its name, its description and its
+    perception block (three cameras, a marker per camera on every sphere)."""
+    import dataclasses
+
+    base, cams = load_scenario(name="dual_arm_trap"), load_scenario(name="dual_arm_trap_cameras")
+    assert cams.perception.source == "camera" and cams.perception.marker_faces == "each_camera"
+    same = dataclasses.replace(cams, name=base.name, description=base.description, perception=base.perception)
+    assert dataclasses.asdict(same) == dataclasses.asdict(base)
