@@ -12,7 +12,7 @@ from pmaf_drake.scenario import SimulationConfig, load_scenario, overlay_text
 PAPER = {
     "planner": {"reach_penalty": 0.0, "w_reach": 0.0, "obstacle_lead_time": 0.0, "gate": "static"},
     "controller": {"command_limits": False, "clearance_guard": False, "yaw_gain": 2.0, "yaw_max_rate": 0.5,
-                   "tray_acceleration_cap": 0.0, "joint_limit_margin": 0.05},
+                   "tray_acceleration_cap": 0.0, "joint_limit_margin": 0.05, "joint_limit_hold": True},
     "simulation": {"wait_for_tray": False},
 }
 SECTIONS = {"planner": PlannerConfig, "controller": ControllerConfig, "simulation": SimulationConfig}

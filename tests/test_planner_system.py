@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
+from paper_settings import paper_planner
 
 from pmaf_drake.interfaces import pack_obstacles
 from pmaf_drake.planning import fields as F
@@ -11,7 +12,7 @@ from pmaf_drake.systems.planner import MultiAgentPlanner
 
 
 def _planner(**kw):
-    cfg = PlannerConfig(n_agents=4, max_pred_steps=200, **kw)
+    cfg = paper_planner(n_agents=4, max_pred_steps=200, **kw)
     return MultiAgentPlanner(cfg, [0.5, 0.0, 0.7], n_obstacles=2, seed=1, start_position=[-0.6, 0.0, 0.7])
 
 
@@ -86,9 +87,9 @@ def test_none_kind_holds():
 
 def test_point_mass_static_scene_succeeds():
     from pmaf_drake.sim.point_mass import run_point_mass
-    from pmaf_drake.scenario import load_scenario
+    from pmaf_drake.scenario import load_scenario, overlay_text
 
-    m = run_point_mass(load_scenario("dual_arm_static_2"))
+    m = run_point_mass(load_scenario("dual_arm_static_2", text=overlay_text("paper")))  # Table IV: the paper's settings
     assert m["success"] and m["reached_goal"] and not m["collision"]
     assert m["control_point_clearance_m"] > 0.0
     assert abs(m["path_length_m"] - 1.66) < 0.1 * 1.66        # paper Table IV: 1.66 m
@@ -124,7 +125,7 @@ def test_visualizer_draws_every_agent_and_the_executed_path():
 
 
 def test_joint_limit_guidance_through_the_input_ports():
-    cfg = PlannerConfig(kind="cf", k_jl=2.0, jl_range_fraction=0.5)
+    cfg = paper_planner(kind="cf", k_jl=2.0, jl_range_fraction=0.5)
     q_min, q_max = -np.ones(14), np.ones(14)
     planner = MultiAgentPlanner(cfg, [0.5, 0.0, 0.7], n_obstacles=2, start_position=[-0.6, 0.0, 0.7],
                                 q_min=q_min, q_max=q_max)

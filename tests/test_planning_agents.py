@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from paper_settings import paper_planner
 
 from pmaf_drake.planning import fields as F
 from pmaf_drake.planning import heuristics as H
@@ -86,7 +87,7 @@ def test_numba_kernel_matches_numpy_rollout(ellipsoids):
 
 def _single_sphere_run(kind, steps=3000):
     """Start, sphere centre and goal on one line: the potential field has a minimum in front of it."""
-    cfg = PlannerConfig(kind=kind, k_circ=0.015, k_damp=4.0, workspace_limits=[2, -2, 2, -2, 2, -2])
+    cfg = paper_planner(kind=kind, k_circ=0.015, k_damp=4.0, workspace_limits=[2, -2, 2, -2, 2, -2])
     goal = np.array([0.6, 0.0, 0.7])
     consts = make_consts(cfg, goal, 1, seed=0)
     state = initial_state(consts, [-0.6, 0.0, 0.7])
@@ -110,7 +111,7 @@ def test_potential_field_gets_stuck_where_circular_field_passes():
 
 
 def test_same_seed_same_path_and_seed_changes_random_agents():
-    cfg = PlannerConfig(n_agents=7, max_pred_steps=120)
+    cfg = paper_planner(n_agents=7, max_pred_steps=120)
     obs = (np.array([[-0.2, 0.0, 0.65], [0.15, 0.0, 0.75]]), np.full((2, 3), 0.1), np.zeros((2, 3)),
            np.array([True, True]))
 

@@ -3,6 +3,7 @@ planner keeping every box clear, and the boxes measured from the models."""
 
 import numpy as np
 import pytest
+from paper_settings import paper_planner
 
 from pmaf_drake.errors import ScenarioError
 from pmaf_drake.planning import heuristics as H
@@ -107,7 +108,7 @@ def test_carried_planner_keeps_the_cup_clear_where_the_point_planner_passes_unde
     physical = Obstacles(C, np.full((2, 3), 0.1), np.zeros((2, 3)), True)
     results = {}
     for body in ("point", "carried"):
-        cfg = PlannerConfig(kind="cfp", body=body, workspace_limits=ws)
+        cfg = paper_planner(kind="cfp", body=body, workspace_limits=ws)
         consts = make_consts(cfg, goal, 2, seed=0, body_boxes=BOXES if body == "carried" else None)
         st = initial_state(consts, [-0.6, 0.0, 0.7])
         worst = np.inf   # clearance of the physical tray and cup (BOXES) along the executed path
@@ -125,13 +126,13 @@ def test_carried_body_needs_its_boxes_and_a_valid_margin():
     from pmaf_drake.errors import ScenarioError
 
     with pytest.raises(ValueError, match="carried body's boxes"):
-        make_consts(PlannerConfig(body="carried"), [0.5, 0, 0.7], 1)
+        make_consts(paper_planner(body="carried"), [0.5, 0, 0.7], 1)
     with pytest.raises(ScenarioError, match="planner.body_margin"):
-        PlannerConfig(body="carried", body_margin=0.2).validate()
+        paper_planner(body="carried", body_margin=0.2).validate()
     with pytest.raises(ScenarioError, match="planner.body"):
-        PlannerConfig(body="whole").validate()
+        paper_planner(body="whole").validate()
     # the control-point sphere lies inside the control cube
-    boxes = agent_body(PlannerConfig(body="carried", agent_radius=0.05, body_margin=0.02), BOXES)
+    boxes = agent_body(paper_planner(body="carried", agent_radius=0.05, body_margin=0.02), BOXES)
     np.testing.assert_allclose(boxes[0], [-0.05, -0.05, -0.05, 0.05, 0.05, 0.05])
 
 
@@ -210,16 +211,16 @@ def test_approaching_gate_keeps_only_the_fields_of_obstacles_closing_in(backend)
 
 
 def test_approaching_gate_in_the_planner_config():
-    cfg = PlannerConfig(gate="approaching", gate_time=2.0)
+    cfg = paper_planner(gate="approaching", gate_time=2.0)
     assert make_consts(cfg, np.array([0.5, 0.0, 0.8]), 3).fp.gate_time == 2.0
     for gate in ("static", "all"):
-        assert make_consts(PlannerConfig(gate=gate, gate_time=2.0), np.array([0.5, 0.0, 0.8]),
+        assert make_consts(paper_planner(gate=gate, gate_time=2.0), np.array([0.5, 0.0, 0.8]),
                            3).fp.gate_time == np.inf
     for bad in (float("nan"), 0.0, -1.0):
         with pytest.raises(ScenarioError, match="gate_time"):
-            PlannerConfig(gate="approaching", gate_time=bad).validate("planner")
+            paper_planner(gate="approaching", gate_time=bad).validate("planner")
     with pytest.raises(ScenarioError, match="'approaching'"):
-        PlannerConfig(gate="sometimes").validate("planner")
+        paper_planner(gate="sometimes").validate("planner")
 
 
 def test_static_gate_avoids_a_sphere_crossing_the_goal_on_arrival():

@@ -1,6 +1,7 @@
 """Cost (Eqs. 35-37), best-agent choice, failure status, 'none' kind and config validation."""
 import numpy as np
 import pytest
+from paper_settings import paper_planner
 
 from pmaf_drake.errors import ScenarioError
 from pmaf_drake.planning.config import PlannerConfig
@@ -39,14 +40,14 @@ def _obs_wall():
 
 def test_status_says_when_every_agent_fails():
     # the whole plan lies below the workspace (z limits 0.9..1.1): every rollout leaves the workspace
-    cfg = PlannerConfig(n_agents=3, max_pred_steps=300, backend="numpy", workspace_limits=[1, -1, 0.3, -0.3, 1.1, 0.9])
+    cfg = paper_planner(n_agents=3, max_pred_steps=300, backend="numpy", workspace_limits=[1, -1, 0.3, -0.3, 1.1, 0.9])
     consts = make_consts(cfg, [0.5, 0.0, 0.7], 1)
     s = initial_state(consts, [-0.5, 0.0, 0.7])
     s, out = planner_step(consts, s, _obs_wall())
     assert out.status == STATUS_ALL_AGENTS_FAIL
     assert len(out.predicted_paths) == 3 and out.agent_costs.shape == (3,)
     # every agent touching an obstacle (start on the inflated surface) fails too
-    cfg = PlannerConfig(n_agents=3, max_pred_steps=50, backend="numpy", start_gate=False)
+    cfg = paper_planner(n_agents=3, max_pred_steps=50, backend="numpy", start_gate=False)
     consts = make_consts(cfg, [0.5, 0.0, 0.7], 1)
     s = initial_state(consts, [-0.1 + 1e-7, 0.0, 0.7])
     obs = (np.array([[0.0, 0.0, 0.7]]), np.full((1, 3), 0.05), np.zeros((1, 3)), np.array([True]))
@@ -55,7 +56,7 @@ def test_status_says_when_every_agent_fails():
 
 
 def test_none_kind_holds_the_start():
-    cfg = PlannerConfig(kind="none")
+    cfg = paper_planner(kind="none")
     consts = make_consts(cfg, [0.5, 0.0, 0.7], 1)
     s = initial_state(consts, [-0.5, 0.0, 0.7])
     for _ in range(3):
@@ -65,7 +66,7 @@ def test_none_kind_holds_the_start():
 
 
 def test_reaches_goal_without_obstacles_and_latches():
-    cfg = PlannerConfig(kind="cf")
+    cfg = paper_planner(kind="cf")
     consts = make_consts(cfg, [0.0, 0.0, 0.7], 0)
     s = initial_state(consts, [-0.2, 0.0, 0.7])
     empty = (np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, bool))
@@ -91,7 +92,7 @@ def test_switching_hysteresis():
            np.array([True, True]))
 
     def first_cycle(hyst, current):
-        cfg = PlannerConfig(n_agents=6, max_pred_steps=400, backend="auto", switching_hysteresis=hyst)
+        cfg = paper_planner(n_agents=6, max_pred_steps=400, backend="auto", switching_hysteresis=hyst)
         consts = make_consts(cfg, [0.5, 0.0, 0.7], 2)
         s = dataclasses.replace(initial_state(consts, [-0.6, -0.05, 0.7]), best=current)
         return planner_step(consts, s, obs)[1]
@@ -116,14 +117,14 @@ def test_switching_hysteresis():
     ("obstacle_lead_time", -0.1, ">= 0"),
 ])
 def test_config_validation_names_the_field(field, value, msg):
-    cfg = PlannerConfig(**{field: value})
+    cfg = paper_planner(**{field: value})
     with pytest.raises(ScenarioError) as e:
         cfg.validate("planner")
     assert f"planner.{field}" in str(e.value) and msg in str(e.value)
 
 
 def test_bad_obstacle_input_is_reported():
-    consts = make_consts(PlannerConfig(kind="cf"), [0.5, 0, 0.7], 1)
+    consts = make_consts(paper_planner(kind="cf"), [0.5, 0, 0.7], 1)
     s = initial_state(consts, [0, 0, 0.7])
     with pytest.raises(ValueError, match="NaN"):
         planner_step(consts, s, (np.array([[np.nan, 0, 0]]), np.ones((1, 3)), np.zeros((1, 3)), np.array([True])))
@@ -136,7 +137,7 @@ def test_real_agent_executes_the_winning_rollouts_first_step():
     # first step of that agent's rollout (computed in the same cycle from the same state)
     obs = (np.array([[-0.45, 0.0, 0.62], [0.15, 0.0, 0.75]]), np.full((2, 3), 0.1), np.zeros((2, 3)),
            np.array([True, True]))
-    cfg = PlannerConfig(n_agents=10, max_pred_steps=300, start_gate=False)
+    cfg = paper_planner(n_agents=10, max_pred_steps=300, start_gate=False)
     consts = make_consts(cfg, [0.5, 0.0, 0.7], 2, seed=2)
     s = initial_state(consts, [-0.757, 0.0063, 0.6185])
     for _ in range(25):
@@ -147,7 +148,7 @@ def test_real_agent_executes_the_winning_rollouts_first_step():
 
 def test_prediction_multiple_refreshes_predictions_every_n_p_cycles():
     obs = (np.array([[-0.2, 0.0, 0.65]]), np.full((1, 3), 0.1), np.zeros((1, 3)), np.array([True]))
-    cfg = PlannerConfig(n_agents=3, max_pred_steps=100, prediction_multiple=3)
+    cfg = paper_planner(n_agents=3, max_pred_steps=100, prediction_multiple=3)
     consts = make_consts(cfg, [0.5, 0.0, 0.7], 1)
     s = initial_state(consts, [-0.6, 0.0, 0.62])
     fresh = []
@@ -198,7 +199,7 @@ def test_planner_state_deepcopy_is_complete_and_independent():
     import copy
     import dataclasses
 
-    cfg = PlannerConfig(n_agents=3, max_pred_steps=200, backend="numpy")
+    cfg = paper_planner(n_agents=3, max_pred_steps=200, backend="numpy")
     consts = make_consts(cfg, [0.5, 0.0, 0.7], 1)
     s = initial_state(consts, [-0.5, 0.0, 0.7])
     s, _ = planner_step(consts, s, _obs_wall())
@@ -233,8 +234,8 @@ def test_obstacle_lead_time_plans_against_the_advanced_obstacles():
     W = np.array([[0.0, -0.2, 0.0], [0.1, 0.05, -0.05]])
     valid = np.array([True, True])
     tau = 0.15
-    lead = make_consts(PlannerConfig(n_agents=6, max_pred_steps=200, obstacle_lead_time=tau), [0.5, 0.0, 0.7], 2, seed=3)
-    plain = make_consts(PlannerConfig(n_agents=6, max_pred_steps=200), [0.5, 0.0, 0.7], 2, seed=3)
+    lead = make_consts(paper_planner(n_agents=6, max_pred_steps=200, obstacle_lead_time=tau), [0.5, 0.0, 0.7], 2, seed=3)
+    plain = make_consts(paper_planner(n_agents=6, max_pred_steps=200), [0.5, 0.0, 0.7], 2, seed=3)
     s_lead = initial_state(lead, [-0.757, 0.0063, 0.6185])
     s_plain = initial_state(plain, [-0.757, 0.0063, 0.6185])
     moved = False

@@ -1,6 +1,7 @@
 """Reach map (planning/reach.py) and the reach-aware cost (extension)."""
 import numpy as np
 import pytest
+from paper_settings import paper_planner
 
 from pmaf_drake.robot import Q_MAX, Q_MIN, START_Q_LEFT, START_Q_RIGHT
 from pmaf_drake.panda_kinematics import LEFT_BASE, RIGHT_BASE, panda_kinematics
@@ -138,14 +139,14 @@ def test_reach_terms_hand_worked_and_compiled_equals_numpy():
 
 
 def test_config_needs_the_map_and_checks_its_fields():
-    cfg = PlannerConfig(reach_penalty=1000.0)
-    assert cfg.uses_reach() and not PlannerConfig().uses_reach()
+    cfg = paper_planner(reach_penalty=1000.0)
+    assert cfg.uses_reach() and not paper_planner().uses_reach()
     with pytest.raises(ValueError, match="reach map"):
         make_consts(cfg, [0.5, 0.0, 0.7], 1)
     from pmaf_drake.errors import ScenarioError
     for bad in (dict(reach_margin=1.5), dict(w_reach=-1.0), dict(reach_penalty=float("nan"))):
         with pytest.raises(ScenarioError, match=next(iter(bad))):
-            PlannerConfig(**bad).validate("planner")
+            paper_planner(**bad).validate("planner")
 
 
 def test_planner_picks_the_agent_the_arms_can_follow():
@@ -161,7 +162,7 @@ def test_planner_picks_the_agent_the_arms_can_follow():
             s, out = planner_step(consts, s, obs)
         return out.predicted_paths[out.best_agent], out
 
-    base = PlannerConfig(max_pred_steps=600, backend="numpy")
+    base = paper_planner(max_pred_steps=600, backend="numpy")
     path, _ = best_path(base)
     mid = path[np.argmin(np.abs(path[:, 0]))]                            # where it passes the sphere
     side = (mid - obs[0][0]) * [0.0, 1.0, 1.0]
@@ -173,7 +174,7 @@ def test_planner_picks_the_agent_the_arms_can_follow():
     rmap = R.ReachMap(origin, spacing, np.where(offset > 0.05, -0.5, 0.4))   # that side out of reach
     d_plain, _ = reach_terms(path[:, None], np.array([len(path) - 1]), *rmap.arrays(), 0.1)
     assert d_plain[0] > 0
-    aware = PlannerConfig(max_pred_steps=600, backend="numpy", reach_penalty=1000.0, w_reach=100.0)
+    aware = paper_planner(max_pred_steps=600, backend="numpy", reach_penalty=1000.0, w_reach=100.0)
     path2, out = best_path(aware, rmap)
     d_aware, low = reach_terms(path2[:, None], np.array([len(path2) - 1]), *rmap.arrays(), 0.1)
     assert not low[0] and d_aware[0] == 0.0

@@ -2,6 +2,7 @@
 start -> way points -> goal, the progress only advances, and the plan is reached at the goal only."""
 import numpy as np
 import pytest
+from paper_settings import paper_planner
 
 from pmaf_drake.errors import ScenarioError
 from pmaf_drake.planning.config import PlannerConfig
@@ -33,7 +34,7 @@ def test_route_samples_lie_on_the_polyline_at_their_arc_length():
 
 
 def test_route_goal_is_a_lookahead_beyond_the_progress_which_only_advances():
-    cfg = PlannerConfig(kind="cf", route=[[0.1, 0.0, 0.0]], route_lookahead=0.05)
+    cfg = paper_planner(kind="cf", route=[[0.1, 0.0, 0.0]], route_lookahead=0.05)
     consts = make_consts(cfg, [0.1, 0.1, 0.0], 0)
     s = initial_state(consts, [0.0, 0.0, 0.0])
     g, i = route_goal(consts, s)
@@ -49,7 +50,7 @@ def test_route_goal_is_a_lookahead_beyond_the_progress_which_only_advances():
     np.testing.assert_allclose(g, [0.1, 0.07, 0], atol=1e-12)
     g, _ = route_goal(consts, s.replace(route_index=35), np.array([0.1, 0.09, 0.0]))
     np.testing.assert_array_equal(g, consts.goal)                  # within the lookahead of the end
-    no_route = make_consts(PlannerConfig(kind="cf"), [0.5, 0, 0.7], 0)
+    no_route = make_consts(paper_planner(kind="cf"), [0.5, 0, 0.7], 0)
     s0 = initial_state(no_route, [0, 0, 0.7])
     assert s0.route is None and route_goal(no_route, s0)[0] is no_route.goal
 
@@ -71,10 +72,10 @@ def _run(cfg, start, goal, obstacles=EMPTY, n_o=0, steps=1500):
 def test_the_agent_follows_an_l_shaped_route_and_reaches_only_the_goal():
     start, corner, goal = np.array([-0.3, 0, 0.7]), np.array([0.0, 0, 0.7]), np.array([0.0, 0.3, 0.7])
     V = np.array([start, corner, goal])
-    straight, out, _ = _run(PlannerConfig(kind="cf"), start, goal)
+    straight, out, _ = _run(paper_planner(kind="cf"), start, goal)
     assert out.reached
     assert max(_polyline_distance(p, V) for p in straight) > 0.1  # the diagonal, 0.21 m off at its middle
-    P, out, k = _run(PlannerConfig(kind="cf", route=[corner.tolist()], route_lookahead=0.05), start, goal)
+    P, out, k = _run(paper_planner(kind="cf", route=[corner.tolist()], route_lookahead=0.05), start, goal)
     assert out.reached and out.status == STATUS_REACHED
     assert max(_polyline_distance(p, V) for p in P) < 0.03         # it cuts the corner by less than the lookahead
     assert np.linalg.norm(P - corner, axis=1).min() < 0.03         # it passed the corner ...
@@ -87,11 +88,11 @@ def test_cfp_passes_an_obstacle_on_the_side_the_route_says():
     start, goal = [-0.4, 0.0, 0.7], [0.4, 0.0, 0.7]
     C, R = np.array([[0.0, 0.0, 0.7]]), np.full((1, 3), 0.1)
     obs = (C, R, np.zeros((1, 3)), np.ones(1, bool))
-    P, out, _ = _run(PlannerConfig(kind="cfp", n_agents=6, max_pred_steps=300), start, goal, obs, 1)
+    P, out, _ = _run(paper_planner(kind="cfp", n_agents=6, max_pred_steps=300), start, goal, obs, 1)
     assert out.reached and np.abs(P[:, 1]).max() > 0.15          # no route: round the side ...
     assert np.abs(P[:, 2] - 0.7).max() < 0.05                     # ... at the sphere's height
     for via, side in (([0.0, 0.0, 0.95], 1.0), ([0.0, 0.0, 0.45], -1.0)):
-        cfg = PlannerConfig(kind="cfp", n_agents=6, max_pred_steps=300, route=[via])
+        cfg = paper_planner(kind="cfp", n_agents=6, max_pred_steps=300, route=[via])
         P, out, _ = _run(cfg, start, goal, obs, 1)
         assert out.reached
         beyond = (P[:, 2].max() - 0.7) if side > 0 else (0.7 - P[:, 2].min())
@@ -101,9 +102,9 @@ def test_cfp_passes_an_obstacle_on_the_side_the_route_says():
 
 def test_route_validation_names_the_field():
     with pytest.raises(ScenarioError, match=r"planner.route\[1\].*\[x, y, z\]"):
-        PlannerConfig(route=[[0, 0, 0.5], [0, 0]]).validate("planner")
+        paper_planner(route=[[0, 0, 0.5], [0, 0]]).validate("planner")
     with pytest.raises(ScenarioError, match=r"planner.route_lookahead.*> 0"):
-        PlannerConfig(route=[[0, 0, 0.5]], route_lookahead=0.0).validate("planner")
+        paper_planner(route=[[0, 0, 0.5]], route_lookahead=0.0).validate("planner")
     with pytest.raises(ScenarioError, match=r"planner.route\[0\].*inside static obstacle 0"):
         load_scenario(name="dual_arm_static_2", text="{planner: {route: [[-0.25, 0.05, 0.7]]}}")
     # a moving obstacle is not there all the time: a route may cross where it starts
@@ -114,7 +115,7 @@ def test_route_validation_names_the_field():
 # --- route_mode: waypoints (the plan is the way points, each held until the tray is there) ---
 
 def test_waypoint_mode_holds_each_way_point_until_the_measured_tray_is_within_the_tolerance():
-    cfg = PlannerConfig(kind="cfp", route=[[0.1, 0.0, 0.0], [0.1, 0.1, 0.0]], route_mode="waypoints",
+    cfg = paper_planner(kind="cfp", route=[[0.1, 0.0, 0.0], [0.1, 0.1, 0.0]], route_mode="waypoints",
                         route_tolerance=0.01)
     consts = make_consts(cfg, [0.2, 0.1, 0.0], 0)
     s = initial_state(consts, [0.0, 0.0, 0.0])
@@ -133,7 +134,7 @@ def test_waypoint_mode_holds_each_way_point_until_the_measured_tray_is_within_th
 
 
 def test_waypoint_mode_never_skips_a_way_point_the_tray_has_not_reached():
-    cfg = PlannerConfig(kind="cfp", route=[[0.1, 0.0, 0.0], [0.1, 0.1, 0.0]], route_mode="waypoints")
+    cfg = paper_planner(kind="cfp", route=[[0.1, 0.0, 0.0], [0.1, 0.1, 0.0]], route_mode="waypoints")
     consts = make_consts(cfg, [0.2, 0.1, 0.0], 0)
     s = initial_state(consts, [0.0, 0.0, 0.0])
     s, out = planner_step(consts, s, EMPTY, measured=np.array([0.1, 0.1, 0.0]))   # at the second, not the first

@@ -3,6 +3,7 @@ thread and is used only when the cycle's real inputs equal the guessed ones, so 
 identical with and without it."""
 import dataclasses
 import threading
+from paper_settings import paper_planner
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ from pmaf_drake.planning.agents import Obstacles, rollout
 from pmaf_drake.planning.config import PlannerConfig
 from pmaf_drake.planning.planner import initial_state, make_consts, next_prediction_args, planner_step
 from pmaf_drake.planning.speculation import SpeculativePredictor, same_args
-from pmaf_drake.scenario import load_scenario
+from pmaf_drake.scenario import load_scenario, overlay_text
 from pmaf_drake.systems.planner import MultiAgentPlanner
 
 
@@ -100,7 +101,7 @@ def _run(consts, s, obstacles_at, n, predict=rollout, launch=None):
 def test_planner_cycles_are_identical_with_speculation(moving, route):
     # Static 1's walls (the default scene); in the moving case the first wall drifts at 0.1 m/s;
     # with a route (planner.route) the guessed prediction must aim at the same sub-goal
-    sc = load_scenario(name="dual_arm_static_1")
+    sc = load_scenario(name="dual_arm_static_1", text=overlay_text("paper"))
     cfg = sc.planner
     cfg.max_pred_steps = 400
     if route:
@@ -135,14 +136,14 @@ def test_planner_cycles_are_identical_with_speculation(moving, route):
 
 
 def test_no_prediction_args_when_the_cycle_does_not_predict():
-    cfg = PlannerConfig(n_agents=3, max_pred_steps=50, prediction_multiple=2)
+    cfg = paper_planner(n_agents=3, max_pred_steps=50, prediction_multiple=2)
     consts = make_consts(cfg, [0.5, 0.0, 0.7], 1)
     s = initial_state(consts, [-0.5, 0.0, 0.7])
     obs = pack_obstacles([[0.0, 1.0, 0.7]], [[0.1] * 3], [[0.0] * 3], [1])
     assert next_prediction_args(consts, s, obs) is not None           # step 0 predicts
     assert next_prediction_args(consts, s.replace(step=1), obs) is None
     assert next_prediction_args(consts, s.replace(reached=True), obs) is None
-    apf = make_consts(PlannerConfig(kind="apf"), [0.5, 0.0, 0.7], 1)
+    apf = make_consts(paper_planner(kind="apf"), [0.5, 0.0, 0.7], 1)
     assert next_prediction_args(apf, initial_state(apf, [-0.5, 0.0, 0.7]), obs) is None
 
 
@@ -150,7 +151,7 @@ def test_planner_system_with_and_without_speculation_in_a_simulation():
     from pydrake.systems.analysis import Simulator
 
     def run(speculate):
-        cfg = PlannerConfig(n_agents=4, max_pred_steps=200, max_lead=0.0, speculate=speculate)
+        cfg = paper_planner(n_agents=4, max_pred_steps=200, max_lead=0.0, speculate=speculate)
         planner = MultiAgentPlanner(cfg, [0.5, 0.0, 0.7], n_obstacles=2, seed=1, start_position=[-0.6, 0.0, 0.7])
         sim = Simulator(planner)
         ctx = sim.get_mutable_context()
@@ -183,7 +184,7 @@ def test_forecast_obstacles_are_guessed_exactly_in_a_simulation(lead_time):
                                 start_time=0.2)]
 
     def run(speculate, forecast):
-        cfg = PlannerConfig(n_agents=4, max_pred_steps=200, max_lead=0.0, speculate=speculate,
+        cfg = paper_planner(n_agents=4, max_pred_steps=200, max_lead=0.0, speculate=speculate,
                             obstacle_lead_time=lead_time)
         b = DiagramBuilder()
         src = b.AddSystem(ObstacleSource(obstacles))

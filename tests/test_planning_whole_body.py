@@ -6,7 +6,7 @@ import pytest
 
 from pmaf_drake import scene as S
 from pmaf_drake.tools import whole_body as wb
-from pmaf_drake.scenario import load_scenario, start_absolute_position
+from pmaf_drake.scenario import load_scenario, overlay_text, start_absolute_position
 
 CUP_TOP = S.TRAY_THICKNESS / 2 + 0.004 + 0.086   # tray centre -> cup top: half the plate, the cup body's base, its length
 CUP_RADIUS = 0.035                               # models/cup.sdf
@@ -15,7 +15,7 @@ CUP_RADIUS = 0.035                               # models/cup.sdf
 def _scenario(obstacles):
     text = "{obstacles: [" + ", ".join(
         f"{{center: {list(map(float, c))}, radii: [{r}, {r}, {r}]}}" for c, r in obstacles) + "]}"
-    return load_scenario(name="dual_arm_static_1", text=text)
+    return load_scenario(name="dual_arm_static_1", text=overlay_text("paper", text))  # the paper's controller
 
 
 def test_model_starts_at_the_start_and_measures_the_cup():

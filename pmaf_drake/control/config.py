@@ -150,10 +150,12 @@ class ControllerConfig:
     # again: a limit cycle at ≈ 10 Hz near a joint limit that shakes the cup off (docs/controller.md). Holding
     # is the set-based view (the task kept at its boundary while active); the centring still acts
     # whenever the task is below the absolute one. Off with switching false (the fixed order).
-    # What it buys is safety, not reach: on 100 generated scenes it keeps the cup on in 24 more runs,
-    # but where the arms cannot reach the goal the tray then stops short (tray_at_goal false)
-    # instead of losing the cup; the tray reaches the goal as often as without it (40 vs 41 %).
-    joint_limit_hold: bool = True
+    # With the paper's commands it kept the cup on in 24 more of 100 generated runs, but where the
+    # arms cannot reach the goal the tray then stops short instead (tray_at_goal false). With the
+    # command shaped to the Panda's limits (command_limits) the limit cycle is slowed to what the
+    # joints accept, and holding is what leaves the tray 5 cm short of the goal with a wrist joint
+    # held at its band (docs/task-success-control.md): off by default, on in `--options paper`.
+    joint_limit_hold: bool = False
     # Fraction of the centring kept while holding: with none, a joint held at its boundary is frozen
     # for the tasks below (its row is stacked) and never released (measured: dyn 2 tracking 126 mm
     # mean, 12 mm with 0.03); a slow centring lets it back inside the release band without the jerk

@@ -18,5 +18,6 @@ controller:
   yaw_max_rate: 0.5
   tray_acceleration_cap: 0.0  # no cap (tray_acceleration_cap)
   joint_limit_margin: 0.05    # the 5 % joint-limit band (narrow_joint_band)
+  joint_limit_hold: true      # joints held at their band while the joint-limit task is active
 simulation:
   wait_for_tray: false        # the run ends 1 s after the plan reached the goal
