@@ -84,7 +84,9 @@ def test_static_1_along_its_controller_route_touches_nothing(tmp_path):
     10 cm passage) and stops short with the guard; along the route its own controller was searched
     on (planner.route, route_mode: waypoints) the tray reaches the goal with the cup, every joint
     inside its range, and nothing of the robot, tray or cup touches."""
-    m = run(load_scenario(name="dual_arm_static_1_carry"), mode="full", output_dir=tmp_path, plots=False).metrics
+    # the route was searched with the paper's controller (its commands beyond the Panda's limits)
+    m = run(load_scenario(name="dual_arm_static_1_carry", text=overlay_text("paper", "{controller: {joint_limit_margin: 0.02}}")),
+            mode="full", output_dir=tmp_path, plots=False).metrics
     assert m["collision"] is False and m["contacts"] == {}
     # SceneGraph's distance: nothing touches (the search kept 1 cm for the paper's commands; the
     # command shaped to the Panda's limits follows the route a few mm off it)

@@ -5,7 +5,7 @@ import pytest
 
 from pmaf_drake.metrics import ellipsoid_surface_distance
 from pmaf_drake.tools.controller_route import main, replay, route_overlay, search_route
-from pmaf_drake.scenario import load_scenario, start_absolute_position
+from pmaf_drake.scenario import load_scenario, overlay_text, start_absolute_position
 
 # one sphere on the straight line from the start to the goal: the tray must go over or under it
 BLOCKED = "{obstacles: [{center: [-0.2, 0.0, 0.68], radii: [0.1, 0.1, 0.1]}]}"
@@ -13,7 +13,7 @@ BLOCKED = "{obstacles: [{center: [-0.2, 0.0, 0.68], radii: [0.1, 0.1, 0.1]}]}"
 
 @pytest.fixture(scope="module")
 def blocked():
-    sc = load_scenario("dual_arm_static_1", text=BLOCKED)
+    sc = load_scenario("dual_arm_static_1", text=overlay_text("paper", BLOCKED))
     return sc, search_route(sc, cell=0.05, y_values=[0.0], z_range=(0.35, 1.0), margin=0.01)
 
 
@@ -43,7 +43,7 @@ def test_replay_measured_every_10_ms_keeps_the_robot_clear_and_arrives(blocked):
 
 
 def test_nothing_found_within_the_edge_budget_and_bad_input_named():
-    sc = load_scenario("dual_arm_static_1", text=BLOCKED)
+    sc = load_scenario("dual_arm_static_1", text=overlay_text("paper", BLOCKED))
     r = search_route(sc, cell=0.05, y_values=[0.0], z_range=(0.35, 1.0), max_edges=3)
     assert not r.found and r.points is None and r.edges == 3 and r.closest > 0.3
     with pytest.raises(ValueError, match=r"goal.position.*within control_sphere \(0.7 m\)"):
@@ -59,7 +59,7 @@ def test_nothing_found_within_the_edge_budget_and_bad_input_named():
     with pytest.raises(ValueError, match="clearance_guard"):
         search_route(load_scenario("dual_arm_static_1", text="{controller: {clearance_guard: true}}"), cell=0.05)
     with pytest.raises(ValueError, match=r"obstacles\[0\].*static scenes"):
-        search_route(load_scenario("dual_arm_dyn_1"), cell=0.05)
+        search_route(load_scenario("dual_arm_dyn_1", text=overlay_text("paper")), cell=0.05)
 
 
 def test_the_overlay_loads_as_a_waypoint_route(blocked, tmp_path):
@@ -77,7 +77,7 @@ def test_command_line_replays_a_saved_route(blocked, tmp_path, capsys):
     f = tmp_path / "route.json"
     f.write_text(json.dumps({"points": r.points.tolist()}))
     out = tmp_path / "overlay.yaml"
-    assert main(["--scenario_name", "dual_arm_static_1", "--scenario_text", BLOCKED, "--route", str(f),
+    assert main(["--scenario_name", "dual_arm_static_1", "--options", "paper", "--scenario_text", BLOCKED, "--route", str(f),
                  "--save-route", str(out)]) == 0
     text = capsys.readouterr().out
     assert "replayed: arrives" in text and out.exists()
@@ -89,7 +89,7 @@ def test_command_line_replays_a_saved_route(blocked, tmp_path, capsys):
 @pytest.mark.slow
 def test_the_shipped_static_1_route_is_what_the_search_finds():
     """dual_arm_static_1_carry's route is the output of the command its file names (about 2 min)."""
-    sc = load_scenario("dual_arm_static_1", text="{controller: {joint_limit_margin: 0.02}}")
+    sc = load_scenario("dual_arm_static_1", text=overlay_text("paper", "{controller: {joint_limit_margin: 0.02}}"))
     r = search_route(sc, tolerance=0.01, per_cell=4, control_sphere=0.055)
     assert r.found
     np.testing.assert_allclose(r.points[1:-1], load_scenario("dual_arm_static_1_carry").planner.route, atol=6e-6)

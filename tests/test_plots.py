@@ -200,7 +200,7 @@ def test_the_controller_plots_of_a_kinematic_loop_are_labelled(tmp_path):
     from pmaf_drake.robot import START_Q
     from pmaf_drake.sim.kinematic_loop import run_kinematic_loop, straight_line_targets
 
-    core = CostpCore(ControllerConfig())
+    core = CostpCore(ControllerConfig(clearance_guard=False))  # no obstacles: nothing to guard
     p0 = core.absolute_position(START_Q)
     _, logs = run_kinematic_loop(core, START_Q, straight_line_targets(p0, [0.5, 0.0, 0.7]), 400)
     t, a = logs["task_activations"]

@@ -1,12 +1,15 @@
 # Dual Arm Static 1 (paper Fig. 9a / 10) along a controller route (an extension): the scene, start and
 # gains are dual_arm_static_1's (tests/test_scenario.py checks that they agree); added are
 # planner.route, the cell centres of the route that
-#   python -m pmaf_drake.tools.controller_route --scenario_name dual_arm_static_1 --scenario_text '{controller: {joint_limit_margin: 0.02}}' --tolerance 0.01 --per-cell 4 --control-sphere 0.055 --save-route FILE
+#   python -m pmaf_drake.tools.controller_route --scenario_name dual_arm_static_1 --options paper --scenario_text '{controller: {joint_limit_margin: 0.02}}' --tolerance 0.01 --per-cell 4 --control-sphere 0.055 --save-route FILE
 # found (the scene's own controller in the kinematic loop carrying the tray cell by cell, the robot,
 # tray and cup 1 cm clear, the tray's centre 5.5 cm from every sphere), followed way point by way
 # point as searched (route_mode: waypoints), the narrower joint-limit band it was searched with
 # (controller.joint_limit_margin 0.02, one of the five options: the cup then slides half as far and
 # the tray tilts within its 5 deg) and a longer duration.
+# The route belongs to the paper's controller: run it with
+#   run_scenario.py --scenario_name dual_arm_static_1_carry --options paper --scenario_text '{controller: {joint_limit_margin: 0.02}}'
+# (with the shipped defaults the command shaping and the guard leave the route and the tray stops short).
 # docs/contact-free.md, "Static 1 along a controller route".
 name: dual_arm_static_1_carry
 description: 'Dual Arm Static 1 along a controller route (planner.route, route_mode: waypoints).'
