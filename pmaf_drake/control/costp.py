@@ -857,7 +857,7 @@ class CostpCore:
             # the absolute task's rate limit (max_tray_acceleration) continues from the tray velocity
             # the guard let through, not from the one the task asked for: when the guard lets go,
             # the task's correction then ramps up instead of jumping to what it had accumulated
-            x[S.v_abs_prev] = 0.5 * (ko.Jv @ x[S.qd])
+            x[S.v_abs_prev] = x[S.J_abs].reshape(3, 14) @ x[S.qd]  # ½ Jv q̇ at the new joints
         return n_bound
 
     def _absolute_outputs(self, x: np.ndarray, q: np.ndarray) -> None:
