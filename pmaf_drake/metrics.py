@@ -221,7 +221,9 @@ def commands_within_limits(command_limits: Optional[dict]) -> Optional[bool]:
 
 def _tray_failure(m: dict, stop_reason: Optional[str]) -> Optional[str]:
     if m.get("landing") is not None or m.get("landed") is not None:  # a landing scene: the goal is SLAC's
-        return None if m.get("landed") else "the tray was not landed"
+        if m.get("landed"):
+            return None
+        return f"the tray was not landed: {stop_reason}" if stop_reason else "the tray was not landed"
     if m.get("tray_at_goal") and m.get("tray_settled"):
         return None
     if stop_reason:

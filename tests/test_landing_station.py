@@ -160,9 +160,17 @@ def test_landing_on_a_surface_of_unknown_tilt(tilt_deg):
 
 @pytest.mark.slow
 def test_carry_through_static_1_then_land():
-    m = _landing_metrics("dual_arm_static_1_landing")
+    """With the paper's settings the tray is carried through static 1 (its body touching, as the
+    paper's planner guards only the control sphere) and lands; with the shipped defaults the guard
+    finds no contact-free passage and the robot stops clear, saying so, instead of landing."""
+    from pmaf_drake.scenario import overlay_text
+
+    m = _landing_metrics("dual_arm_static_1_landing", overlay_text("paper"))
     _check_landed(m)
     assert m["reached_goal"] and m["control_point_clearance_m"] >= 0.0
+    ours = _landing_metrics("dual_arm_static_1_landing")
+    assert ours["collision"] is False and not ours["landed"]
+    assert ours["failure_reason"].startswith("the tray was not landed: no contact-free passage"), ours["failures"]
 
 
 def test_direct_reference_tracks_without_interpolation_and_holds_the_orientation():
