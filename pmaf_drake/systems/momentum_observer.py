@@ -25,6 +25,7 @@ from pmaf_drake.errors import SensorError
 from pmaf_drake.slac.momentum_observer import (ObserverState, coriolis_transpose_term, ee_wrench_from_joint_torque,
                                                mass_matrix_rate_times_v, observer_step)
 from pmaf_drake.slac.wrench import combine_bimanual_wrench
+from pmaf_drake.systems.wrench_estimator import arm_velocity_layout
 
 #: Observer gain K [1/s]: the residual follows τ_ext with a 20 ms time constant.
 DEFAULT_GAIN = 50.0
@@ -61,21 +62,7 @@ class MomentumObserverWrenchEstimator(LeafSystem):
         self._damping = float(damping)
         self._arms = []
         for name, instance in arms.items():
-            n = plant.num_velocities(instance)
-            if plant.num_positions(instance) != n:
-                raise ValueError(f"MomentumObserverWrenchEstimator: arm {name!r} has quaternion joints")
-            v_idx, d = [], []
-            for j in plant.GetJointIndices(instance):
-                joint = plant.get_joint(j)
-                for k in range(joint.num_velocities()):
-                    v_idx.append(joint.velocity_start() + k)
-                    d.append(joint.default_damping_vector()[k])
-            order = np.argsort(v_idx)
-            v_idx, d = np.asarray(v_idx)[order], np.asarray(d)[order]
-            act = [plant.get_joint_actuator(a) for a in plant.GetJointActuatorIndices(instance)]
-            if len(act) != n:
-                raise ValueError(f"MomentumObserverWrenchEstimator: arm {name!r} needs one actuator per velocity")
-            act_to_v = np.array([int(np.searchsorted(v_idx, a.joint().velocity_start())) for a in act])
+            n, v_idx, d, act_to_v = arm_velocity_layout(plant, instance, name, "MomentumObserverWrenchEstimator")
             self._arms.append(dict(
                 name=name, instance=instance, n=n, v_idx=v_idx, damping=d, act_to_v=act_to_v,
                 frame=plant.GetFrameByName(ee_frame_name, instance),

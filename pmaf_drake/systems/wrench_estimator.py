@@ -28,6 +28,29 @@ from pmaf_drake.slac.wrench import combine_bimanual_wrench
 _PER_ARM = 9
 
 
+
+def arm_velocity_layout(plant, instance, name: str, who: str):
+    """An arm's velocity layout in ``plant``: (n, its velocity indices in the plant (sorted), their
+    joint damping, for each actuator its position in the arm's velocity vector). Refuses an arm with
+    quaternion joints or without one actuator per velocity, naming ``who`` and the arm."""
+    n = plant.num_velocities(instance)
+    if plant.num_positions(instance) != n:
+        raise ValueError(f"{who}: arm {name!r} has quaternion joints; not supported")
+    v_idx, d = [], []
+    for j in plant.GetJointIndices(instance):
+        joint = plant.get_joint(j)
+        for k in range(joint.num_velocities()):
+            v_idx.append(joint.velocity_start() + k)
+            d.append(joint.default_damping_vector()[k])
+    order = np.argsort(v_idx)
+    v_idx, d = np.asarray(v_idx, dtype=int)[order], np.asarray(d, dtype=float)[order]
+    act = [plant.get_joint_actuator(a) for a in plant.GetJointActuatorIndices(instance)]
+    if len(act) != n:
+        raise ValueError(f"{who}: arm {name!r} must have one actuator per velocity "
+                         f"({len(act)} actuators, {n} velocities)")
+    act_to_v = np.array([int(np.searchsorted(v_idx, a.joint().velocity_start())) for a in act])
+    return n, v_idx, d, act_to_v
+
 class WrenchEstimator(LeafSystem):
     """Input ports, per arm ``name`` (e.g. ``left``, ``right``):
       - ``{name}_state`` (2 n): ``[q; v]`` of the arm (``plant.get_state_output_port(instance)``);
@@ -60,25 +83,7 @@ class WrenchEstimator(LeafSystem):
         self._names = list(arms)
         self._arms = []
         for name, instance in arms.items():
-            n = plant.num_velocities(instance)
-            if plant.num_positions(instance) != n:
-                raise ValueError(f"WrenchEstimator: arm {name!r} has quaternion joints; not supported")
-            v_idx = []
-            d = []
-            for j in plant.GetJointIndices(instance):
-                joint = plant.get_joint(j)
-                for k in range(joint.num_velocities()):
-                    v_idx.append(joint.velocity_start() + k)
-                    d.append(joint.default_damping_vector()[k] if joint.num_velocities() else 0.0)
-            order = np.argsort(v_idx)
-            v_idx = np.asarray(v_idx)[order]
-            d = np.asarray(d)[order]
-            # actuator order -> position inside this arm's velocity vector
-            act = [plant.get_joint_actuator(a) for a in plant.GetJointActuatorIndices(instance)]
-            if len(act) != n:
-                raise ValueError(f"WrenchEstimator: arm {name!r} must have one actuator per velocity "
-                                 f"({len(act)} actuators, {n} velocities)")
-            act_to_v = np.array([int(np.searchsorted(v_idx, a.joint().velocity_start())) for a in act])
+            n, v_idx, d, act_to_v = arm_velocity_layout(plant, instance, name, "WrenchEstimator")
             self._arms.append(dict(
                 name=name, instance=instance, n=n, v_idx=v_idx, damping=d, act_to_v=act_to_v,
                 frame=plant.GetFrameByName(ee_frame_name, instance),
