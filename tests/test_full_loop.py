@@ -80,17 +80,15 @@ def test_static_2_along_its_whole_body_carry_touches_nothing(tmp_path):
 
 
 def test_static_1_along_its_controller_route_touches_nothing(tmp_path):
-    """dual_arm_static_1 touches an obstacle with the defaults (the tray and cup cannot pass its
-    10 cm passage) and stops short with the guard; along the route its own controller was searched
+    """dual_arm_static_1 touches an obstacle with the paper's settings (the tray and cup cannot pass
+    its 10 cm passage) and stops short with the guard (the defaults); along the route its own controller was searched
     on (planner.route, route_mode: waypoints) the tray reaches the goal with the cup, every joint
     inside its range, and nothing of the robot, tray or cup touches."""
     # the route was searched with the paper's controller (its commands beyond the Panda's limits)
     m = run(load_scenario(name="dual_arm_static_1_carry", text=overlay_text("paper", "{controller: {joint_limit_margin: 0.02}}")),
             mode="full", output_dir=tmp_path, plots=False).metrics
     assert m["collision"] is False and m["contacts"] == {}
-    # SceneGraph's distance: nothing touches (the search kept 1 cm for the paper's commands; the
-    # command shaped to the Panda's limits follows the route a few mm off it)
-    assert m["min_clearance_m"] > 0.0
+    assert m["min_clearance_m"] > 0.005                   # SceneGraph's distance (the search kept 1 cm)
     assert m["control_point_clearance_m"] > 0.0
     assert m["paper_success"] and m["tray_at_goal"] and m["final_goal_error_m"] < 0.02
     assert m["cup_on_tray"] and m["tray_held"] and not m["joint_limit_violation"]
